@@ -1,0 +1,199 @@
+//! The depth frame as it lies in shared memory: a [`FrameHeader`] (iceoryx2 user
+//! header) and a `[u16]` payload holding the depth image followed by the label image.
+//!
+//! Payload layout, in `u16` elements, for a `width × height` image of `n` pixels:
+//!
+//! ```text
+//! [0, n)                       depth, row-major, in units of `depth_unit_mm`; 0 = no reading
+//! [n, n + ceil(n / 2))         labels: n bytes, row-major, the middleware's user map
+//!                              (0 background, k = user k), two per u16 in memory order,
+//!                              the last byte zero when n is odd
+//! ```
+//!
+//! [`split_frame`] and [`split_frame_mut`] are the only code that knows this layout.
+
+use bytemuck::{Pod, Zeroable};
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::camera::CameraIntrinsics;
+use crate::joints::{JOINT_COUNT, Joint};
+
+/// One joint as the middleware reports it: a point in camera coordinates (mm, contract 1)
+/// and a confidence in [0, 1], where 0 means the middleware lost the joint.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("fitroom::JointSample::v1")]
+pub struct JointSample {
+    pub position_mm: [f32; 3],
+    pub confidence: f32,
+}
+
+impl JointSample {
+    /// True when the middleware tracks the joint (confidence > 0) and its coordinates are
+    /// finite.
+    #[must_use]
+    pub fn is_tracked(&self) -> bool {
+        self.confidence > 0.0 && self.position_mm.iter().all(|c| c.is_finite())
+    }
+}
+
+/// Header flag: the source has no more frames (replay finished). The payload is empty.
+pub const FRAME_FLAG_END_OF_STREAM: u32 = 1;
+
+/// The iceoryx2 user header of a depth frame.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("fitroom::FrameHeader::v1")]
+pub struct FrameHeader {
+    /// Sequence number assigned by the producer, from 0, per source.
+    pub frame_id: u64,
+    /// Sensor time of the capture (a recording's `timestamp_us`).
+    pub timestamp_us: u64,
+    /// `CLOCK_MONOTONIC` at capture, in ns: for latency across processes on one machine.
+    pub capture_monotonic_ns: u64,
+    /// `CLOCK_MONOTONIC` when the producer sent the frame, in ns.
+    pub publish_monotonic_ns: u64,
+    pub intrinsics: CameraIntrinsics,
+    /// Millimetres per depth unit (1.0 for Kinect-class sensors).
+    pub depth_unit_mm: f32,
+    /// Label of the tracked subject in the label image; 0 = nobody tracked.
+    pub subject: u32,
+    /// The skeleton of `subject`, in contract-1 order.
+    pub joints: [JointSample; JOINT_COUNT],
+    /// Which sensor produced the frame (0 for a single-sensor kiosk).
+    pub source_id: u32,
+    /// `FRAME_FLAG_*` bits.
+    pub flags: u32,
+}
+
+impl FrameHeader {
+    /// The joint sample of `joint`.
+    #[must_use]
+    pub fn joint(&self, joint: Joint) -> &JointSample {
+        &self.joints[joint.index()]
+    }
+
+    /// True when this header marks the end of a stream rather than carrying an image.
+    #[must_use]
+    pub fn is_end_of_stream(&self) -> bool {
+        self.flags & FRAME_FLAG_END_OF_STREAM != 0
+    }
+}
+
+/// Number of `u16` payload elements of a `width × height` frame.
+#[must_use]
+pub const fn frame_payload_len(width: u32, height: u32) -> usize {
+    let pixels = width as usize * height as usize;
+    pixels + pixels.div_ceil(2)
+}
+
+/// The payload length disagrees with the frame size in the header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("frame payload has {actual} u16 elements, a {width}×{height} frame needs {expected}")]
+pub struct PayloadSizeError {
+    pub width: u32,
+    pub height: u32,
+    pub expected: usize,
+    pub actual: usize,
+}
+
+fn check_len(width: u32, height: u32, actual: usize) -> Result<usize, PayloadSizeError> {
+    let expected = frame_payload_len(width, height);
+    if actual == expected {
+        Ok(width as usize * height as usize)
+    } else {
+        Err(PayloadSizeError {
+            width,
+            height,
+            expected,
+            actual,
+        })
+    }
+}
+
+/// Splits a frame payload into its depth image and label image.
+pub fn split_frame(
+    payload: &[u16],
+    width: u32,
+    height: u32,
+) -> Result<(&[u16], &[u8]), PayloadSizeError> {
+    let pixels = check_len(width, height, payload.len())?;
+    let (depth, labels) = payload.split_at(pixels);
+    let labels: &[u8] = bytemuck::cast_slice(labels);
+    Ok((depth, &labels[..pixels]))
+}
+
+/// Splits a frame payload into its depth image and label image, for writing in place.
+pub fn split_frame_mut(
+    payload: &mut [u16],
+    width: u32,
+    height: u32,
+) -> Result<(&mut [u16], &mut [u8]), PayloadSizeError> {
+    let pixels = check_len(width, height, payload.len())?;
+    let (depth, labels) = payload.split_at_mut(pixels);
+    let labels: &mut [u8] = bytemuck::cast_slice_mut(labels);
+    Ok((depth, &mut labels[..pixels]))
+}
+
+/// A borrowed depth frame: what the processing library consumes, whether it lies in
+/// shared memory or in a test's `Vec`.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameView<'a> {
+    pub header: &'a FrameHeader,
+    /// Depth in units of `header.depth_unit_mm`, row-major; 0 = no reading.
+    pub depth: &'a [u16],
+    /// The middleware's user map, row-major.
+    pub labels: &'a [u8],
+}
+
+impl<'a> FrameView<'a> {
+    /// Views a header and its shared-memory payload.
+    pub fn new(header: &'a FrameHeader, payload: &'a [u16]) -> Result<Self, PayloadSizeError> {
+        let (depth, labels) =
+            split_frame(payload, header.intrinsics.width, header.intrinsics.height)?;
+        Ok(Self {
+            header,
+            depth,
+            labels,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_has_no_padding_and_a_stable_size() {
+        // Pod would not compile with implicit padding; the size is part of the wire format.
+        assert_eq!(std::mem::size_of::<FrameHeader>(), 312);
+        assert_eq!(std::mem::align_of::<FrameHeader>(), 8);
+    }
+
+    #[test]
+    fn split_round_trips_depth_and_labels_for_odd_pixel_counts() {
+        let (w, h) = (3, 3);
+        let mut payload = vec![0u16; frame_payload_len(w, h)];
+        assert_eq!(payload.len(), 9 + 5);
+        {
+            let (depth, labels) = split_frame_mut(&mut payload, w, h).unwrap();
+            assert_eq!((depth.len(), labels.len()), (9, 9));
+            for i in 0..9 {
+                depth[i] = 1000 + i as u16;
+                labels[i] = i as u8;
+            }
+        }
+        let (depth, labels) = split_frame(&payload, w, h).unwrap();
+        assert_eq!(depth[8], 1008);
+        assert_eq!(labels, &[0, 1, 2, 3, 4, 5, 6, 7, 8]);
+    }
+
+    #[test]
+    fn split_rejects_a_payload_of_the_wrong_length() {
+        let payload = vec![0u16; 10];
+        let err = split_frame(&payload, 4, 4).unwrap_err();
+        assert_eq!(err.expected, 24);
+        assert_eq!(err.actual, 10);
+        assert!(err.to_string().contains("4×4"));
+    }
+}

@@ -1,0 +1,301 @@
+//! Contract 3: the parameters handed to the cloth simulator, once per completed
+//! one-second window of a subject's session — as a fixed-size `#[repr(C)]` sample on
+//! `fitroom/simulation-parameters`, and as a JSON line.
+
+use std::fmt;
+
+use bytemuck::{Pod, Zeroable};
+use iceoryx2::prelude::ZeroCopySend;
+use serde::de::{MapAccess, Visitor};
+use serde::ser::SerializeMap;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::joints::{JOINT_COUNT, Joint};
+use crate::measurement::{MEASURE_COUNT, Measure};
+use crate::versions::PARAMETERS_FORMAT;
+
+/// Bytes of the NUL-padded UTF-8 garment id.
+pub const GARMENT_ID_LEN: usize = 32;
+
+/// One averaged collision sphere.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("fitroom::SphereParameters::v1")]
+pub struct SphereParameters {
+    pub center_mm: [f32; 3],
+    /// NaN when no frame of the window fitted this sphere.
+    pub radius_mm: f32,
+    pub radius_stddev_mm: f32,
+    /// Frames of the window in which this sphere was fitted.
+    pub frames_used: u32,
+}
+
+/// The simulator parameters of one completed window (contract 3, version 1).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable, ZeroCopySend)]
+#[type_name("fitroom::SimulationParameters::v1")]
+pub struct SimulationParameters {
+    pub session: u64,
+    pub first_timestamp_us: u64,
+    pub last_timestamp_us: u64,
+    /// `CLOCK_MONOTONIC` ns at capture of the window's last frame.
+    pub last_capture_monotonic_ns: u64,
+    /// `CLOCK_MONOTONIC` ns when the consumer emitted these parameters.
+    pub emitted_monotonic_ns: u64,
+    /// Contract-3 version ([`PARAMETERS_VERSION`]).
+    pub version: u32,
+    pub subject: u32,
+    pub source_id: u32,
+    pub frames_used: u32,
+    pub frames_rejected: u32,
+    pub _pad: u32,
+    /// Indexed by [`Measure`]; NaN where no frame of the window measured it.
+    pub body_mm: [f32; MEASURE_COUNT],
+    /// Indexed by [`Measure`]; NaN where fewer than one frame measured it.
+    pub body_stddev_mm: [f32; MEASURE_COUNT],
+    /// Indexed by [`Joint`].
+    pub spheres: [SphereParameters; JOINT_COUNT],
+    pub avatar_scale: [f32; 3],
+    pub garment_scale: [f32; 3],
+    /// NUL-padded UTF-8.
+    pub garment_id: [u8; GARMENT_ID_LEN],
+}
+
+impl SimulationParameters {
+    /// The value of `measure`, or `None` when the window never measured it.
+    #[must_use]
+    pub fn body(&self, measure: Measure) -> Option<f32> {
+        finite(self.body_mm[measure.index()])
+    }
+
+    /// The garment id as text (up to the first NUL; invalid UTF-8 is replaced).
+    #[must_use]
+    pub fn garment_id(&self) -> String {
+        let end = self
+            .garment_id
+            .iter()
+            .position(|b| *b == 0)
+            .unwrap_or(GARMENT_ID_LEN);
+        String::from_utf8_lossy(&self.garment_id[..end]).into_owned()
+    }
+
+    /// Sets the garment id, truncated at a character boundary to fit.
+    pub fn set_garment_id(&mut self, id: &str) {
+        self.garment_id = [0; GARMENT_ID_LEN];
+        let mut end = id.len().min(GARMENT_ID_LEN);
+        while !id.is_char_boundary(end) {
+            end -= 1;
+        }
+        self.garment_id[..end].copy_from_slice(&id.as_bytes()[..end]);
+    }
+
+    /// The contract-3 JSON form.
+    #[must_use]
+    pub fn to_json(&self) -> SimulationParametersJson {
+        SimulationParametersJson {
+            format: PARAMETERS_FORMAT.to_owned(),
+            version: self.version,
+            subject: self.subject,
+            session: self.session,
+            window: WindowJson {
+                first_timestamp_us: self.first_timestamp_us,
+                last_timestamp_us: self.last_timestamp_us,
+                frames_used: self.frames_used,
+                frames_rejected: self.frames_rejected,
+            },
+            body: MeasureMap(self.body_mm.map(finite)),
+            spheres: Joint::ALL
+                .iter()
+                .map(|&joint| {
+                    let s = &self.spheres[joint.index()];
+                    SphereJson {
+                        joint,
+                        center_mm: s.center_mm,
+                        radius_mm: finite(s.radius_mm),
+                        radius_stddev_mm: finite(s.radius_stddev_mm),
+                        frames_used: s.frames_used,
+                    }
+                })
+                .collect(),
+            scale: ScaleJson {
+                avatar: self.avatar_scale,
+                garment: self.garment_scale,
+                garment_id: self.garment_id(),
+            },
+            stddev: MeasureMap(self.body_stddev_mm.map(finite)),
+        }
+    }
+
+    /// One contract-3 JSON line (without the newline).
+    #[must_use]
+    pub fn to_json_line(&self) -> String {
+        // Serialising plain data with finite floats cannot fail.
+        serde_json::to_string(&self.to_json()).unwrap_or_default()
+    }
+}
+
+fn finite(v: f32) -> Option<f32> {
+    v.is_finite().then_some(v)
+}
+
+/// Contract 3 as JSON. Unknown keys are ignored when reading.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimulationParametersJson {
+    pub format: String,
+    pub version: u32,
+    pub subject: u32,
+    pub session: u64,
+    pub window: WindowJson,
+    pub body: MeasureMap,
+    pub spheres: Vec<SphereJson>,
+    pub scale: ScaleJson,
+    pub stddev: MeasureMap,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowJson {
+    pub first_timestamp_us: u64,
+    pub last_timestamp_us: u64,
+    pub frames_used: u32,
+    pub frames_rejected: u32,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SphereJson {
+    pub joint: Joint,
+    pub center_mm: [f32; 3],
+    /// `null` when no frame of the window fitted this sphere.
+    pub radius_mm: Option<f32>,
+    pub radius_stddev_mm: Option<f32>,
+    pub frames_used: u32,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScaleJson {
+    pub avatar: [f32; 3],
+    pub garment: [f32; 3],
+    pub garment_id: String,
+}
+
+/// A value (or `null`) per [`Measure`], serialised as a JSON object keyed by
+/// [`Measure::key`] in index order. Unknown keys are ignored; missing keys read as `None`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MeasureMap(pub [Option<f32>; MEASURE_COUNT]);
+
+impl MeasureMap {
+    #[must_use]
+    pub fn get(&self, measure: Measure) -> Option<f32> {
+        self.0[measure.index()]
+    }
+}
+
+impl Serialize for MeasureMap {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(MEASURE_COUNT))?;
+        for m in Measure::ALL {
+            map.serialize_entry(m.key(), &self.0[m.index()])?;
+        }
+        map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for MeasureMap {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct MeasureMapVisitor;
+        impl<'de> Visitor<'de> for MeasureMapVisitor {
+            type Value = MeasureMap;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("an object of body measures in mm")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut access: A) -> Result<MeasureMap, A::Error> {
+                let mut out = MeasureMap::default();
+                while let Some(key) = access.next_key::<String>()? {
+                    match Measure::from_key(&key) {
+                        Some(m) => out.0[m.index()] = access.next_value()?,
+                        None => {
+                            access.next_value::<serde::de::IgnoredAny>()?;
+                        }
+                    }
+                }
+                Ok(out)
+            }
+        }
+        deserializer.deserialize_map(MeasureMapVisitor)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::versions::PARAMETERS_VERSION;
+
+    fn sample() -> SimulationParameters {
+        let mut p = SimulationParameters::zeroed();
+        p.version = PARAMETERS_VERSION;
+        p.subject = 1;
+        p.session = 7;
+        p.last_timestamp_us = 966_666;
+        p.frames_used = 30;
+        p.body_mm = [f32::NAN; MEASURE_COUNT];
+        p.body_stddev_mm = [f32::NAN; MEASURE_COUNT];
+        p.body_mm[Measure::Height.index()] = 1756.2;
+        p.body_mm[Measure::ShoulderWidth.index()] = 415.0;
+        p.body_stddev_mm[Measure::Height.index()] = 3.5;
+        for (i, s) in p.spheres.iter_mut().enumerate() {
+            s.center_mm = [i as f32, 2.0, 3000.0];
+            s.radius_mm = 50.0 + i as f32;
+            s.frames_used = 30;
+        }
+        p.spheres[Joint::LeftHand.index()].radius_mm = f32::NAN;
+        p.spheres[Joint::LeftHand.index()].frames_used = 0;
+        p.avatar_scale = [1.02, 1.01, 1.02];
+        p.garment_scale = [0.98, 1.0, 0.98];
+        p.set_garment_id("tshirt-m");
+        p
+    }
+
+    #[test]
+    fn json_follows_contract_3() {
+        let line = sample().to_json_line();
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(v["format"], "fitroom-simulation-parameters");
+        assert_eq!(v["version"], 1);
+        assert_eq!(v["session"], 7);
+        assert_eq!(v["window"]["frames_used"], 30);
+        assert_eq!(v["body"]["height_mm"].as_f64().unwrap() as f32, 1756.2);
+        assert!(v["body"]["wrist_fingertip_mm"].is_null());
+        assert_eq!(v["spheres"].as_array().unwrap().len(), 15);
+        assert_eq!(v["spheres"][0]["joint"], "head");
+        assert!(v["spheres"][6]["radius_mm"].is_null());
+        assert_eq!(v["scale"]["garment_id"], "tshirt-m");
+        assert_eq!(v["stddev"]["height_mm"].as_f64().unwrap() as f32, 3.5);
+        // The body object lists height first, as the contract shows it.
+        assert!(line.find("\"height_mm\"").unwrap() < line.find("\"shoulder_width_mm\"").unwrap());
+    }
+
+    #[test]
+    fn json_reads_back_and_ignores_unknown_keys() {
+        let p = sample();
+        let mut v: serde_json::Value = serde_json::to_value(p.to_json()).unwrap();
+        v["future_key"] = serde_json::json!(1);
+        v["body"]["chest_mm"] = serde_json::json!(900.0);
+        let back: SimulationParametersJson = serde_json::from_value(v).unwrap();
+        assert_eq!(back, p.to_json());
+        assert_eq!(back.body.get(Measure::Height), Some(1756.2));
+    }
+
+    #[test]
+    fn garment_id_is_truncated_at_a_char_boundary() {
+        let mut p = SimulationParameters::zeroed();
+        p.set_garment_id(&"é".repeat(20));
+        assert_eq!(p.garment_id(), "é".repeat(16));
+        p.set_garment_id("x");
+        assert_eq!(p.garment_id(), "x");
+    }
+
+    #[test]
+    fn layout_has_a_stable_size() {
+        assert_eq!(std::mem::size_of::<SimulationParameters>() % 8, 0);
+        assert_eq!(std::mem::size_of::<SphereParameters>(), 24);
+    }
+}
