@@ -37,6 +37,26 @@ impl JointSample {
     }
 }
 
+/// `CLOCK_MONOTONIC` now, in ns: the one clock whose readings compare across the processes
+/// of one machine (`std::time::Instant` is opaque). Latencies are differences of these.
+#[must_use]
+pub fn monotonic_now_ns() -> u64 {
+    let mut now = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `now` is a valid, writable timespec for the duration of the call, and
+    // CLOCK_MONOTONIC exists on every Linux; the call writes only `now`.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut now) };
+    if rc != 0 {
+        return 0;
+    }
+    u64::try_from(now.tv_sec)
+        .unwrap_or(0)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(u64::try_from(now.tv_nsec).unwrap_or(0))
+}
+
 /// Header flag: the source has no more frames (replay finished). The payload is empty.
 pub const FRAME_FLAG_END_OF_STREAM: u32 = 1;
 
@@ -162,6 +182,20 @@ impl<'a> FrameView<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn monotonic_clock_never_goes_back_and_matches_elapsed_time() {
+        let a = monotonic_now_ns();
+        let start = std::time::Instant::now();
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        let b = monotonic_now_ns();
+        let elapsed_ns = u64::try_from(start.elapsed().as_nanos()).unwrap();
+        assert!(a > 0 && b > a);
+        assert!(
+            b - a >= 5_000_000 && b - a <= elapsed_ns + 1_000_000,
+            "{a} {b}"
+        );
+    }
 
     #[test]
     fn header_has_no_padding_and_a_stable_size() {

@@ -1,5 +1,17 @@
 //! iceoryx2 service names. Every name hangs off one root (`fitroom` on a kiosk), so a
 //! test or a second kiosk on the same machine picks another root and never sees this one.
+//!
+//! Also the `[ipc]` settings every fitroom process shares ([`IpcConfig`]): the service
+//! root, the iceoryx2 file prefix (`global.prefix`, which isolates a test's or a second
+//! kiosk's shared memory), the queue sizes and the bounded wait of lossless mode, and the
+//! start-up cleanup of dead nodes ([`remove_dead_nodes`]).
+
+use std::time::Duration;
+
+use iceoryx2::config::Config as Iceoryx2Config;
+use iceoryx2::node::{Node, NodeState, NodeView};
+use iceoryx2::prelude::{CallbackProgression, FileName, SemanticString, ipc};
+use serde::{Deserialize, Serialize};
 
 /// The root of a kiosk's services.
 pub const DEFAULT_SERVICE_ROOT: &str = "fitroom";
@@ -65,6 +77,201 @@ impl ServiceNames {
     pub fn simulation_parameters_event(&self) -> String {
         format!("{}/simulation-parameters/ready", self.root)
     }
+
+    /// Acknowledgements of frames, processor → producer (publish-subscribe `u64`: the
+    /// `frame_id` the processor last took from its queue). Lossless mode sends a frame only
+    /// while the processor's queue has room, so the producer waits on an event instead of
+    /// spinning inside iceoryx2's blocking send.
+    #[must_use]
+    pub fn frames_consumed(&self) -> String {
+        format!("{}/frames/consumed", self.root)
+    }
+
+    /// Event service that wakes the producer when the processor acknowledged a frame.
+    #[must_use]
+    pub fn frames_consumed_event(&self) -> String {
+        format!("{}/frames/consumed/ready", self.root)
+    }
+
+    /// Acknowledgements of measurements, consumer → processor (as [`Self::frames_consumed`]).
+    #[must_use]
+    pub fn measurements_consumed(&self) -> String {
+        format!("{}/measurements/consumed", self.root)
+    }
+
+    /// Event service that wakes the processor when the consumer acknowledged a measurement.
+    #[must_use]
+    pub fn measurements_consumed_event(&self) -> String {
+        format!("{}/measurements/consumed/ready", self.root)
+    }
+}
+
+/// The `[ipc]` section of the configuration: how the three processes find each other and
+/// how their queues behave. Every key has a default that suits a single-sensor kiosk.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct IpcConfig {
+    /// Root of every service name ([`ServiceNames`]).
+    pub service_root: String,
+    /// iceoryx2 `global.prefix`: the prefix of every file in `/dev/shm` and
+    /// `/tmp/iceoryx2`. Empty means iceoryx2's default (`iox2_`).
+    pub iceoryx2_prefix: String,
+    /// `false` (live): a reader that falls behind loses the oldest queued samples, which
+    /// are counted; the producer never blocks. `true` (lossless, replay): every frame is
+    /// delivered in order, waiting at most `lossless-timeout-ms` for a stalled reader.
+    pub lossless: bool,
+    /// Frames the processor's queue holds (2–4 keeps latency low).
+    pub frame_queue: usize,
+    /// Measurements the consumer's queue holds.
+    pub measurement_queue: usize,
+    /// Lossless mode: how long a writer waits for a full reader before it stops waiting for
+    /// it (the frame is then dropped for that reader and counted).
+    pub lossless_timeout_ms: u64,
+    /// The processor and consumer warn when no input arrived for this long.
+    pub silence_warning_ms: u64,
+    /// Period of the processor's and consumer's statistics log line.
+    pub stats_interval_ms: u64,
+    /// Subscribers each data service admits (processor, consumer, simulators, viewers).
+    pub max_subscribers: usize,
+}
+
+impl Default for IpcConfig {
+    fn default() -> Self {
+        Self {
+            service_root: DEFAULT_SERVICE_ROOT.to_owned(),
+            iceoryx2_prefix: String::new(),
+            lossless: false,
+            frame_queue: 3,
+            measurement_queue: 16,
+            lossless_timeout_ms: 2000,
+            silence_warning_ms: 2000,
+            stats_interval_ms: 1000,
+            max_subscribers: 4,
+        }
+    }
+}
+
+/// An `[ipc]` value that cannot work.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IpcConfigError {
+    #[error("ipc.{key}: {problem}")]
+    Invalid { key: &'static str, problem: String },
+}
+
+impl IpcConfig {
+    /// The service names under `service-root`.
+    #[must_use]
+    pub fn service_names(&self) -> ServiceNames {
+        ServiceNames::new(&self.service_root)
+    }
+
+    /// Checks every key, naming the first one that cannot work.
+    pub fn validate(&self) -> Result<(), IpcConfigError> {
+        let invalid = |key, problem: &str| {
+            Err(IpcConfigError::Invalid {
+                key,
+                problem: problem.to_owned(),
+            })
+        };
+        if self.service_root.trim_matches('/').is_empty() {
+            return invalid("service-root", "must not be empty");
+        }
+        if iceoryx2::prelude::ServiceName::new(&self.service_names().frames_consumed_event())
+            .is_err()
+        {
+            return invalid("service-root", "is not a valid iceoryx2 service name");
+        }
+        if !self.iceoryx2_prefix.is_empty()
+            && (FileName::new(self.iceoryx2_prefix.as_bytes()).is_err()
+                || self.iceoryx2_prefix.len() > 32)
+        {
+            return invalid(
+                "iceoryx2-prefix",
+                "must be a file name of at most 32 characters",
+            );
+        }
+        if !(1..=64).contains(&self.frame_queue) {
+            return invalid("frame-queue", "must be in 1..=64");
+        }
+        if !(1..=1024).contains(&self.measurement_queue) {
+            return invalid("measurement-queue", "must be in 1..=1024");
+        }
+        if self.lossless_timeout_ms == 0 {
+            return invalid("lossless-timeout-ms", "must be positive");
+        }
+        if self.silence_warning_ms == 0 {
+            return invalid("silence-warning-ms", "must be positive");
+        }
+        if self.stats_interval_ms == 0 {
+            return invalid("stats-interval-ms", "must be positive");
+        }
+        if !(2..=32).contains(&self.max_subscribers) {
+            return invalid("max-subscribers", "must be in 2..=32");
+        }
+        Ok(())
+    }
+
+    /// The iceoryx2 configuration: iceoryx2's defaults with `iceoryx2-prefix` applied.
+    pub fn iceoryx2_config(&self) -> Result<Iceoryx2Config, IpcConfigError> {
+        let mut config = Iceoryx2Config::default();
+        if !self.iceoryx2_prefix.is_empty() {
+            config.global.prefix = FileName::new(self.iceoryx2_prefix.as_bytes()).map_err(|e| {
+                IpcConfigError::Invalid {
+                    key: "iceoryx2-prefix",
+                    problem: format!("not a valid file name ({e:?})"),
+                }
+            })?;
+        }
+        Ok(config)
+    }
+
+    /// The bounded wait of lossless mode.
+    #[must_use]
+    pub fn lossless_timeout(&self) -> Duration {
+        Duration::from_millis(self.lossless_timeout_ms)
+    }
+}
+
+/// What [`remove_dead_nodes`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DeadNodeCleanup {
+    /// Dead nodes whose stale resources were removed.
+    pub removed: usize,
+    /// Dead nodes whose resources could not be removed (permissions, another cleaner).
+    pub failed: usize,
+    /// Nodes that are alive.
+    pub alive: usize,
+}
+
+/// Removes the stale shared memory and files of every dead node under `config` whose name
+/// starts with `name_prefix` (iceoryx2's dead-node cleanup), so a kiosk that lost power, or
+/// a child that was killed, leaves nothing behind. Nodes that are alive are counted, not
+/// touched.
+pub fn remove_dead_nodes(
+    config: &Iceoryx2Config,
+    name_prefix: &str,
+) -> Result<DeadNodeCleanup, iceoryx2::node::NodeListFailure> {
+    let mut report = DeadNodeCleanup::default();
+    Node::<ipc::Service>::list(config, |state| {
+        match state {
+            NodeState::Alive(_) => report.alive += 1,
+            NodeState::Dead(view) => {
+                let ours = view
+                    .details()
+                    .as_ref()
+                    .is_none_or(|d| d.name().as_str().starts_with(name_prefix));
+                if ours {
+                    match view.try_remove_stale_resources() {
+                        Ok(()) => report.removed += 1,
+                        Err(_) => report.failed += 1,
+                    }
+                }
+            }
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+        }
+        CallbackProgression::Continue
+    })?;
+    Ok(report)
 }
 
 #[cfg(test)]
@@ -79,5 +286,63 @@ mod tests {
             "fitroom/simulation-parameters"
         );
         assert_eq!(ServiceNames::new("test-42/").frames(), "test-42/frames");
+    }
+
+    #[test]
+    fn default_ipc_config_is_valid_and_rejections_name_the_key() {
+        assert_eq!(IpcConfig::default().validate(), Ok(()));
+        let bad = IpcConfig {
+            frame_queue: 0,
+            ..IpcConfig::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("ipc.frame-queue")
+        );
+        let bad = IpcConfig {
+            iceoryx2_prefix: "a/b".to_owned(),
+            ..IpcConfig::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("ipc.iceoryx2-prefix")
+        );
+        let bad = IpcConfig {
+            service_root: "/".to_owned(),
+            ..IpcConfig::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("ipc.service-root")
+        );
+    }
+
+    #[test]
+    fn ipc_config_applies_the_iceoryx2_prefix() {
+        let ipc = IpcConfig {
+            iceoryx2_prefix: "fitroom_test_".to_owned(),
+            ..IpcConfig::default()
+        };
+        let config = ipc.iceoryx2_config().unwrap();
+        assert_eq!(config.global.prefix.to_string(), "fitroom_test_");
+    }
+
+    #[test]
+    fn ipc_config_rejects_unknown_keys() {
+        let err = toml_like_json("{\"frame-queue\": 2, \"colour\": 1}").unwrap_err();
+        assert!(err.to_string().contains("colour"), "{err}");
+        let ok = toml_like_json("{\"frame-queue\": 2}").unwrap();
+        assert_eq!(ok.frame_queue, 2);
+        assert_eq!(ok.measurement_queue, IpcConfig::default().measurement_queue);
+    }
+
+    fn toml_like_json(s: &str) -> Result<IpcConfig, serde_json::Error> {
+        serde_json::from_str(s)
     }
 }
