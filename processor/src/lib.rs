@@ -1,1 +1,25 @@
-//! stub
+//! fitroom's processor library: the paper's per-frame method (Gultepe & Gudukbay,
+//! sections 3.1–3.2) as pure code over slices — no IPC, no clock, no file per frame.
+//!
+//! - [`depth_optimization`]: Algorithm 1, eq. 1–2 (subject depth, mean fill, Gaussian);
+//! - [`sphere_fitting`]: Algorithm 2, eq. 3–5 (one collision sphere per joint);
+//! - [`body_dimensions`]: Table 1, Algorithm 3's measurements, eq. 6–7;
+//! - [`proportions`]: Table 1's ratios as data (the paper's canon, an ANSUR II fit);
+//! - [`frame_processor`]: the orchestration into a `FrameMeasurement`;
+//! - [`config`]: the paper's readings and the improvements, selectable.
+
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
+pub mod body_dimensions;
+pub mod config;
+pub mod depth_optimization;
+pub mod frame_processor;
+pub mod proportions;
+pub mod sphere_fitting;
+
+pub use config::{
+    BodyConfig, ConfigError, DirectDepth, FilterConfig, FilterMode, ProcessorConfig,
+    ShoulderWidthMethod,
+};
+pub use frame_processor::FrameProcessor;
+pub use proportions::ProportionTable;

@@ -1,0 +1,782 @@
+//! Depth map optimisation: Algorithm 1 and equations 1–2 of the paper (section 3.1).
+//!
+//! The tracked subject's pixels (label = subject, depth ≠ 0) are selected from the label
+//! map, every other pixel is given the subject's mean depth, the map is Gaussian-filtered
+//! and the result is written back at the subject's pixels. Two variants:
+//!
+//! - [`FilterMode::Paper`]: exactly that (Alg. 1). Holes (subject label, no reading) take
+//!   the mean like the background, so they are never averaged in as zeros.
+//! - [`FilterMode::Normalized`] (default): normalised convolution,
+//!   `blur(depth · mask) / blur(mask)`, so the silhouette edge is not pulled toward the
+//!   mean and holes are filled from their neighbours alone.
+//!
+//! Outside the image every pixel counts as background (mean depth in the paper variant,
+//! weight 0 in the normalised one). Because background is constant (paper) or weightless
+//! (normalised), the filter is computed only over the bounding box of the subject's labels
+//! — exactly equal to filtering the whole frame, at a fraction of the cost. The separable
+//! kernel runs tap-major over rows so it vectorises (AVX2 + FMA when the CPU has them).
+//!
+//! The result lives in reused buffers of [`OptimizedDepth`]: after the first frame of a
+//! size, optimising a frame allocates nothing.
+
+use crate::config::FilterMode;
+
+/// A normalised, odd-sized 1-D Gaussian kernel (the 2-D filter is its outer product).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GaussianKernel {
+    taps: Vec<f32>,
+    simd: Simd,
+}
+
+/// Instruction set the convolution uses, detected once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Simd {
+    Baseline,
+    #[cfg(target_arch = "x86_64")]
+    Avx2Fma,
+}
+
+impl Simd {
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                return Simd::Avx2Fma;
+            }
+        }
+        Simd::Baseline
+    }
+}
+
+/// The kernel size or σ is unusable.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum KernelError {
+    #[error("kernel size {0} must be odd and between 1 and 63")]
+    Size(usize),
+    #[error("sigma {0} px must be finite and positive")]
+    Sigma(f32),
+}
+
+/// Largest supported kernel size.
+pub const MAX_KERNEL_SIZE: usize = 63;
+
+impl GaussianKernel {
+    /// Taps `exp(-i² / 2σ²)` for `i` in `-r..=r` (`size = 2r + 1`), normalised to sum 1.
+    pub fn new(size: usize, sigma_px: f32) -> Result<Self, KernelError> {
+        if size.is_multiple_of(2) || size > MAX_KERNEL_SIZE {
+            return Err(KernelError::Size(size));
+        }
+        if !(sigma_px.is_finite() && sigma_px > 0.0) {
+            return Err(KernelError::Sigma(sigma_px));
+        }
+        let r = (size / 2) as f64;
+        let s = f64::from(sigma_px);
+        let raw: Vec<f64> = (0..size)
+            .map(|i| {
+                let x = i as f64 - r;
+                (-x * x / (2.0 * s * s)).exp()
+            })
+            .collect();
+        let sum: f64 = raw.iter().sum();
+        Ok(Self {
+            taps: raw.iter().map(|w| (w / sum) as f32).collect(),
+            simd: Simd::detect(),
+        })
+    }
+
+    /// The kernel without SIMD dispatch (the baseline code path), for testing both.
+    #[must_use]
+    pub fn baseline(mut self) -> Self {
+        self.simd = Simd::Baseline;
+        self
+    }
+
+    #[must_use]
+    pub fn taps(&self) -> &[f32] {
+        &self.taps
+    }
+
+    /// Half-width `r` of the kernel (size = 2r + 1).
+    #[must_use]
+    pub fn radius(&self) -> usize {
+        self.taps.len() / 2
+    }
+
+    /// `dst[x] = Σ_t taps[t] · src[x + t]`; `src` must hold `dst.len() + size - 1` values.
+    pub fn convolve_row(&self, src: &[f32], dst: &mut [f32]) {
+        match self.simd {
+            Simd::Baseline => convolve_row_generic::<false>(src, &self.taps, dst),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Simd::Avx2Fma` is only chosen after `is_x86_feature_detected!`
+            // confirmed AVX2 and FMA on this CPU.
+            Simd::Avx2Fma => unsafe { convolve_row_avx2(src, &self.taps, dst) },
+        }
+    }
+
+    /// `dst[x] = Σ_t taps[t] · rows[t][x]`: the vertical pass over `size` consecutive rows
+    /// of a plane with row stride `stride`, starting at `plane[0]`.
+    pub fn convolve_column(&self, plane: &[f32], stride: usize, dst: &mut [f32]) {
+        match self.simd {
+            Simd::Baseline => convolve_column_generic::<false>(plane, stride, &self.taps, dst),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as in `convolve_row`, the features were detected at run time.
+            Simd::Avx2Fma => unsafe { convolve_column_avx2(plane, stride, &self.taps, dst) },
+        }
+    }
+}
+
+#[inline(always)]
+fn madd<const FMA: bool>(acc: f32, k: f32, s: f32) -> f32 {
+    if FMA { s.mul_add(k, acc) } else { acc + k * s }
+}
+
+#[inline(always)]
+fn convolve_row_generic<const FMA: bool>(src: &[f32], taps: &[f32], dst: &mut [f32]) {
+    let n = dst.len();
+    let Some(k0) = taps.first() else { return };
+    if src.len() + 1 < n + taps.len() {
+        return;
+    }
+    for (d, s) in dst.iter_mut().zip(&src[..n]) {
+        *d = k0 * s;
+    }
+    for (t, &k) in taps.iter().enumerate().skip(1) {
+        for (d, s) in dst.iter_mut().zip(&src[t..t + n]) {
+            *d = madd::<FMA>(*d, k, *s);
+        }
+    }
+}
+
+#[inline(always)]
+fn convolve_column_generic<const FMA: bool>(
+    plane: &[f32],
+    stride: usize,
+    taps: &[f32],
+    dst: &mut [f32],
+) {
+    let n = dst.len();
+    let Some(k0) = taps.first() else { return };
+    if n > stride || plane.len() < (taps.len() - 1) * stride + n {
+        return;
+    }
+    for (d, s) in dst.iter_mut().zip(&plane[..n]) {
+        *d = k0 * s;
+    }
+    for (t, &k) in taps.iter().enumerate().skip(1) {
+        let row = &plane[t * stride..t * stride + n];
+        for (d, s) in dst.iter_mut().zip(row) {
+            *d = madd::<FMA>(*d, k, *s);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn convolve_row_avx2(src: &[f32], taps: &[f32], dst: &mut [f32]) {
+    convolve_row_generic::<true>(src, taps, dst);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn convolve_column_avx2(plane: &[f32], stride: usize, taps: &[f32], dst: &mut [f32]) {
+    convolve_column_generic::<true>(plane, stride, taps, dst);
+}
+
+/// A rectangle of pixels: columns `u0..u0 + width`, rows `v0..v0 + height`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PixelRect {
+    pub u0: usize,
+    pub v0: usize,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl PixelRect {
+    #[must_use]
+    pub fn contains(&self, u: usize, v: usize) -> bool {
+        u >= self.u0 && v >= self.v0 && u - self.u0 < self.width && v - self.v0 < self.height
+    }
+}
+
+/// One depth frame as Alg. 1 reads it.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthInput<'a> {
+    pub width: usize,
+    pub height: usize,
+    /// Row-major depth in units of `depth_unit_mm`; 0 = no reading.
+    pub depth: &'a [u16],
+    /// Row-major user map.
+    pub labels: &'a [u8],
+    pub subject: u8,
+    pub depth_unit_mm: f32,
+}
+
+/// How Alg. 1 treats the frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilterSettings {
+    pub mode: FilterMode,
+    /// Give holes (subject label, no reading) a filtered depth and count them as subject.
+    pub fill_holes: bool,
+    /// Normalised mode: a hole is filled only where the subject's kernel weight around it
+    /// is at least this (0..1); elsewhere it stays a hole.
+    pub hole_min_weight: f32,
+}
+
+/// Why a frame could not be optimised.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum OptimizeError {
+    #[error(
+        "depth has {depth} and labels {labels} pixels, a {width}×{height} frame needs {expected}"
+    )]
+    Size {
+        width: usize,
+        height: usize,
+        expected: usize,
+        depth: usize,
+        labels: usize,
+    },
+    #[error("no pixel carries the subject's label with a depth reading")]
+    NoSubjectPixels,
+}
+
+/// The output of Alg. 1 and the scratch it is computed in, reused frame after frame.
+///
+/// The optimised depth is stored for the subject's bounding box only; every pixel outside
+/// it is background. A pixel is a subject pixel exactly when its optimised depth is > 0.
+#[derive(Clone, Debug, Default)]
+pub struct OptimizedDepth {
+    image_width: usize,
+    image_height: usize,
+    roi: PixelRect,
+    /// ROI-local, row-major, mm; 0 = not a subject pixel.
+    depth_mm: Vec<f32>,
+    /// Per ROI row: first and last subject column (image coordinates); `first > last`
+    /// when the row has none.
+    row_first_u: Vec<u32>,
+    row_last_u: Vec<u32>,
+    subject_pixels: u32,
+    filled_holes: u32,
+    mean_depth_mm: f32,
+    // Scratch: padded input rows and the horizontal pass of one or two planes.
+    row_a: Vec<f32>,
+    row_b: Vec<f32>,
+    tmp_a: Vec<f32>,
+    tmp_b: Vec<f32>,
+    col_a: Vec<f32>,
+    col_b: Vec<f32>,
+}
+
+impl OptimizedDepth {
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Reserves the buffers for frames of up to `pixels` pixels and rows of up to
+    /// `max_width`, so the first frames do not allocate either.
+    pub fn reserve(&mut self, max_width: usize, pixels: usize, kernel_size: usize) {
+        let rows = pixels / max_width.max(1) + kernel_size;
+        for buf in [&mut self.tmp_a, &mut self.tmp_b] {
+            buf.reserve(rows * max_width);
+        }
+        self.depth_mm.reserve(pixels);
+        for buf in [&mut self.row_a, &mut self.row_b] {
+            buf.reserve(max_width + kernel_size);
+        }
+        for buf in [&mut self.col_a, &mut self.col_b] {
+            buf.reserve(max_width);
+        }
+        let h = pixels / max_width.max(1);
+        self.row_first_u.reserve(h);
+        self.row_last_u.reserve(h);
+    }
+
+    #[must_use]
+    pub fn image_width(&self) -> usize {
+        self.image_width
+    }
+
+    #[must_use]
+    pub fn image_height(&self) -> usize {
+        self.image_height
+    }
+
+    /// Bounding box of the subject's labels (every subject pixel lies inside).
+    #[must_use]
+    pub fn roi(&self) -> PixelRect {
+        self.roi
+    }
+
+    /// Subject pixels with a depth reading in the raw frame.
+    #[must_use]
+    pub fn subject_pixels(&self) -> u32 {
+        self.subject_pixels
+    }
+
+    /// Holes that were given a depth.
+    #[must_use]
+    pub fn filled_holes(&self) -> u32 {
+        self.filled_holes
+    }
+
+    /// Mean raw depth of the subject pixels, mm.
+    #[must_use]
+    pub fn mean_depth_mm(&self) -> f32 {
+        self.mean_depth_mm
+    }
+
+    /// Optimised depth at pixel `(u, v)` in mm; 0 when it is not a subject pixel or lies
+    /// outside the image.
+    #[must_use]
+    #[inline]
+    pub fn depth_mm_at(&self, u: isize, v: isize) -> f32 {
+        let (Ok(u), Ok(v)) = (usize::try_from(u), usize::try_from(v)) else {
+            return 0.0;
+        };
+        if !self.roi.contains(u, v) {
+            return 0.0;
+        }
+        let i = (v - self.roi.v0) * self.roi.width + (u - self.roi.u0);
+        self.depth_mm.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// True when `(u, v)` is a subject pixel after optimisation.
+    #[must_use]
+    #[inline]
+    pub fn is_subject(&self, u: isize, v: isize) -> bool {
+        self.depth_mm_at(u, v) > 0.0
+    }
+
+    /// First and last subject column of row `v`, if it has subject pixels.
+    #[must_use]
+    pub fn row_extent(&self, v: usize) -> Option<(usize, usize)> {
+        if v < self.roi.v0 {
+            return None;
+        }
+        let i = v - self.roi.v0;
+        let (first, last) = (*self.row_first_u.get(i)?, *self.row_last_u.get(i)?);
+        (first <= last).then_some((first as usize, last as usize))
+    }
+
+    /// Topmost and bottommost rows that hold subject pixels.
+    #[must_use]
+    pub fn row_range(&self) -> Option<(usize, usize)> {
+        let top = (0..self.roi.height).find(|&i| self.row_first_u[i] <= self.row_last_u[i])?;
+        let bottom = (0..self.roi.height)
+            .rev()
+            .find(|&i| self.row_first_u[i] <= self.row_last_u[i])?;
+        Some((self.roi.v0 + top, self.roi.v0 + bottom))
+    }
+
+    /// Runs Alg. 1 on `input` into `self`, single-threaded.
+    pub fn optimize(
+        &mut self,
+        input: &DepthInput<'_>,
+        kernel: &GaussianKernel,
+        settings: &FilterSettings,
+    ) -> Result<(), OptimizeError> {
+        self.optimize_with(input, kernel, settings, false)
+    }
+
+    /// Runs Alg. 1 with the row passes spread over rayon's pool.
+    pub fn optimize_parallel(
+        &mut self,
+        input: &DepthInput<'_>,
+        kernel: &GaussianKernel,
+        settings: &FilterSettings,
+    ) -> Result<(), OptimizeError> {
+        self.optimize_with(input, kernel, settings, true)
+    }
+
+    fn optimize_with(
+        &mut self,
+        input: &DepthInput<'_>,
+        kernel: &GaussianKernel,
+        settings: &FilterSettings,
+        parallel: bool,
+    ) -> Result<(), OptimizeError> {
+        let (w, h) = (input.width, input.height);
+        let expected = w.saturating_mul(h);
+        if input.depth.len() != expected || input.labels.len() != expected || expected == 0 {
+            return Err(OptimizeError::Size {
+                width: w,
+                height: h,
+                expected,
+                depth: input.depth.len(),
+                labels: input.labels.len(),
+            });
+        }
+        self.image_width = w;
+        self.image_height = h;
+        self.subject_pixels = 0;
+        self.filled_holes = 0;
+        self.roi = PixelRect::default();
+
+        // Pass 1: the subject's label bounding box, pixel count and depth sum.
+        let stats = if parallel {
+            subject_stats_parallel(input)
+        } else {
+            subject_stats(input, 0, h)
+        };
+        if stats.count == 0 {
+            return Err(OptimizeError::NoSubjectPixels);
+        }
+        let mean_units = stats.sum as f64 / stats.count as f64;
+        let mean_mm = (mean_units * f64::from(input.depth_unit_mm)) as f32;
+        self.subject_pixels = u32::try_from(stats.count).unwrap_or(u32::MAX);
+        self.mean_depth_mm = mean_mm;
+        let roi = PixelRect {
+            u0: stats.u_min,
+            v0: stats.v_min,
+            width: stats.u_max - stats.u_min + 1,
+            height: stats.v_max - stats.v_min + 1,
+        };
+        self.roi = roi;
+
+        let r = kernel.radius();
+        let normalized = settings.mode == FilterMode::Normalized;
+        // Background value of each plane: the mean (paper) or no weight (normalised).
+        let background_a = if normalized { 0.0 } else { mean_mm };
+        let tmp_rows = roi.height + 2 * r;
+        resize(&mut self.tmp_a, tmp_rows * roi.width);
+        resize(
+            &mut self.tmp_b,
+            if normalized { tmp_rows * roi.width } else { 0 },
+        );
+        resize(&mut self.depth_mm, roi.width * roi.height);
+        resize(&mut self.row_first_u, roi.height);
+        resize(&mut self.row_last_u, roi.height);
+        resize(&mut self.row_a, roi.width + 2 * r);
+        resize(&mut self.row_b, roi.width + 2 * r);
+        resize(&mut self.col_a, roi.width);
+        resize(&mut self.col_b, roi.width);
+
+        // Rows above and below the box are all background: their horizontal pass is the
+        // background value times the kernel sum (1).
+        let pad = r * roi.width;
+        let last = tmp_rows * roi.width;
+        self.tmp_a[..pad].fill(background_a);
+        self.tmp_a[last - pad..last].fill(background_a);
+        if normalized {
+            self.tmp_b[..pad].fill(0.0);
+            self.tmp_b[last - pad..last].fill(0.0);
+        }
+
+        let ctx = RowContext {
+            input,
+            roi,
+            r,
+            mean_mm,
+            normalized,
+            kernel,
+            settings,
+        };
+        // Pass 2: horizontal convolution of the box rows.
+        let body_a = &mut self.tmp_a[pad..last - pad];
+        if normalized {
+            let body_b = &mut self.tmp_b[pad..last - pad];
+            if parallel {
+                use rayon::prelude::*;
+                body_a
+                    .par_chunks_mut(roi.width)
+                    .zip(body_b.par_chunks_mut(roi.width))
+                    .enumerate()
+                    .for_each_init(
+                        || (vec![0.0; roi.width + 2 * r], vec![0.0; roi.width + 2 * r]),
+                        |(ra, rb), (i, (a, b))| ctx.horizontal(i, ra, Some(rb), a, Some(b)),
+                    );
+            } else {
+                for (i, (a, b)) in body_a
+                    .chunks_exact_mut(roi.width)
+                    .zip(body_b.chunks_exact_mut(roi.width))
+                    .enumerate()
+                {
+                    ctx.horizontal(i, &mut self.row_a, Some(&mut self.row_b), a, Some(b));
+                }
+            }
+        } else if parallel {
+            use rayon::prelude::*;
+            body_a.par_chunks_mut(roi.width).enumerate().for_each_init(
+                || vec![0.0; roi.width + 2 * r],
+                |ra, (i, a)| ctx.horizontal(i, ra, None, a, None),
+            );
+        } else {
+            for (i, a) in body_a.chunks_exact_mut(roi.width).enumerate() {
+                ctx.horizontal(i, &mut self.row_a, None, a, None);
+            }
+        }
+
+        // Pass 3: vertical convolution, write-back at subject pixels, row extents.
+        let tmp_a = &self.tmp_a;
+        let tmp_b = &self.tmp_b;
+        let filled = if parallel {
+            use rayon::prelude::*;
+            self.depth_mm
+                .par_chunks_mut(roi.width)
+                .zip(self.row_first_u.par_chunks_mut(1))
+                .zip(self.row_last_u.par_chunks_mut(1))
+                .enumerate()
+                .map_init(
+                    || (vec![0.0; roi.width], vec![0.0; roi.width]),
+                    |(ca, cb), (i, ((out, first), last))| {
+                        ctx.vertical(i, tmp_a, tmp_b, ca, cb, out, &mut first[0], &mut last[0])
+                    },
+                )
+                .sum::<u32>()
+        } else {
+            let mut filled = 0;
+            for (i, ((out, first), last)) in self
+                .depth_mm
+                .chunks_exact_mut(roi.width)
+                .zip(self.row_first_u.iter_mut())
+                .zip(self.row_last_u.iter_mut())
+                .enumerate()
+            {
+                filled += ctx.vertical(
+                    i,
+                    tmp_a,
+                    tmp_b,
+                    &mut self.col_a,
+                    &mut self.col_b,
+                    out,
+                    first,
+                    last,
+                );
+            }
+            filled
+        };
+        self.filled_holes = filled;
+        Ok(())
+    }
+}
+
+/// Grows or shrinks a scratch buffer; once it has reached a frame's size this never
+/// allocates again.
+fn resize<T: Copy + Default>(buf: &mut Vec<T>, len: usize) {
+    buf.resize(len, T::default());
+}
+
+#[derive(Clone, Copy, Debug)]
+struct SubjectStats {
+    count: u64,
+    sum: u64,
+    u_min: usize,
+    u_max: usize,
+    v_min: usize,
+    v_max: usize,
+}
+
+impl SubjectStats {
+    const EMPTY: Self = Self {
+        count: 0,
+        sum: 0,
+        u_min: usize::MAX,
+        u_max: 0,
+        v_min: usize::MAX,
+        v_max: 0,
+    };
+
+    fn merge(self, o: Self) -> Self {
+        Self {
+            count: self.count + o.count,
+            sum: self.sum + o.sum,
+            u_min: self.u_min.min(o.u_min),
+            u_max: self.u_max.max(o.u_max),
+            v_min: self.v_min.min(o.v_min),
+            v_max: self.v_max.max(o.v_max),
+        }
+    }
+}
+
+/// Bounding box of the subject's labels (holes included, so they can be filled) and the
+/// count and sum of its pixels with a reading, over rows `v_begin..v_end`.
+fn subject_stats(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> SubjectStats {
+    let w = input.width;
+    let s = input.subject;
+    let mut st = SubjectStats::EMPTY;
+    for v in v_begin..v_end {
+        let labels = &input.labels[v * w..(v + 1) * w];
+        let Some(first) = find_first(labels, s) else {
+            continue;
+        };
+        let last = labels.iter().rposition(|&l| l == s).unwrap_or(first);
+        let depth = &input.depth[v * w + first..=v * w + last];
+        let (mut count, mut sum) = (0u32, 0u64);
+        for (&l, &d) in labels[first..=last].iter().zip(depth) {
+            let on = u32::from(l == s && d != 0);
+            count += on;
+            sum += u64::from(u32::from(d) * on);
+        }
+        st.count += u64::from(count);
+        st.sum += sum;
+        st.u_min = st.u_min.min(first);
+        st.u_max = st.u_max.max(last);
+        st.v_min = st.v_min.min(v);
+        st.v_max = st.v_max.max(v);
+    }
+    st
+}
+
+fn subject_stats_parallel(input: &DepthInput<'_>) -> SubjectStats {
+    let h = input.height;
+    let mid = h / 2;
+    let (a, b) = rayon::join(
+        || subject_stats(input, 0, mid),
+        || subject_stats(input, mid, h),
+    );
+    a.merge(b)
+}
+
+/// Index of the first `s` in `labels`, scanning 32 bytes at a time so the common case (a
+/// row of background) vectorises.
+fn find_first(labels: &[u8], s: u8) -> Option<usize> {
+    let mut chunks = labels.chunks_exact(32);
+    let mut base = 0;
+    for chunk in chunks.by_ref() {
+        if chunk.iter().fold(false, |acc, &l| acc | (l == s)) {
+            return chunk.iter().position(|&l| l == s).map(|i| base + i);
+        }
+        base += 32;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|&l| l == s)
+        .map(|i| base + i)
+}
+
+struct RowContext<'a, 'b> {
+    input: &'a DepthInput<'b>,
+    roi: PixelRect,
+    r: usize,
+    mean_mm: f32,
+    normalized: bool,
+    kernel: &'a GaussianKernel,
+    settings: &'a FilterSettings,
+}
+
+impl RowContext<'_, '_> {
+    /// Horizontal pass of ROI row `i`: builds the padded input row (subject depth or the
+    /// background value) and convolves it.
+    fn horizontal(
+        &self,
+        i: usize,
+        row_a: &mut [f32],
+        row_b: Option<&mut [f32]>,
+        out_a: &mut [f32],
+        out_b: Option<&mut [f32]>,
+    ) {
+        let (w, roi, r) = (self.input.width, self.roi, self.r);
+        let v = roi.v0 + i;
+        let start = v * w + roi.u0;
+        let labels = &self.input.labels[start..start + roi.width];
+        let depth = &self.input.depth[start..start + roi.width];
+        let unit = self.input.depth_unit_mm;
+        let s = self.input.subject;
+        let n = roi.width + 2 * r;
+        let row_a = &mut row_a[..n];
+        if let (true, Some(row_b), Some(out_b)) = (self.normalized, row_b, out_b) {
+            let row_b = &mut row_b[..n];
+            row_a[..r].fill(0.0);
+            row_a[n - r..].fill(0.0);
+            row_b[..r].fill(0.0);
+            row_b[n - r..].fill(0.0);
+            for (((a, b), &l), &d) in row_a[r..n - r]
+                .iter_mut()
+                .zip(row_b[r..n - r].iter_mut())
+                .zip(labels)
+                .zip(depth)
+            {
+                let on = l == s && d != 0;
+                *b = if on { 1.0 } else { 0.0 };
+                *a = if on { f32::from(d) * unit } else { 0.0 };
+            }
+            self.kernel.convolve_row(row_a, out_a);
+            self.kernel.convolve_row(row_b, out_b);
+        } else {
+            let mean = self.mean_mm;
+            row_a[..r].fill(mean);
+            row_a[n - r..].fill(mean);
+            for ((a, &l), &d) in row_a[r..n - r].iter_mut().zip(labels).zip(depth) {
+                *a = if l == s && d != 0 {
+                    f32::from(d) * unit
+                } else {
+                    mean
+                };
+            }
+            self.kernel.convolve_row(row_a, out_a);
+        }
+    }
+
+    /// Vertical pass of ROI row `i`, then the write-back at subject pixels (and filled
+    /// holes); records the row's extent. Returns the number of holes filled.
+    #[allow(clippy::too_many_arguments)]
+    fn vertical(
+        &self,
+        i: usize,
+        tmp_a: &[f32],
+        tmp_b: &[f32],
+        col_a: &mut [f32],
+        col_b: &mut [f32],
+        out: &mut [f32],
+        first_u: &mut u32,
+        last_u: &mut u32,
+    ) -> u32 {
+        let (w, roi) = (self.input.width, self.roi);
+        let stride = roi.width;
+        // tmp row i is image row roi.v0 + i - r: the window for output row i starts there.
+        self.kernel
+            .convolve_column(&tmp_a[i * stride..], stride, col_a);
+        if self.normalized {
+            self.kernel
+                .convolve_column(&tmp_b[i * stride..], stride, col_b);
+        }
+        let v = roi.v0 + i;
+        let start = v * w + roi.u0;
+        let labels = &self.input.labels[start..start + roi.width];
+        let depth = &self.input.depth[start..start + roi.width];
+        let s = self.input.subject;
+        let fill = self.settings.fill_holes;
+        let min_weight = self.settings.hole_min_weight;
+        let mut filled = 0;
+        for (((o, &l), &d), (&a, &b)) in out
+            .iter_mut()
+            .zip(labels)
+            .zip(depth)
+            .zip(col_a.iter().zip(col_b.iter()))
+        {
+            *o = if l != s {
+                0.0
+            } else if d != 0 {
+                if self.normalized { a / b } else { a }
+            } else if !fill {
+                0.0
+            } else if self.normalized {
+                if b >= min_weight && b > 0.0 {
+                    filled += 1;
+                    a / b
+                } else {
+                    0.0
+                }
+            } else {
+                filled += 1;
+                a
+            };
+        }
+        let first = out.iter().position(|&o| o > 0.0);
+        let last = out.iter().rposition(|&o| o > 0.0);
+        match (first, last) {
+            (Some(f), Some(l)) => {
+                *first_u = (roi.u0 + f) as u32;
+                *last_u = (roi.u0 + l) as u32;
+            }
+            _ => {
+                *first_u = 1;
+                *last_u = 0;
+            }
+        }
+        filled
+    }
+}

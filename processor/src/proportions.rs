@@ -1,0 +1,240 @@
+//! Body proportions as data: Table 1's ratios (section 3.2.2, eq. 6) by which a measure
+//! is scaled to estimate the body height or the shoulder width.
+//!
+//! Two tables ship under `config/proportions/`, embedded at build time:
+//! - `paper-canon.toml`: the paper's 7-head canon (Table 1, after Willis);
+//! - `ansur2-fitted.toml`: ratios fitted to one half of ANSUR II (even rows), so the
+//!   other half stays free for an honest evaluation. [`fit_table`] is the pure fit; the
+//!   `fit_proportions` example regenerates the file.
+//!
+//! The canon is biased (in ANSUR II stature / head height ≈ 7.5 and stature / hand length
+//! ≈ 9, not 7): that is a finding to measure, which is why the ratios are not code.
+
+use serde::{Deserialize, Serialize};
+
+use fitroom_shared_types::Measure;
+
+use crate::config::ConfigError;
+
+/// Name of the paper's 7-head canon.
+pub const PAPER_CANON: &str = "paper-canon";
+/// Name of the table fitted to ANSUR II.
+pub const ANSUR2_FITTED: &str = "ansur2-fitted";
+
+const PAPER_CANON_TOML: &str = include_str!("../../config/proportions/paper-canon.toml");
+const ANSUR2_FITTED_TOML: &str = include_str!("../../config/proportions/ansur2-fitted.toml");
+
+/// Body height = ratio × measure (eq. 6); a missing ratio leaves that measure out.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct HeightRatios {
+    pub head_height: Option<f32>,
+    pub hip_height: Option<f32>,
+    pub elbow_fingertip: Option<f32>,
+    pub wrist_fingertip: Option<f32>,
+}
+
+/// Shoulder width = ratio × measure (eq. 6).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct WidthRatios {
+    pub head_width: Option<f32>,
+}
+
+/// A proportion table (Table 1 as data).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+pub struct ProportionTable {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub height: HeightRatios,
+    pub width: WidthRatios,
+}
+
+impl ProportionTable {
+    /// A built-in table by name, or `None` when `name` is not one.
+    #[must_use]
+    pub fn builtin(name: &str) -> Option<Result<Self, ConfigError>> {
+        let text = match name {
+            PAPER_CANON => PAPER_CANON_TOML,
+            ANSUR2_FITTED => ANSUR2_FITTED_TOML,
+            _ => return None,
+        };
+        Some(Self::from_toml_str(text, name))
+    }
+
+    /// The paper's 7-head canon.
+    pub fn paper_canon() -> Result<Self, ConfigError> {
+        Self::from_toml_str(PAPER_CANON_TOML, PAPER_CANON)
+    }
+
+    /// The table fitted to ANSUR II.
+    pub fn ansur2_fitted() -> Result<Self, ConfigError> {
+        Self::from_toml_str(ANSUR2_FITTED_TOML, ANSUR2_FITTED)
+    }
+
+    /// Parses a table; `origin` (a name or path) goes into any error.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let table: Self = toml::from_str(text).map_err(|e| ConfigError::Proportions {
+            origin: origin.to_owned(),
+            message: e.to_string(),
+        })?;
+        table.validate(origin)?;
+        Ok(table)
+    }
+
+    /// Every ratio must be finite and positive.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        for (measure, ratio) in self.height_ratios().chain(self.width_ratios()) {
+            if !(ratio.is_finite() && ratio > 0.0) {
+                return Err(ConfigError::Proportions {
+                    origin: origin.to_owned(),
+                    message: format!("ratio of {measure} is {ratio}, must be finite and positive"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The measures that estimate body height, with their ratios.
+    pub fn height_ratios(&self) -> impl Iterator<Item = (Measure, f32)> + '_ {
+        let h = &self.height;
+        [
+            (Measure::HeadHeight, h.head_height),
+            (Measure::HipHeight, h.hip_height),
+            (Measure::ElbowFingertip, h.elbow_fingertip),
+            (Measure::WristFingertip, h.wrist_fingertip),
+        ]
+        .into_iter()
+        .filter_map(|(m, r)| Some((m, r?)))
+    }
+
+    /// The measures that estimate shoulder width, with their ratios.
+    pub fn width_ratios(&self) -> impl Iterator<Item = (Measure, f32)> + '_ {
+        [(Measure::HeadWidth, self.width.head_width)]
+            .into_iter()
+            .filter_map(|(m, r)| Some((m, r?)))
+    }
+
+    /// The table as a TOML file, with a comment header.
+    #[must_use]
+    pub fn to_toml(&self, header_comment: &str) -> String {
+        let mut out = String::new();
+        for line in header_comment.lines() {
+            out.push_str("# ");
+            out.push_str(line);
+            out.push('\n');
+        }
+        out.push_str(&toml::to_string(self).unwrap_or_default());
+        out
+    }
+}
+
+/// One person's dimensions in mm, as the fit needs them (all truths, not measurements).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodyDimensions {
+    pub stature_mm: f64,
+    pub head_height_mm: f64,
+    pub hip_height_mm: f64,
+    pub elbow_fingertip_mm: f64,
+    pub wrist_fingertip_mm: f64,
+    pub shoulder_width_mm: f64,
+    pub head_width_mm: f64,
+}
+
+/// The ratio `R` minimising `Σ (primary − R · measure)²`: the least-squares estimator of
+/// the primary dimension from one measure through the origin. `None` without data.
+#[must_use]
+pub fn fit_ratio(pairs: impl Iterator<Item = (f64, f64)>) -> Option<f64> {
+    let (mut pm, mut mm) = (0.0, 0.0);
+    for (primary, measure) in pairs {
+        if primary.is_finite() && measure.is_finite() && measure > 0.0 {
+            pm += primary * measure;
+            mm += measure * measure;
+        }
+    }
+    (mm > 0.0).then(|| pm / mm)
+}
+
+/// Fits every ratio of a table to `people`.
+#[must_use]
+pub fn fit_table(people: &[BodyDimensions], name: &str, description: &str) -> ProportionTable {
+    let ratio = |measure: fn(&BodyDimensions) -> f64, primary: fn(&BodyDimensions) -> f64| {
+        fit_ratio(people.iter().map(|p| (primary(p), measure(p)))).map(|r| r as f32)
+    };
+    let stature = |p: &BodyDimensions| p.stature_mm;
+    let shoulder = |p: &BodyDimensions| p.shoulder_width_mm;
+    ProportionTable {
+        name: name.to_owned(),
+        description: description.to_owned(),
+        height: HeightRatios {
+            head_height: ratio(|p| p.head_height_mm, stature),
+            hip_height: ratio(|p| p.hip_height_mm, stature),
+            elbow_fingertip: ratio(|p| p.elbow_fingertip_mm, stature),
+            wrist_fingertip: ratio(|p| p.wrist_fingertip_mm, stature),
+        },
+        width: WidthRatios {
+            head_width: ratio(|p| p.head_width_mm, shoulder),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_canon_is_the_seven_head_canon_of_table_1() {
+        let t = ProportionTable::paper_canon().unwrap();
+        assert_eq!(t.height.head_height, Some(7.0));
+        assert_eq!(t.height.hip_height, Some(7.0 / 4.0));
+        assert_eq!(t.height.elbow_fingertip, Some(7.0 / 2.0));
+        assert_eq!(t.height.wrist_fingertip, Some(7.0));
+        assert_eq!(t.width.head_width, Some(3.0));
+    }
+
+    #[test]
+    fn fitted_table_parses_and_differs_from_the_canon() {
+        let t = ProportionTable::ansur2_fitted().unwrap();
+        let head = t.height.head_height.unwrap();
+        assert!((7.0..8.5).contains(&head), "{head}");
+        let hand = t.height.wrist_fingertip.unwrap();
+        assert!((8.5..10.0).contains(&hand), "{hand}");
+        assert_eq!(t.name, ANSUR2_FITTED);
+    }
+
+    #[test]
+    fn builtin_names_resolve_and_others_do_not() {
+        assert!(ProportionTable::builtin("paper-canon").unwrap().is_ok());
+        assert!(ProportionTable::builtin("ansur2-fitted").unwrap().is_ok());
+        assert!(ProportionTable::builtin("canon").is_none());
+    }
+
+    #[test]
+    fn fit_ratio_recovers_an_exact_proportion() {
+        let pairs = [(700.0, 100.0), (1400.0, 200.0), (1050.0, 150.0)];
+        assert!((fit_ratio(pairs.into_iter()).unwrap() - 7.0).abs() < 1e-12);
+        assert_eq!(fit_ratio(std::iter::empty()), None);
+        assert_eq!(fit_ratio([(1.0, 0.0)].into_iter()), None);
+    }
+
+    #[test]
+    fn rejects_non_positive_ratio_naming_the_table() {
+        let text = "name = \"x\"\n[height]\nhead-height = -1.0\n[width]\n";
+        let err = ProportionTable::from_toml_str(text, "my.toml").unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("my.toml") && msg.contains("head_height_mm"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn table_round_trips_through_its_toml_form() {
+        let t = ProportionTable::paper_canon().unwrap();
+        let text = t.to_toml("a comment\nsecond line");
+        assert!(text.starts_with("# a comment\n# second line\n"));
+        assert_eq!(ProportionTable::from_toml_str(&text, "x").unwrap(), t);
+    }
+}
