@@ -1,0 +1,773 @@
+//! A real depth sensor's faults (DESIGN.md contract 1, "Depth noise"), applied to the
+//! synthetic sensor's exact frames. Every fault is separately switchable and
+//! parameterised; [`SensorFaults::default`] is a realistic Kinect v1 and
+//! [`SensorFaults::none`] is exact geometry.
+//!
+//! - depth noise σ(Z) = 1.425e-3 · Z² (Z, σ in metres; Khoshelham & Elberink 2012);
+//! - Kinect v1 disparity quantisation: depth steps of 2.85e-3 · Z² (m), i.e. a uniform
+//!   grid in 1/Z;
+//! - missing pixels (0) and flying pixels (between foreground and background) along the
+//!   silhouette;
+//! - label-map errors of a pixel or two along the silhouette;
+//! - per-frame joint jitter, a per-subject joint bias and lost joints (confidence 0);
+//! - the subject's natural sway and breathing.
+//!
+//! The per-frame work is table lookups and a fast counter-based RNG so the cycle mode
+//! reaches ≥ 1,000 frames/s; the tables come from `rand_chacha`, so a seed reproduces a
+//! recording to the byte.
+
+use fitroom_shared_types::{JOINT_COUNT, JointSample};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Vec3;
+use crate::render::PixelBox;
+
+/// Depth noise σ(Z) = `coefficient_per_m` · Z², Z and σ in metres.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct DepthNoise {
+    pub enabled: bool,
+    pub coefficient_per_m: f32,
+}
+impl Default for DepthNoise {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            coefficient_per_m: 1.425e-3,
+        }
+    }
+}
+
+/// Disparity quantisation: depth takes only values `1 / (n · step_per_m)` m, whose
+/// spacing is `step_per_m` · Z² (Kinect v1: 1/8-pixel disparity, 2.85e-3 · Z²).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct DisparityQuantisation {
+    pub enabled: bool,
+    pub step_per_m: f32,
+}
+impl Default for DisparityQuantisation {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            step_per_m: 2.85e-3,
+        }
+    }
+}
+
+/// Silhouette pixels that read 0 (no reading).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct EdgeDropout {
+    pub enabled: bool,
+    /// Probability that a subject pixel on the silhouette reads 0.
+    pub probability: f32,
+}
+impl Default for EdgeDropout {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            probability: 0.25,
+        }
+    }
+}
+
+/// Silhouette pixels whose depth is a mix of foreground and background.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct FlyingPixels {
+    pub enabled: bool,
+    /// Probability that a (not dropped) subject pixel on the silhouette flies.
+    pub probability: f32,
+}
+impl Default for FlyingPixels {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            probability: 0.1,
+        }
+    }
+}
+
+/// The middleware's user map wrong by a pixel or two along the silhouette.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct LabelErrors {
+    pub enabled: bool,
+    /// Probability that a pixel of the first ring inside (outside) the silhouette is
+    /// labelled background (subject); the second ring flips with half of it.
+    pub probability: f32,
+    /// 1 or 2: how many rings may flip.
+    pub max_width_px: u8,
+}
+impl Default for LabelErrors {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            probability: 0.2,
+            max_width_px: 2,
+        }
+    }
+}
+
+/// Independent Gaussian error on every joint coordinate, every frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct JointJitter {
+    pub enabled: bool,
+    pub sigma_mm: f32,
+}
+impl Default for JointJitter {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            sigma_mm: 8.0,
+        }
+    }
+}
+
+/// A fixed Gaussian offset per joint and subject (the tracker's systematic error).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct JointBias {
+    pub enabled: bool,
+    pub sigma_mm: f32,
+}
+impl Default for JointBias {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            sigma_mm: 15.0,
+        }
+    }
+}
+
+/// Joints the middleware loses (confidence 0) in a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct LostJoints {
+    pub enabled: bool,
+    /// Probability per joint and frame.
+    pub probability: f32,
+}
+impl Default for LostJoints {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            probability: 0.01,
+        }
+    }
+}
+
+/// Postural sway: the body tilts about the ankles; amplitude at the vertex.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct Sway {
+    pub enabled: bool,
+    /// Side-to-side amplitude at the top of the head (front-to-back is half of it).
+    pub amplitude_mm: f32,
+}
+impl Default for Sway {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            amplitude_mm: 10.0,
+        }
+    }
+}
+
+/// Breathing: the chest grows by `amplitude` (fraction of its depth) at inspiration.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct Breathing {
+    pub enabled: bool,
+    pub amplitude: f32,
+}
+impl Default for Breathing {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            amplitude: 0.015,
+        }
+    }
+}
+
+/// Every fault of the sensor model.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct SensorFaults {
+    pub depth_noise: DepthNoise,
+    pub disparity_quantisation: DisparityQuantisation,
+    pub edge_dropout: EdgeDropout,
+    pub flying_pixels: FlyingPixels,
+    pub label_errors: LabelErrors,
+    pub joint_jitter: JointJitter,
+    pub joint_bias: JointBias,
+    pub lost_joints: LostJoints,
+    pub sway: Sway,
+    pub breathing: Breathing,
+}
+
+impl SensorFaults {
+    /// No faults at all: exact geometry, a still subject.
+    #[must_use]
+    pub fn none() -> Self {
+        let mut f = Self::default();
+        f.depth_noise.enabled = false;
+        f.disparity_quantisation.enabled = false;
+        f.edge_dropout.enabled = false;
+        f.flying_pixels.enabled = false;
+        f.label_errors.enabled = false;
+        f.joint_jitter.enabled = false;
+        f.joint_bias.enabled = false;
+        f.lost_joints.enabled = false;
+        f.sway.enabled = false;
+        f.breathing.enabled = false;
+        f
+    }
+}
+
+/// SplitMix64: a counter-based generator, enough for per-pixel noise.
+#[derive(Clone, Copy, Debug)]
+pub struct FastRng(u64);
+
+impl FastRng {
+    #[must_use]
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    /// A generator for `stream` (e.g. a frame index) of `seed`.
+    #[must_use]
+    pub fn for_stream(seed: u64, stream: u64) -> Self {
+        let mut r = Self(seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03));
+        r.next_u64();
+        r
+    }
+
+    #[inline]
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    #[inline]
+    pub fn next_f32(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    }
+}
+
+/// Pixels on and next to the subject's silhouette in an exact frame.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Silhouette {
+    /// Subject pixels with a non-subject 4-neighbour, with the deepest neighbour's depth.
+    pub inner: Vec<(u32, u16)>,
+    /// Subject pixels next to `inner` (second ring inside).
+    pub inner2: Vec<u32>,
+    /// Non-subject pixels with a subject 4-neighbour.
+    pub outer: Vec<u32>,
+    /// Non-subject pixels next to `outer` (second ring outside).
+    pub outer2: Vec<u32>,
+}
+
+impl Silhouette {
+    /// Finds the silhouette of `label` within `bbox` (grown by two pixels).
+    #[must_use]
+    pub fn find(
+        depth_mm: &[u16],
+        labels: &[u8],
+        width: u32,
+        height: u32,
+        bbox: PixelBox,
+        label: u8,
+    ) -> Self {
+        let mut s = Silhouette::default();
+        if bbox.is_empty() {
+            return s;
+        }
+        let (w, h) = (width as i64, height as i64);
+        let u0 = (bbox.u0 as i64 - 2).max(0);
+        let v0 = (bbox.v0 as i64 - 2).max(0);
+        let u1 = (bbox.u1 as i64 + 2).min(w);
+        let v1 = (bbox.v1 as i64 + 2).min(h);
+        let bw = (u1 - u0) as usize;
+        // Ring marks within the grown box: 1 = inner, 2 = outer.
+        let mut ring = vec![0u8; bw * (v1 - v0) as usize];
+        let at = |u: i64, v: i64| (v * w + u) as usize;
+        let is_subject =
+            |u: i64, v: i64| u >= 0 && v >= 0 && u < w && v < h && labels[at(u, v)] == label;
+        const N4: [(i64, i64); 4] = [(-1, 0), (1, 0), (0, -1), (0, 1)];
+        for v in v0..v1 {
+            for u in u0..u1 {
+                let inside = is_subject(u, v);
+                let mut boundary = false;
+                let mut deepest = 0u16;
+                for (du, dv) in N4 {
+                    let (nu, nv) = (u + du, v + dv);
+                    if nu < 0 || nv < 0 || nu >= w || nv >= h {
+                        continue;
+                    }
+                    if is_subject(nu, nv) != inside {
+                        boundary = true;
+                        if inside {
+                            deepest = deepest.max(depth_mm[at(nu, nv)]);
+                        }
+                    }
+                }
+                if boundary {
+                    let i = at(u, v) as u32;
+                    ring[(v - v0) as usize * bw + (u - u0) as usize] = if inside { 1 } else { 2 };
+                    if inside {
+                        s.inner.push((i, deepest));
+                    } else {
+                        s.outer.push(i);
+                    }
+                }
+            }
+        }
+        for v in v0..v1 {
+            for u in u0..u1 {
+                if ring[(v - v0) as usize * bw + (u - u0) as usize] != 0 {
+                    continue;
+                }
+                let inside = is_subject(u, v);
+                let want = if inside { 1 } else { 2 };
+                let next_to_ring = N4.iter().any(|(du, dv)| {
+                    let (nu, nv) = (u + du, v + dv);
+                    nu >= u0
+                        && nv >= v0
+                        && nu < u1
+                        && nv < v1
+                        && ring[(nv - v0) as usize * bw + (nu - u0) as usize] == want
+                });
+                if next_to_ring {
+                    let i = at(u, v) as u32;
+                    if inside {
+                        s.inner2.push(i);
+                    } else {
+                        s.outer2.push(i);
+                    }
+                }
+            }
+        }
+        s
+    }
+}
+
+/// Number of entries of the Gaussian table (indexed by 16 random bits).
+const GAUSS_TABLE_LEN: usize = 1 << 16;
+
+/// The faults of a [`SensorFaults`] prepared for fast per-frame use.
+#[derive(Clone, Debug)]
+pub struct FaultModel {
+    pub config: SensorFaults,
+    gauss: Vec<f32>,
+    /// Quantised depth for each depth in mm (identity when quantisation is off).
+    quantised_mm: Vec<u16>,
+    /// σ in mm = `noise_mm_per_mm2` · Z², Z in mm.
+    noise_mm_per_mm2: f32,
+}
+
+impl FaultModel {
+    /// Prepares `config`; the Gaussian table is drawn from ChaCha8 seeded with `seed`.
+    #[must_use]
+    pub fn new(config: SensorFaults, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut gauss = Vec::with_capacity(GAUSS_TABLE_LEN);
+        while gauss.len() < GAUSS_TABLE_LEN {
+            // Box–Muller.
+            let u1: f64 = rng.random::<f64>().max(1e-300);
+            let u2: f64 = rng.random::<f64>();
+            let r = (-2.0 * u1.ln()).sqrt();
+            let a = std::f64::consts::TAU * u2;
+            gauss.push((r * a.cos()) as f32);
+            gauss.push((r * a.sin()) as f32);
+        }
+        let q = &config.disparity_quantisation;
+        let quantised_mm = (0..=u16::MAX as u32)
+            .map(|z| {
+                if z == 0 || !q.enabled || !q.step_per_m.is_finite() || q.step_per_m <= 0.0 {
+                    return z as u16;
+                }
+                let inverse_m = 1000.0 / z as f64;
+                let step = q.step_per_m as f64;
+                let n = (inverse_m / step).round().max(1.0);
+                (1000.0 / (n * step)).round().clamp(1.0, 65535.0) as u16
+            })
+            .collect();
+        Self {
+            config,
+            gauss,
+            quantised_mm,
+            noise_mm_per_mm2: config.depth_noise.coefficient_per_m * 1e-3,
+        }
+    }
+
+    /// A standard normal sample.
+    #[inline]
+    pub fn gauss(&self, rng: &mut FastRng) -> f32 {
+        self.gauss[(rng.next_u64() >> 48) as usize]
+    }
+
+    /// σ of the depth noise at `depth_mm`, in mm.
+    #[must_use]
+    pub fn noise_sigma_mm(&self, depth_mm: f32) -> f32 {
+        self.noise_mm_per_mm2 * depth_mm * depth_mm
+    }
+
+    /// The quantised depth of `depth_mm`.
+    #[must_use]
+    pub fn quantise(&self, depth_mm: u16) -> u16 {
+        self.quantised_mm[depth_mm as usize]
+    }
+
+    /// Applies the image faults to an exact frame whose subject `label` has the
+    /// silhouette `silhouette`.
+    pub fn apply_to_image(
+        &self,
+        rng: &mut FastRng,
+        silhouette: &Silhouette,
+        label: u8,
+        depth_mm: &mut [u16],
+        labels: &mut [u8],
+    ) {
+        let c = &self.config;
+        let drop_p = if c.edge_dropout.enabled {
+            c.edge_dropout.probability
+        } else {
+            0.0
+        };
+        let fly_p = if c.flying_pixels.enabled {
+            c.flying_pixels.probability
+        } else {
+            0.0
+        };
+        if drop_p > 0.0 || fly_p > 0.0 {
+            for &(i, deepest) in &silhouette.inner {
+                let x = rng.next_f32();
+                let i = i as usize;
+                if x < drop_p {
+                    depth_mm[i] = 0;
+                } else if x < drop_p + fly_p && deepest > depth_mm[i] {
+                    let mix = rng.next_f32();
+                    let fg = depth_mm[i] as f32;
+                    depth_mm[i] = (fg + mix * (deepest as f32 - fg)).round() as u16;
+                }
+            }
+        }
+        if c.label_errors.enabled && c.label_errors.probability > 0.0 {
+            let p = c.label_errors.probability;
+            let two = c.label_errors.max_width_px >= 2;
+            for &(i, _) in &silhouette.inner {
+                if rng.next_f32() < p {
+                    labels[i as usize] = 0;
+                }
+            }
+            for &i in &silhouette.outer {
+                if rng.next_f32() < p {
+                    labels[i as usize] = label;
+                }
+            }
+            if two {
+                for &i in &silhouette.inner2 {
+                    if rng.next_f32() < 0.5 * p {
+                        labels[i as usize] = 0;
+                    }
+                }
+                for &i in &silhouette.outer2 {
+                    if rng.next_f32() < 0.5 * p {
+                        labels[i as usize] = label;
+                    }
+                }
+            }
+        }
+        self.apply_noise_and_quantisation(rng, depth_mm);
+    }
+
+    /// Depth noise then disparity quantisation on every pixel with a reading.
+    pub fn apply_noise_and_quantisation(&self, rng: &mut FastRng, depth_mm: &mut [u16]) {
+        let noise = self.config.depth_noise.enabled && self.noise_mm_per_mm2 > 0.0;
+        let quantise = self.config.disparity_quantisation.enabled;
+        if noise {
+            let k = self.noise_mm_per_mm2;
+            let table = &self.gauss[..];
+            let quantised = &self.quantised_mm[..];
+            // Four 16-bit table indices per 64 random bits.
+            for chunk in depth_mm.chunks_mut(4) {
+                let bits = rng.next_u64();
+                for (j, d) in chunk.iter_mut().enumerate() {
+                    if *d == 0 {
+                        continue;
+                    }
+                    let z = *d as f32;
+                    let g = table[((bits >> (16 * j)) & 0xFFFF) as usize];
+                    let noisy = (z + k * z * z * g + 0.5).clamp(1.0, 65535.0) as u16;
+                    *d = quantised[noisy as usize];
+                }
+            }
+        } else if quantise {
+            for d in depth_mm.iter_mut() {
+                *d = self.quantised_mm[*d as usize];
+            }
+        }
+    }
+
+    /// A per-subject joint bias drawn from `rng` (zero when the fault is off).
+    #[must_use]
+    pub fn joint_bias(&self, rng: &mut FastRng) -> [Vec3; JOINT_COUNT] {
+        let b = &self.config.joint_bias;
+        std::array::from_fn(|_| {
+            if b.enabled {
+                Vec3::new(self.gauss(rng), self.gauss(rng), self.gauss(rng)) * b.sigma_mm
+            } else {
+                Vec3::zeros()
+            }
+        })
+    }
+
+    /// The middleware's report of the true joints `joints_mm` (camera coordinates).
+    #[must_use]
+    pub fn report_joints(
+        &self,
+        rng: &mut FastRng,
+        joints_mm: &[Vec3; JOINT_COUNT],
+        bias: &[Vec3; JOINT_COUNT],
+    ) -> [JointSample; JOINT_COUNT] {
+        let c = &self.config;
+        std::array::from_fn(|j| {
+            let mut p = joints_mm[j] + bias[j];
+            if c.joint_jitter.enabled {
+                p += Vec3::new(self.gauss(rng), self.gauss(rng), self.gauss(rng))
+                    * c.joint_jitter.sigma_mm;
+            }
+            let lost = c.lost_joints.enabled && rng.next_f32() < c.lost_joints.probability;
+            JointSample {
+                position_mm: [p.x, p.y, p.z],
+                confidence: if lost { 0.0 } else { 1.0 },
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square_frame() -> (Vec<u16>, Vec<u8>, PixelBox) {
+        // 20×20, a 10×10 subject at 2000 mm in front of a wall at 4000 mm.
+        let mut depth = vec![4000u16; 400];
+        let mut labels = vec![0u8; 400];
+        for v in 5..15 {
+            for u in 5..15 {
+                depth[v * 20 + u] = 2000;
+                labels[v * 20 + u] = 1;
+            }
+        }
+        (
+            depth,
+            labels,
+            PixelBox {
+                u0: 5,
+                v0: 5,
+                u1: 15,
+                v1: 15,
+            },
+        )
+    }
+
+    fn only(f: impl FnOnce(&mut SensorFaults)) -> SensorFaults {
+        let mut c = SensorFaults::none();
+        f(&mut c);
+        c
+    }
+
+    #[test]
+    fn silhouette_rings_of_a_square() {
+        let (depth, labels, b) = square_frame();
+        let s = Silhouette::find(&depth, &labels, 20, 20, b, 1);
+        assert_eq!(s.inner.len(), 36);
+        assert_eq!(s.outer.len(), 40);
+        assert_eq!(s.inner2.len(), 28);
+        assert!(s.inner.iter().all(|&(_, deepest)| deepest == 4000));
+    }
+
+    #[test]
+    fn no_faults_leave_the_frame_exact() {
+        let (mut depth, mut labels, b) = square_frame();
+        let (d0, l0) = (depth.clone(), labels.clone());
+        let m = FaultModel::new(SensorFaults::none(), 1);
+        let s = Silhouette::find(&depth, &labels, 20, 20, b, 1);
+        m.apply_to_image(&mut FastRng::new(5), &s, 1, &mut depth, &mut labels);
+        assert_eq!((depth, labels), (d0, l0));
+        let bias = m.joint_bias(&mut FastRng::new(1));
+        let truth = [Vec3::new(1.0, 2.0, 3.0); JOINT_COUNT];
+        let j = m.report_joints(&mut FastRng::new(2), &truth, &bias);
+        assert!(
+            j.iter()
+                .all(|s| s.position_mm == [1.0, 2.0, 3.0] && s.confidence == 1.0)
+        );
+    }
+
+    #[test]
+    fn depth_noise_has_the_khoshelham_sigma() {
+        let m = FaultModel::new(only(|c| c.depth_noise.enabled = true), 7);
+        let mut depth = vec![3000u16; 200_000];
+        m.apply_noise_and_quantisation(&mut FastRng::new(3), &mut depth);
+        let n = depth.len() as f64;
+        let mean = depth.iter().map(|&d| d as f64).sum::<f64>() / n;
+        let sd = (depth
+            .iter()
+            .map(|&d| (d as f64 - mean).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        assert!((mean - 3000.0).abs() < 0.2, "{mean}");
+        assert!((sd - 12.825).abs() < 0.3, "{sd}"); // 1.425e-3 · 3² m
+    }
+
+    #[test]
+    fn quantisation_steps_grow_with_the_square_of_depth() {
+        let m = FaultModel::new(only(|c| c.disparity_quantisation.enabled = true), 1);
+        let distinct = |lo: u16, hi: u16| {
+            let mut v: Vec<u16> = (lo..hi).map(|z| m.quantise(z)).collect();
+            v.dedup();
+            v
+        };
+        let near = distinct(1000, 1100);
+        let far = distinct(3000, 3300);
+        // Steps of ≈ 2.85 mm at 1 m and ≈ 25.6 mm at 3 m.
+        let near_step = 100.0 / near.len() as f32;
+        let far_step = 300.0 / far.len() as f32;
+        assert!((near_step - 2.85).abs() < 0.4, "{near_step}");
+        assert!((far_step - 25.6).abs() < 4.0, "{far_step}");
+        assert_eq!(m.quantise(0), 0);
+    }
+
+    #[test]
+    fn edge_dropout_zeroes_only_silhouette_pixels() {
+        let (mut depth, mut labels, b) = square_frame();
+        let d0 = depth.clone();
+        let m = FaultModel::new(
+            only(|c| {
+                c.edge_dropout.enabled = true;
+                c.edge_dropout.probability = 1.0;
+            }),
+            1,
+        );
+        let s = Silhouette::find(&depth, &labels, 20, 20, b, 1);
+        m.apply_to_image(&mut FastRng::new(5), &s, 1, &mut depth, &mut labels);
+        let edge: Vec<usize> = s.inner.iter().map(|&(i, _)| i as usize).collect();
+        for i in 0..400 {
+            if edge.contains(&i) {
+                assert_eq!(depth[i], 0);
+            } else {
+                assert_eq!(depth[i], d0[i]);
+            }
+        }
+    }
+
+    #[test]
+    fn flying_pixels_lie_between_foreground_and_background() {
+        let (mut depth, mut labels, b) = square_frame();
+        let m = FaultModel::new(
+            only(|c| {
+                c.flying_pixels.enabled = true;
+                c.flying_pixels.probability = 1.0;
+            }),
+            1,
+        );
+        let s = Silhouette::find(&depth, &labels, 20, 20, b, 1);
+        m.apply_to_image(&mut FastRng::new(5), &s, 1, &mut depth, &mut labels);
+        let mut changed = 0;
+        for &(i, _) in &s.inner {
+            let d = depth[i as usize];
+            assert!((2000..=4000).contains(&d), "{d}");
+            changed += usize::from(d != 2000);
+        }
+        assert!(changed > 30, "{changed}");
+        assert_eq!(depth[10 * 20 + 10], 2000);
+    }
+
+    #[test]
+    fn label_errors_flip_at_most_two_pixels_from_the_silhouette() {
+        let (mut depth, mut labels, b) = square_frame();
+        let l0 = labels.clone();
+        let m = FaultModel::new(
+            only(|c| {
+                c.label_errors.enabled = true;
+                c.label_errors.probability = 1.0;
+            }),
+            1,
+        );
+        let s = Silhouette::find(&depth, &labels, 20, 20, b, 1);
+        m.apply_to_image(&mut FastRng::new(5), &s, 1, &mut depth, &mut labels);
+        let changed: Vec<usize> = (0..400).filter(|&i| labels[i] != l0[i]).collect();
+        assert!(!changed.is_empty());
+        for i in changed {
+            let (u, v) = ((i % 20) as i32, (i / 20) as i32);
+            // Distance to the square's border (between pixel 4|5 and 14|15).
+            let du = (u - 4)
+                .abs()
+                .min((u - 5).abs())
+                .min((u - 14).abs())
+                .min((u - 15).abs());
+            let dv = (v - 4)
+                .abs()
+                .min((v - 5).abs())
+                .min((v - 14).abs())
+                .min((v - 15).abs());
+            assert!(du.min(dv) <= 1, "pixel {u},{v}");
+        }
+    }
+
+    #[test]
+    fn joint_jitter_bias_and_loss_change_the_report() {
+        let truth = [Vec3::new(0.0, 0.0, 3000.0); JOINT_COUNT];
+        let jitter = FaultModel::new(only(|c| c.joint_jitter.enabled = true), 1);
+        let zero = [Vec3::zeros(); JOINT_COUNT];
+        let a = jitter.report_joints(&mut FastRng::new(1), &truth, &zero);
+        let b = jitter.report_joints(&mut FastRng::new(2), &truth, &zero);
+        assert_ne!(a, b);
+        assert!(
+            a.iter()
+                .all(|s| (s.position_mm[2] - 3000.0).abs() < 8.0 * 6.0)
+        );
+
+        let biased = FaultModel::new(only(|c| c.joint_bias.enabled = true), 1);
+        let bias = biased.joint_bias(&mut FastRng::new(9));
+        let a = biased.report_joints(&mut FastRng::new(1), &truth, &bias);
+        let b = biased.report_joints(&mut FastRng::new(2), &truth, &bias);
+        assert_eq!(a, b, "a bias is the same every frame");
+        assert!(a.iter().any(|s| s.position_mm != [0.0, 0.0, 3000.0]));
+
+        let lossy = FaultModel::new(
+            only(|c| {
+                c.lost_joints.enabled = true;
+                c.lost_joints.probability = 0.5;
+            }),
+            1,
+        );
+        let r = lossy.report_joints(&mut FastRng::new(1), &truth, &zero);
+        let lost = r.iter().filter(|s| s.confidence == 0.0).count();
+        assert!(lost > 0 && lost < JOINT_COUNT, "{lost}");
+    }
+
+    #[test]
+    fn faults_config_reads_kebab_case_and_rejects_unknown_keys() {
+        let c: SensorFaults = serde_json::from_str(
+            r#"{"depth-noise": {"enabled": false}, "sway": {"amplitude-mm": 4}}"#,
+        )
+        .unwrap();
+        assert!(!c.depth_noise.enabled);
+        assert_eq!(c.sway.amplitude_mm, 4.0);
+        assert!(c.edge_dropout.enabled);
+        assert!(serde_json::from_str::<SensorFaults>(r#"{"noise": {}}"#).is_err());
+    }
+}

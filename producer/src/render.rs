@@ -1,0 +1,264 @@
+//! The synthetic sensor's pinhole camera (contract 1): exact depth and label images of
+//! a body standing on a floor in front of a back wall.
+//!
+//! Each primitive is ray-cast only inside its screen-space bounding box, against a
+//! z-buffer that starts as the (precomputed) floor-and-wall background. A camera ray
+//! through pixel `(u, v)` has direction `((u − cx)/fx, (cy − v)/fy, 1)`, so its ray
+//! parameter is the depth `Z` itself.
+
+use fitroom_shared_types::CameraIntrinsics;
+use serde::{Deserialize, Serialize};
+
+use crate::body::Body;
+use crate::geometry::Vec3;
+
+/// Where the camera stands relative to the floor, the subject and the back wall.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    pub intrinsics: CameraIntrinsics,
+    /// Height of the optical centre above the floor (the optical axis is horizontal).
+    pub camera_height_mm: f32,
+    /// Distance from the camera to the subject's coronal plane.
+    pub subject_distance_mm: f32,
+    /// Distance from the camera to the back wall.
+    pub wall_distance_mm: f32,
+}
+
+/// Pixel rectangle `[u0, u1) × [v0, v1)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PixelBox {
+    pub u0: u32,
+    pub v0: u32,
+    pub u1: u32,
+    pub v1: u32,
+}
+
+impl PixelBox {
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.u0 >= self.u1 || self.v0 >= self.v1
+    }
+
+    fn union(self, other: PixelBox) -> PixelBox {
+        if self.is_empty() {
+            return other;
+        }
+        if other.is_empty() {
+            return self;
+        }
+        PixelBox {
+            u0: self.u0.min(other.u0),
+            v0: self.v0.min(other.v0),
+            u1: self.u1.max(other.u1),
+            v1: self.v1.max(other.v1),
+        }
+    }
+}
+
+/// Renders bodies for one [`Scene`].
+#[derive(Clone, Debug)]
+pub struct Renderer {
+    scene: Scene,
+    ray_x: Vec<f32>,
+    ray_y: Vec<f32>,
+    background_depth_mm: Vec<u16>,
+}
+
+fn depth_to_u16(depth_mm: f32) -> u16 {
+    depth_mm.round().clamp(0.0, 65535.0) as u16
+}
+
+impl Renderer {
+    #[must_use]
+    pub fn new(scene: Scene) -> Self {
+        let k = scene.intrinsics;
+        let ray_x: Vec<f32> = (0..k.width).map(|u| (u as f32 - k.cx) / k.fx).collect();
+        let ray_y: Vec<f32> = (0..k.height).map(|v| (k.cy - v as f32) / k.fy).collect();
+        let mut background_depth_mm = vec![0u16; k.pixel_count()];
+        for (v, row) in background_depth_mm
+            .chunks_exact_mut(k.width as usize)
+            .enumerate()
+        {
+            // The floor is at Y = -camera_height: a ray going down meets it at
+            // Z = camera_height / -ray_y.
+            let dy = ray_y[v];
+            let floor_z = if dy < 0.0 {
+                scene.camera_height_mm / -dy
+            } else {
+                f32::INFINITY
+            };
+            row.fill(depth_to_u16(floor_z.min(scene.wall_distance_mm)));
+        }
+        Self {
+            scene,
+            ray_x,
+            ray_y,
+            background_depth_mm,
+        }
+    }
+
+    #[must_use]
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The empty room: floor and wall depth, label 0 everywhere.
+    pub fn render_background(&self, depth_mm: &mut [u16], labels: &mut [u8]) {
+        depth_mm.copy_from_slice(&self.background_depth_mm);
+        labels.fill(0);
+    }
+
+    /// Exact depth of the room (no subject), per pixel.
+    #[must_use]
+    pub fn background_depth_mm(&self) -> &[u16] {
+        &self.background_depth_mm
+    }
+
+    /// Renders `body` (in camera coordinates) over the background with `label`, and
+    /// returns the bounding box of the pixels it covers.
+    pub fn render(
+        &self,
+        body: &Body,
+        label: u8,
+        depth_mm: &mut [u16],
+        labels: &mut [u8],
+    ) -> PixelBox {
+        self.render_background(depth_mm, labels);
+        self.render_over(body, label, depth_mm, labels)
+    }
+
+    /// Renders `body` over whatever `depth_mm` holds (a z-buffer).
+    pub fn render_over(
+        &self,
+        body: &Body,
+        label: u8,
+        depth_mm: &mut [u16],
+        labels: &mut [u8],
+    ) -> PixelBox {
+        let k = self.scene.intrinsics;
+        let width = k.width as usize;
+        let mut covered = PixelBox::default();
+        for primitive in &body.primitives {
+            let Some(bbox) = self.screen_box(&primitive.bounding_corners()) else {
+                continue;
+            };
+            let o = primitive.local_from_world * (-primitive.origin);
+            let l = primitive.local_from_world;
+            let (c0, c1, c2) = (
+                l.column(0).into_owned(),
+                l.column(1).into_owned(),
+                l.column(2).into_owned(),
+            );
+            for v in bbox.v0..bbox.v1 {
+                let row_dir = c1 * self.ray_y[v as usize] + c2;
+                let row = v as usize * width;
+                for u in bbox.u0..bbox.u1 {
+                    let d = c0 * self.ray_x[u as usize] + row_dir;
+                    if let Some((t_in, _)) = primitive.local_interval(&o, &d) {
+                        let i = row + u as usize;
+                        if t_in > 0.0 && t_in < depth_mm[i] as f32 {
+                            depth_mm[i] = depth_to_u16(t_in).max(1);
+                            labels[i] = label;
+                            covered = covered.union(PixelBox {
+                                u0: u,
+                                v0: v,
+                                u1: u + 1,
+                                v1: v + 1,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        covered
+    }
+
+    /// Pixel box covering the projection of `corners`, clipped to the image.
+    fn screen_box(&self, corners: &[Vec3; 8]) -> Option<PixelBox> {
+        let k = self.scene.intrinsics;
+        let (mut u_min, mut u_max, mut v_min, mut v_max) = (
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        );
+        for c in corners {
+            if c.z <= 1.0 {
+                // Straddles the camera plane: fall back to the whole image.
+                return Some(PixelBox {
+                    u0: 0,
+                    v0: 0,
+                    u1: k.width,
+                    v1: k.height,
+                });
+            }
+            let u = k.cx + c.x * k.fx / c.z;
+            let v = k.cy - c.y * k.fy / c.z;
+            u_min = u_min.min(u);
+            u_max = u_max.max(u);
+            v_min = v_min.min(v);
+            v_max = v_max.max(v);
+        }
+        let clip = |x: f32, hi: u32| x.clamp(0.0, hi as f32) as u32;
+        let b = PixelBox {
+            u0: clip(u_min.floor(), k.width),
+            v0: clip(v_min.floor(), k.height),
+            u1: clip(u_max.ceil() + 1.0, k.width),
+            v1: clip(v_max.ceil() + 1.0, k.height),
+        };
+        (!b.is_empty()).then_some(b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anthropometry::{Sex, embedded_subject};
+    use crate::body::Pose;
+    use fitroom_shared_types::SensorPreset;
+    use nalgebra::Matrix3;
+
+    fn scene() -> Scene {
+        Scene {
+            intrinsics: SensorPreset::KinectV1.intrinsics(),
+            camera_height_mm: 1000.0,
+            subject_distance_mm: 3000.0,
+            wall_distance_mm: 4500.0,
+        }
+    }
+
+    #[test]
+    fn background_is_floor_below_the_horizon_and_wall_above() {
+        let r = Renderer::new(scene());
+        let k = scene().intrinsics;
+        let at = |u: usize, v: usize| r.background_depth_mm()[v * k.width as usize + u];
+        assert_eq!(at(10, 10), 4500);
+        // Bottom row: the floor at camera_height / ((479 - 239.5) / 575.8).
+        let expected = (1000.0 / ((479.0 - 239.5) / 575.8f32)).round() as u16;
+        assert_eq!(at(320, 479), expected);
+    }
+
+    #[test]
+    fn a_whole_person_fits_the_kinect_frame_at_three_metres() {
+        let s = embedded_subject(Sex::Male, 0).unwrap();
+        let r = Renderer::new(scene());
+        let body = Body::build(&s, Pose::APose, 0.0)
+            .transformed(&Matrix3::identity(), Vec3::new(0.0, -1000.0, 3000.0));
+        let k = scene().intrinsics;
+        let mut depth = vec![0; k.pixel_count()];
+        let mut labels = vec![0; k.pixel_count()];
+        let b = r.render(&body, 1, &mut depth, &mut labels);
+        assert!(
+            b.v0 > 0 && b.v1 < k.height && b.u0 > 0 && b.u1 < k.width,
+            "{b:?}"
+        );
+        let subject = labels.iter().filter(|&&l| l == 1).count();
+        assert!(subject > 10_000, "{subject}");
+        // The subject is nearer than the wall wherever it is drawn.
+        for (d, l) in depth.iter().zip(&labels) {
+            if *l == 1 {
+                assert!(*d > 2500 && *d < 3400, "{d}");
+            }
+        }
+    }
+}
