@@ -11,6 +11,7 @@
 
 pub mod config;
 pub mod garments;
+pub mod ipc;
 pub mod scale;
 pub mod sessions;
 pub mod temporal_averaging;

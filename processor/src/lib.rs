@@ -14,6 +14,7 @@ pub mod body_dimensions;
 pub mod config;
 pub mod depth_optimization;
 pub mod frame_processor;
+pub mod ipc;
 pub mod proportions;
 pub mod sphere_fitting;
 
