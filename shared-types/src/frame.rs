@@ -86,6 +86,13 @@ pub struct FrameHeader {
     pub flags: u32,
 }
 
+impl Default for FrameHeader {
+    /// All zero (iceoryx2 needs `Default` on a slice service's user header).
+    fn default() -> Self {
+        Zeroable::zeroed()
+    }
+}
+
 impl FrameHeader {
     /// The joint sample of `joint`.
     #[must_use]
