@@ -17,7 +17,9 @@
 //! spread of the frames that were averaged, is defined for a single frame (0), and an
 //! outlier frame shows in it even when a robust estimator ignored that frame.
 
-use fitroom_shared_types::{FrameMeasurement, JOINT_COUNT, Joint, MEASURE_COUNT, Measure};
+use fitroom_shared_types::{
+    FrameMeasurement, JOINT_COUNT, Joint, MEASURE_COUNT, Measure, NoSphereReason,
+};
 use serde::{Deserialize, Serialize};
 
 /// How a window's per-frame values are reduced to one value.
@@ -51,7 +53,9 @@ impl Averaging {
     }
 }
 
-/// One collision sphere of one frame; `radius_mm` is NaN when the frame fitted none.
+/// One collision sphere of one frame. The centre is the joint position, known even when
+/// no radius could be fitted (joint off the subject, scans at the border ...); it is NaN
+/// when the middleware lost the joint. `radius_mm` is NaN when the frame fitted none.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SphereSample {
     pub center_mm: [f32; 3],
@@ -98,7 +102,8 @@ impl FrameSample {
     /// The usable parameters of a measured frame, and how many values the processor
     /// marked as measured but that are unusable: a measure that is not finite and
     /// positive, a sphere whose radius is not finite and positive or whose centre is not
-    /// finite. Those are treated as not measured. The frame's rejection flag is not
+    /// finite. Those are treated as not measured. An unfitted sphere keeps its centre
+    /// (the joint position) unless the joint was lost. The frame's rejection flag is not
     /// looked at: that is the caller's decision.
     #[must_use]
     pub fn from_measurement(m: &FrameMeasurement) -> (Self, u32) {
@@ -114,18 +119,29 @@ impl FrameSample {
                 }
             }
         }
+        let finite = |c: &[f32; 3]| c.iter().all(|v| v.is_finite());
         for joint in Joint::ALL {
-            if let Ok(sphere) = m.sphere(joint) {
-                let usable = sphere.radius_mm.is_finite()
-                    && sphere.radius_mm > 0.0
-                    && sphere.center_mm.iter().all(|c| c.is_finite());
-                if usable {
-                    sample.spheres[joint.index()] = SphereSample {
-                        center_mm: sphere.center_mm,
-                        radius_mm: sphere.radius_mm,
-                    };
-                } else {
-                    ignored += 1;
+            let out = &mut sample.spheres[joint.index()];
+            match m.sphere(joint) {
+                Ok(sphere) => {
+                    if sphere.radius_mm.is_finite()
+                        && sphere.radius_mm > 0.0
+                        && finite(&sphere.center_mm)
+                    {
+                        *out = SphereSample {
+                            center_mm: sphere.center_mm,
+                            radius_mm: sphere.radius_mm,
+                        };
+                    } else {
+                        ignored += 1;
+                    }
+                }
+                Err(NoSphereReason::JointLost) => {}
+                Err(_) => {
+                    let center_mm = m.spheres[joint.index()].center_mm;
+                    if finite(&center_mm) {
+                        out.center_mm = center_mm;
+                    }
                 }
             }
         }
@@ -157,7 +173,9 @@ impl ValueEstimate {
     };
 }
 
-/// One averaged collision sphere, over the frames that fitted it; NaN when none did.
+/// One averaged collision sphere. The radius (and its stddev) comes from the frames that
+/// fitted it and is NaN when none did; the centre, the joint position, comes from every
+/// frame that saw the joint and is NaN only when the joint was lost in all of them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SphereEstimate {
     /// Each coordinate reduced by the window's estimator.
@@ -309,23 +327,11 @@ impl WindowAverager {
         }
         for j in 0..JOINT_COUNT {
             let radius = self.reduce(|s| s.spheres[j].radius_mm);
-            if radius.frames == 0 {
-                continue;
-            }
-            // Centres only from frames that fitted the sphere, so centre and radius
-            // describe the same sphere.
+            // The centre is the joint position: from every frame that saw the joint, so
+            // a sphere no frame could fit still says where the joint is.
             let mut center_mm = [f32::NAN; 3];
             for (axis, c) in center_mm.iter_mut().enumerate() {
-                *c = self
-                    .reduce(|s| {
-                        let sphere = &s.spheres[j];
-                        if sphere.is_fitted() {
-                            sphere.center_mm[axis]
-                        } else {
-                            f32::NAN
-                        }
-                    })
-                    .value;
+                *c = self.reduce(|s| s.spheres[j].center_mm[axis]).value;
             }
             out.spheres[j] = SphereEstimate {
                 center_mm,
@@ -549,16 +555,19 @@ mod tests {
     }
 
     #[test]
-    fn spheres_average_only_the_frames_that_fitted_them() {
+    fn radii_average_the_fitted_frames_and_centres_every_frame_that_saw_the_joint() {
         let mut w = WindowAverager::new(4, 0, Averaging::Mean);
         let mut result = None;
         for i in 0..4u64 {
             let mut s = FrameSample::empty(i * FRAME_US);
+            let head = &mut s.spheres[Joint::Head.index()];
+            head.center_mm = [i as f32, 700.0, 3000.0];
             if i != 2 {
-                s.spheres[Joint::Head.index()] = SphereSample {
-                    center_mm: [i as f32, 700.0, 3000.0],
-                    radius_mm: 80.0 + i as f32,
-                };
+                head.radius_mm = 80.0 + i as f32;
+            }
+            // The left hand is seen in frames 1 and 2 but never fitted.
+            if i == 1 || i == 2 {
+                s.spheres[Joint::LeftHand.index()].center_mm = [200.0, 10.0 * i as f32, 2900.0];
             }
             if w.push(s) == PushOutcome::Completed {
                 result = w.estimate();
@@ -567,13 +576,16 @@ mod tests {
         let e = result.unwrap();
         let head = e.spheres[Joint::Head.index()];
         assert_eq!(head.frames_used, 3);
-        // Frames 0, 1, 3.
-        assert_eq!(head.center_mm, [4.0 / 3.0, 700.0, 3000.0]);
+        // Radius from frames 0, 1, 3; centre from all four.
         assert_eq!(head.radius_mm, 244.0 / 3.0);
+        assert_eq!(head.center_mm, [1.5, 700.0, 3000.0]);
+        let hand = e.spheres[Joint::LeftHand.index()];
+        assert_eq!(hand.frames_used, 0);
+        assert!(hand.radius_mm.is_nan() && hand.radius_stddev_mm.is_nan());
+        assert_eq!(hand.center_mm, [200.0, 15.0, 2900.0]);
         let neck = e.spheres[Joint::Neck.index()];
         assert_eq!(neck.frames_used, 0);
-        assert!(neck.radius_mm.is_nan() && neck.radius_stddev_mm.is_nan());
-        assert!(neck.center_mm.iter().all(|c| c.is_nan()));
+        assert!(neck.radius_mm.is_nan() && neck.center_mm.iter().all(|c| c.is_nan()));
     }
 
     #[test]
@@ -593,7 +605,15 @@ mod tests {
             radius_mm: 50.0,
             bound: RadiusBound::Depth,
         });
+        m.spheres[Joint::LeftHand.index()] =
+            SphereMeasurement::missing([150.0, 20.0, 2800.0], NoSphereReason::JointOffSubject);
+        m.spheres[Joint::RightHand.index()] =
+            SphereMeasurement::missing([-150.0, 20.0, 2800.0], NoSphereReason::JointLost);
         let (s, ignored) = FrameSample::from_measurement(&m);
+        let hand = |j: Joint| s.spheres[j.index()];
+        assert_eq!(hand(Joint::LeftHand).center_mm, [150.0, 20.0, 2800.0]);
+        assert!(hand(Joint::LeftHand).radius_mm.is_nan());
+        assert!(hand(Joint::RightHand).center_mm.iter().all(|c| c.is_nan()));
         assert_eq!(ignored, 3);
         assert_eq!(s.measures_mm[Measure::Height.index()], 1750.0);
         assert!(s.measures_mm[Measure::ShoulderWidth.index()].is_nan());
