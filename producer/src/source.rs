@@ -33,7 +33,9 @@ pub enum SourceError {
     #[error(transparent)]
     Recording(#[from] crate::recording::RecordingError),
     /// The buffers handed in do not fit the source's frame size.
-    #[error("buffers of {depth} depth and {labels} label pixels handed to a {width}×{height} source")]
+    #[error(
+        "buffers of {depth} depth and {labels} label pixels handed to a {width}×{height} source"
+    )]
     BufferSize {
         width: u32,
         height: u32,

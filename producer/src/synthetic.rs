@@ -1,0 +1,700 @@
+//! The synthetic depth sensor: real ANSUR II people (one row each) rendered by a
+//! pinhole camera at a contract-1 preset, with a real sensor's faults and ground truth.
+//! It implements [`FrameSource`], so the producer streams it like a camera, and the
+//! `record` command writes it as a contract-2 recording.
+//!
+//! Two render modes give identical frames: `live` renders every frame from the body
+//! geometry; `cycle` renders the subject's motion cycle (sway and breathing are periodic
+//! over `cycle-frames`) once, in parallel, and per frame only copies it and adds the
+//! faults — the load-test mode.
+//!
+//! A scripted sequence of shoppers stepping in and out (each present for some frames,
+//! an empty room between them: label 0 everywhere, `subject` 0) drives the demo.
+
+use fitroom_shared_types::{CameraIntrinsics, FrameHeader, JOINT_COUNT, JointSample, SensorPreset};
+use nalgebra::{Matrix3, Rotation3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::anthropometry::{AnsurSubject, AnthropometryError, Sex, embedded_subject};
+use crate::body::{Body, Pose};
+use crate::faults::{FastRng, FaultModel, SensorFaults, Silhouette};
+use crate::geometry::Vec3;
+use crate::render::{Renderer, Scene};
+use crate::source::{FrameSource, SourceError};
+use crate::truth::Truth;
+
+/// How frames are produced (the output is the same).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum RenderMode {
+    /// Ray-cast every frame from the body geometry.
+    #[default]
+    Live,
+    /// Pre-render the motion cycle once; per frame copy it and add the faults.
+    Cycle,
+}
+
+/// One shopper of a scripted sequence.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct Shopper {
+    pub sex: Sex,
+    /// 0-based row of the sex's ANSUR II table.
+    pub row: usize,
+    pub pose: Pose,
+    /// Frames the shopper stays in view.
+    pub frames: u32,
+    /// The middleware's user label for this shopper (1..=255).
+    pub label: u8,
+}
+
+impl Default for Shopper {
+    fn default() -> Self {
+        Self {
+            sex: Sex::Male,
+            row: 0,
+            pose: Pose::APose,
+            frames: 90,
+            label: 1,
+        }
+    }
+}
+
+/// Configuration of the synthetic sensor (kebab-case keys, all optional).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct SyntheticConfig {
+    pub preset: SensorPreset,
+    /// Height of the camera's optical centre above the floor (optical axis level).
+    pub camera_height_mm: f32,
+    /// Camera to the subject's coronal plane.
+    pub subject_distance_mm: f32,
+    /// Camera to the back wall.
+    pub wall_distance_mm: f32,
+    pub fps: u32,
+    /// The subject when `shoppers` is empty.
+    pub sex: Sex,
+    pub row: usize,
+    pub pose: Pose,
+    pub subject_label: u8,
+    pub seed: u64,
+    pub faults: SensorFaults,
+    pub mode: RenderMode,
+    /// Period of the sway and breathing, in frames (and the size of the cycle cache).
+    pub cycle_frames: u32,
+    /// A scripted sequence; empty means the one subject above, always in view.
+    pub shoppers: Vec<Shopper>,
+    /// Empty frames before each shopper steps in.
+    pub gap_frames: u32,
+    /// Start the sequence again after the last shopper.
+    pub repeat: bool,
+    /// Stop after this many frames (`None`: endless, or the end of a non-repeating
+    /// sequence).
+    pub frame_limit: Option<u64>,
+}
+
+impl Default for SyntheticConfig {
+    fn default() -> Self {
+        Self {
+            preset: SensorPreset::KinectV1,
+            camera_height_mm: 1000.0,
+            subject_distance_mm: 3000.0,
+            wall_distance_mm: 4500.0,
+            fps: 30,
+            sex: Sex::Male,
+            row: 0,
+            pose: Pose::APose,
+            subject_label: 1,
+            seed: 1,
+            faults: SensorFaults::default(),
+            mode: RenderMode::Live,
+            cycle_frames: 90,
+            shoppers: Vec::new(),
+            gap_frames: 30,
+            repeat: false,
+            frame_limit: None,
+        }
+    }
+}
+
+impl SyntheticConfig {
+    /// The demo's three shoppers (a man, a woman, a tall man) stepping in and out.
+    #[must_use]
+    pub fn three_shoppers() -> Self {
+        Self {
+            shoppers: vec![
+                Shopper {
+                    sex: Sex::Male,
+                    row: 0,
+                    pose: Pose::APose,
+                    frames: 90,
+                    label: 1,
+                },
+                Shopper {
+                    sex: Sex::Female,
+                    row: 0,
+                    pose: Pose::APose,
+                    frames: 90,
+                    label: 2,
+                },
+                Shopper {
+                    sex: Sex::Male,
+                    row: 5,
+                    pose: Pose::APose,
+                    frames: 90,
+                    label: 3,
+                },
+            ],
+            ..Self::default()
+        }
+    }
+}
+
+/// The synthetic sensor could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SyntheticError {
+    #[error(transparent)]
+    Anthropometry(#[from] AnthropometryError),
+    #[error("synthetic sensor: `{field}` {reason}")]
+    InvalidConfig { field: &'static str, reason: String },
+}
+
+/// One exact frame of the motion cycle.
+#[derive(Clone, Debug)]
+struct CachedFrame {
+    depth_mm: Vec<u16>,
+    labels: Vec<u8>,
+    silhouette: Silhouette,
+    joints_mm: [Vec3; JOINT_COUNT],
+}
+
+#[derive(Clone, Debug)]
+struct SubjectState {
+    label: u8,
+    subject: AnsurSubject,
+    abduction_deg: f32,
+    rest_body: Body,
+    truth: Truth,
+    bias_mm: [Vec3; JOINT_COUNT],
+    cycle: Vec<CachedFrame>,
+}
+
+/// What is in view in one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Slot {
+    Subject(usize),
+    Empty,
+}
+
+/// The synthetic sensor (see the module docs).
+#[derive(Debug)]
+pub struct SyntheticSensor {
+    config: SyntheticConfig,
+    renderer: Renderer,
+    faults: FaultModel,
+    subjects: Vec<SubjectState>,
+    next_frame: u64,
+    last_true_joints_mm: Option<[Vec3; JOINT_COUNT]>,
+    scratch_silhouette: Silhouette,
+}
+
+fn invalid(field: &'static str, reason: impl Into<String>) -> SyntheticError {
+    SyntheticError::InvalidConfig {
+        field,
+        reason: reason.into(),
+    }
+}
+
+impl SyntheticSensor {
+    /// Builds the bodies, their ground truth and (in cycle mode) the motion cycle.
+    pub fn new(config: SyntheticConfig) -> Result<Self, SyntheticError> {
+        let positive = |field, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    field,
+                    format!("must be a positive number of mm, not {v}"),
+                ))
+            }
+        };
+        positive("subject-distance-mm", config.subject_distance_mm)?;
+        positive("camera-height-mm", config.camera_height_mm)?;
+        positive("wall-distance-mm", config.wall_distance_mm)?;
+        if config.wall_distance_mm <= config.subject_distance_mm + 500.0 {
+            return Err(invalid(
+                "wall-distance-mm",
+                "must be at least 500 mm behind the subject",
+            ));
+        }
+        if config.fps == 0 {
+            return Err(invalid("fps", "must be positive"));
+        }
+        if config.cycle_frames == 0 {
+            return Err(invalid("cycle-frames", "must be positive"));
+        }
+        let people: Vec<Shopper> = if config.shoppers.is_empty() {
+            vec![Shopper {
+                sex: config.sex,
+                row: config.row,
+                pose: config.pose,
+                frames: u32::MAX,
+                label: config.subject_label,
+            }]
+        } else {
+            config.shoppers.clone()
+        };
+        if people.iter().any(|p| p.label == 0) {
+            return Err(invalid("label", "0 is the background label"));
+        }
+        let scene = Scene {
+            intrinsics: config.preset.intrinsics(),
+            camera_height_mm: config.camera_height_mm,
+            subject_distance_mm: config.subject_distance_mm,
+            wall_distance_mm: config.wall_distance_mm,
+        };
+        let mut sensor = Self {
+            renderer: Renderer::new(scene),
+            faults: FaultModel::new(config.faults, config.seed),
+            subjects: Vec::with_capacity(people.len()),
+            next_frame: 0,
+            last_true_joints_mm: None,
+            scratch_silhouette: Silhouette::default(),
+            config,
+        };
+        for (i, person) in people.iter().enumerate() {
+            let subject = embedded_subject(person.sex, person.row)?;
+            let abduction_deg = person.pose.arm_abduction_deg(&subject);
+            let rest_body = Body::build_with_abduction(&subject, abduction_deg, 0.0);
+            let truth = Truth::of(&subject, &rest_body);
+            let bias_mm = sensor.faults.joint_bias(&mut FastRng::for_stream(
+                sensor.config.seed,
+                0xB1A5_0000 + i as u64,
+            ));
+            sensor.subjects.push(SubjectState {
+                label: person.label,
+                subject,
+                abduction_deg,
+                rest_body,
+                truth,
+                bias_mm,
+                cycle: Vec::new(),
+            });
+        }
+        if sensor.config.mode == RenderMode::Cycle {
+            for i in 0..sensor.subjects.len() {
+                let cycle = (0..sensor.config.cycle_frames as u64)
+                    .into_par_iter()
+                    .map(|phase| sensor.exact_frame(i, phase))
+                    .collect();
+                sensor.subjects[i].cycle = cycle;
+            }
+        }
+        Ok(sensor)
+    }
+
+    #[must_use]
+    pub fn config(&self) -> &SyntheticConfig {
+        &self.config
+    }
+
+    /// Ground truth of the (first) subject.
+    #[must_use]
+    pub fn truth(&self) -> Option<&Truth> {
+        self.subjects.first().map(|s| &s.truth)
+    }
+
+    /// Ground truth of every subject of the sequence, with its label.
+    #[must_use]
+    pub fn truths(&self) -> Vec<(u8, &AnsurSubject, &Truth)> {
+        self.subjects
+            .iter()
+            .map(|s| (s.label, &s.subject, &s.truth))
+            .collect()
+    }
+
+    /// The true joints (camera coordinates, mm) of the last frame, before the tracker's
+    /// faults; `None` when nobody was in view.
+    #[must_use]
+    pub fn last_true_joints_mm(&self) -> Option<[[f32; 3]; JOINT_COUNT]> {
+        self.last_true_joints_mm.map(|j| j.map(|p| [p.x, p.y, p.z]))
+    }
+
+    /// The body of subject `i` at `frame` in camera coordinates (sway and breathing
+    /// applied when enabled).
+    #[must_use]
+    pub fn body_in_camera(&self, i: usize, frame: u64) -> Option<Body> {
+        let s = self.subjects.get(i)?;
+        let f = &self.config.faults;
+        let phase = std::f32::consts::TAU * (frame % self.config.cycle_frames as u64) as f32
+            / self.config.cycle_frames as f32;
+        let body = if f.breathing.enabled && f.breathing.amplitude != 0.0 {
+            Body::build_with_abduction(
+                &s.subject,
+                s.abduction_deg,
+                f.breathing.amplitude * phase.sin(),
+            )
+        } else {
+            s.rest_body.clone()
+        };
+        let rotation = if f.sway.enabled {
+            // An inverted pendulum about the ankles; the amplitude is at the vertex.
+            let lever = (s.subject.stature_mm - s.subject.lateral_malleolus_height_mm).max(1.0);
+            let side = f.sway.amplitude_mm * phase.sin() / lever;
+            let front = 0.5 * f.sway.amplitude_mm * (2.0 * phase + 1.0).sin() / lever;
+            Rotation3::from_euler_angles(front, 0.0, side).into_inner()
+        } else {
+            Matrix3::identity()
+        };
+        let pivot = Vec3::new(0.0, s.subject.lateral_malleolus_height_mm, 0.0);
+        let placement = Vec3::new(
+            0.0,
+            -self.config.camera_height_mm,
+            self.config.subject_distance_mm,
+        );
+        Some(body.transformed(&rotation, pivot - rotation * pivot + placement))
+    }
+
+    fn exact_frame(&self, i: usize, frame: u64) -> CachedFrame {
+        let k = self.renderer.scene().intrinsics;
+        let mut depth_mm = vec![0u16; k.pixel_count()];
+        let mut labels = vec![0u8; k.pixel_count()];
+        let (silhouette, joints_mm) = match self.body_in_camera(i, frame) {
+            Some(body) => {
+                let label = self.subjects[i].label;
+                let bbox = self
+                    .renderer
+                    .render(&body, label, &mut depth_mm, &mut labels);
+                (
+                    Silhouette::find(&depth_mm, &labels, k.width, k.height, bbox, label),
+                    body.joints,
+                )
+            }
+            None => (Silhouette::default(), [Vec3::zeros(); JOINT_COUNT]),
+        };
+        CachedFrame {
+            depth_mm,
+            labels,
+            silhouette,
+            joints_mm,
+        }
+    }
+
+    fn slot(&self, frame: u64) -> Option<Slot> {
+        if let Some(limit) = self.config.frame_limit
+            && frame >= limit
+        {
+            return None;
+        }
+        if self.config.shoppers.is_empty() {
+            return Some(Slot::Subject(0));
+        }
+        let gap = self.config.gap_frames as u64;
+        let period: u64 = self
+            .config
+            .shoppers
+            .iter()
+            .map(|s| gap + s.frames as u64)
+            .sum();
+        if period == 0 {
+            return None;
+        }
+        let mut t = if self.config.repeat {
+            frame % period
+        } else if frame < period {
+            frame
+        } else {
+            return None;
+        };
+        for (i, s) in self.config.shoppers.iter().enumerate() {
+            if t < gap {
+                return Some(Slot::Empty);
+            }
+            t -= gap;
+            if t < s.frames as u64 {
+                return Some(Slot::Subject(i));
+            }
+            t -= s.frames as u64;
+        }
+        Some(Slot::Empty)
+    }
+
+    /// Writes frame `frame` (any order; the sensor is a pure function of the frame
+    /// index and the seed). Returns `false` past the end of the stream.
+    pub fn render_frame(
+        &mut self,
+        frame: u64,
+        header: &mut FrameHeader,
+        depth_mm: &mut [u16],
+        labels: &mut [u8],
+    ) -> Result<bool, SourceError> {
+        let k = self.renderer.scene().intrinsics;
+        if depth_mm.len() != k.pixel_count() || labels.len() != k.pixel_count() {
+            return Err(SourceError::BufferSize {
+                width: k.width,
+                height: k.height,
+                depth: depth_mm.len(),
+                labels: labels.len(),
+            });
+        }
+        let Some(slot) = self.slot(frame) else {
+            return Ok(false);
+        };
+        let mut rng = FastRng::for_stream(self.config.seed, frame);
+        let mut joint_rng = FastRng::for_stream(self.config.seed ^ 0x4A01_7000_0000_0000, frame);
+        match slot {
+            Slot::Subject(i) => {
+                let label = self.subjects[i].label;
+                let joints_mm = if self.config.mode == RenderMode::Cycle
+                    && !self.subjects[i].cycle.is_empty()
+                {
+                    let cycle = &self.subjects[i].cycle;
+                    let cached = &cycle[(frame % cycle.len() as u64) as usize];
+                    depth_mm.copy_from_slice(&cached.depth_mm);
+                    labels.copy_from_slice(&cached.labels);
+                    self.faults.apply_to_image(
+                        &mut rng,
+                        &cached.silhouette,
+                        label,
+                        depth_mm,
+                        labels,
+                    );
+                    cached.joints_mm
+                } else {
+                    // `i` indexes `subjects`, so the body exists.
+                    let body = self
+                        .body_in_camera(i, frame)
+                        .unwrap_or_else(|| self.subjects[i].rest_body.clone());
+                    let bbox = self.renderer.render(&body, label, depth_mm, labels);
+                    self.scratch_silhouette =
+                        Silhouette::find(depth_mm, labels, k.width, k.height, bbox, label);
+                    self.faults.apply_to_image(
+                        &mut rng,
+                        &self.scratch_silhouette,
+                        label,
+                        depth_mm,
+                        labels,
+                    );
+                    body.joints
+                };
+                header.joints = self.faults.report_joints(
+                    &mut joint_rng,
+                    &joints_mm,
+                    &self.subjects[i].bias_mm,
+                );
+                header.subject = u32::from(label);
+                self.last_true_joints_mm = Some(joints_mm);
+            }
+            Slot::Empty => {
+                self.renderer.render_background(depth_mm, labels);
+                self.faults.apply_noise_and_quantisation(&mut rng, depth_mm);
+                header.joints = [JointSample::default(); JOINT_COUNT];
+                header.subject = 0;
+                self.last_true_joints_mm = None;
+            }
+        }
+        header.timestamp_us = frame * 1_000_000 / self.config.fps as u64;
+        header.intrinsics = k;
+        header.depth_unit_mm = 1.0;
+        Ok(true)
+    }
+}
+
+impl FrameSource for SyntheticSensor {
+    fn intrinsics(&self) -> CameraIntrinsics {
+        self.renderer.scene().intrinsics
+    }
+
+    fn frame_period_us(&self) -> u64 {
+        1_000_000 / self.config.fps as u64
+    }
+
+    fn next_frame(
+        &mut self,
+        header: &mut FrameHeader,
+        depth: &mut [u16],
+        labels: &mut [u8],
+    ) -> Result<bool, SourceError> {
+        let produced = self.render_frame(self.next_frame, header, depth, labels)?;
+        if produced {
+            self.next_frame += 1;
+        }
+        Ok(produced)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bytemuck::Zeroable;
+    use fitroom_shared_types::Joint;
+
+    fn frame_of(sensor: &mut SyntheticSensor, frame: u64) -> (FrameHeader, Vec<u16>, Vec<u8>) {
+        let n = sensor.intrinsics().pixel_count();
+        let mut header = FrameHeader::zeroed();
+        let (mut depth, mut labels) = (vec![0; n], vec![0; n]);
+        assert!(
+            sensor
+                .render_frame(frame, &mut header, &mut depth, &mut labels)
+                .unwrap()
+        );
+        (header, depth, labels)
+    }
+
+    fn exact() -> SyntheticConfig {
+        SyntheticConfig {
+            faults: SensorFaults::none(),
+            ..SyntheticConfig::default()
+        }
+    }
+
+    #[test]
+    fn exact_sensor_reports_the_true_joints_and_a_still_body() {
+        let mut s = SyntheticSensor::new(exact()).unwrap();
+        let (h0, d0, l0) = frame_of(&mut s, 0);
+        let truth_joints = s.last_true_joints_mm().unwrap();
+        let (h1, d1, l1) = frame_of(&mut s, 17);
+        assert_eq!(
+            (d0, l0),
+            (d1, l1),
+            "no sway, no breathing, no noise: frames are equal"
+        );
+        for j in Joint::ALL {
+            assert_eq!(h0.joints[j.index()].position_mm, truth_joints[j.index()]);
+            assert_eq!(h0.joints[j.index()].confidence, 1.0);
+        }
+        assert_eq!(h0.joints, h1.joints);
+        assert_eq!(h0.subject, 1);
+        assert_eq!(h1.timestamp_us, 566_666);
+    }
+
+    #[test]
+    fn sway_and_breathing_move_the_body_over_the_cycle() {
+        for which in ["sway", "breathing"] {
+            let mut config = exact();
+            if which == "sway" {
+                config.faults.sway.enabled = true;
+            } else {
+                config.faults.breathing.enabled = true;
+            }
+            let mut s = SyntheticSensor::new(config).unwrap();
+            let (h0, d0, _) = frame_of(&mut s, 0);
+            let (h1, d1, _) = frame_of(&mut s, 22); // a quarter cycle
+            assert_ne!(d0, d1, "{which}");
+            let (_, d2, _) = frame_of(&mut s, 90); // one full cycle later
+            assert_eq!(d0, d2, "{which} is periodic");
+            if which == "sway" {
+                let head0 = h0.joints[0].position_mm;
+                let head1 = h1.joints[0].position_mm;
+                let moved = (head1[0] - head0[0]).abs();
+                assert!(moved > 5.0 && moved < 12.0, "{moved}");
+            }
+        }
+    }
+
+    #[test]
+    fn cycle_mode_produces_the_same_frames_as_live_mode() {
+        let live_config = SyntheticConfig {
+            cycle_frames: 6,
+            ..SyntheticConfig::default()
+        };
+        let cycle_config = SyntheticConfig {
+            mode: RenderMode::Cycle,
+            ..live_config.clone()
+        };
+        let mut live = SyntheticSensor::new(live_config).unwrap();
+        let mut cycle = SyntheticSensor::new(cycle_config).unwrap();
+        for frame in [0, 1, 5, 6, 13] {
+            let a = frame_of(&mut live, frame);
+            let b = frame_of(&mut cycle, frame);
+            assert_eq!(a.1, b.1, "depth of frame {frame}");
+            assert_eq!(a.2, b.2, "labels of frame {frame}");
+            assert_eq!(a.0.joints, b.0.joints);
+        }
+    }
+
+    #[test]
+    fn same_seed_same_frames_other_seed_other_noise() {
+        let mut a = SyntheticSensor::new(SyntheticConfig::default()).unwrap();
+        let mut b = SyntheticSensor::new(SyntheticConfig::default()).unwrap();
+        let mut c = SyntheticSensor::new(SyntheticConfig {
+            seed: 2,
+            ..SyntheticConfig::default()
+        })
+        .unwrap();
+        let fa = frame_of(&mut a, 3);
+        assert_eq!(fa.1, frame_of(&mut b, 3).1);
+        assert_ne!(fa.1, frame_of(&mut c, 3).1);
+    }
+
+    #[test]
+    fn shoppers_step_in_and_out_with_their_own_labels() {
+        let config = SyntheticConfig {
+            shoppers: vec![
+                Shopper {
+                    frames: 3,
+                    label: 1,
+                    ..Shopper::default()
+                },
+                Shopper {
+                    sex: Sex::Female,
+                    frames: 2,
+                    label: 2,
+                    ..Shopper::default()
+                },
+            ],
+            gap_frames: 2,
+            faults: SensorFaults::none(),
+            ..SyntheticConfig::default()
+        };
+        let mut s = SyntheticSensor::new(config).unwrap();
+        let n = s.intrinsics().pixel_count();
+        let mut header = FrameHeader::zeroed();
+        let (mut depth, mut labels) = (vec![0; n], vec![0; n]);
+        let mut subjects = Vec::new();
+        while s.next_frame(&mut header, &mut depth, &mut labels).unwrap() {
+            subjects.push(header.subject);
+            let max_label = labels.iter().copied().max().unwrap_or(0);
+            assert_eq!(u32::from(max_label), header.subject);
+            if header.subject == 0 {
+                assert!(header.joints.iter().all(|j| j.confidence == 0.0));
+            }
+        }
+        assert_eq!(subjects, [0, 0, 1, 1, 1, 0, 0, 2, 2]);
+        assert_eq!(s.truths().len(), 2);
+    }
+
+    #[test]
+    fn config_reads_kebab_case_and_rejects_unknown_keys() {
+        let c: SyntheticConfig = serde_json::from_str(
+            r#"{"preset": "azure-nfov", "subject-distance-mm": 2500, "mode": "cycle",
+                "shoppers": [{"sex": "female", "row": 4, "frames": 30, "label": 2}]}"#,
+        )
+        .unwrap();
+        assert_eq!(c.preset, SensorPreset::AzureNfov);
+        assert_eq!(c.mode, RenderMode::Cycle);
+        assert_eq!(c.shoppers[0].row, 4);
+        assert!(serde_json::from_str::<SyntheticConfig>(r#"{"distance": 3}"#).is_err());
+    }
+
+    #[test]
+    fn rejects_a_subject_row_that_does_not_exist() {
+        let err = SyntheticSensor::new(SyntheticConfig {
+            row: 99_999,
+            ..SyntheticConfig::default()
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("99999"), "{err}");
+    }
+
+    #[test]
+    fn rejects_buffers_of_the_wrong_size() {
+        let mut s = SyntheticSensor::new(exact()).unwrap();
+        let mut header = FrameHeader::zeroed();
+        let err = s
+            .next_frame(&mut header, &mut [0; 10], &mut [0; 10])
+            .unwrap_err();
+        assert!(matches!(err, SourceError::BufferSize { .. }));
+    }
+}

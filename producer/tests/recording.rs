@@ -1,0 +1,477 @@
+//! Contract 2 end to end: `record` writes a recording the reader accepts, whose truth
+//! agrees with the ANSUR row and the rendered silhouette, reproducibly; and the reader
+//! rejects every kind of malformed recording with an error naming file and line.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+
+use bytemuck::Zeroable;
+use fitroom_producer::anthropometry::{Sex, embedded_subject};
+use fitroom_producer::body::Pose;
+use fitroom_producer::record::{RecordArgs, Switch, run};
+use fitroom_producer::recording::{RecordingError, RecordingReader, RecordingWriter};
+use fitroom_producer::source::FrameSource;
+use fitroom_shared_types::{CameraIntrinsics, FrameHeader, JOINT_COUNT, JointSample, SensorPreset};
+
+fn args(out: &Path) -> RecordArgs {
+    RecordArgs {
+        out: out.to_owned(),
+        sex: Sex::Male,
+        row: 0,
+        pose: Pose::APose,
+        preset: SensorPreset::KinectV1,
+        distance_mm: 3000.0,
+        camera_height_mm: 1000.0,
+        frames: 4,
+        noise: Switch::On,
+        seed: 7,
+        preview: false,
+    }
+}
+
+fn files_of(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().to_owned(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn recording_written_by_record_passes_the_reader_and_opens_in_image_tools() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("rec");
+    run(&RecordArgs {
+        preview: true,
+        ..args(&dir)
+    })
+    .unwrap();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    assert_eq!(reader.len(), 4);
+    let k = reader.intrinsics();
+    assert_eq!((k.width, k.height), (640, 480));
+    let mut header = FrameHeader::zeroed();
+    let mut depth = vec![0u16; k.pixel_count()];
+    let mut labels = vec![0u8; k.pixel_count()];
+    let mut frames = 0;
+    while reader
+        .next_frame(&mut header, &mut depth, &mut labels)
+        .unwrap()
+    {
+        assert_eq!(header.subject, 1);
+        assert_eq!(header.depth_unit_mm, 1.0);
+        assert_eq!(header.timestamp_us, frames * 1_000_000 / 30);
+        frames += 1;
+    }
+    assert_eq!(frames, 4);
+
+    // Ordinary image tools read the PNGs as 16-bit and 8-bit grayscale.
+    let d = image::open(dir.join("depth/000000.png")).unwrap();
+    assert!(matches!(d, image::DynamicImage::ImageLuma16(_)));
+    let l = image::open(dir.join("labels/000000.png")).unwrap();
+    assert!(matches!(l, image::DynamicImage::ImageLuma8(_)));
+    let p = image::open(dir.join("preview.png")).unwrap();
+    assert_eq!((p.width(), p.height()), (640, 480));
+    let d = d.into_luma16();
+    reader.read_frame(0, &mut depth, &mut labels).unwrap();
+    assert_eq!(d.as_raw(), &depth);
+}
+
+#[test]
+fn truth_agrees_with_the_ansur_row_and_the_rendered_silhouette() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("exact");
+    run(&RecordArgs {
+        noise: Switch::Off,
+        frames: 1,
+        ..args(&dir)
+    })
+    .unwrap();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    let truth = reader.truth().unwrap().unwrap();
+    let row = embedded_subject(Sex::Male, 0).unwrap();
+    assert_eq!(truth.stature_mm, row.stature_mm);
+    assert!((truth.shoulder_width_mm - row.biacromial_breadth_mm).abs() < 1e-3);
+    assert_eq!(truth.hip_height_mm, row.trochanterion_height_mm);
+
+    let k = reader.intrinsics();
+    let mut depth = vec![0u16; k.pixel_count()];
+    let mut labels = vec![0u8; k.pixel_count()];
+    let head = reader
+        .read_frame(0, &mut depth, &mut labels)
+        .unwrap()
+        .joints[0];
+    let top = labels.iter().position(|&l| l == 1).unwrap();
+    let (u, v) = (top % k.width as usize, top / k.width as usize);
+    // Back-project at the head's depth (its centre's plane holds the vertex): the pixel's
+    // own reading is the front of the skull, which the first row's ray cuts lower down.
+    let z = head.position_mm[2];
+    assert!(
+        depth[top] as f32 <= z,
+        "the top pixel sees the front of the head"
+    );
+    let [_, y, _] = k.point_in_camera(u as f32, v as f32, z);
+    let stature_seen = y + 1000.0;
+    let footprint = z / k.fy;
+    assert!(
+        (stature_seen - row.stature_mm).abs() <= footprint,
+        "top of head at {stature_seen} mm, stature {} mm, pixel {footprint} mm",
+        row.stature_mm
+    );
+}
+
+#[test]
+fn seeded_recordings_are_reproducible_to_the_byte() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
+    run(&args(&a)).unwrap();
+    run(&args(&b)).unwrap();
+    run(&RecordArgs {
+        seed: 8,
+        ..args(&c)
+    })
+    .unwrap();
+    let (fa, fb, fc) = (files_of(&a), files_of(&b), files_of(&c));
+    assert_eq!(fa.len(), 2 + 1 + 4 * 2);
+    assert!(fa == fb, "same seed, different bytes");
+    let depth_a = &fa
+        .iter()
+        .find(|(p, _)| p.ends_with("depth/000001.png"))
+        .unwrap()
+        .1;
+    let depth_c = &fc
+        .iter()
+        .find(|(p, _)| p.ends_with("depth/000001.png"))
+        .unwrap()
+        .1;
+    assert_ne!(depth_a, depth_c);
+}
+
+#[test]
+fn record_refuses_to_overwrite_a_recording() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("r");
+    run(&RecordArgs {
+        frames: 1,
+        ..args(&dir)
+    })
+    .unwrap();
+    let err = run(&RecordArgs {
+        frames: 1,
+        ..args(&dir)
+    })
+    .unwrap_err();
+    assert!(format!("{err:#}").contains("camera.json"), "{err:#}");
+}
+
+// ---- malformed recordings -------------------------------------------------------
+
+const K: CameraIntrinsics = CameraIntrinsics {
+    width: 8,
+    height: 6,
+    fx: 10.0,
+    fy: 10.0,
+    cx: 3.5,
+    cy: 2.5,
+};
+
+/// A valid two-frame 8×6 recording.
+fn small_recording(dir: &Path) {
+    let mut w = RecordingWriter::create(dir, K, 1.0, 30).unwrap();
+    let mut header = FrameHeader::zeroed();
+    header.subject = 1;
+    header.joints = [JointSample {
+        position_mm: [1.0, 2.0, 3000.0],
+        confidence: 1.0,
+    }; JOINT_COUNT];
+    let depth: Vec<u16> = (0..48).map(|i| 2000 + i).collect();
+    let labels: Vec<u8> = (0..48).map(|i| u8::from(i % 3 == 0)).collect();
+    for t in 0..2 {
+        header.timestamp_us = t * 33_333;
+        w.write_frame(&header, &depth, &labels).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn open_err(dir: &Path) -> String {
+    match RecordingReader::open(dir) {
+        Ok(_) => panic!("{} was accepted", dir.display()),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn edit(path: &Path, f: impl FnOnce(String) -> String) {
+    let text = std::fs::read_to_string(path).unwrap();
+    std::fs::write(path, f(text)).unwrap();
+}
+
+fn edit_line(dir: &Path, line: usize, f: impl FnOnce(&str) -> String) {
+    edit(&dir.join("frames.jsonl"), |text| {
+        let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+        lines[line - 1] = f(&lines[line - 1]);
+        lines.join("\n") + "\n"
+    });
+}
+
+fn write_gray_png(path: &Path, width: u32, height: u32, depth: png::BitDepth) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut e = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    e.set_color(png::ColorType::Grayscale);
+    e.set_depth(depth);
+    let bytes = (width * height) as usize
+        * if depth == png::BitDepth::Sixteen {
+            2
+        } else {
+            1
+        };
+    let mut w = e.write_header().unwrap();
+    w.write_image_data(&vec![0u8; bytes]).unwrap();
+    w.finish().unwrap();
+}
+
+fn fixture() -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("rec");
+    small_recording(&dir);
+    (tmp, dir)
+}
+
+#[test]
+fn accepts_a_valid_recording_and_ignores_unknown_keys() {
+    let (_tmp, dir) = fixture();
+    edit(&dir.join("camera.json"), |t| {
+        t.replacen('{', "{\"vendor\": \"x\", ", 1)
+    });
+    edit_line(&dir, 1, |l| l.replacen('{', "{\"exposure\": 3, ", 1));
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    assert_eq!(reader.len(), 2);
+    let (mut depth, mut labels) = (vec![0u16; 48], vec![0u8; 48]);
+    let entry = reader.read_frame(1, &mut depth, &mut labels).unwrap();
+    assert_eq!(entry.timestamp_us, 33_333);
+    assert_eq!(depth[47], 2047);
+    assert_eq!(labels[3], 1);
+    assert!(reader.truth().unwrap().is_none());
+}
+
+#[test]
+fn rejects_a_missing_camera_json() {
+    let (_tmp, dir) = fixture();
+    std::fs::remove_file(dir.join("camera.json")).unwrap();
+    assert!(open_err(&dir).contains("camera.json"));
+}
+
+#[test]
+fn rejects_a_malformed_camera_json_with_its_line() {
+    let (_tmp, dir) = fixture();
+    edit(&dir.join("camera.json"), |t| t.replace("\"fx\"", "fx"));
+    let e = open_err(&dir);
+    assert!(e.contains("camera.json:") && e.contains("malformed"), "{e}");
+}
+
+#[test]
+fn rejects_a_camera_json_missing_a_required_key() {
+    let (_tmp, dir) = fixture();
+    edit(&dir.join("camera.json"), |t| {
+        t.lines()
+            .filter(|l| !l.contains("depth_unit_mm"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    });
+    let e = open_err(&dir);
+    assert!(
+        e.contains("camera.json") && e.contains("depth_unit_mm"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_an_unknown_version() {
+    let (_tmp, dir) = fixture();
+    edit(&dir.join("camera.json"), |t| {
+        t.replace("\"version\": 1", "\"version\": 2")
+    });
+    let e = open_err(&dir);
+    assert!(
+        e.contains("camera.json") && e.contains("unknown version 2"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_another_format() {
+    let (_tmp, dir) = fixture();
+    edit(&dir.join("camera.json"), |t| {
+        t.replace("fitroom-recording", "tum-rgbd")
+    });
+    assert!(open_err(&dir).contains("tum-rgbd"));
+}
+
+#[test]
+fn rejects_a_malformed_frames_line_with_its_number() {
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 2, |l| l[..l.len() / 2].to_owned());
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:2:") && e.contains("malformed"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_a_frames_line_missing_a_required_key() {
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 1, |l| l.replace("\"subject\":1,", ""));
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:1:") && e.contains("subject"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_a_missing_png_naming_it_and_the_line() {
+    let (_tmp, dir) = fixture();
+    std::fs::remove_file(dir.join("labels/000001.png")).unwrap();
+    let e = open_err(&dir);
+    assert!(
+        e.contains("labels/000001.png") && e.contains("frames.jsonl:2"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_a_depth_png_with_8_bit_samples() {
+    let (_tmp, dir) = fixture();
+    write_gray_png(&dir.join("depth/000000.png"), 8, 6, png::BitDepth::Eight);
+    let e = open_err(&dir);
+    assert!(
+        e.contains("depth/000000.png") && e.contains("expected grayscale with 16-bit"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_a_label_png_with_16_bit_samples() {
+    let (_tmp, dir) = fixture();
+    write_gray_png(&dir.join("labels/000001.png"), 8, 6, png::BitDepth::Sixteen);
+    let e = open_err(&dir);
+    assert!(
+        e.contains("labels/000001.png") && e.contains("expected grayscale with 8-bit"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_an_image_whose_size_disagrees_with_camera_json() {
+    let (_tmp, dir) = fixture();
+    write_gray_png(&dir.join("depth/000001.png"), 9, 6, png::BitDepth::Sixteen);
+    let e = open_err(&dir);
+    assert!(
+        e.contains("9×6") && e.contains("8×6") && e.contains("frames.jsonl:2"),
+        "{e}"
+    );
+}
+
+#[test]
+fn rejects_a_joint_list_that_is_not_the_15_joints_in_order() {
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 1, |l| l.replacen("\"neck\"", "\"pelvis\"", 1));
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:1:") && e.contains("`pelvis`") && e.contains("`neck`"),
+        "{e}"
+    );
+
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 2, |l| {
+        let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+        v["joints"].as_array_mut().unwrap().pop();
+        v.to_string()
+    });
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:2:") && e.contains("14 joints"),
+        "{e}"
+    );
+
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 1, |l| {
+        let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+        v["joints"].as_array_mut().unwrap().swap(2, 3);
+        v.to_string()
+    });
+    assert!(open_err(&dir).contains("expected `left_shoulder`"));
+}
+
+#[test]
+fn rejects_nan_and_infinite_coordinates() {
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 2, |l| l.replacen("\"z\":3000.0", "\"z\":1e39", 1));
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:2:") && e.contains("joint `head` z is not a finite number"),
+        "{e}"
+    );
+
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 1, |l| l.replacen("\"x\":1.0", "\"x\":NaN", 1));
+    let e = open_err(&dir);
+    assert!(e.contains("frames.jsonl:1:"), "{e}");
+}
+
+#[test]
+fn rejects_a_confidence_outside_zero_to_one() {
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 1, |l| {
+        l.replacen("\"confidence\":1.0", "\"confidence\":1.5", 1)
+    });
+    assert!(open_err(&dir).contains("outside [0, 1]"));
+}
+
+#[test]
+fn read_frame_rejects_wrong_buffers_and_missing_frames() {
+    let (_tmp, dir) = fixture();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    let (mut depth, mut labels) = (vec![0u16; 48], vec![0u8; 48]);
+    assert!(matches!(
+        reader.read_frame(2, &mut depth, &mut labels),
+        Err(RecordingError::NoSuchFrame { count: 2, .. })
+    ));
+    assert!(matches!(
+        reader.read_frame(0, &mut depth[..47], &mut labels),
+        Err(RecordingError::BufferSize { .. })
+    ));
+}
+
+#[test]
+fn a_png_corrupted_after_open_is_an_error_not_a_panic() {
+    let (_tmp, dir) = fixture();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    std::fs::write(dir.join("depth/000001.png"), b"\x89PNG\r\n\x1a\nbroken").unwrap();
+    let (mut depth, mut labels) = (vec![0u16; 48], vec![0u8; 48]);
+    let e = reader
+        .read_frame(1, &mut depth, &mut labels)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("depth/000001.png") && e.contains("frames.jsonl:2"),
+        "{e}"
+    );
+}
