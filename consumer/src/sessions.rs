@@ -684,7 +684,7 @@ fn parameters_of(
         source_id: session.source_id,
         frames_used: e.frames_used,
         frames_rejected: session.window_rejected,
-        _pad: 0,
+        window: session.windows_emitted,
         body_mm,
         body_stddev_mm,
         spheres,

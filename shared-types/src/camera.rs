@@ -46,7 +46,7 @@ impl CameraIntrinsics {
     #[must_use]
     pub fn pixel_of(&self, point_in_camera: [f32; 3]) -> Option<[f32; 2]> {
         let [x, y, z] = point_in_camera;
-        if !(z > 0.0) {
+        if z.is_nan() || z <= 0.0 {
             return None;
         }
         Some([self.cx + x * self.fx / z, self.cy - y * self.fy / z])

@@ -48,7 +48,9 @@ pub struct SimulationParameters {
     pub source_id: u32,
     pub frames_used: u32,
     pub frames_rejected: u32,
-    pub _pad: u32,
+    /// Which window of the session this is, from 1 (a shopper who stays gets a new
+    /// window each second).
+    pub window: u32,
     /// Indexed by [`Measure`]; NaN where no frame of the window measured it.
     pub body_mm: [f32; MEASURE_COUNT],
     /// Indexed by [`Measure`]; NaN where fewer than one frame measured it.
@@ -98,6 +100,7 @@ impl SimulationParameters {
             subject: self.subject,
             session: self.session,
             window: WindowJson {
+                index: self.window,
                 first_timestamp_us: self.first_timestamp_us,
                 last_timestamp_us: self.last_timestamp_us,
                 frames_used: self.frames_used,
@@ -110,7 +113,11 @@ impl SimulationParameters {
                     let s = &self.spheres[joint.index()];
                     SphereJson {
                         joint,
-                        center_mm: s.center_mm,
+                        center_mm: s
+                            .center_mm
+                            .iter()
+                            .all(|c| c.is_finite())
+                            .then_some(s.center_mm),
                         radius_mm: finite(s.radius_mm),
                         radius_stddev_mm: finite(s.radius_stddev_mm),
                         frames_used: s.frames_used,
@@ -118,8 +125,8 @@ impl SimulationParameters {
                 })
                 .collect(),
             scale: ScaleJson {
-                avatar: self.avatar_scale,
-                garment: self.garment_scale,
+                avatar: self.avatar_scale.map(finite),
+                garment: self.garment_scale.map(finite),
                 garment_id: self.garment_id(),
             },
             stddev: MeasureMap(self.body_stddev_mm.map(finite)),
@@ -154,6 +161,9 @@ pub struct SimulationParametersJson {
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WindowJson {
+    /// Which window of the session, from 1 (fitroom's addition; absent from older writers).
+    #[serde(default)]
+    pub index: u32,
     pub first_timestamp_us: u64,
     pub last_timestamp_us: u64,
     pub frames_used: u32,
@@ -163,7 +173,8 @@ pub struct WindowJson {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SphereJson {
     pub joint: Joint,
-    pub center_mm: [f32; 3],
+    /// `null` when the joint was lost in every frame of the window.
+    pub center_mm: Option<[f32; 3]>,
     /// `null` when no frame of the window fitted this sphere.
     pub radius_mm: Option<f32>,
     pub radius_stddev_mm: Option<f32>,
@@ -172,8 +183,9 @@ pub struct SphereJson {
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScaleJson {
-    pub avatar: [f32; 3],
-    pub garment: [f32; 3],
+    /// A factor is `null` when its dimension was never measured in the window.
+    pub avatar: [Option<f32>; 3],
+    pub garment: [Option<f32>; 3],
     pub garment_id: String,
 }
 
@@ -236,6 +248,7 @@ mod tests {
         p.session = 7;
         p.last_timestamp_us = 966_666;
         p.frames_used = 30;
+        p.window = 2;
         p.body_mm = [f32::NAN; MEASURE_COUNT];
         p.body_stddev_mm = [f32::NAN; MEASURE_COUNT];
         p.body_mm[Measure::Height.index()] = 1756.2;
@@ -248,6 +261,8 @@ mod tests {
         }
         p.spheres[Joint::LeftHand.index()].radius_mm = f32::NAN;
         p.spheres[Joint::LeftHand.index()].frames_used = 0;
+        p.spheres[Joint::RightHand.index()].center_mm = [f32::NAN; 3];
+        p.spheres[Joint::RightHand.index()].radius_mm = f32::NAN;
         p.avatar_scale = [1.02, 1.01, 1.02];
         p.garment_scale = [0.98, 1.0, 0.98];
         p.set_garment_id("tshirt-m");
@@ -262,11 +277,13 @@ mod tests {
         assert_eq!(v["version"], 1);
         assert_eq!(v["session"], 7);
         assert_eq!(v["window"]["frames_used"], 30);
+        assert_eq!(v["window"]["index"], 2);
         assert_eq!(v["body"]["height_mm"].as_f64().unwrap() as f32, 1756.2);
         assert!(v["body"]["wrist_fingertip_mm"].is_null());
         assert_eq!(v["spheres"].as_array().unwrap().len(), 15);
         assert_eq!(v["spheres"][0]["joint"], "head");
         assert!(v["spheres"][6]["radius_mm"].is_null());
+        assert!(v["spheres"][7]["center_mm"].is_null());
         assert_eq!(v["scale"]["garment_id"], "tshirt-m");
         assert_eq!(v["stddev"]["height_mm"].as_f64().unwrap() as f32, 3.5);
         // The body object lists height first, as the contract shows it.
@@ -282,6 +299,17 @@ mod tests {
         let back: SimulationParametersJson = serde_json::from_value(v).unwrap();
         assert_eq!(back, p.to_json());
         assert_eq!(back.body.get(Measure::Height), Some(1756.2));
+    }
+
+    #[test]
+    fn json_with_unmeasured_values_reads_back() {
+        let mut p = sample();
+        p.garment_scale = [f32::NAN, 1.0, f32::NAN];
+        let line = p.to_json_line();
+        let back: SimulationParametersJson = serde_json::from_str(&line).unwrap();
+        assert_eq!(back.scale.garment, [None, Some(1.0), None]);
+        assert_eq!(back.spheres[7].center_mm, None);
+        assert_eq!(back, p.to_json());
     }
 
     #[test]
