@@ -20,6 +20,7 @@ use anyhow::{Context, anyhow, bail};
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::services::{IpcConfig, ServiceNames, remove_dead_nodes};
 use fitroom_shared_types::{FrameMeasurement, SimulationParameters};
+use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 
@@ -169,6 +170,11 @@ struct ConsumerPorts {
     listener: iceoryx2::port::listener::Listener<ipc::Service>,
     acks: iceoryx2::port::publisher::Publisher<ipc::Service, u64, ()>,
     ack_notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    parameters_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        ipc::Service,
+        SimulationParameters,
+        (),
+    >,
     parameters: iceoryx2::port::publisher::Publisher<ipc::Service, SimulationParameters, ()>,
     parameters_notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
 }
@@ -260,9 +266,31 @@ impl ConsumerPorts {
             listener,
             acks,
             ack_notifier,
+            parameters_service,
             parameters,
             parameters_notifier,
         })
+    }
+}
+
+impl ConsumerPorts {
+    /// A simulator that subscribed since the last call gets the latest parameters (the
+    /// history is delivered when the publisher updates its connections) and a
+    /// notification to read them. Returns the number of subscribers now.
+    fn welcome_late_simulators(&self, known: usize) -> usize {
+        if let Err(e) = self.parameters.update_connections() {
+            tracing::warn!("cannot update the simulators' connections: {e:?}");
+        }
+        let now = self
+            .parameters_service
+            .dynamic_config()
+            .number_of_subscribers();
+        if now > known
+            && let Err(e) = self.parameters_notifier.notify()
+        {
+            tracing::warn!("cannot notify the simulators: {e:?}");
+        }
+        now
     }
 }
 
@@ -376,6 +404,7 @@ pub fn run_with_tracker(
     let mut expected_frame_id: Option<u64> = None;
     let mut silent_logged = false;
     let mut end_of_stream = false;
+    let mut simulators = 0;
     loop {
         let mut stats_due = false;
         let mut silent = false;
@@ -452,6 +481,7 @@ pub fn run_with_tracker(
         }
         if stats_due {
             stats.log_and_reset(&tracker);
+            simulators = ports.welcome_late_simulators(simulators);
         }
         if end_of_stream && settings.exit_on_end_of_stream {
             tracing::info!("end of stream: exiting");

@@ -8,6 +8,7 @@ pub mod anthropometry;
 pub mod body;
 pub mod faults;
 pub mod geometry;
+pub mod ipc;
 pub mod preview;
 pub mod record;
 pub mod recording;

@@ -275,6 +275,7 @@ pub fn remove_dead_nodes(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

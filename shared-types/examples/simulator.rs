@@ -1,0 +1,135 @@
+//! A cloth simulator's side of contract 3: the program a simulator author copies.
+//!
+//! It links only `fitroom-shared-types` and iceoryx2, subscribes to
+//! `fitroom/simulation-parameters` (asking for the history, so it gets the latest
+//! parameters even when it starts after the shopper stepped in), sleeps in a WaitSet until
+//! the consumer announces new parameters, and prints what it receives.
+//!
+//! ```text
+//! cargo run --release -p fitroom-shared-types --example simulator -- \
+//!     [--service-root fitroom] [--iceoryx2-prefix P] [--count N]
+//! ```
+
+use fitroom_shared_types::services::{IpcConfig, ServiceNames};
+use fitroom_shared_types::{Joint, Measure, SimulationParameters};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+
+struct Options {
+    ipc: IpcConfig,
+    /// Exit after this many parameter sets (0: run until Ctrl-C).
+    count: u64,
+}
+
+fn parse_options() -> Result<Options, String> {
+    let mut options = Options {
+        ipc: IpcConfig::default(),
+        count: 0,
+    };
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        let mut value = || args.next().ok_or_else(|| format!("{arg} needs a value"));
+        match arg.as_str() {
+            "--service-root" => options.ipc.service_root = value()?,
+            "--iceoryx2-prefix" => options.ipc.iceoryx2_prefix = value()?,
+            "--count" => {
+                options.count = value()?.parse().map_err(|e| format!("--count: {e}"))?;
+            }
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    options.ipc.validate().map_err(|e| e.to_string())?;
+    Ok(options)
+}
+
+fn print(p: &SimulationParameters) {
+    println!(
+        "session {} subject {}: {} frames ({} rejected), {} µs .. {} µs",
+        p.session,
+        p.subject,
+        p.frames_used,
+        p.frames_rejected,
+        p.first_timestamp_us,
+        p.last_timestamp_us
+    );
+    let mm = |m: Measure| {
+        p.body(m)
+            .map_or_else(|| "—".to_owned(), |v| format!("{v:.1} mm"))
+    };
+    println!(
+        "  height {}, shoulder width {}",
+        mm(Measure::Height),
+        mm(Measure::ShoulderWidth)
+    );
+    println!(
+        "  avatar scale {:?}, garment {} scale {:?}",
+        p.avatar_scale,
+        p.garment_id(),
+        p.garment_scale
+    );
+    for joint in Joint::ALL {
+        let s = &p.spheres[joint.index()];
+        if s.radius_mm.is_finite() {
+            println!(
+                "  sphere {:<15} centre [{:7.1}, {:7.1}, {:7.1}] mm, radius {:5.1} mm",
+                joint.name(),
+                s.center_mm[0],
+                s.center_mm[1],
+                s.center_mm[2],
+                s.radius_mm
+            );
+        }
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let options = parse_options()?;
+    let names = ServiceNames::new(&options.ipc.service_root);
+    let node = NodeBuilder::new()
+        .config(&options.ipc.iceoryx2_config()?)
+        .create::<ipc::Service>()?;
+    let parameters = node
+        .service_builder(&ServiceName::new(&names.simulation_parameters())?)
+        .publish_subscribe::<SimulationParameters>()
+        .history_size(1)
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(4)
+        .max_subscribers(options.ipc.max_subscribers)
+        .max_publishers(2)
+        .open_or_create()?;
+    let subscriber = parameters
+        .subscriber_builder()
+        .buffer_size(4)
+        .history_request(1)
+        .create()?;
+    let event = node
+        .service_builder(&ServiceName::new(&names.simulation_parameters_event())?)
+        .event()
+        .open_or_create()?;
+    let listener = event.listener_builder().create()?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>()?;
+    // The consumer announces new parameters, and within a second of this subscriber
+    // appearing delivers the latest ones (history 1) with a notification.
+    let _guard = waitset.attach_notification(&listener)?;
+    println!(
+        "simulator: waiting for parameters on {}",
+        names.simulation_parameters()
+    );
+
+    let mut received = 0u64;
+    loop {
+        match waitset.wait_and_process_once(|_| CallbackProgression::Continue)? {
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => break,
+            _ => {}
+        }
+        listener.try_wait(|_| {})?;
+        while let Some(sample) = subscriber.receive()? {
+            print(sample.payload());
+            received += 1;
+            if options.count > 0 && received >= options.count {
+                return Ok(());
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,464 @@
+//! Supervision of the three processes: spawn each as a child of `fitroom` (the same
+//! binary, hidden subcommands), each in its own process group so a terminal's Ctrl-C
+//! reaches only the launcher; wake on SIGCHLD / SIGTERM / SIGINT and the children's stdout
+//! lines (one channel, no polling); restart a child that died, with exponential back-off;
+//! on shutdown SIGTERM every child, SIGKILL what is left after the grace period, and
+//! remove the iceoryx2 resources of every dead node.
+
+use std::collections::VecDeque;
+use std::ffi::OsString;
+use std::io::BufRead;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use fitroom_shared_types::services::remove_dead_nodes;
+use signal_hook::consts::{SIGCHLD, SIGINT, SIGKILL, SIGTERM};
+
+/// One of the three pipeline processes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Role {
+    Producer,
+    Processor,
+    Consumer,
+}
+
+impl Role {
+    /// The hidden subcommand that runs this process.
+    #[must_use]
+    pub const fn subcommand(self) -> &'static str {
+        match self {
+            Role::Producer => "producer",
+            Role::Processor => "processor",
+            Role::Consumer => "consumer",
+        }
+    }
+}
+
+impl std::fmt::Display for Role {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.subcommand())
+    }
+}
+
+/// How to start one child.
+#[derive(Clone, Debug)]
+pub struct ChildSpec {
+    pub role: Role,
+    /// Arguments after the subcommand.
+    pub args: Vec<OsString>,
+    /// Pipe the child's stdout to the launcher as [`Event::Line`]s.
+    pub capture_stdout: bool,
+}
+
+/// What woke the launcher.
+#[derive(Debug)]
+pub enum Event {
+    /// SIGTERM or SIGINT.
+    Terminate,
+    /// A child exited (or was killed).
+    Exited { role: Role, status: ExitStatus },
+    /// A line of a captured child's stdout.
+    Line { role: Role, line: String },
+    /// The deadline passed.
+    Timeout,
+}
+
+enum Raw {
+    Signal(i32),
+    Line(Role, String),
+}
+
+struct Slot {
+    spec: ChildSpec,
+    child: Option<Child>,
+    started: Instant,
+    backoff: Duration,
+    restart_at: Option<Instant>,
+    restarts: u32,
+}
+
+/// The first restart waits this long; each further one twice as long, up to
+/// [`MAX_BACKOFF`]; a child that ran for [`STABLE_AFTER`] starts again from here.
+pub const MIN_BACKOFF: Duration = Duration::from_millis(100);
+pub const MAX_BACKOFF: Duration = Duration::from_secs(5);
+pub const STABLE_AFTER: Duration = Duration::from_secs(10);
+
+/// The launcher's children and its event channel.
+pub struct Supervisor {
+    exe: PathBuf,
+    /// Arguments every child gets (config file, service root, iceoryx2 prefix).
+    common_args: Vec<OsString>,
+    iceoryx2_config: iceoryx2::config::Config,
+    tx: Sender<Raw>,
+    rx: Receiver<Raw>,
+    pending: VecDeque<Event>,
+    slots: Vec<Slot>,
+    signals: signal_hook::iterator::Handle,
+}
+
+impl std::fmt::Debug for Supervisor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Supervisor")
+            .field("children", &self.slots.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// The next back-off after `current`.
+#[must_use]
+pub fn next_backoff(current: Duration) -> Duration {
+    (current * 2).clamp(MIN_BACKOFF, MAX_BACKOFF)
+}
+
+impl Supervisor {
+    /// Installs the signal handlers (SIGTERM, SIGINT, SIGCHLD) and cleans up the resources
+    /// of dead nodes a previous run left (a kiosk that lost power starts clean).
+    pub fn new(
+        common_args: Vec<OsString>,
+        iceoryx2_config: iceoryx2::config::Config,
+    ) -> anyhow::Result<Self> {
+        let exe = std::env::current_exe().context("cannot find the fitroom executable")?;
+        let (tx, rx) = channel();
+        let mut signals = signal_hook::iterator::Signals::new([SIGTERM, SIGINT, SIGCHLD])
+            .context("cannot install the signal handlers")?;
+        let handle = signals.handle();
+        let signal_tx = tx.clone();
+        std::thread::Builder::new()
+            .name("signals".to_owned())
+            .spawn(move || {
+                for signal in signals.forever() {
+                    if signal_tx.send(Raw::Signal(signal)).is_err() {
+                        break;
+                    }
+                }
+            })
+            .context("cannot start the signal thread")?;
+        let supervisor = Self {
+            exe,
+            common_args,
+            iceoryx2_config,
+            tx,
+            rx,
+            pending: VecDeque::new(),
+            slots: Vec::new(),
+            signals: handle,
+        };
+        supervisor.cleanup_dead_nodes();
+        Ok(supervisor)
+    }
+
+    /// Removes the iceoryx2 resources of every dead fitroom node (iceoryx2's dead-node
+    /// cleanup); returns how many were removed.
+    pub fn cleanup_dead_nodes(&self) -> usize {
+        match remove_dead_nodes(&self.iceoryx2_config, "fitroom") {
+            Ok(report) => {
+                if report.removed + report.failed > 0 {
+                    tracing::info!(
+                        removed = report.removed,
+                        failed = report.failed,
+                        "removed the stale resources of dead nodes"
+                    );
+                }
+                report.removed
+            }
+            Err(e) => {
+                tracing::warn!("cannot list iceoryx2 nodes: {e:?}");
+                0
+            }
+        }
+    }
+
+    /// Starts a child and keeps it supervised.
+    pub fn spawn(&mut self, spec: ChildSpec) -> anyhow::Result<()> {
+        let child = self.start(&spec)?;
+        self.slots.push(Slot {
+            spec,
+            child: Some(child),
+            started: Instant::now(),
+            backoff: MIN_BACKOFF,
+            restart_at: None,
+            restarts: 0,
+        });
+        Ok(())
+    }
+
+    fn start(&self, spec: &ChildSpec) -> anyhow::Result<Child> {
+        let mut command = Command::new(&self.exe);
+        command
+            .arg(spec.role.subcommand())
+            .args(&self.common_args)
+            .args(&spec.args)
+            .stdin(Stdio::null())
+            .stdout(if spec.capture_stdout {
+                Stdio::piped()
+            } else {
+                Stdio::inherit()
+            })
+            .stderr(Stdio::inherit())
+            .process_group(0);
+        let mut child = command
+            .spawn()
+            .with_context(|| format!("cannot start the {}", spec.role))?;
+        tracing::info!(role = %spec.role, pid = child.id(), "started");
+        if let Some(stdout) = child.stdout.take() {
+            let tx = self.tx.clone();
+            let role = spec.role;
+            std::thread::Builder::new()
+                .name(format!("{role}-stdout"))
+                .spawn(move || {
+                    for line in std::io::BufReader::new(stdout).lines() {
+                        let Ok(line) = line else { break };
+                        if tx.send(Raw::Line(role, line)).is_err() {
+                            break;
+                        }
+                    }
+                })
+                .context("cannot start a stdout reader")?;
+        }
+        Ok(child)
+    }
+
+    /// True while any child runs.
+    #[must_use]
+    pub fn any_running(&self) -> bool {
+        self.slots.iter().any(|s| s.child.is_some())
+    }
+
+    /// Waits for the next event, at most until `deadline`. Scheduled restarts
+    /// ([`Self::schedule_restart`]) happen here when due.
+    pub fn next_event(&mut self, deadline: Option<Instant>) -> Event {
+        loop {
+            if let Some(event) = self.pending.pop_front() {
+                return event;
+            }
+            self.restart_due();
+            let now = Instant::now();
+            let wake = [deadline, self.next_restart()].into_iter().flatten().min();
+            let raw = match wake {
+                Some(at) if at <= now => {
+                    if deadline.is_some_and(|d| d <= now) {
+                        return Event::Timeout;
+                    }
+                    continue;
+                }
+                Some(at) => match self.rx.recv_timeout(at - now) {
+                    Ok(raw) => raw,
+                    Err(RecvTimeoutError::Timeout) => continue,
+                    Err(RecvTimeoutError::Disconnected) => return Event::Terminate,
+                },
+                None => match self.rx.recv() {
+                    Ok(raw) => raw,
+                    Err(_) => return Event::Terminate,
+                },
+            };
+            match raw {
+                Raw::Signal(SIGCHLD) => self.reap(),
+                Raw::Signal(_) => return Event::Terminate,
+                Raw::Line(role, line) => return Event::Line { role, line },
+            }
+        }
+    }
+
+    fn reap(&mut self) {
+        for slot in &mut self.slots {
+            let Some(child) = slot.child.as_mut() else {
+                continue;
+            };
+            match child.try_wait() {
+                Ok(Some(status)) => {
+                    slot.child = None;
+                    tracing::info!(role = %slot.spec.role, %status, "exited");
+                    self.pending.push_back(Event::Exited {
+                        role: slot.spec.role,
+                        status,
+                    });
+                }
+                Ok(None) => {}
+                Err(e) => tracing::warn!(role = %slot.spec.role, "cannot wait for a child: {e}"),
+            }
+        }
+    }
+
+    /// Schedules the restart of the exited child `role` after its back-off (logged).
+    pub fn schedule_restart(&mut self, role: Role) {
+        let Some(slot) = self.slots.iter_mut().find(|s| s.spec.role == role) else {
+            return;
+        };
+        if slot.started.elapsed() >= STABLE_AFTER {
+            slot.backoff = MIN_BACKOFF;
+        }
+        let delay = slot.backoff;
+        slot.backoff = next_backoff(slot.backoff);
+        slot.restart_at = Some(Instant::now() + delay);
+        tracing::warn!(
+            %role,
+            delay_ms = u64::try_from(delay.as_millis()).unwrap_or(u64::MAX),
+            restarts = slot.restarts,
+            "restarting after back-off"
+        );
+    }
+
+    fn next_restart(&self) -> Option<Instant> {
+        self.slots.iter().filter_map(|s| s.restart_at).min()
+    }
+
+    fn restart_due(&mut self) {
+        let now = Instant::now();
+        let due: Vec<usize> = self
+            .slots
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.restart_at.is_some_and(|at| at <= now))
+            .map(|(i, _)| i)
+            .collect();
+        if due.is_empty() {
+            return;
+        }
+        // The dead child's shared memory and files go before its successor starts.
+        self.cleanup_dead_nodes();
+        for i in due {
+            let spec = self.slots[i].spec.clone();
+            match self.start(&spec) {
+                Ok(child) => {
+                    let slot = &mut self.slots[i];
+                    slot.child = Some(child);
+                    slot.started = Instant::now();
+                    slot.restart_at = None;
+                    slot.restarts += 1;
+                }
+                Err(e) => {
+                    tracing::error!("{e:#}");
+                    self.schedule_restart(spec.role);
+                }
+            }
+        }
+    }
+
+    /// Sends `signal` to the process group of every running child.
+    fn signal_all(&self, signal: i32) {
+        for slot in &self.slots {
+            if let Some(child) = &slot.child {
+                send_signal_to_group(child.id(), signal);
+            }
+        }
+    }
+
+    /// Stops every child: SIGTERM, up to `grace` for them to exit, then SIGKILL; then
+    /// removes the iceoryx2 resources of every dead node. Returns the exit statuses seen.
+    pub fn shutdown(&mut self, grace: Duration) -> Vec<(Role, ExitStatus)> {
+        for slot in &mut self.slots {
+            slot.restart_at = None;
+        }
+        let mut statuses = Vec::new();
+        for event in self.pending.drain(..) {
+            if let Event::Exited { role, status } = event {
+                statuses.push((role, status));
+            }
+        }
+        self.signal_all(SIGTERM);
+        let deadline = Instant::now() + grace;
+        while self.any_running() {
+            let now = Instant::now();
+            if now >= deadline {
+                break;
+            }
+            match self.rx.recv_timeout(deadline - now) {
+                Ok(Raw::Signal(SIGCHLD)) => self.reap(),
+                Ok(_) => {}
+                Err(RecvTimeoutError::Timeout) => break,
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+        }
+        self.reap();
+        for slot in &mut self.slots {
+            if let Some(mut child) = slot.child.take() {
+                tracing::warn!(role = %slot.spec.role, "did not stop in time: SIGKILL");
+                send_signal_to_group(child.id(), SIGKILL);
+                match child.wait() {
+                    Ok(status) => statuses.push((slot.spec.role, status)),
+                    Err(e) => tracing::warn!("cannot wait for the {}: {e}", slot.spec.role),
+                }
+            }
+        }
+        for event in self.pending.drain(..) {
+            if let Event::Exited { role, status } = event {
+                statuses.push((role, status));
+            }
+        }
+        self.cleanup_dead_nodes();
+        statuses
+    }
+}
+
+impl Drop for Supervisor {
+    fn drop(&mut self) {
+        // Never leave a child behind, whatever path led here.
+        for slot in &mut self.slots {
+            if let Some(mut child) = slot.child.take() {
+                send_signal_to_group(child.id(), SIGKILL);
+                let _ = child.wait();
+            }
+        }
+        self.signals.close();
+    }
+}
+
+/// Sends `signal` to the process group `pid` leads (each child leads its own).
+fn send_signal_to_group(pid: u32, signal: i32) {
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return;
+    };
+    // SAFETY: kill(2) has no memory effects; a negative pid names the child's process
+    // group, which the launcher created (`process_group(0)`) and has not yet reaped.
+    let rc = unsafe { libc::kill(-pid, signal) };
+    if rc != 0 {
+        tracing::debug!(
+            pid,
+            signal,
+            "kill failed: {}",
+            std::io::Error::last_os_error()
+        );
+    }
+}
+
+/// A readable description of how a child ended.
+#[must_use]
+pub fn describe(status: ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exit code {code}"),
+        (None, Some(signal)) => format!("signal {signal}"),
+        _ => status.to_string(),
+    }
+}
+
+/// Fails with the role and status of a child that did not exit 0.
+pub fn check_success(role: Role, status: ExitStatus) -> anyhow::Result<()> {
+    if status.success() {
+        Ok(())
+    } else {
+        Err(anyhow!("the {role} failed ({})", describe(status)))
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backoff_doubles_from_100_ms_and_stops_at_5_s() {
+        let mut d = MIN_BACKOFF;
+        let mut seen = vec![d];
+        for _ in 0..8 {
+            d = next_backoff(d);
+            seen.push(d);
+        }
+        assert_eq!(seen[1], Duration::from_millis(200));
+        assert_eq!(seen[5], Duration::from_millis(3200));
+        assert_eq!(*seen.last().unwrap_or(&Duration::ZERO), MAX_BACKOFF);
+    }
+}

@@ -1,0 +1,657 @@
+//! End-to-end tests of the three real processes, started through the `fitroom` launcher.
+//!
+//! Every test gets its own iceoryx2 prefix (`global.prefix`) and service root, so tests run
+//! in parallel and never see each other or a kiosk on the same machine. Every process a
+//! test starts is stopped by a Drop guard (the launcher, then any child of that prefix),
+//! and every wait has a deadline, so a failing test never hangs CI.
+
+#![allow(clippy::unwrap_used)]
+
+use std::io::{BufRead, Read};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use fitroom_consumer::{ConsumerConfig, SessionTracker};
+use fitroom_processor::{FrameProcessor, ProcessorConfig};
+use fitroom_producer::recording::{RecordingReader, RecordingWriter};
+use fitroom_producer::source::FrameSource;
+use fitroom_producer::synthetic::{Shopper, SyntheticConfig, SyntheticSensor};
+use fitroom_shared_types::parameters::SimulationParametersJson;
+use fitroom_shared_types::services::{IpcConfig, ServiceNames};
+use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, frame_payload_len};
+use iceoryx2::node::NodeState;
+use iceoryx2::prelude::*;
+
+// ---- isolation and clean-up -----------------------------------------------------------
+
+/// At most two pipelines run at once: each renders and measures 30 frames a second, and
+/// the machine has two cores.
+static PIPELINES: (Mutex<u32>, Condvar) = (Mutex::new(0), Condvar::new());
+
+struct PipelineSlot;
+
+impl PipelineSlot {
+    fn take() -> Self {
+        let (lock, cv) = &PIPELINES;
+        let mut running = lock.lock().unwrap_or_else(|e| e.into_inner());
+        while *running >= 2 {
+            running = cv.wait(running).unwrap_or_else(|e| e.into_inner());
+        }
+        *running += 1;
+        PipelineSlot
+    }
+}
+
+impl Drop for PipelineSlot {
+    fn drop(&mut self) {
+        let (lock, cv) = &PIPELINES;
+        let mut running = lock.lock().unwrap_or_else(|e| e.into_inner());
+        *running -= 1;
+        cv.notify_one();
+    }
+}
+
+/// This test's iceoryx2 prefix and service root.
+#[derive(Clone, Debug)]
+struct Isolation {
+    prefix: String,
+    root: String,
+}
+
+impl Isolation {
+    fn new(name: &str) -> Self {
+        static NEXT: AtomicU32 = AtomicU32::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let id = format!("{}{}{n}", std::process::id(), &name[..name.len().min(6)]);
+        Self {
+            prefix: format!("fitroomt{id}_"),
+            root: format!("fitroom-test-{id}"),
+        }
+    }
+
+    fn args(&self) -> [String; 4] {
+        [
+            "--service-root".to_owned(),
+            self.root.clone(),
+            "--iceoryx2-prefix".to_owned(),
+            self.prefix.clone(),
+        ]
+    }
+
+    fn iceoryx2_config(&self) -> iceoryx2::config::Config {
+        IpcConfig {
+            service_root: self.root.clone(),
+            iceoryx2_prefix: self.prefix.clone(),
+            ..IpcConfig::default()
+        }
+        .iceoryx2_config()
+        .unwrap()
+    }
+
+    /// Pids of the running pipeline processes of this test (`role`: producer, ...).
+    fn pids(&self, role: &str) -> Vec<i32> {
+        let mut pids = Vec::new();
+        let Ok(entries) = std::fs::read_dir("/proc") else {
+            return pids;
+        };
+        for entry in entries.flatten() {
+            let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+                continue;
+            };
+            let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+                continue;
+            };
+            let args: Vec<String> = cmdline
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            if args.get(1).map(String::as_str) == Some(role) && args.contains(&self.prefix) {
+                pids.push(pid);
+            }
+        }
+        pids
+    }
+
+    fn all_pids(&self) -> Vec<i32> {
+        ["producer", "processor", "consumer"]
+            .iter()
+            .flat_map(|r| self.pids(r))
+            .collect()
+    }
+
+    /// Files of this run in /dev/shm and the iceoryx2 directory, except iceoryx2's
+    /// per-prefix node counter (`*.global_mgmt`), which iceoryx2 keeps by design.
+    fn resources(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        collect_files(Path::new("/dev/shm"), &self.prefix, &mut found);
+        collect_files(Path::new("/tmp/iceoryx2"), &self.prefix, &mut found);
+        found.retain(|p| !p.to_string_lossy().ends_with(".global_mgmt"));
+        found
+    }
+
+    fn dead_nodes(&self) -> usize {
+        let mut dead = 0;
+        Node::<ipc::Service>::list(&self.iceoryx2_config(), |state| {
+            if matches!(state, NodeState::Dead(_)) {
+                dead += 1;
+            }
+            CallbackProgression::Continue
+        })
+        .unwrap();
+        dead
+    }
+}
+
+impl Drop for Isolation {
+    fn drop(&mut self) {
+        for pid in self.all_pids() {
+            signal(pid, libc::SIGKILL);
+        }
+        // Nothing of this prefix runs any more, so iceoryx2's per-prefix node counter
+        // can go too (the rest went with the nodes).
+        let config = self.iceoryx2_config();
+        let _ = fitroom_shared_types::services::remove_dead_nodes(&config, "");
+        // SAFETY: every process of this unique prefix has been killed above; no other
+        // process uses this iceoryx2 domain.
+        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) };
+    }
+}
+
+fn collect_files(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            collect_files(&path, prefix, found);
+        } else if entry.file_name().to_string_lossy().contains(prefix) {
+            found.push(path);
+        }
+    }
+}
+
+fn signal(pid: i32, sig: i32) {
+    // SAFETY: kill(2) has no memory effects; the pid is one of this test's processes.
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}
+
+/// The launcher, killed (with its children) when the guard drops.
+struct Launcher {
+    child: Child,
+}
+
+impl Launcher {
+    fn start(args: &[String], stdout: Stdio) -> Self {
+        let child = Command::new(env!("CARGO_BIN_EXE_fitroom"))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(Stdio::inherit())
+            .process_group(0)
+            .spawn()
+            .unwrap();
+        Self { child }
+    }
+
+    fn pid(&self) -> i32 {
+        i32::try_from(self.child.id()).unwrap()
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Some(status);
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Launcher {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            signal(self.pid(), libc::SIGTERM);
+            if self.wait(Duration::from_secs(3)).is_none() {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+            }
+        }
+    }
+}
+
+/// Waits until `f` holds, failing the test after `timeout`.
+fn eventually(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !f() {
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {timeout:?}: {what}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn read_lines(path: &Path) -> Vec<SimulationParametersJson> {
+    let Ok(file) = std::fs::File::open(path) else {
+        return Vec::new();
+    };
+    std::io::BufReader::new(file)
+        .lines()
+        .map_while(Result::ok)
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(&l).unwrap())
+        .collect()
+}
+
+/// A short kiosk script: shoppers of 45 frames with 10 empty frames between, repeating.
+fn kiosk_config(dir: &Path, isolation: &Isolation) -> PathBuf {
+    let path = dir.join("fitroom.toml");
+    let text = format!(
+        r#"
+[source.synthetic]
+gap-frames = 10
+repeat = true
+[[source.synthetic.shoppers]]
+sex = "male"
+row = 0
+frames = 45
+label = 1
+[[source.synthetic.shoppers]]
+sex = "female"
+row = 3
+frames = 45
+label = 2
+
+[ipc]
+service-root = "{}"
+iceoryx2-prefix = "{}"
+"#,
+        isolation.root, isolation.prefix
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+// ---- the tests --------------------------------------------------------------------------
+
+fn short_script() -> SyntheticConfig {
+    SyntheticConfig {
+        shoppers: vec![
+            Shopper {
+                frames: 40,
+                label: 1,
+                ..Shopper::default()
+            },
+            Shopper {
+                sex: fitroom_producer::anthropometry::Sex::Female,
+                row: 2,
+                frames: 40,
+                label: 2,
+                ..Shopper::default()
+            },
+        ],
+        gap_frames: 10,
+        ..SyntheticConfig::default()
+    }
+}
+
+#[test]
+fn replay_gives_the_contract_3_lines_the_libraries_compute_in_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recording = tmp.path().join("recording");
+    {
+        let mut sensor = SyntheticSensor::new(short_script()).unwrap();
+        let k = sensor.intrinsics();
+        let mut writer = RecordingWriter::create(&recording, k, 1.0, 30).unwrap();
+        let mut header = FrameHeader::default();
+        let mut depth = vec![0u16; k.pixel_count()];
+        let mut labels = vec![0u8; k.pixel_count()];
+        while sensor
+            .next_frame(&mut header, &mut depth, &mut labels)
+            .unwrap()
+        {
+            writer.write_frame(&header, &depth, &labels).unwrap();
+        }
+        assert_eq!(writer.finish().unwrap(), 100);
+    }
+
+    // In process: the same frames through the same libraries.
+    let mut expected = Vec::new();
+    {
+        let mut reader = RecordingReader::open(&recording).unwrap();
+        let k = reader.intrinsics();
+        let mut processor = FrameProcessor::new(ProcessorConfig::default()).unwrap();
+        let mut tracker = SessionTracker::new(ConsumerConfig::default()).unwrap();
+        let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
+        let mut header = FrameHeader::default();
+        let mut frame_id = 0;
+        loop {
+            let (depth, labels) =
+                fitroom_shared_types::split_frame_mut(&mut payload, k.width, k.height).unwrap();
+            if !reader.next_frame(&mut header, depth, labels).unwrap() {
+                break;
+            }
+            header.frame_id = frame_id;
+            frame_id += 1;
+            let mut m =
+                FrameMeasurement::empty(header.frame_id, header.timestamp_us, header.subject);
+            processor.process(FrameView::new(&header, &payload).unwrap(), &mut m);
+            for p in tracker.push(&m) {
+                expected.push(p.to_json_line());
+            }
+        }
+        let mut end = FrameMeasurement::empty(frame_id, 0, 0);
+        end.flags = fitroom_shared_types::MEASUREMENT_FLAG_END_OF_STREAM;
+        for p in tracker.push(&end) {
+            expected.push(p.to_json_line());
+        }
+    }
+    assert!(
+        expected.len() >= 2,
+        "the script should give each shopper a window: {expected:?}"
+    );
+
+    let _slot = PipelineSlot::take();
+    let isolation = Isolation::new("replay");
+    let output = tmp.path().join("parameters.jsonl");
+    let mut args = vec![
+        "replay".to_owned(),
+        recording.display().to_string(),
+        "--output".to_owned(),
+        output.display().to_string(),
+        "--timeout-s".to_owned(),
+        "90".to_owned(),
+    ];
+    args.extend(isolation.args());
+    let mut launcher = Launcher::start(&args, Stdio::null());
+    let status = launcher
+        .wait(Duration::from_secs(120))
+        .expect("replay did not finish");
+    assert!(status.success(), "replay failed: {status}");
+    let actual: Vec<String> = std::fs::read_to_string(&output)
+        .unwrap()
+        .lines()
+        .map(str::to_owned)
+        .collect();
+    assert_eq!(actual, expected);
+    assert!(isolation.all_pids().is_empty());
+    assert_eq!(isolation.resources(), Vec::<PathBuf>::new());
+}
+
+#[test]
+fn replay_of_a_malformed_recording_fails_before_any_process_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recording = tmp.path().join("broken");
+    std::fs::create_dir_all(&recording).unwrap();
+    std::fs::write(
+        recording.join("camera.json"),
+        "{\"format\": \"fitroom-recording\"}",
+    )
+    .unwrap();
+    std::fs::write(recording.join("frames.jsonl"), "").unwrap();
+    let isolation = Isolation::new("broken");
+    let mut args = vec!["replay".to_owned(), recording.display().to_string()];
+    args.extend(isolation.args());
+    let output = Command::new(env!("CARGO_BIN_EXE_fitroom"))
+        .args(&args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("camera.json"), "{stderr}");
+    assert!(
+        !stderr.contains("started"),
+        "a process was started: {stderr}"
+    );
+    assert!(isolation.resources().is_empty());
+}
+
+#[test]
+fn demo_exits_0_with_three_sessions_of_parameters() {
+    let _slot = PipelineSlot::take();
+    let isolation = Isolation::new("demo");
+    let mut args = vec!["demo".to_owned()];
+    args.extend(isolation.args());
+    let mut launcher = Launcher::start(&args, Stdio::piped());
+    let mut stdout = launcher.child.stdout.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = stdout.read_to_string(&mut text);
+        text
+    });
+    let status = launcher
+        .wait(Duration::from_secs(90))
+        .expect("the demo did not finish");
+    let text = reader.join().unwrap();
+    assert!(status.success(), "demo failed: {status}\n{text}");
+    assert!(text.contains("3 sessions of parameters"), "{text}");
+    for label in 1..=3 {
+        assert!(text.contains(&format!("Shopper {label} ")), "{text}");
+    }
+    assert_eq!(text.matches("body height").count(), 3, "{text}");
+    assert!(isolation.all_pids().is_empty());
+}
+
+#[test]
+fn killed_processor_is_restarted_and_the_next_session_still_arrives() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("kill9");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let output = tmp.path().join("parameters.jsonl");
+    let args = vec![
+        "run".to_owned(),
+        "--config".to_owned(),
+        config.display().to_string(),
+        "--output".to_owned(),
+        output.display().to_string(),
+    ];
+    let mut launcher = Launcher::start(&args, Stdio::null());
+    eventually(
+        "a first session's parameters",
+        Duration::from_secs(40),
+        || !read_lines(&output).is_empty(),
+    );
+    let killed = isolation.pids("processor");
+    assert_eq!(killed.len(), 1);
+    let last_session_before = read_lines(&output).iter().map(|p| p.session).max().unwrap();
+    signal(killed[0], libc::SIGKILL);
+
+    eventually("a restarted processor", Duration::from_secs(10), || {
+        let now = isolation.pids("processor");
+        now.len() == 1 && now[0] != killed[0]
+    });
+    eventually(
+        "the killed node's resources removed",
+        Duration::from_secs(10),
+        || isolation.dead_nodes() == 0,
+    );
+    eventually(
+        "a later session's parameters",
+        Duration::from_secs(40),
+        || {
+            read_lines(&output)
+                .iter()
+                .any(|p| p.session > last_session_before)
+        },
+    );
+    signal(launcher.pid(), libc::SIGTERM);
+    let status = launcher.wait(Duration::from_secs(5)).expect("no shutdown");
+    assert!(status.success(), "{status}");
+    assert!(isolation.all_pids().is_empty());
+    assert_eq!(isolation.resources(), Vec::<PathBuf>::new());
+}
+
+#[test]
+fn sigterm_stops_every_process_within_a_second_and_leaves_no_resources() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("sigterm");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let output = tmp.path().join("parameters.jsonl");
+    let args = vec![
+        "run".to_owned(),
+        "--config".to_owned(),
+        config.display().to_string(),
+        "--output".to_owned(),
+        output.display().to_string(),
+    ];
+    let mut launcher = Launcher::start(&args, Stdio::null());
+    eventually("parameters flowing", Duration::from_secs(40), || {
+        !read_lines(&output).is_empty()
+    });
+    let children = isolation.all_pids();
+    assert_eq!(children.len(), 3, "{children:?}");
+    assert!(
+        !isolation.resources().is_empty(),
+        "the pipeline holds shared memory"
+    );
+
+    let sent = Instant::now();
+    signal(launcher.pid(), libc::SIGTERM);
+    eventually("every child to exit", Duration::from_secs(1), || {
+        isolation.all_pids().is_empty()
+    });
+    let status = launcher
+        .wait(Duration::from_secs(2))
+        .expect("the launcher did not exit");
+    assert!(status.success(), "{status}");
+    eprintln!("all processes stopped {:?} after SIGTERM", sent.elapsed());
+    assert_eq!(isolation.resources(), Vec::<PathBuf>::new());
+}
+
+/// Frames the producer published in `window`, seen by a subscriber of our own.
+fn frames_published_during(isolation: &Isolation, window: Duration) -> u64 {
+    let node = NodeBuilder::new()
+        .config(&isolation.iceoryx2_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let names = ServiceNames::new(&isolation.root);
+    let service = node
+        .service_builder(&ServiceName::new(&names.frames()).unwrap())
+        .publish_subscribe::<[u16]>()
+        .user_header::<FrameHeader>()
+        .open()
+        .unwrap();
+    let subscriber = service.subscriber_builder().create().unwrap();
+    let deadline = Instant::now() + window;
+    let (mut first, mut last) = (None, 0);
+    while Instant::now() < deadline {
+        while let Some(sample) = subscriber.receive().unwrap() {
+            let id = sample.user_header().frame_id;
+            first.get_or_insert(id);
+            last = id;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    first.map_or(0, |f| last.saturating_sub(f))
+}
+
+#[test]
+fn stuck_or_killed_consumer_never_stalls_the_producer_in_live_mode() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("stuck");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let output = tmp.path().join("parameters.jsonl");
+    let args = vec![
+        "run".to_owned(),
+        "--config".to_owned(),
+        config.display().to_string(),
+        "--output".to_owned(),
+        output.display().to_string(),
+    ];
+    let _launcher = Launcher::start(&args, Stdio::null());
+    eventually("parameters flowing", Duration::from_secs(40), || {
+        !read_lines(&output).is_empty()
+    });
+    let consumer = isolation.pids("consumer");
+    assert_eq!(consumer.len(), 1);
+
+    // 30 fps: about 60 frames in 2 s; a stalled producer would publish none.
+    signal(consumer[0], libc::SIGSTOP);
+    let while_stopped = frames_published_during(&isolation, Duration::from_secs(2));
+    assert!(
+        while_stopped >= 30,
+        "{while_stopped} frames while the consumer was stopped"
+    );
+
+    signal(consumer[0], libc::SIGKILL);
+    let after_kill = frames_published_during(&isolation, Duration::from_secs(2));
+    assert!(
+        after_kill >= 30,
+        "{after_kill} frames after the consumer was killed"
+    );
+}
+
+#[test]
+fn late_joining_simulator_gets_the_latest_parameters() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("late");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let output = tmp.path().join("parameters.jsonl");
+    let args = vec![
+        "run".to_owned(),
+        "--config".to_owned(),
+        config.display().to_string(),
+        "--output".to_owned(),
+        output.display().to_string(),
+    ];
+    let _launcher = Launcher::start(&args, Stdio::null());
+    eventually("parameters flowing", Duration::from_secs(40), || {
+        !read_lines(&output).is_empty()
+    });
+
+    // Subscribes the way shared-types/examples/simulator.rs does, after the emission.
+    let node = NodeBuilder::new()
+        .config(&isolation.iceoryx2_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let names = ServiceNames::new(&isolation.root);
+    let service = node
+        .service_builder(&ServiceName::new(&names.simulation_parameters()).unwrap())
+        .publish_subscribe::<fitroom_shared_types::SimulationParameters>()
+        .open()
+        .unwrap();
+    let subscriber = service
+        .subscriber_builder()
+        .history_request(1)
+        .create()
+        .unwrap();
+    let mut received = None;
+    eventually("the history sample", Duration::from_secs(5), || {
+        if let Some(sample) = subscriber.receive().unwrap() {
+            received = Some(*sample.payload());
+        }
+        received.is_some()
+    });
+    let received = received.unwrap();
+    let lines = read_lines(&output);
+    let latest_sessions: Vec<u64> = lines.iter().map(|p| p.session).collect();
+    assert!(
+        latest_sessions.contains(&received.session),
+        "session {} not among {latest_sessions:?}",
+        received.session
+    );
+    assert_eq!(received.version, fitroom_shared_types::PARAMETERS_VERSION);
+    assert!(
+        received
+            .body(fitroom_shared_types::Measure::Height)
+            .is_some()
+    );
+}
