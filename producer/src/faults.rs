@@ -361,8 +361,10 @@ impl Silhouette {
     }
 }
 
-/// Number of entries of the Gaussian table (indexed by 16 random bits).
-const GAUSS_TABLE_LEN: usize = 1 << 16;
+/// Number of entries of the Gaussian table (indexed by 12 random bits): 16 KiB, so the
+/// per-pixel lookups stay in L1 (a 256 KiB table made the noise pass twice as slow).
+const GAUSS_TABLE_BITS: u32 = 12;
+const GAUSS_TABLE_LEN: usize = 1 << GAUSS_TABLE_BITS;
 
 /// The faults of a [`SensorFaults`] prepared for fast per-frame use.
 #[derive(Clone, Debug)]
@@ -373,6 +375,77 @@ pub struct FaultModel {
     quantised_mm: Vec<u16>,
     /// σ in mm = `noise_mm_per_mm2` · Z², Z in mm.
     noise_mm_per_mm2: f32,
+    /// Noisy, quantised depth for each depth below [`NOISY_TABLE_DEPTHS`] mm and each of
+    /// [`NOISE_LEVELS`] equiprobable noise values: one lookup per pixel. Empty when the
+    /// noise is off.
+    noisy_mm: Vec<u16>,
+}
+
+/// Depths (mm) covered by the fused noise table; deeper readings take the slow path.
+const NOISY_TABLE_DEPTHS: usize = 1 << 14;
+/// Noise values per depth in the fused table (6 random bits).
+const NOISE_LEVEL_BITS: u32 = 6;
+const NOISE_LEVELS: usize = 1 << NOISE_LEVEL_BITS;
+
+fn gaussian_levels_cached() -> &'static [f32; NOISE_LEVELS] {
+    static LEVELS: std::sync::OnceLock<[f32; NOISE_LEVELS]> = std::sync::OnceLock::new();
+    LEVELS.get_or_init(gaussian_levels)
+}
+
+/// The standard normal's quantiles at the centres of `NOISE_LEVELS` equal-probability
+/// bins, rescaled to unit variance: a discrete Gaussian whose σ is exact.
+fn gaussian_levels() -> [f32; NOISE_LEVELS] {
+    // Acklam's rational approximation of the inverse normal CDF (|error| < 1.2e-9).
+    fn inverse_normal(p: f64) -> f64 {
+        const A: [f64; 6] = [
+            -3.969_683_028_665_376e1,
+            2.209_460_984_245_205e2,
+            -2.759_285_104_469_687e2,
+            1.383_577_518_672_69e2,
+            -3.066_479_806_614_716e1,
+            2.506_628_277_459_239,
+        ];
+        const B: [f64; 5] = [
+            -5.447_609_879_822_406e1,
+            1.615_858_368_580_409e2,
+            -1.556_989_798_598_866e2,
+            6.680_131_188_771_972e1,
+            -1.328_068_155_288_572e1,
+        ];
+        const C: [f64; 6] = [
+            -7.784_894_002_430_293e-3,
+            -3.223_964_580_411_365e-1,
+            -2.400_758_277_161_838,
+            -2.549_732_539_343_734,
+            4.374_664_141_464_968,
+            2.938_163_982_698_783,
+        ];
+        const D: [f64; 4] = [
+            7.784_695_709_041_462e-3,
+            3.224_671_290_700_398e-1,
+            2.445_134_137_142_996,
+            3.754_408_661_907_416,
+        ];
+        let tail = |q: f64| {
+            (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+                / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+        };
+        if p < 0.02425 {
+            tail((-2.0 * p.ln()).sqrt())
+        } else if p > 1.0 - 0.02425 {
+            -tail((-2.0 * (1.0 - p).ln()).sqrt())
+        } else {
+            let q = p - 0.5;
+            let r = q * q;
+            (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+                / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+        }
+    }
+    let raw: Vec<f64> = (0..NOISE_LEVELS)
+        .map(|i| inverse_normal((i as f64 + 0.5) / NOISE_LEVELS as f64))
+        .collect();
+    let sd = (raw.iter().map(|g| g * g).sum::<f64>() / NOISE_LEVELS as f64).sqrt();
+    std::array::from_fn(|i| (raw[i] / sd) as f32)
 }
 
 impl FaultModel {
@@ -391,7 +464,7 @@ impl FaultModel {
             gauss.push((r * a.sin()) as f32);
         }
         let q = &config.disparity_quantisation;
-        let quantised_mm = (0..=u16::MAX as u32)
+        let quantised_mm: Vec<u16> = (0..=u16::MAX as u32)
             .map(|z| {
                 if z == 0 || !q.enabled || !q.step_per_m.is_finite() || q.step_per_m <= 0.0 {
                     return z as u16;
@@ -402,18 +475,37 @@ impl FaultModel {
                 (1000.0 / (n * step)).round().clamp(1.0, 65535.0) as u16
             })
             .collect();
+        let noise_mm_per_mm2 = config.depth_noise.coefficient_per_m * 1e-3;
+        let noise_on = config.depth_noise.enabled && noise_mm_per_mm2 > 0.0;
+        let noisy_mm = if noise_on {
+            let levels = gaussian_levels();
+            let mut table = vec![0u16; NOISY_TABLE_DEPTHS * NOISE_LEVELS];
+            // Row 0 stays 0: no reading stays no reading.
+            for z in 1..NOISY_TABLE_DEPTHS {
+                let zf = z as f32;
+                let sigma = noise_mm_per_mm2 * zf * zf;
+                for (r, g) in levels.iter().enumerate() {
+                    let noisy = (zf + sigma * g + 0.5).clamp(1.0, 65535.0) as u16;
+                    table[(z << NOISE_LEVEL_BITS) | r] = quantised_mm[noisy as usize];
+                }
+            }
+            table
+        } else {
+            Vec::new()
+        };
         Self {
             config,
             gauss,
             quantised_mm,
-            noise_mm_per_mm2: config.depth_noise.coefficient_per_m * 1e-3,
+            noise_mm_per_mm2,
+            noisy_mm,
         }
     }
 
     /// A standard normal sample.
     #[inline]
     pub fn gauss(&self, rng: &mut FastRng) -> f32 {
-        self.gauss[(rng.next_u64() >> 48) as usize]
+        self.gauss[(rng.next_u64() >> (64 - GAUSS_TABLE_BITS)) as usize]
     }
 
     /// σ of the depth noise at `depth_mm`, in mm.
@@ -492,27 +584,32 @@ impl FaultModel {
     }
 
     /// Depth noise then disparity quantisation on every pixel with a reading.
+    ///
+    /// The noise is a discrete Gaussian of [`NOISE_LEVELS`] equiprobable values with the
+    /// exact σ(Z); below [`NOISY_TABLE_DEPTHS`] mm noise and quantisation are one fused
+    /// table lookup per pixel, which is what lets the cycle mode reach 1,000 frames/s.
     pub fn apply_noise_and_quantisation(&self, rng: &mut FastRng, depth_mm: &mut [u16]) {
-        let noise = self.config.depth_noise.enabled && self.noise_mm_per_mm2 > 0.0;
-        let quantise = self.config.disparity_quantisation.enabled;
-        if noise {
+        if !self.noisy_mm.is_empty() {
+            let table = &self.noisy_mm[..];
+            let levels = gaussian_levels_cached();
             let k = self.noise_mm_per_mm2;
-            let table = &self.gauss[..];
-            let quantised = &self.quantised_mm[..];
-            // Four 16-bit table indices per 64 random bits.
-            for chunk in depth_mm.chunks_mut(4) {
+            // Ten 6-bit noise levels per 64 random bits.
+            for chunk in depth_mm.chunks_mut(10) {
                 let bits = rng.next_u64();
                 for (j, d) in chunk.iter_mut().enumerate() {
-                    if *d == 0 {
-                        continue;
-                    }
-                    let z = *d as f32;
-                    let g = table[((bits >> (16 * j)) & 0xFFFF) as usize];
-                    let noisy = (z + k * z * z * g + 0.5).clamp(1.0, 65535.0) as u16;
-                    *d = quantised[noisy as usize];
+                    let r =
+                        ((bits >> (NOISE_LEVEL_BITS as usize * j)) as usize) & (NOISE_LEVELS - 1);
+                    let z = *d as usize;
+                    *d = if z < NOISY_TABLE_DEPTHS {
+                        table[(z << NOISE_LEVEL_BITS) | r]
+                    } else {
+                        let zf = z as f32;
+                        let noisy = (zf + k * zf * zf * levels[r] + 0.5).clamp(1.0, 65535.0) as u16;
+                        self.quantised_mm[noisy as usize]
+                    };
                 }
             }
-        } else if quantise {
+        } else if self.config.disparity_quantisation.enabled {
             for d in depth_mm.iter_mut() {
                 *d = self.quantised_mm[*d as usize];
             }
