@@ -23,7 +23,7 @@ use fitroom_shared_types::{
     CameraIntrinsics, JOINT_COUNT, Joint, JointSample, MEASURE_COUNT, Measure, NotMeasuredReason,
 };
 
-use crate::config::{BodyConfig, DirectDepth, ShoulderWidthMethod};
+use crate::config::{BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod};
 use crate::depth_optimization::OptimizedDepth;
 use crate::proportions::ProportionTable;
 
@@ -47,12 +47,24 @@ pub const fn plausible_range_mm(measure: Measure) -> (f32, f32) {
     }
 }
 
+/// The raw frame, for the floor under the subject (the background's readings).
+#[derive(Clone, Copy, Debug)]
+pub struct RawFrame<'a> {
+    /// Row-major depth in units of `depth_unit_mm`; 0 = no reading.
+    pub depth: &'a [u16],
+    pub labels: &'a [u8],
+    pub subject: u8,
+    pub depth_unit_mm: f32,
+}
+
 /// What the measurements read.
 #[derive(Clone, Copy, Debug)]
 pub struct BodyInput<'a> {
     pub depth: &'a OptimizedDepth,
     pub intrinsics: &'a CameraIntrinsics,
     pub joints: &'a [JointSample; JOINT_COUNT],
+    /// Without it, the floor is the lowest subject pixel.
+    pub raw: Option<RawFrame<'a>>,
 }
 
 impl BodyInput<'_> {
@@ -125,20 +137,60 @@ fn extremes(input: &BodyInput<'_>, config: &BodyConfig) -> Result<Extremes, NotM
     let floor_y_mm = if bottom + 1 >= depth.image_height() {
         Err(NotMeasuredReason::FeetCutOff)
     } else {
+        // The lowest pixel's lower edge at the feet's surface (or joint) depth.
         let z = match (
             config.direct_depth,
+            config.floor,
             input.mean_joint(&[Joint::LeftFoot, Joint::RightFoot]),
         ) {
-            (DirectDepth::Joints, Ok(feet)) => feet[2],
+            (DirectDepth::Joints, FloorMethod::LowestPixel, Ok(feet)) => feet[2],
             _ => mean_row_depth(depth, bottom).ok_or(NotMeasuredReason::NoSilhouette)?,
         };
-        Ok(input.y_mm(bottom as f32 + 0.5, z))
+        let edge_y = input.y_mm(bottom as f32 + 0.5, z);
+        Ok(match (config.floor, input.raw) {
+            (FloorMethod::Background, Some(raw)) => {
+                floor_below(input, &raw, bottom, edge_y).unwrap_or(edge_y)
+            }
+            _ => edge_y,
+        })
     };
     Ok(Extremes {
         top_y_mm,
         floor_y_mm,
         top_row: top,
     })
+}
+
+/// Mean Y of the floor: the background readings in the rows just below the lowest
+/// subject row, under the feet's columns (widened a little). `None` when there are none
+/// or they do not lie below the feet's edge (a wall, not a floor).
+fn floor_below(
+    input: &BodyInput<'_>,
+    raw: &RawFrame<'_>,
+    bottom: usize,
+    edge_y: f32,
+) -> Option<f32> {
+    const ROWS: usize = 4;
+    const WIDEN: usize = 8;
+    let (w, h) = (input.depth.image_width(), input.depth.image_height());
+    let (first, last) = input.depth.row_extent(bottom)?;
+    let (u0, u1) = (first.saturating_sub(WIDEN), (last + WIDEN).min(w - 1));
+    let (mut sum, mut n) = (0.0f32, 0u32);
+    for v in bottom + 1..(bottom + 1 + ROWS).min(h) {
+        for u in u0..=u1 {
+            let i = v * w + u;
+            let (Some(&d), Some(&l)) = (raw.depth.get(i), raw.labels.get(i)) else {
+                continue;
+            };
+            if d != 0 && l != raw.subject {
+                sum += input.y_mm(v as f32, f32::from(d) * raw.depth_unit_mm);
+                n += 1;
+            }
+        }
+    }
+    let floor = (n > 0).then(|| sum / n as f32)?;
+    // The floor lies at or below the feet's lowest visible point, not far below it.
+    (floor <= edge_y + 5.0 && floor >= edge_y - 150.0).then_some(floor)
 }
 
 /// Mean optimised depth of the subject pixels of row `v`.
@@ -229,7 +281,7 @@ fn arm_measures(
     if !input.is_subject(hui, hvi) {
         return Err(NotMeasuredReason::NoSilhouette);
     }
-    limb_clear_of_body(input, hui, hvi)?;
+    let midline_u = body_midline_u(input)?;
     // March from the hand along the forearm direction in half-pixel steps.
     let (w, hgt) = (
         input.depth.image_width() as f32,
@@ -245,8 +297,13 @@ fn arm_measures(
         if u < -0.5 || v < -0.5 || u >= w - 0.5 || v >= hgt - 0.5 {
             break;
         }
-        if input.is_subject(u.round() as isize, v.round() as isize) {
+        let (ui, vi) = (u.round() as isize, v.round() as isize);
+        if input.is_subject(ui, vi) {
             last_subject = (u, v);
+            // Every pixel step, the hand must be apart from the body.
+            if (t as usize).is_multiple_of(2) {
+                limb_clear_of_body(input, ui, vi, du, dv, midline_u, h[2])?;
+            }
         } else {
             ended = true;
             break;
@@ -281,7 +338,8 @@ fn arm_measures(
 }
 
 /// Half the width (pixels) of the silhouette through `(u, v)` across direction
-/// `(du, dv)`: the mean of the distances to the edge on both sides.
+/// `(du, dv)`: the nearer of the two edges, so that an elbow resting against the torso
+/// (whose other side merges with the body) still gives its own radius.
 fn perpendicular_half_width_px(
     input: &BodyInput<'_>,
     u: f32,
@@ -292,12 +350,12 @@ fn perpendicular_half_width_px(
     let (pu, pv) = (-dv, du);
     let limit = input.depth.image_width() + input.depth.image_height();
     let mut sides = [0.0f32; 2];
+    // Whole-pixel steps; the edge lies half a step before the first background pixel.
     for (side, sign) in sides.iter_mut().zip([1.0f32, -1.0]) {
-        let mut t = 0.0f32;
         let mut found = false;
-        for _ in 0..2 * limit {
-            let next = t + 0.5;
-            let (x, y) = (u + sign * pu * next, v + sign * pv * next);
+        for k in 1..limit {
+            let t = k as f32;
+            let (x, y) = (u + sign * pu * t, v + sign * pv * t);
             let (xi, yi) = (x.round() as isize, y.round() as isize);
             if xi < 0
                 || yi < 0
@@ -307,36 +365,64 @@ fn perpendicular_half_width_px(
                 return None;
             }
             if !input.is_subject(xi, yi) {
+                *side = t - 0.5;
                 found = true;
                 break;
             }
-            t = next;
         }
         if !found {
             return None;
         }
-        *side = t + 0.25;
     }
-    Some(0.5 * (sides[0] + sides[1]))
+    Some(sides[0].min(sides[1]))
 }
 
-/// An arm whose hand is joined to the torso or legs by subject pixels (no background
-/// between the hand and the body's midline at the hand's row) lies over the body: its
-/// fingertip cannot be told from the body.
-fn limb_clear_of_body(input: &BodyInput<'_>, u: isize, v: isize) -> Result<(), NotMeasuredReason> {
+/// How far across the forearm a hand clear of the body must show background, mm.
+const LIMB_GAP_SEARCH_MM: f32 = 60.0;
+
+/// Image column of the body's midline (torso, hips, neck).
+fn body_midline_u(input: &BodyInput<'_>) -> Result<f32, NotMeasuredReason> {
     let mid = input.mean_joint(&[Joint::Torso, Joint::LeftHip, Joint::RightHip, Joint::Neck])?;
-    let [mu, _] = input.pixel(mid)?;
-    let mu = mu.round() as isize;
-    let gap = if mu > u {
-        (u..=mu).any(|i| !input.is_subject(i, v))
-    } else {
-        (mu..=u).any(|i| !input.is_subject(i, v))
-    };
-    if gap {
-        Ok(())
-    } else {
-        Err(NotMeasuredReason::LimbOverBody)
+    Ok(input.pixel(mid)?[0])
+}
+
+/// A hand joined to the torso or legs by subject pixels lies over the body: its
+/// fingertip cannot be told from the body. From `(u, v)` on the hand, scan across the
+/// forearm direction `(du, dv)`, on the side toward the body's midline, as far as the
+/// midline: an arm apart from the body meets background on the way.
+#[allow(clippy::too_many_arguments)]
+fn limb_clear_of_body(
+    input: &BodyInput<'_>,
+    u: isize,
+    v: isize,
+    du: f32,
+    dv: f32,
+    midline_u: f32,
+    hand_z_mm: f32,
+) -> Result<(), NotMeasuredReason> {
+    // The perpendicular pointing toward the midline (downward on a tie: T-pose).
+    let (mut pu, mut pv) = (-dv, du);
+    let toward = midline_u - u as f32;
+    if pu * toward < 0.0 || (pu.abs() < 1e-3 && pv < 0.0) {
+        (pu, pv) = (-pu, -pv);
     }
+    // Background must show within a short reach (a forearm's width); a gap farther
+    // away (between the legs, say) does not free a hand lying over a thigh.
+    let search_px = if hand_z_mm.is_finite() && hand_z_mm > 0.0 {
+        LIMB_GAP_SEARCH_MM * input.intrinsics.fx / hand_z_mm
+    } else {
+        f32::INFINITY
+    };
+    let reach = toward.abs().min(search_px).max(1.0);
+    let mut t = 1.0f32;
+    while t <= reach {
+        let (x, y) = (u as f32 + pu * t, v as f32 + pv * t);
+        if !input.is_subject(x.round() as isize, y.round() as isize) {
+            return Ok(());
+        }
+        t += 1.0;
+    }
+    Err(NotMeasuredReason::LimbOverBody)
 }
 
 fn distance(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -360,16 +446,17 @@ fn silhouette_width(input: &BodyInput<'_>, a: Joint, b: Joint) -> Result<f32, No
     Ok((r - l) * mid[2] / input.intrinsics.fx)
 }
 
-/// Mean of the estimates that were made (eq. 7), or the reason none was.
-fn mean_of(estimates: &[Result<f32, NotMeasuredReason>]) -> Result<f32, NotMeasuredReason> {
-    let (sum, n) = estimates
+/// Mean of the estimates that were made (eq. 7), each `(value, sigma)` weighted by
+/// `1 / sigma²` (equal sigmas: the plain mean), or the reason none was.
+fn combine(estimates: &[(Result<f32, NotMeasuredReason>, f32)]) -> Result<f32, NotMeasuredReason> {
+    let (sum, weight) = estimates
         .iter()
-        .filter_map(|e| e.ok())
-        .fold((0.0, 0u32), |(s, n), e| (s + e, n + 1));
-    if n == 0 {
-        Err(NotMeasuredReason::NoEstimate)
+        .filter_map(|(e, sigma)| Some((e.ok()?, 1.0 / (sigma * sigma))))
+        .fold((0.0, 0.0), |(s, w), (e, wi)| (s + wi * e, w + wi));
+    if weight > 0.0 {
+        Ok(sum / weight)
     } else {
-        Ok(sum / n as f32)
+        Err(NotMeasuredReason::NoEstimate)
     }
 }
 
@@ -454,17 +541,236 @@ pub fn measure_body(
     }
 
     // Eq. 6–7: the direct measure and every proportion-scaled one that was made.
-    let mut heights = [Err(NotMeasuredReason::NoEstimate); 5];
-    heights[0] = m[Measure::HeightDirect.index()];
-    for (slot, (measure, ratio)) in heights[1..].iter_mut().zip(proportions.height_ratios()) {
-        *slot = m[measure.index()].map(|v| v * ratio);
+    let sigma = |residual: Option<f32>, direct: f32| match config.combine {
+        Combine::Mean => 1.0,
+        Combine::InverseVariance => residual.unwrap_or(direct),
+    };
+    let hs = config.height_direct_sigma_mm;
+    let mut heights = [(Err(NotMeasuredReason::NoEstimate), 1.0); 5];
+    heights[0] = (m[Measure::HeightDirect.index()], sigma(Some(hs), hs));
+    for (slot, (measure, ratio, residual)) in
+        heights[1..].iter_mut().zip(proportions.height_estimates())
+    {
+        *slot = (m[measure.index()].map(|v| v * ratio), sigma(residual, hs));
     }
-    let mut widths = [Err(NotMeasuredReason::NoEstimate); 2];
-    widths[0] = m[Measure::ShoulderWidthDirect.index()];
-    for (slot, (measure, ratio)) in widths[1..].iter_mut().zip(proportions.width_ratios()) {
-        *slot = m[measure.index()].map(|v| v * ratio);
+    let ws = config.shoulder_width_direct_sigma_mm;
+    let mut widths = [(Err(NotMeasuredReason::NoEstimate), 1.0); 2];
+    widths[0] = (m[Measure::ShoulderWidthDirect.index()], sigma(Some(ws), ws));
+    for (slot, (measure, ratio, residual)) in
+        widths[1..].iter_mut().zip(proportions.width_estimates())
+    {
+        *slot = (m[measure.index()].map(|v| v * ratio), sigma(residual, ws));
     }
-    m[Measure::Height.index()] = plausible(Measure::Height, mean_of(&heights));
-    m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, mean_of(&widths));
+    m[Measure::Height.index()] = plausible(Measure::Height, combine(&heights));
+    m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, combine(&widths));
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::depth_optimization::tests::TestFrame;
+
+    const Z: f32 = 2000.0;
+    /// mm per pixel at Z.
+    const MM_PER_PX: f32 = Z / 250.0;
+
+    fn intrinsics() -> CameraIntrinsics {
+        CameraIntrinsics {
+            width: 100,
+            height: 200,
+            fx: 250.0,
+            fy: 250.0,
+            cx: 49.5,
+            cy: 99.5,
+        }
+    }
+
+    /// A box "body" (columns 40..=59, rows 20..=179) with a separate left arm (columns
+    /// 70..=72, rows 60..=130), everything at 2000 mm.
+    fn figure() -> (TestFrame, [JointSample; JOINT_COUNT]) {
+        let mut frame = TestFrame::new(100, 200);
+        frame.rect(40, 59, 20, 179, 2000);
+        frame.rect(70, 72, 60, 130, 2000);
+        let k = intrinsics();
+        let mut joints = [JointSample::default(); JOINT_COUNT];
+        let mut put = |j: Joint, u: f32, v: f32| {
+            joints[j.index()] = JointSample {
+                position_mm: k.point_in_camera(u, v, Z),
+                confidence: 1.0,
+            };
+        };
+        put(Joint::Head, 50.0, 30.0);
+        put(Joint::Neck, 50.0, 40.0);
+        put(Joint::LeftShoulder, 60.0, 40.0);
+        put(Joint::RightShoulder, 40.0, 40.0);
+        put(Joint::Torso, 50.0, 80.0);
+        put(Joint::LeftHip, 45.0, 120.0);
+        put(Joint::RightHip, 55.0, 120.0);
+        put(Joint::LeftElbow, 71.0, 80.0);
+        put(Joint::LeftHand, 71.0, 120.0);
+        put(Joint::LeftFoot, 45.0, 175.0);
+        put(Joint::RightFoot, 55.0, 175.0);
+        (frame, joints)
+    }
+
+    fn config() -> BodyConfig {
+        BodyConfig {
+            hand_joint_past_wrist: 0.0,
+            direct_depth: DirectDepth::Surface,
+            combine: Combine::Mean,
+            ..BodyConfig::default()
+        }
+    }
+
+    fn measure(frame: &TestFrame, joints: &[JointSample; JOINT_COUNT]) -> Measures {
+        let depth = frame.unfiltered();
+        let k = intrinsics();
+        let input = BodyInput {
+            depth: &depth,
+            intrinsics: &k,
+            joints,
+            raw: None,
+        };
+        measure_body(&input, &config(), &ProportionTable::paper_canon().unwrap())
+    }
+
+    fn close(m: &Measures, measure: Measure, expected: f32) {
+        let got = m[measure.index()].unwrap_or_else(|e| panic!("{measure}: {e}"));
+        assert!(
+            (got - expected).abs() < 0.05,
+            "{measure}: {got}, expected {expected}"
+        );
+    }
+
+    #[test]
+    fn measures_a_hand_made_figure_in_mm() {
+        let (frame, joints) = figure();
+        let m = measure(&frame, &joints);
+        // Rows 20..=179: edges at 19.5 and 179.5.
+        close(&m, Measure::HeightDirect, 160.0 * MM_PER_PX);
+        // Head joint 10.5 px below the top edge.
+        close(&m, Measure::HeadHeight, 2.0 * 10.5 * MM_PER_PX);
+        close(&m, Measure::HeadWidth, 20.0 * MM_PER_PX);
+        close(&m, Measure::HipHeight, 59.5 * MM_PER_PX);
+        // Elbow (row 80) to the arm's end edge (130.5) plus the arm's half-width 1.5 px.
+        close(&m, Measure::ElbowFingertip, (50.5 + 1.5) * MM_PER_PX);
+        close(&m, Measure::WristFingertip, 10.5 * MM_PER_PX);
+        close(&m, Measure::ShoulderWidthDirect, 20.0 * MM_PER_PX + 40.0);
+        close(&m, Measure::HipWidth, 20.0 * MM_PER_PX);
+        close(&m, Measure::TorsoHeight, 80.0 * MM_PER_PX);
+        // Eq. 6–7 with the 7-head canon.
+        let heights = [
+            160.0 * MM_PER_PX,
+            7.0 * 21.0 * MM_PER_PX,
+            1.75 * 59.5 * MM_PER_PX,
+            3.5 * 52.0 * MM_PER_PX,
+            7.0 * 10.5 * MM_PER_PX,
+        ];
+        close(&m, Measure::Height, heights.iter().sum::<f32>() / 5.0);
+        close(
+            &m,
+            Measure::ShoulderWidth,
+            (20.0 * MM_PER_PX + 40.0 + 3.0 * 20.0 * MM_PER_PX) / 2.0,
+        );
+    }
+
+    #[test]
+    fn head_cut_off_by_the_image_top_is_kept_out_of_the_mean() {
+        let (mut frame, joints) = figure();
+        frame.rect(40, 59, 0, 19, 2000);
+        let m = measure(&frame, &joints);
+        assert_eq!(
+            m[Measure::HeightDirect.index()],
+            Err(NotMeasuredReason::HeadCutOff)
+        );
+        assert_eq!(
+            m[Measure::HeadHeight.index()],
+            Err(NotMeasuredReason::HeadCutOff)
+        );
+        // Height is still estimated, from hip height and the arm alone.
+        let expected = (1.75 * 59.5 + 3.5 * 52.0 + 7.0 * 10.5) * MM_PER_PX / 3.0;
+        close(&m, Measure::Height, expected);
+    }
+
+    #[test]
+    fn feet_cut_off_by_the_image_bottom_are_flagged() {
+        let (mut frame, joints) = figure();
+        frame.rect(40, 59, 180, 199, 2000);
+        let m = measure(&frame, &joints);
+        assert_eq!(
+            m[Measure::HeightDirect.index()],
+            Err(NotMeasuredReason::FeetCutOff)
+        );
+        assert_eq!(
+            m[Measure::HipHeight.index()],
+            Err(NotMeasuredReason::FeetCutOff)
+        );
+        assert!(m[Measure::HeadHeight.index()].is_ok());
+    }
+
+    #[test]
+    fn arm_over_the_torso_is_limb_over_body() {
+        let (frame, mut joints) = figure();
+        let k = intrinsics();
+        for (j, u, v) in [
+            (Joint::LeftElbow, 57.0, 90.0),
+            (Joint::LeftHand, 57.0, 120.0),
+        ] {
+            joints[j.index()].position_mm = k.point_in_camera(u, v, Z);
+        }
+        let m = measure(&frame, &joints);
+        assert_eq!(
+            m[Measure::ElbowFingertip.index()],
+            Err(NotMeasuredReason::LimbOverBody)
+        );
+        assert_eq!(
+            m[Measure::WristFingertip.index()],
+            Err(NotMeasuredReason::LimbOverBody)
+        );
+        assert!(m[Measure::Height.index()].is_ok());
+    }
+
+    #[test]
+    fn lost_joints_give_joint_lost_and_no_estimate() {
+        let (frame, mut joints) = figure();
+        for j in &mut joints {
+            j.confidence = 0.0;
+        }
+        let m = measure(&frame, &joints);
+        assert_eq!(
+            m[Measure::HeadHeight.index()],
+            Err(NotMeasuredReason::JointLost)
+        );
+        assert_eq!(
+            m[Measure::HipHeight.index()],
+            Err(NotMeasuredReason::JointLost)
+        );
+        assert_eq!(
+            m[Measure::ShoulderWidthDirect.index()],
+            Err(NotMeasuredReason::JointLost)
+        );
+        assert_eq!(
+            m[Measure::ShoulderWidth.index()],
+            Err(NotMeasuredReason::NoEstimate)
+        );
+        // The direct height needs no joint.
+        close(&m, Measure::HeightDirect, 160.0 * MM_PER_PX);
+    }
+
+    #[test]
+    fn implausible_values_are_rejected() {
+        let (mut frame, joints) = figure();
+        // A 20 px tall "body" at 2 m is 160 mm: not a person.
+        frame = {
+            let mut f = TestFrame::new(frame.width, frame.height);
+            f.rect(40, 59, 100, 119, 2000);
+            f
+        };
+        let m = measure(&frame, &joints);
+        assert_eq!(
+            m[Measure::HeightDirect.index()],
+            Err(NotMeasuredReason::Implausible)
+        );
+    }
 }

@@ -4,6 +4,7 @@
 //!
 //! ```toml
 //! proportions = "ansur2-fitted"       # or "paper-canon", or a path to a table file
+//! spheres = "surface-distance"       # or "paper" (Alg. 2 as written)
 //! parallel = false
 //! max-pixels = 2073600
 //! [filter]
@@ -14,16 +15,21 @@
 //! hole-min-weight = 0.3
 //! [body]
 //! shoulder-width = "joints"           # or "silhouette"
-//! direct-depth = "surface"            # or "joints"
+//! direct-depth = "joints"             # or "surface"
+//! floor = "background"                # or "lowest-pixel"
 //! shoulder-joint-to-acromion-mm = 20.0
 //! hand-joint-past-wrist = 0.30
 //! elbow-back-of-joint = true
+//! combine = "inverse-variance"        # or "mean" (eq. 7 as written)
+//! height-direct-sigma-mm = 15.0
+//! shoulder-width-direct-sigma-mm = 15.0
 //! ```
 
 use serde::{Deserialize, Serialize};
 
 use crate::depth_optimization::{GaussianKernel, MAX_KERNEL_SIZE};
 use crate::proportions::ProportionTable;
+pub use crate::sphere_fitting::SphereMethod;
 
 /// How Alg. 1 filters the subject's depth.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -84,11 +90,37 @@ pub enum ShoulderWidthMethod {
 #[serde(rename_all = "kebab-case")]
 pub enum DirectDepth {
     /// The mean optimised depth of the edge row's subject pixels (the paper's reading:
-    /// measure on the depth map).
-    #[default]
+    /// measure on the depth map). Biased at the top: the top row sees the face in front
+    /// of the head's contour.
     Surface,
-    /// The depth of the body part's joint (head for the top, feet for the floor).
+    /// The depth of the body part's joint: the head's contour lies in its centre plane.
+    #[default]
     Joints,
+}
+
+/// Where the floor under the subject is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FloorMethod {
+    /// The lowest subject pixel's lower edge (the paper's reading). From a camera above
+    /// the feet that edge is the front of the foot, a centimetre or two above the floor.
+    LowestPixel,
+    /// The floor itself: the back-projected readings of the background pixels just below
+    /// the feet; the lowest subject pixel when there are none.
+    #[default]
+    Background,
+}
+
+/// How eq. 7 combines the direct measure with the proportion-scaled ones.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Combine {
+    /// The plain mean (eq. 7 as written).
+    Mean,
+    /// Weighted by inverse variance: each proportion estimate by its table's residual
+    /// over ANSUR II (the population's spread), the direct one by its sensor sigma.
+    #[default]
+    InverseVariance,
 }
 
 /// Table 1 measurement settings.
@@ -97,6 +129,7 @@ pub enum DirectDepth {
 pub struct BodyConfig {
     pub shoulder_width: ShoulderWidthMethod,
     pub direct_depth: DirectDepth,
+    pub floor: FloorMethod,
     /// `shoulder-width = "joints"`: how far each acromion (the end of biacromial breadth)
     /// lies lateral to the shoulder joint, mm. The glenohumeral centre, where trackers put
     /// the shoulder joint, sits ≈ 20 mm medial to the acromion's tip; 0 = the joints'
@@ -107,6 +140,11 @@ pub struct BodyConfig {
     /// palmlength / 2·handlength = 0.30). Wrist–fingertip = (hand joint → fingertip) /
     /// (1 − this); 0 = the hand joint is the wrist (the paper's reading).
     pub hand_joint_past_wrist: f32,
+    pub combine: Combine,
+    /// `combine = "inverse-variance"`: standard error of one frame's direct body height.
+    pub height_direct_sigma_mm: f32,
+    /// `combine = "inverse-variance"`: standard error of one frame's direct shoulder width.
+    pub shoulder_width_direct_sigma_mm: f32,
     /// Add the arm's half-width at the elbow to elbow–fingertip, as Table 1's measure
     /// runs from the back of the elbow, one elbow radius behind the joint.
     pub elbow_back_of_joint: bool,
@@ -116,10 +154,14 @@ impl Default for BodyConfig {
     fn default() -> Self {
         Self {
             shoulder_width: ShoulderWidthMethod::Joints,
-            direct_depth: DirectDepth::Surface,
+            direct_depth: DirectDepth::Joints,
+            floor: FloorMethod::Background,
             shoulder_joint_to_acromion_mm: 20.0,
             hand_joint_past_wrist: 0.30,
             elbow_back_of_joint: true,
+            combine: Combine::InverseVariance,
+            height_direct_sigma_mm: 15.0,
+            shoulder_width_direct_sigma_mm: 15.0,
         }
     }
 }
@@ -135,6 +177,8 @@ pub struct ProcessorConfig {
     /// An inline proportion table; when set it is used instead of `proportions`.
     pub proportions_table: Option<ProportionTable>,
     pub body: BodyConfig,
+    /// How Alg. 2 finds the radius candidates.
+    pub spheres: SphereMethod,
     /// Spread the filter's row passes over rayon's pool.
     pub parallel: bool,
     /// Frames with more pixels are rejected (`frame_too_large`).
@@ -148,6 +192,7 @@ impl Default for ProcessorConfig {
             proportions: crate::proportions::ANSUR2_FITTED.to_owned(),
             proportions_table: None,
             body: BodyConfig::default(),
+            spheres: SphereMethod::default(),
             parallel: false,
             max_pixels: 1920 * 1080,
         }
@@ -221,6 +266,20 @@ impl ProcessorConfig {
                 key: "body.hand-joint-past-wrist",
                 message: format!("{} must be in [0, 0.9)", b.hand_joint_past_wrist),
             });
+        }
+        for (key, sigma) in [
+            ("body.height-direct-sigma-mm", b.height_direct_sigma_mm),
+            (
+                "body.shoulder-width-direct-sigma-mm",
+                b.shoulder_width_direct_sigma_mm,
+            ),
+        ] {
+            if !(sigma.is_finite() && sigma > 0.0) {
+                return Err(ConfigError::Invalid {
+                    key,
+                    message: format!("{sigma} must be finite and positive"),
+                });
+            }
         }
         if self.max_pixels == 0 {
             return Err(ConfigError::Invalid {

@@ -780,3 +780,412 @@ impl RowContext<'_, '_> {
         filled
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A frame owned by a test.
+    #[derive(Clone, Debug)]
+    pub(crate) struct TestFrame {
+        pub width: usize,
+        pub height: usize,
+        pub depth: Vec<u16>,
+        pub labels: Vec<u8>,
+    }
+
+    impl TestFrame {
+        pub(crate) fn new(width: usize, height: usize) -> Self {
+            Self {
+                width,
+                height,
+                depth: vec![0; width * height],
+                labels: vec![0; width * height],
+            }
+        }
+
+        /// Paints the rectangle `u0..=u1 × v0..=v1` as subject 1 at `depth`.
+        pub(crate) fn rect(&mut self, u0: usize, u1: usize, v0: usize, v1: usize, depth: u16) {
+            for v in v0..=v1 {
+                for u in u0..=u1 {
+                    self.depth[v * self.width + u] = depth;
+                    self.labels[v * self.width + u] = 1;
+                }
+            }
+        }
+
+        pub(crate) fn input(&self) -> DepthInput<'_> {
+            DepthInput {
+                width: self.width,
+                height: self.height,
+                depth: &self.depth,
+                labels: &self.labels,
+                subject: 1,
+                depth_unit_mm: 1.0,
+            }
+        }
+
+        /// Alg. 1 with a 1-tap kernel: the raw subject depth, as an `OptimizedDepth`.
+        pub(crate) fn unfiltered(&self) -> OptimizedDepth {
+            let mut out = OptimizedDepth::new();
+            out.optimize(
+                &self.input(),
+                &GaussianKernel::new(1, 1.0).unwrap(),
+                &settings(FilterMode::Normalized),
+            )
+            .unwrap();
+            out
+        }
+    }
+
+    pub(crate) fn settings(mode: FilterMode) -> FilterSettings {
+        FilterSettings {
+            mode,
+            fill_holes: true,
+            hole_min_weight: 0.3,
+        }
+    }
+
+    /// A deliberately simple Alg. 1: the direct 2-D sum over the kernel window in f64,
+    /// pixel by pixel, with the same rules (outside the image = background).
+    fn reference(input: &DepthInput<'_>, taps: &[f32], s: &FilterSettings) -> Vec<f64> {
+        let (w, h) = (input.width, input.height);
+        let subject = |i: usize| input.labels[i] == input.subject && input.depth[i] != 0;
+        let unit = f64::from(input.depth_unit_mm);
+        let (mut sum, mut n) = (0.0, 0.0);
+        for i in 0..w * h {
+            if subject(i) {
+                sum += f64::from(input.depth[i]) * unit;
+                n += 1.0;
+            }
+        }
+        let mean = sum / n;
+        let r = (taps.len() / 2) as isize;
+        let mut out = vec![0.0; w * h];
+        for v in 0..h as isize {
+            for u in 0..w as isize {
+                let i = v as usize * w + u as usize;
+                if input.labels[i] != input.subject {
+                    continue;
+                }
+                let (mut a, mut b) = (0.0, 0.0);
+                for dv in -r..=r {
+                    for du in -r..=r {
+                        let k =
+                            f64::from(taps[(dv + r) as usize]) * f64::from(taps[(du + r) as usize]);
+                        let (x, y) = (u + du, v + dv);
+                        let inside = x >= 0 && y >= 0 && x < w as isize && y < h as isize;
+                        let j = if inside {
+                            y as usize * w + x as usize
+                        } else {
+                            0
+                        };
+                        let on = inside && subject(j);
+                        match s.mode {
+                            FilterMode::Paper => {
+                                a += k * if on {
+                                    f64::from(input.depth[j]) * unit
+                                } else {
+                                    mean
+                                };
+                            }
+                            FilterMode::Normalized => {
+                                if on {
+                                    a += k * f64::from(input.depth[j]) * unit;
+                                    b += k;
+                                }
+                            }
+                        }
+                    }
+                }
+                let hole = input.depth[i] == 0;
+                out[i] = match (s.mode, hole) {
+                    (FilterMode::Paper, false) => a,
+                    (FilterMode::Normalized, false) => a / b,
+                    (_, true) if !s.fill_holes => 0.0,
+                    (FilterMode::Paper, true) => a,
+                    (FilterMode::Normalized, true) => {
+                        if b >= f64::from(s.hole_min_weight) && b > 0.0 {
+                            a / b
+                        } else {
+                            0.0
+                        }
+                    }
+                };
+                // f32 and f64 may fall on either side of the threshold: skip those.
+                if s.mode == FilterMode::Normalized
+                    && hole
+                    && s.fill_holes
+                    && (b - f64::from(s.hole_min_weight)).abs() < 1e-4
+                {
+                    out[i] = f64::NAN;
+                }
+            }
+        }
+        out
+    }
+
+    fn assert_matches_reference(frame: &TestFrame, kernel: &GaussianKernel, s: &FilterSettings) {
+        let input = frame.input();
+        let expected = reference(&input, kernel.taps(), s);
+        let mut out = OptimizedDepth::new();
+        out.optimize(&input, kernel, s).unwrap();
+        let mut par = OptimizedDepth::new();
+        par.optimize_parallel(&input, kernel, s).unwrap();
+        for v in 0..frame.height {
+            for u in 0..frame.width {
+                let e = expected[v * frame.width + u];
+                if e.is_nan() {
+                    continue;
+                }
+                for got in [
+                    out.depth_mm_at(u as isize, v as isize),
+                    par.depth_mm_at(u as isize, v as isize),
+                ] {
+                    let tol = 1e-4 * e.abs() + 1e-3;
+                    assert!(
+                        (f64::from(got) - e).abs() <= tol,
+                        "({u}, {v}): fast {got}, reference {e}, {s:?}, taps {:?}",
+                        kernel.taps()
+                    );
+                }
+            }
+        }
+    }
+
+    fn frame_strategy() -> impl Strategy<Value = TestFrame> {
+        (1usize..24, 1usize..24).prop_flat_map(|(w, h)| {
+            let n = w * h;
+            (
+                proptest::collection::vec(
+                    prop_oneof![3 => Just(1u8), 2 => Just(0u8), 1 => Just(2u8)],
+                    n,
+                ),
+                proptest::collection::vec(prop_oneof![1 => Just(0u16), 6 => 400u16..9000], n),
+            )
+                .prop_map(move |(labels, depth)| TestFrame {
+                    width: w,
+                    height: h,
+                    depth,
+                    labels,
+                })
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn fast_filter_equals_the_simple_reference(
+            frame in frame_strategy(),
+            size in prop_oneof![Just(1usize), Just(3), Just(5), Just(7), Just(9)],
+            sigma in 0.3f32..4.0,
+            paper in any::<bool>(),
+            fill in any::<bool>(),
+            min_weight in 0.0f32..1.0,
+            baseline in any::<bool>(),
+        ) {
+            prop_assume!(frame.labels.iter().zip(&frame.depth).any(|(&l, &d)| l == 1 && d != 0));
+            let mut kernel = GaussianKernel::new(size, sigma).unwrap();
+            if baseline {
+                kernel = kernel.baseline();
+            }
+            let s = FilterSettings {
+                mode: if paper { FilterMode::Paper } else { FilterMode::Normalized },
+                fill_holes: fill,
+                hole_min_weight: min_weight,
+            };
+            assert_matches_reference(&frame, &kernel, &s);
+        }
+    }
+
+    #[test]
+    fn filter_equals_a_textbook_gaussian_on_the_interior() {
+        let (w, h) = (40, 30);
+        let mut frame = TestFrame::new(w, h);
+        let mut seed = 12345u32;
+        for i in 0..w * h {
+            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            frame.depth[i] = 1000 + (seed >> 16) as u16 % 3000;
+            frame.labels[i] = 1;
+        }
+        let sigma = 1.1f64;
+        for mode in [FilterMode::Paper, FilterMode::Normalized] {
+            let mut out = OptimizedDepth::new();
+            out.optimize(
+                &frame.input(),
+                &GaussianKernel::new(5, sigma as f32).unwrap(),
+                &settings(mode),
+            )
+            .unwrap();
+            for v in 2..h - 2 {
+                for u in 2..w - 2 {
+                    let (mut num, mut den) = (0.0, 0.0);
+                    for dv in -2i32..=2 {
+                        for du in -2i32..=2 {
+                            let g = (-f64::from(du * du + dv * dv) / (2.0 * sigma * sigma)).exp();
+                            let j = (v as i32 + dv) as usize * w + (u as i32 + du) as usize;
+                            num += g * f64::from(frame.depth[j]);
+                            den += g;
+                        }
+                    }
+                    let expected = num / den;
+                    let got = f64::from(out.depth_mm_at(u as isize, v as isize));
+                    assert!(
+                        (got - expected).abs() < 1e-4 * expected + 0.01,
+                        "({u},{v}) {got} vs {expected}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn flat_disc_stays_flat_in_both_modes() {
+        let (w, h) = (21, 21);
+        let mut frame = TestFrame::new(w, h);
+        for v in 0..h {
+            for u in 0..w {
+                let (du, dv) = (u as f32 - 10.0, v as f32 - 10.0);
+                if du * du + dv * dv <= 36.0 {
+                    frame.rect(u, u, v, v, 2000);
+                }
+            }
+        }
+        for mode in [FilterMode::Paper, FilterMode::Normalized] {
+            let mut out = OptimizedDepth::new();
+            out.optimize(
+                &frame.input(),
+                &GaussianKernel::new(5, 1.1).unwrap(),
+                &settings(mode),
+            )
+            .unwrap();
+            for v in 0..h {
+                for u in 0..w {
+                    let d = out.depth_mm_at(u as isize, v as isize);
+                    if frame.labels[v * w + u] == 1 {
+                        assert!((d - 2000.0).abs() < 1e-3, "{mode:?} ({u},{v}) {d}");
+                    } else {
+                        assert_eq!(d, 0.0);
+                    }
+                }
+            }
+            assert_eq!(out.subject_pixels(), 113);
+            assert_eq!(
+                out.roi(),
+                PixelRect {
+                    u0: 4,
+                    v0: 4,
+                    width: 13,
+                    height: 13
+                }
+            );
+        }
+    }
+
+    #[test]
+    fn step_is_smoothed_by_the_kernel_weights() {
+        let (w, h) = (10, 5);
+        let mut frame = TestFrame::new(w, h);
+        frame.rect(0, 4, 0, 4, 1000);
+        frame.rect(5, 9, 0, 4, 3000);
+        // σ = 1, 3 taps: a = e^{-1/2} / (1 + 2 e^{-1/2}), b = 1 / (1 + 2 e^{-1/2}).
+        let a = (-0.5f64).exp() / (1.0 + 2.0 * (-0.5f64).exp());
+        let expected_left = (1.0 - a) * 1000.0 + a * 3000.0; // 1548.1…
+        for mode in [FilterMode::Paper, FilterMode::Normalized] {
+            let mut out = OptimizedDepth::new();
+            out.optimize(
+                &frame.input(),
+                &GaussianKernel::new(3, 1.0).unwrap(),
+                &settings(mode),
+            )
+            .unwrap();
+            let at = |u| f64::from(out.depth_mm_at(u, 2));
+            assert!((at(4) - expected_left).abs() < 0.01, "{mode:?} {}", at(4));
+            assert!((at(5) - (4000.0 - expected_left)).abs() < 0.01);
+            assert!((at(2) - 1000.0).abs() < 0.01 && (at(7) - 3000.0).abs() < 0.01);
+        }
+    }
+
+    #[test]
+    fn normalized_filter_keeps_the_silhouette_edge_while_paper_pulls_it_to_the_mean() {
+        let mut frame = TestFrame::new(30, 12);
+        frame.rect(2, 11, 2, 9, 1500);
+        frame.rect(18, 27, 2, 9, 2500);
+        let kernel = GaussianKernel::new(5, 1.1).unwrap();
+        let mut paper = OptimizedDepth::new();
+        paper
+            .optimize(&frame.input(), &kernel, &settings(FilterMode::Paper))
+            .unwrap();
+        let mut norm = OptimizedDepth::new();
+        norm.optimize(&frame.input(), &kernel, &settings(FilterMode::Normalized))
+            .unwrap();
+        assert!((paper.mean_depth_mm() - 2000.0).abs() < 1e-3);
+        assert!((norm.depth_mm_at(2, 5) - 1500.0).abs() < 1e-3);
+        assert!(
+            paper.depth_mm_at(2, 5) > 1600.0,
+            "{}",
+            paper.depth_mm_at(2, 5)
+        );
+    }
+
+    #[test]
+    fn holes_are_filled_from_neighbours_not_averaged_as_zeros() {
+        let mut frame = TestFrame::new(12, 12);
+        frame.rect(2, 9, 2, 9, 2000);
+        frame.depth[5 * 12 + 5] = 0; // a hole inside the subject
+        let kernel = GaussianKernel::new(5, 1.1).unwrap();
+        for mode in [FilterMode::Paper, FilterMode::Normalized] {
+            let mut out = OptimizedDepth::new();
+            out.optimize(&frame.input(), &kernel, &settings(mode))
+                .unwrap();
+            assert_eq!(out.filled_holes(), 1);
+            assert_eq!(out.subject_pixels(), 63);
+            let d = out.depth_mm_at(5, 5);
+            assert!((d - 2000.0).abs() < 1e-3, "{mode:?}: hole became {d}");
+            // Its neighbours are not dragged toward zero either.
+            assert!((out.depth_mm_at(6, 5) - 2000.0).abs() < 1e-3);
+        }
+        let mut out = OptimizedDepth::new();
+        let no_fill = FilterSettings {
+            fill_holes: false,
+            ..settings(FilterMode::Normalized)
+        };
+        out.optimize(&frame.input(), &kernel, &no_fill).unwrap();
+        assert!(!out.is_subject(5, 5));
+        assert_eq!(out.filled_holes(), 0);
+    }
+
+    #[test]
+    fn rejects_frames_of_the_wrong_size_and_without_subject_pixels() {
+        let frame = TestFrame::new(4, 4);
+        let kernel = GaussianKernel::new(3, 1.0).unwrap();
+        let mut out = OptimizedDepth::new();
+        let mut input = frame.input();
+        assert_eq!(
+            out.optimize(&input, &kernel, &settings(FilterMode::Paper)),
+            Err(OptimizeError::NoSubjectPixels)
+        );
+        input.width = 5;
+        assert!(matches!(
+            out.optimize(&input, &kernel, &settings(FilterMode::Paper)),
+            Err(OptimizeError::Size {
+                expected: 20,
+                depth: 16,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn kernel_rejects_even_sizes_and_bad_sigma_and_sums_to_one() {
+        assert_eq!(GaussianKernel::new(4, 1.0), Err(KernelError::Size(4)));
+        assert_eq!(GaussianKernel::new(65, 1.0), Err(KernelError::Size(65)));
+        assert!(matches!(
+            GaussianKernel::new(5, 0.0),
+            Err(KernelError::Sigma(_))
+        ));
+        let k = GaussianKernel::new(7, 1.5).unwrap();
+        assert!((k.taps().iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        assert_eq!(k.radius(), 3);
+    }
+}

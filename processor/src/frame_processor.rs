@@ -8,7 +8,7 @@ use fitroom_shared_types::{
     FrameMeasurement, FrameView, MEASUREMENT_FLAG_END_OF_STREAM, RejectReason,
 };
 
-use crate::body_dimensions::{BodyInput, measure_body};
+use crate::body_dimensions::{BodyInput, RawFrame, measure_body};
 use crate::config::{ConfigError, ProcessorConfig};
 use crate::depth_optimization::{
     DepthInput, FilterSettings, GaussianKernel, OptimizeError, OptimizedDepth,
@@ -154,11 +154,23 @@ impl FrameProcessor {
         }
         out.subject_pixels = self.depth.subject_pixels();
 
-        fit_spheres(&self.depth, k, &header.joints, &mut out.spheres);
+        fit_spheres(
+            &self.depth,
+            k,
+            &header.joints,
+            self.config.spheres,
+            &mut out.spheres,
+        );
         let body = BodyInput {
             depth: &self.depth,
             intrinsics: k,
             joints: &header.joints,
+            raw: Some(RawFrame {
+                depth: frame.depth,
+                labels: frame.labels,
+                subject,
+                depth_unit_mm: header.depth_unit_mm,
+            }),
         };
         let measures = measure_body(&body, &self.config.body, &self.proportions);
         for (measure, value) in fitroom_shared_types::Measure::ALL.iter().zip(measures) {

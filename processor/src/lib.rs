@@ -19,8 +19,8 @@ pub mod proportions;
 pub mod sphere_fitting;
 
 pub use config::{
-    BodyConfig, ConfigError, DirectDepth, FilterConfig, FilterMode, ProcessorConfig,
-    ShoulderWidthMethod,
+    BodyConfig, Combine, ConfigError, DirectDepth, FilterConfig, FilterMode, FloorMethod,
+    ProcessorConfig, ShoulderWidthMethod, SphereMethod,
 };
 pub use frame_processor::FrameProcessor;
 pub use proportions::ProportionTable;

@@ -50,6 +50,12 @@ pub struct ProportionTable {
     pub description: String,
     pub height: HeightRatios,
     pub width: WidthRatios,
+    /// RMS error of each height estimate over ANSUR II (mm): the population's spread,
+    /// which weighs the estimates when they are combined by inverse variance.
+    #[serde(default)]
+    pub height_residual_mm: HeightRatios,
+    #[serde(default)]
+    pub width_residual_mm: WidthRatios,
 }
 
 impl ProportionTable {
@@ -86,6 +92,18 @@ impl ProportionTable {
 
     /// Every ratio must be finite and positive.
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        for (measure, _, residual) in self.height_estimates().chain(self.width_estimates()) {
+            if let Some(e) = residual
+                && !(e.is_finite() && e > 0.0)
+            {
+                return Err(ConfigError::Proportions {
+                    origin: origin.to_owned(),
+                    message: format!(
+                        "residual of {measure} is {e} mm, must be finite and positive"
+                    ),
+                });
+            }
+        }
         for (measure, ratio) in self.height_ratios().chain(self.width_ratios()) {
             if !(ratio.is_finite() && ratio > 0.0) {
                 return Err(ConfigError::Proportions {
@@ -99,22 +117,44 @@ impl ProportionTable {
 
     /// The measures that estimate body height, with their ratios.
     pub fn height_ratios(&self) -> impl Iterator<Item = (Measure, f32)> + '_ {
-        let h = &self.height;
-        [
-            (Measure::HeadHeight, h.head_height),
-            (Measure::HipHeight, h.hip_height),
-            (Measure::ElbowFingertip, h.elbow_fingertip),
-            (Measure::WristFingertip, h.wrist_fingertip),
-        ]
-        .into_iter()
-        .filter_map(|(m, r)| Some((m, r?)))
+        self.height_estimates().map(|(m, r, _)| (m, r))
     }
 
     /// The measures that estimate shoulder width, with their ratios.
     pub fn width_ratios(&self) -> impl Iterator<Item = (Measure, f32)> + '_ {
-        [(Measure::HeadWidth, self.width.head_width)]
-            .into_iter()
-            .filter_map(|(m, r)| Some((m, r?)))
+        self.width_estimates().map(|(m, r, _)| (m, r))
+    }
+
+    /// The height estimates: measure, ratio, RMS residual in mm if known.
+    pub fn height_estimates(&self) -> impl Iterator<Item = (Measure, f32, Option<f32>)> + '_ {
+        let (h, e) = (&self.height, &self.height_residual_mm);
+        [
+            (Measure::HeadHeight, h.head_height, e.head_height),
+            (Measure::HipHeight, h.hip_height, e.hip_height),
+            (
+                Measure::ElbowFingertip,
+                h.elbow_fingertip,
+                e.elbow_fingertip,
+            ),
+            (
+                Measure::WristFingertip,
+                h.wrist_fingertip,
+                e.wrist_fingertip,
+            ),
+        ]
+        .into_iter()
+        .filter_map(|(m, r, e)| Some((m, r?, e)))
+    }
+
+    /// The shoulder-width estimates: measure, ratio, RMS residual in mm if known.
+    pub fn width_estimates(&self) -> impl Iterator<Item = (Measure, f32, Option<f32>)> + '_ {
+        [(
+            Measure::HeadWidth,
+            self.width.head_width,
+            self.width_residual_mm.head_width,
+        )]
+        .into_iter()
+        .filter_map(|(m, r, e)| Some((m, r?, e)))
     }
 
     /// The table as a TOML file, with a comment header.
@@ -157,26 +197,83 @@ pub fn fit_ratio(pairs: impl Iterator<Item = (f64, f64)>) -> Option<f64> {
     (mm > 0.0).then(|| pm / mm)
 }
 
-/// Fits every ratio of a table to `people`.
+type Dim = fn(&BodyDimensions) -> f64;
+
+const HEIGHT_MEASURES: [Dim; 4] = [
+    |p| p.head_height_mm,
+    |p| p.hip_height_mm,
+    |p| p.elbow_fingertip_mm,
+    |p| p.wrist_fingertip_mm,
+];
+
+/// RMS of `primary − ratio × measure` over `people`, mm.
+#[must_use]
+pub fn residual_rms_mm(
+    people: &[BodyDimensions],
+    ratio: f64,
+    measure: Dim,
+    primary: Dim,
+) -> Option<f64> {
+    let (mut sum, mut n) = (0.0, 0.0);
+    for p in people {
+        let e = primary(p) - ratio * measure(p);
+        if e.is_finite() {
+            sum += e * e;
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| (sum / n).sqrt())
+}
+
+/// Fits every ratio of a table to `people`, with its RMS residual.
 #[must_use]
 pub fn fit_table(people: &[BodyDimensions], name: &str, description: &str) -> ProportionTable {
-    let ratio = |measure: fn(&BodyDimensions) -> f64, primary: fn(&BodyDimensions) -> f64| {
-        fit_ratio(people.iter().map(|p| (primary(p), measure(p)))).map(|r| r as f32)
-    };
-    let stature = |p: &BodyDimensions| p.stature_mm;
-    let shoulder = |p: &BodyDimensions| p.shoulder_width_mm;
-    ProportionTable {
+    let stature: Dim = |p| p.stature_mm;
+    let shoulder: Dim = |p| p.shoulder_width_mm;
+    let ratio =
+        |measure: Dim, primary: Dim| fit_ratio(people.iter().map(|p| (primary(p), measure(p))));
+    let h = HEIGHT_MEASURES.map(|m| ratio(m, stature));
+    let w = ratio(|p| p.head_width_mm, shoulder);
+    let mut table = ProportionTable {
         name: name.to_owned(),
         description: description.to_owned(),
         height: HeightRatios {
-            head_height: ratio(|p| p.head_height_mm, stature),
-            hip_height: ratio(|p| p.hip_height_mm, stature),
-            elbow_fingertip: ratio(|p| p.elbow_fingertip_mm, stature),
-            wrist_fingertip: ratio(|p| p.wrist_fingertip_mm, stature),
+            head_height: h[0].map(|r| r as f32),
+            hip_height: h[1].map(|r| r as f32),
+            elbow_fingertip: h[2].map(|r| r as f32),
+            wrist_fingertip: h[3].map(|r| r as f32),
         },
         width: WidthRatios {
-            head_width: ratio(|p| p.head_width_mm, shoulder),
+            head_width: w.map(|r| r as f32),
         },
+        height_residual_mm: HeightRatios::default(),
+        width_residual_mm: WidthRatios::default(),
+    };
+    table.set_residuals(people);
+    table
+}
+
+impl ProportionTable {
+    /// Sets the residuals of this table's ratios over `people` (for the paper's canon:
+    /// how far its fixed ratios miss real bodies).
+    pub fn set_residuals(&mut self, people: &[BodyDimensions]) {
+        let stature: Dim = |p| p.stature_mm;
+        let shoulder: Dim = |p| p.shoulder_width_mm;
+        let res = |ratio: Option<f32>, measure: Dim, primary: Dim| {
+            ratio
+                .and_then(|r| residual_rms_mm(people, f64::from(r), measure, primary))
+                .map(|e| e as f32)
+        };
+        let h = &self.height;
+        self.height_residual_mm = HeightRatios {
+            head_height: res(h.head_height, HEIGHT_MEASURES[0], stature),
+            hip_height: res(h.hip_height, HEIGHT_MEASURES[1], stature),
+            elbow_fingertip: res(h.elbow_fingertip, HEIGHT_MEASURES[2], stature),
+            wrist_fingertip: res(h.wrist_fingertip, HEIGHT_MEASURES[3], stature),
+        };
+        self.width_residual_mm = WidthRatios {
+            head_width: res(self.width.head_width, |p| p.head_width_mm, shoulder),
+        };
     }
 }
 

@@ -209,15 +209,27 @@ pub enum RadiusBound {
     MinusV = 3,
     /// The scan towards +v (down in the image).
     PlusV = 4,
+    /// The diagonal scan towards −u, −v (surface-distance sphere fitting).
+    MinusUMinusV = 5,
+    /// The diagonal scan towards +u, −v.
+    PlusUMinusV = 6,
+    /// The diagonal scan towards −u, +v.
+    MinusUPlusV = 7,
+    /// The diagonal scan towards +u, +v.
+    PlusUPlusV = 8,
 }
 
 impl RadiusBound {
-    pub const ALL: [RadiusBound; 5] = [
+    pub const ALL: [RadiusBound; 9] = [
         RadiusBound::Depth,
         RadiusBound::MinusU,
         RadiusBound::PlusU,
         RadiusBound::MinusV,
         RadiusBound::PlusV,
+        RadiusBound::MinusUMinusV,
+        RadiusBound::PlusUMinusV,
+        RadiusBound::MinusUPlusV,
+        RadiusBound::PlusUPlusV,
     ];
 
     #[must_use]

@@ -1,0 +1,187 @@
+//! Per-stage and whole-frame cost of the processor at the four contract-1 sensor sizes,
+//! single-threaded and with rayon, plus the Gaussian pass against libblur's
+//! `gaussian_blur_f32` (≈ OpenCV's f32 GaussianBlur, notes/crates.md) on the same frame
+//! and kernel.
+//!
+//! `cargo bench -p fitroom-processor --bench frame`
+
+#![allow(clippy::unwrap_used)]
+
+#[path = "../tests/support/mod.rs"]
+mod support;
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use fitroom_processor::body_dimensions::{BodyInput, RawFrame, measure_body};
+use fitroom_processor::depth_optimization::{
+    DepthInput, FilterSettings, GaussianKernel, OptimizedDepth,
+};
+use fitroom_processor::sphere_fitting::fit_spheres;
+use fitroom_processor::{FilterMode, FrameProcessor, ProcessorConfig, ProportionTable};
+use fitroom_shared_types::{FrameMeasurement, JOINT_COUNT, SensorPreset, SphereMeasurement};
+use libblur::{
+    BlurImage, BlurImageMut, ConvolutionMode, EdgeMode, EdgeMode2D, FastBlurChannels,
+    GaussianBlurParams, IeeeBinaryConvolutionMode, ThreadingPolicy,
+};
+
+const PRESETS: [SensorPreset; 4] = [
+    SensorPreset::KinectV1,
+    SensorPreset::AzureNfov,
+    SensorPreset::AzureWfov,
+    SensorPreset::Realsense720p,
+];
+
+fn settings(mode: FilterMode) -> FilterSettings {
+    FilterSettings {
+        mode,
+        fill_holes: true,
+        hole_min_weight: 0.3,
+    }
+}
+
+fn gaussian(c: &mut Criterion) {
+    let mut group = c.benchmark_group("gaussian-full-frame-5x5");
+    let kernel = GaussianKernel::new(5, 1.1).unwrap();
+    for preset in PRESETS {
+        let k = preset.intrinsics();
+        let (w, h) = (k.width as usize, k.height as usize);
+        // Every pixel is subject: the filter covers the whole frame, like OpenCV's.
+        let depth: Vec<u16> = (0..w * h)
+            .map(|i| 1000 + (i * 7919 % 3000) as u16)
+            .collect();
+        let labels = vec![1u8; w * h];
+        let input = DepthInput {
+            width: w,
+            height: h,
+            depth: &depth,
+            labels: &labels,
+            subject: 1,
+            depth_unit_mm: 1.0,
+        };
+        let mut out = OptimizedDepth::new();
+        for mode in [FilterMode::Paper, FilterMode::Normalized] {
+            group.bench_function(format!("fitroom-{mode:?}/{preset}"), |b| {
+                b.iter(|| {
+                    out.optimize(black_box(&input), &kernel, &settings(mode))
+                        .unwrap()
+                })
+            });
+        }
+        let src_f32: Vec<f32> = depth.iter().map(|&d| f32::from(d)).collect();
+        let src = BlurImage::borrow(&src_f32, w as u32, h as u32, FastBlurChannels::Plane);
+        let mut dst_buf = vec![0f32; w * h];
+        group.bench_function(format!("libblur-f32/{preset}"), |b| {
+            b.iter(|| {
+                let mut dst =
+                    BlurImageMut::borrow(&mut dst_buf, w as u32, h as u32, FastBlurChannels::Plane);
+                libblur::gaussian_blur_f32(
+                    black_box(&src),
+                    &mut dst,
+                    GaussianBlurParams::new(5, 1.1),
+                    EdgeMode2D::new(EdgeMode::Reflect101),
+                    ThreadingPolicy::Single,
+                    IeeeBinaryConvolutionMode::Normal,
+                )
+                .unwrap()
+            })
+        });
+        let _ = ConvolutionMode::Exact;
+    }
+    group.finish();
+}
+
+fn stages(c: &mut Criterion) {
+    let mut group = c.benchmark_group("stages");
+    let config = ProcessorConfig::default();
+    let kernel = config.kernel().unwrap();
+    let table = ProportionTable::ansur2_fitted().unwrap();
+    for preset in PRESETS {
+        let frame = support::typical(preset);
+        let view = frame.view();
+        let k = frame.intrinsics();
+        let input = DepthInput {
+            width: k.width as usize,
+            height: k.height as usize,
+            depth: view.depth,
+            labels: view.labels,
+            subject: 1,
+            depth_unit_mm: 1.0,
+        };
+        let mut depth = OptimizedDepth::new();
+        for mode in [FilterMode::Normalized, FilterMode::Paper] {
+            group.bench_function(format!("alg1-{mode:?}/{preset}"), |b| {
+                b.iter(|| {
+                    depth
+                        .optimize(black_box(&input), &kernel, &settings(mode))
+                        .unwrap()
+                })
+            });
+        }
+        group.bench_function(format!("alg1-Normalized-rayon/{preset}"), |b| {
+            b.iter(|| {
+                depth
+                    .optimize_parallel(
+                        black_box(&input),
+                        &kernel,
+                        &settings(FilterMode::Normalized),
+                    )
+                    .unwrap()
+            })
+        });
+        depth
+            .optimize(&input, &kernel, &settings(FilterMode::Normalized))
+            .unwrap();
+        let mut spheres = [SphereMeasurement::default(); JOINT_COUNT];
+        group.bench_function(format!("alg2-spheres/{preset}"), |b| {
+            b.iter(|| {
+                fit_spheres(
+                    black_box(&depth),
+                    &k,
+                    &frame.header.joints,
+                    config.spheres,
+                    &mut spheres,
+                )
+            })
+        });
+        let body = BodyInput {
+            depth: &depth,
+            intrinsics: &k,
+            joints: &frame.header.joints,
+            raw: Some(RawFrame {
+                depth: view.depth,
+                labels: view.labels,
+                subject: 1,
+                depth_unit_mm: 1.0,
+            }),
+        };
+        group.bench_function(format!("table1-body/{preset}"), |b| {
+            b.iter(|| measure_body(black_box(&body), &config.body, &table))
+        });
+        for parallel in [false, true] {
+            let mut processor = FrameProcessor::new(ProcessorConfig {
+                parallel,
+                ..ProcessorConfig::default()
+            })
+            .unwrap();
+            let mut out = FrameMeasurement::empty(0, 0, 0);
+            let name = if parallel { "frame-rayon" } else { "frame" };
+            group.bench_function(format!("{name}/{preset}"), |b| {
+                b.iter(|| processor.process(black_box(view), &mut out))
+            });
+            assert_eq!(out.status(), Ok(()));
+        }
+    }
+    group.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2))
+        .sample_size(40);
+    targets = gaussian, stages
+}
+criterion_main!(benches);
