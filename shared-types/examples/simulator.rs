@@ -10,6 +10,8 @@
 //!     [--service-root fitroom] [--iceoryx2-prefix P] [--count N]
 //! ```
 
+use std::io::Write;
+
 use fitroom_shared_types::services::{IpcConfig, ServiceNames};
 use fitroom_shared_types::{Joint, Measure, SimulationParameters};
 use iceoryx2::prelude::*;
@@ -42,8 +44,9 @@ fn parse_options() -> Result<Options, String> {
     Ok(options)
 }
 
-fn print(p: &SimulationParameters) {
-    println!(
+fn print(out: &mut impl Write, p: &SimulationParameters) -> std::io::Result<()> {
+    writeln!(
+        out,
         "session {} subject {}: {} frames ({} rejected), {} µs .. {} µs",
         p.session,
         p.subject,
@@ -51,35 +54,39 @@ fn print(p: &SimulationParameters) {
         p.frames_rejected,
         p.first_timestamp_us,
         p.last_timestamp_us
-    );
+    )?;
     let mm = |m: Measure| {
         p.body(m)
             .map_or_else(|| "—".to_owned(), |v| format!("{v:.1} mm"))
     };
-    println!(
+    writeln!(
+        out,
         "  height {}, shoulder width {}",
         mm(Measure::Height),
         mm(Measure::ShoulderWidth)
-    );
-    println!(
-        "  avatar scale {:?}, garment {} scale {:?}",
+    )?;
+    writeln!(
+        out,
+        "  avatar scale {:.3?}, garment {} scale {:.3?}",
         p.avatar_scale,
         p.garment_id(),
         p.garment_scale
-    );
+    )?;
     for joint in Joint::ALL {
         let s = &p.spheres[joint.index()];
         if s.radius_mm.is_finite() {
-            println!(
+            writeln!(
+                out,
                 "  sphere {:<15} centre [{:7.1}, {:7.1}, {:7.1}] mm, radius {:5.1} mm",
                 joint.name(),
                 s.center_mm[0],
                 s.center_mm[1],
                 s.center_mm[2],
                 s.radius_mm
-            );
+            )?;
         }
     }
+    out.flush()
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -124,7 +131,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         listener.try_wait(|_| {})?;
         while let Some(sample) = subscriber.receive()? {
-            print(sample.payload());
+            if let Err(e) = print(&mut std::io::stdout().lock(), sample.payload()) {
+                // The reader of our output went away (e.g. `| head`): stop quietly.
+                if e.kind() == std::io::ErrorKind::BrokenPipe {
+                    return Ok(());
+                }
+                return Err(e.into());
+            }
             received += 1;
             if options.count > 0 && received >= options.count {
                 return Ok(());
