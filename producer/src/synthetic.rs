@@ -530,6 +530,8 @@ mod tests {
     use bytemuck::Zeroable;
     use fitroom_shared_types::Joint;
 
+    use crate::anthropometry::embedded_subject;
+
     fn frame_of(sensor: &mut SyntheticSensor, frame: u64) -> (FrameHeader, Vec<u16>, Vec<u8>) {
         let n = sensor.intrinsics().pixel_count();
         let mut header = FrameHeader::zeroed();
@@ -567,6 +569,39 @@ mod tests {
         assert_eq!(h0.joints, h1.joints);
         assert_eq!(h0.subject, 1);
         assert_eq!(h1.timestamp_us, 566_666);
+    }
+
+    #[test]
+    fn exact_depth_is_the_analytic_surface() {
+        let mut s = SyntheticSensor::new(exact()).unwrap();
+        let (h, depth, labels) = frame_of(&mut s, 0);
+        let k = s.intrinsics();
+        let row = embedded_subject(Sex::Male, 0).unwrap();
+        let head = h.joints[Joint::Head.index()].position_mm;
+        let [u, v] = k.pixel_of(head).unwrap();
+        let (u, v) = (u.round(), v.round());
+        let i = v as usize * k.width as usize + u as usize;
+        assert_eq!(labels[i], 1);
+        // The head's centre pixel sees the front of the head ellipsoid: solve the ray
+        // t·(dx, dy, 1) against it by hand.
+        let (dx, dy) = ((u - k.cx) / k.fx, (k.cy - v) / k.fy);
+        let semi = [
+            0.5 * row.head_breadth_mm,
+            0.5 * row.head_height_mm(),
+            0.5 * row.head_length_mm,
+        ];
+        let (d, c) = ([dx, dy, 1.0], head);
+        let qa: f32 = (0..3).map(|j| (d[j] / semi[j]).powi(2)).sum();
+        let qb: f32 = (0..3).map(|j| -2.0 * d[j] * c[j] / semi[j].powi(2)).sum();
+        let qc: f32 = (0..3).map(|j| (c[j] / semi[j]).powi(2)).sum::<f32>() - 1.0;
+        let expected = (-qb - (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa);
+        assert!(
+            (depth[i] as f32 - expected).abs() <= 0.5,
+            "{} vs {expected}",
+            depth[i]
+        );
+        // A corner of the image sees the back wall, exactly.
+        assert_eq!((depth[0], labels[0]), (4500, 0));
     }
 
     #[test]
