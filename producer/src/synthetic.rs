@@ -572,6 +572,43 @@ mod tests {
     }
 
     #[test]
+    fn the_tallest_ansur_subject_fits_every_preset_at_the_defaults() {
+        let men = crate::anthropometry::load_embedded(Sex::Male).unwrap();
+        let tallest = men
+            .iter()
+            .max_by(|a, b| a.stature_mm.total_cmp(&b.stature_mm))
+            .unwrap();
+        assert!(tallest.stature_mm > 1900.0);
+        for preset in [
+            SensorPreset::KinectV1,
+            SensorPreset::AzureNfov,
+            SensorPreset::AzureWfov,
+            SensorPreset::Realsense720p,
+        ] {
+            for pose in [Pose::APose, Pose::TPose] {
+                let mut s = SyntheticSensor::new(SyntheticConfig {
+                    preset,
+                    pose,
+                    row: tallest.row,
+                    ..exact()
+                })
+                .unwrap();
+                let (_, _, labels) = frame_of(&mut s, 0);
+                let k = s.intrinsics();
+                let (w, h) = (k.width as usize, k.height as usize);
+                let on_border = (0..w * h).any(|i| {
+                    let (u, v) = (i % w, i / w);
+                    labels[i] != 0 && (u == 0 || v == 0 || u == w - 1 || v == h - 1)
+                });
+                assert!(
+                    !on_border,
+                    "{preset} {pose:?}: the subject touches the image border"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn exact_depth_is_the_analytic_surface() {
         let mut s = SyntheticSensor::new(exact()).unwrap();
         let (h, depth, labels) = frame_of(&mut s, 0);
