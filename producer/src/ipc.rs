@@ -435,6 +435,10 @@ struct Producer<'a> {
     ended: bool,
 }
 
+/// Lossless mode: before the reader's first acknowledgement the bounded wait is this many
+/// times `ipc.lossless-timeout-ms` (a pipeline starting under load).
+const STARTUP_TIMEOUT_FACTOR: u64 = 10;
+
 /// What the loop should do after one step.
 #[derive(Debug, PartialEq, Eq)]
 enum Step {
@@ -532,7 +536,14 @@ impl Producer<'_> {
                 let send = if lossless && !self.has_credit() {
                     let now = monotonic_now_ns();
                     let since = *credit_wait_since.get_or_insert(now);
-                    if now.saturating_sub(since) < timeout_ns {
+                    // Until its first acknowledgement the reader may still be waiting for
+                    // its own reader (the consumer) to start: allow it longer.
+                    let limit_ns = if self.acked.is_some() {
+                        timeout_ns
+                    } else {
+                        timeout_ns.saturating_mul(STARTUP_TIMEOUT_FACTOR)
+                    };
+                    if now.saturating_sub(since) < limit_ns {
                         break;
                     }
                     tracing::warn!(
