@@ -273,36 +273,35 @@ mod tests {
     #[test]
     fn every_bad_frame_is_rejected_with_its_reason() {
         let (good, payload) = frame();
-        let cases: Vec<(Box<dyn Fn(&mut FrameHeader)>, RejectReason)> = vec![
-            (Box::new(|h| h.subject = 0), RejectReason::NoTrackedSubject),
-            (Box::new(|h| h.subject = 2), RejectReason::NoSubjectPixels),
-            (Box::new(|h| h.subject = 300), RejectReason::NoSubjectPixels),
+        type Edit = fn(&mut FrameHeader);
+        let edit = |f: Edit| f;
+        let cases: Vec<(Edit, RejectReason)> = vec![
+            (edit(|h| h.subject = 0), RejectReason::NoTrackedSubject),
+            (edit(|h| h.subject = 2), RejectReason::NoSubjectPixels),
+            (edit(|h| h.subject = 300), RejectReason::NoSubjectPixels),
             (
-                Box::new(|h| h.intrinsics.fx = f32::NAN),
+                edit(|h| h.intrinsics.fx = f32::NAN),
                 RejectReason::InvalidIntrinsics,
             ),
             (
-                Box::new(|h| h.intrinsics.width = 0),
+                edit(|h| h.intrinsics.width = 0),
                 RejectReason::InvalidIntrinsics,
             ),
+            (edit(|h| h.intrinsics.width = 39), RejectReason::PayloadSize),
             (
-                Box::new(|h| h.intrinsics.width = 39),
-                RejectReason::PayloadSize,
-            ),
-            (
-                Box::new(|h| h.intrinsics.width = 100_000),
+                edit(|h| h.intrinsics.width = 100_000),
                 RejectReason::FrameTooLarge,
             ),
             (
-                Box::new(|h| h.depth_unit_mm = 0.0),
+                edit(|h| h.depth_unit_mm = 0.0),
                 RejectReason::InvalidDepthUnit,
             ),
             (
-                Box::new(|h| h.depth_unit_mm = f32::INFINITY),
+                edit(|h| h.depth_unit_mm = f32::INFINITY),
                 RejectReason::InvalidDepthUnit,
             ),
             (
-                Box::new(|h| h.joints[3].position_mm[1] = f32::NAN),
+                edit(|h| h.joints[3].position_mm[1] = f32::NAN),
                 RejectReason::NonFiniteJoint,
             ),
         ];
