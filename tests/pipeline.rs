@@ -655,3 +655,77 @@ fn late_joining_simulator_gets_the_latest_parameters() {
             .is_some()
     );
 }
+
+#[test]
+fn lossless_producer_is_slowed_but_never_frozen_by_a_reader_that_stopped_reading() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recording = tmp.path().join("recording");
+    {
+        let script = SyntheticConfig {
+            frame_limit: Some(20),
+            ..SyntheticConfig::default()
+        };
+        let mut sensor = SyntheticSensor::new(script).unwrap();
+        let k = sensor.intrinsics();
+        let mut writer = RecordingWriter::create(&recording, k, 1.0, 30).unwrap();
+        let mut header = FrameHeader::default();
+        let mut depth = vec![0u16; k.pixel_count()];
+        let mut labels = vec![0u8; k.pixel_count()];
+        while sensor
+            .next_frame(&mut header, &mut depth, &mut labels)
+            .unwrap()
+        {
+            writer.write_frame(&header, &depth, &labels).unwrap();
+        }
+        assert_eq!(writer.finish().unwrap(), 20);
+    }
+    let isolation = Isolation::new("frozen");
+    let config = tmp.path().join("fitroom.toml");
+    std::fs::write(&config, "[ipc]\nlossless-timeout-ms = 100\n").unwrap();
+
+    // A reader that subscribes to the frames and never takes one (like a SIGSTOPped
+    // processor): the service as the producer creates it in lossless mode.
+    let ipc = IpcConfig::default();
+    let node = NodeBuilder::new()
+        .config(&isolation.iceoryx2_config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let names = ServiceNames::new(&isolation.root);
+    let service = node
+        .service_builder(&ServiceName::new(&names.frames()).unwrap())
+        .publish_subscribe::<[u16]>()
+        .user_header::<FrameHeader>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(ipc.frame_queue)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(0)
+        .max_subscribers(ipc.max_subscribers)
+        .max_publishers(2)
+        .open_or_create()
+        .unwrap();
+    let _stuck_reader = service
+        .subscriber_builder()
+        .buffer_size(ipc.frame_queue)
+        .create()
+        .unwrap();
+
+    let mut args = vec![
+        "producer".to_owned(),
+        "--config".to_owned(),
+        config.display().to_string(),
+        "--lossless".to_owned(),
+        "--rate".to_owned(),
+        "max".to_owned(),
+        "--recording".to_owned(),
+        recording.display().to_string(),
+    ];
+    args.extend(isolation.args());
+    let mut producer = Launcher::start(&args, Stdio::null());
+    // 3 frames fill the queue; the other 17 wait at most 100 ms each (1 s before the
+    // reader's first acknowledgement), then the end of stream: a few seconds in all.
+    let status = producer
+        .wait(Duration::from_secs(30))
+        .expect("the producer froze behind a reader that stopped reading");
+    assert!(status.success(), "{status}");
+}

@@ -435,8 +435,8 @@ struct Producer<'a> {
     ended: bool,
 }
 
-/// Lossless mode: before the reader's first acknowledgement the bounded wait is this many
-/// times `ipc.lossless-timeout-ms` (a pipeline starting under load).
+/// Lossless mode: the first wait for a reader that has not acknowledged anything yet is
+/// this many times `ipc.lossless-timeout-ms` (a pipeline starting under load).
 const STARTUP_TIMEOUT_FACTOR: u64 = 10;
 
 /// What the loop should do after one step.
@@ -480,6 +480,7 @@ impl Producer<'_> {
         let mut due = tick.is_none();
         let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
         let mut credit_wait_since: Option<u64> = None;
+        let mut startup_grace = true;
         let mut result: anyhow::Result<()> = Ok(());
         let mut done = false;
         let mut last_log = monotonic_now_ns();
@@ -538,10 +539,10 @@ impl Producer<'_> {
                     let since = *credit_wait_since.get_or_insert(now);
                     // Until its first acknowledgement the reader may still be waiting for
                     // its own reader (the consumer) to start: allow it longer.
-                    let limit_ns = if self.acked.is_some() {
-                        timeout_ns
-                    } else {
+                    let limit_ns = if self.acked.is_none() && startup_grace {
                         timeout_ns.saturating_mul(STARTUP_TIMEOUT_FACTOR)
+                    } else {
+                        timeout_ns
                     };
                     if now.saturating_sub(since) < limit_ns {
                         break;
@@ -552,6 +553,7 @@ impl Producer<'_> {
                     );
                     self.cleanup_dead_readers();
                     credit_wait_since = Some(now);
+                    startup_grace = false;
                     false
                 } else {
                     credit_wait_since = None;
