@@ -1,0 +1,417 @@
+//! The experiment's conditions: one factor at a time around a baseline (issue 6).
+//!
+//! The baseline is a realistic kiosk: every sensor fault on (DESIGN.md contract 1's
+//! noise model), the shopper 3.0 m in front of a kinect-v1 in A-pose, the ANSUR-fitted
+//! proportion table, robust (trimmed-mean) averaging over a 30-frame, one-second window.
+//! Every other condition changes exactly one of those factors, except `paper-as-written`,
+//! which is the paper's method with every ambiguous step read as the paper writes it, as
+//! a reference point.
+//!
+//! A condition is three small settings — of the sensor, the processor and the consumer —
+//! so conditions that share a sensor setting share its rendered frames, and conditions
+//! that also share the processor share its per-frame measurements: the frames-per-window
+//! and averaging conditions cost no extra rendering.
+
+use fitroom_consumer::Averaging;
+use fitroom_processor::proportions::{ANSUR2_FITTED, PAPER_CANON};
+use fitroom_processor::{DirectDepth, FilterMode, FloorMethod, ProcessorConfig, SphereMethod};
+use fitroom_producer::anthropometry::Sex;
+use fitroom_producer::body::Pose;
+use fitroom_producer::faults::SensorFaults;
+use fitroom_producer::synthetic::{RenderMode, SyntheticConfig};
+use fitroom_shared_types::SensorPreset;
+
+/// Which of the synthetic sensor's faults are on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FaultSet {
+    /// Every fault (the realistic Kinect v1 of [`SensorFaults::default`]).
+    All,
+    /// The depth image is exact: no depth noise, quantisation, edge dropout, flying
+    /// pixels or label errors. The tracker's joint errors and the body's sway and
+    /// breathing stay.
+    ImageExact,
+    /// The joints are exact: no joint jitter, bias or loss. The image faults stay.
+    JointsExact,
+    /// No fault at all: exact geometry of a still body; what error remains is the
+    /// silhouette's pixel resolution and the method itself.
+    None,
+}
+
+impl FaultSet {
+    /// The sensor faults of this set.
+    #[must_use]
+    pub fn faults(self) -> SensorFaults {
+        let mut f = SensorFaults::default();
+        match self {
+            FaultSet::All => {}
+            FaultSet::ImageExact => {
+                f.depth_noise.enabled = false;
+                f.disparity_quantisation.enabled = false;
+                f.edge_dropout.enabled = false;
+                f.flying_pixels.enabled = false;
+                f.label_errors.enabled = false;
+            }
+            FaultSet::JointsExact => {
+                f.joint_jitter.enabled = false;
+                f.joint_bias.enabled = false;
+                f.lost_joints.enabled = false;
+            }
+            FaultSet::None => f = SensorFaults::none(),
+        }
+        f
+    }
+}
+
+/// The sensor side of a condition.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SensorSetting {
+    pub preset: SensorPreset,
+    /// Camera to the subject's coronal plane, whole mm (an integer, so settings hash).
+    pub distance_mm: u32,
+    pub pose: Pose,
+    pub faults: FaultSet,
+}
+
+/// Height of the camera above the floor (the synthetic sensor's default).
+pub const CAMERA_HEIGHT_MM: f32 = 1000.0;
+/// The back wall stands this far behind the subject (as `fitroom record` places it).
+pub const WALL_BEHIND_SUBJECT_MM: f32 = 1500.0;
+
+impl SensorSetting {
+    /// The synthetic sensor of `sex`/`row` under this setting, its faults drawn from `seed`.
+    #[must_use]
+    pub fn sensor_config(&self, sex: Sex, row: usize, seed: u64) -> SyntheticConfig {
+        let distance_mm = self.distance_mm as f32;
+        SyntheticConfig {
+            preset: self.preset,
+            camera_height_mm: CAMERA_HEIGHT_MM,
+            subject_distance_mm: distance_mm,
+            wall_distance_mm: distance_mm + WALL_BEHIND_SUBJECT_MM,
+            sex,
+            row,
+            pose: self.pose,
+            seed,
+            faults: self.faults.faults(),
+            mode: RenderMode::Live,
+            ..SyntheticConfig::default()
+        }
+    }
+}
+
+/// Which proportion table eq. 6 scales by.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Proportions {
+    /// Fitted to the even rows of ANSUR II (`config/proportions/ansur2-fitted.toml`).
+    Ansur2Fitted,
+    /// The paper's 7-head canon (Table 1).
+    PaperCanon,
+}
+
+impl Proportions {
+    #[must_use]
+    pub const fn table_name(self) -> &'static str {
+        match self {
+            Proportions::Ansur2Fitted => ANSUR2_FITTED,
+            Proportions::PaperCanon => PAPER_CANON,
+        }
+    }
+}
+
+/// Which reading of the paper's ambiguous steps the processor takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// fitroom's defaults (normalised filter, surface-distance spheres, joint depths,
+    /// the floor from the background, acromion/wrist/elbow offsets).
+    Fitroom,
+    /// Every step as the paper writes it (Alg. 1 mean fill, Alg. 2 axis scans, the
+    /// depth map's depth, the lowest pixel as the floor, no anatomical offsets).
+    Paper,
+}
+
+/// The processor side of a condition.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ProcessorSetting {
+    pub proportions: Proportions,
+    pub method: Method,
+}
+
+impl ProcessorSetting {
+    /// The processor configuration of this setting.
+    #[must_use]
+    pub fn processor_config(&self) -> ProcessorConfig {
+        let mut config = ProcessorConfig {
+            proportions: self.proportions.table_name().to_owned(),
+            ..ProcessorConfig::default()
+        };
+        if self.method == Method::Paper {
+            config.filter.mode = FilterMode::Paper;
+            config.spheres = SphereMethod::Paper;
+            config.body.direct_depth = DirectDepth::Surface;
+            config.body.floor = FloorMethod::LowestPixel;
+            config.body.shoulder_joint_to_acromion_mm = 0.0;
+            config.body.hand_joint_past_wrist = 0.0;
+            config.body.elbow_back_of_joint = false;
+        }
+        config
+    }
+}
+
+/// How a window's frames are reduced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum AveragingSetting {
+    /// Trimmed mean, 10 % off each end: the robust estimator of the baseline.
+    Robust,
+    /// The paper's plain mean (Alg. 4).
+    Mean,
+    Median,
+}
+
+/// Trim fraction of the robust estimator.
+pub const ROBUST_TRIM_FRACTION: f32 = 0.1;
+
+impl AveragingSetting {
+    #[must_use]
+    pub fn averaging(self) -> Averaging {
+        match self {
+            AveragingSetting::Robust => Averaging::TrimmedMean {
+                trim_fraction: ROBUST_TRIM_FRACTION,
+            },
+            AveragingSetting::Mean => Averaging::Mean,
+            AveragingSetting::Median => Averaging::Median,
+        }
+    }
+}
+
+/// The consumer side of a condition.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct ConsumerSetting {
+    pub averaging: AveragingSetting,
+    /// Used frames per window.
+    pub frames: u32,
+}
+
+/// One experimental condition.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Condition {
+    /// Short kebab-case name, as `--conditions` takes it and the CSV writes it.
+    pub name: &'static str,
+    /// The factor varied against the baseline (`baseline` for the baseline itself).
+    pub factor: &'static str,
+    /// The factor's level, in words.
+    pub level: &'static str,
+    pub sensor: SensorSetting,
+    pub processor: ProcessorSetting,
+    pub consumer: ConsumerSetting,
+}
+
+/// The baseline: noise on, 3.0 m, kinect-v1, A-pose, fitted table, robust averaging,
+/// 30 frames.
+#[must_use]
+pub fn baseline() -> Condition {
+    Condition {
+        name: "baseline",
+        factor: "baseline",
+        level: "all faults, 3.0 m, kinect-v1, A-pose, fitted table, trimmed mean, 30 frames",
+        sensor: SensorSetting {
+            preset: SensorPreset::KinectV1,
+            distance_mm: 3000,
+            pose: Pose::APose,
+            faults: FaultSet::All,
+        },
+        processor: ProcessorSetting {
+            proportions: Proportions::Ansur2Fitted,
+            method: Method::Fitroom,
+        },
+        consumer: ConsumerSetting {
+            averaging: AveragingSetting::Robust,
+            frames: 30,
+        },
+    }
+}
+
+/// Every condition, baseline first, in report order.
+#[must_use]
+pub fn all_conditions() -> Vec<Condition> {
+    let base = baseline();
+    let with_sensor = |name, factor, level, f: &dyn Fn(&mut SensorSetting)| {
+        let mut c = base.clone();
+        c.name = name;
+        c.factor = factor;
+        c.level = level;
+        f(&mut c.sensor);
+        c
+    };
+    let mut out = vec![
+        base.clone(),
+        with_sensor(
+            "image-exact",
+            "sensor noise",
+            "depth image exact (no noise, quantisation, dropout, flying pixels, label errors)",
+            &|s| s.faults = FaultSet::ImageExact,
+        ),
+        with_sensor(
+            "joints-exact",
+            "sensor noise",
+            "joints exact (no jitter, bias or loss)",
+            &|s| s.faults = FaultSet::JointsExact,
+        ),
+        with_sensor(
+            "noise-off",
+            "sensor noise",
+            "no fault at all (exact image, exact joints, still body)",
+            &|s| s.faults = FaultSet::None,
+        ),
+        with_sensor("distance-2.5m", "distance", "2.5 m", &|s| {
+            s.distance_mm = 2500;
+        }),
+        with_sensor("distance-3.5m", "distance", "3.5 m", &|s| {
+            s.distance_mm = 3500;
+        }),
+        with_sensor("azure-nfov", "sensor", "azure-nfov preset", &|s| {
+            s.preset = SensorPreset::AzureNfov;
+        }),
+        with_sensor("t-pose", "pose", "T-pose", &|s| s.pose = Pose::TPose),
+        with_sensor("arms-down", "pose", "arms down", &|s| {
+            s.pose = Pose::ArmsDown;
+        }),
+    ];
+    let mut canon = base.clone();
+    canon.name = "paper-canon";
+    canon.factor = "proportions";
+    canon.level = "the paper's 7-head canon";
+    canon.processor.proportions = Proportions::PaperCanon;
+    out.push(canon);
+    for (name, level, averaging) in [
+        (
+            "mean",
+            "plain mean (the paper's Alg. 4)",
+            AveragingSetting::Mean,
+        ),
+        ("median", "median", AveragingSetting::Median),
+    ] {
+        let mut c = base.clone();
+        c.name = name;
+        c.factor = "averaging";
+        c.level = level;
+        c.consumer.averaging = averaging;
+        out.push(c);
+    }
+    for (name, level, frames) in [
+        ("frames-1", "1 frame per window", 1),
+        ("frames-10", "10 frames per window", 10),
+    ] {
+        let mut c = base.clone();
+        c.name = name;
+        c.factor = "frames per window";
+        c.level = level;
+        c.consumer.frames = frames;
+        out.push(c);
+    }
+    let mut paper = base;
+    paper.name = "paper-as-written";
+    paper.factor = "method";
+    paper.level = "the paper's method as written: Alg. 1-4 literal, 7-head canon, plain mean";
+    paper.processor = ProcessorSetting {
+        proportions: Proportions::PaperCanon,
+        method: Method::Paper,
+    };
+    paper.consumer.averaging = AveragingSetting::Mean;
+    out.push(paper);
+    out
+}
+
+/// The named conditions, in report order; the first unknown name is the error.
+pub fn select(names: &[String]) -> Result<Vec<Condition>, String> {
+    let all = all_conditions();
+    if let Some(unknown) = names
+        .iter()
+        .find(|n| !all.iter().any(|c| c.name == n.as_str()))
+    {
+        let known: Vec<&str> = all.iter().map(|c| c.name).collect();
+        return Err(format!(
+            "unknown condition `{unknown}` (known: {})",
+            known.join(", ")
+        ));
+    }
+    Ok(all
+        .into_iter()
+        .filter(|c| names.iter().any(|n| n == c.name))
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_condition_differs_from_the_baseline_in_exactly_one_factor_but_the_paper_reference() {
+        let base = baseline();
+        for c in all_conditions().iter().skip(1) {
+            let s = &c.sensor;
+            let b = &base.sensor;
+            let changed = [
+                s.preset != b.preset,
+                s.distance_mm != b.distance_mm,
+                s.pose != b.pose,
+                s.faults != b.faults,
+                c.processor.proportions != base.processor.proportions,
+                c.processor.method != base.processor.method,
+                c.consumer.averaging != base.consumer.averaging,
+                c.consumer.frames != base.consumer.frames,
+            ]
+            .iter()
+            .filter(|&&x| x)
+            .count();
+            if c.name == "paper-as-written" {
+                assert_eq!(changed, 3, "{}", c.name);
+            } else {
+                assert_eq!(changed, 1, "{}", c.name);
+            }
+        }
+    }
+
+    #[test]
+    fn condition_names_are_unique() {
+        let all = all_conditions();
+        for (i, a) in all.iter().enumerate() {
+            assert!(all[i + 1..].iter().all(|b| b.name != a.name), "{}", a.name);
+        }
+    }
+
+    #[test]
+    fn selecting_an_unknown_condition_names_it() {
+        let err = select(&["baseline".to_owned(), "fog".to_owned()]).unwrap_err();
+        assert!(err.contains("`fog`") && err.contains("noise-off"), "{err}");
+        let picked = select(&["mean".to_owned(), "baseline".to_owned()]).unwrap();
+        assert_eq!(
+            picked.iter().map(|c| c.name).collect::<Vec<_>>(),
+            ["baseline", "mean"]
+        );
+    }
+
+    #[test]
+    fn fault_sets_switch_the_faults_they_name() {
+        let image = FaultSet::ImageExact.faults();
+        assert!(!image.depth_noise.enabled && !image.label_errors.enabled);
+        assert!(image.joint_jitter.enabled && image.sway.enabled);
+        let joints = FaultSet::JointsExact.faults();
+        assert!(!joints.joint_bias.enabled && !joints.joint_jitter.enabled);
+        assert!(joints.depth_noise.enabled);
+        assert_eq!(FaultSet::None.faults(), SensorFaults::none());
+        assert_eq!(FaultSet::All.faults(), SensorFaults::default());
+    }
+
+    #[test]
+    fn paper_method_reads_every_step_as_written() {
+        let c = ProcessorSetting {
+            proportions: Proportions::PaperCanon,
+            method: Method::Paper,
+        }
+        .processor_config();
+        c.validate().unwrap();
+        assert_eq!(c.filter.mode, FilterMode::Paper);
+        assert_eq!(c.spheres, SphereMethod::Paper);
+        assert_eq!(c.proportions, PAPER_CANON);
+        assert_eq!(c.body.hand_joint_past_wrist, 0.0);
+    }
+}

@@ -1,0 +1,291 @@
+//! fitroom's experiments: the ones the paper's Experiments section never ran (issue 6).
+//!
+//! Real people (held-out rows of ANSUR II) are rendered by the synthetic depth sensor,
+//! measured frame by frame by the processing library (Alg. 1–3, Table 1, eq. 6–7) and
+//! averaged over a one-second window by the consumer library (Alg. 4, the scale of
+//! Alg. 3); every output is compared with the ground truth, under conditions that change
+//! one factor at a time around a realistic baseline ([`conditions`]).
+//!
+//! [`run`] writes a report directory: `results.csv` (every subject × condition ×
+//! quantity: estimate, truth, error), `summary.csv` (per condition and quantity: bias,
+//! MAE, RMSE, p95 and worst error, sphere crossings), `summary.md` (the findings in
+//! words and tables) and PNG plots. Subjects run in parallel on rayon's pool.
+//!
+//! The core is pure: [`subjects`], [`conditions`], [`quantities`], [`stats`] and
+//! [`report`]'s aggregation take values and return values; [`run`] is the shell that
+//! reads arguments and writes files.
+
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
+pub mod conditions;
+pub mod plots;
+pub mod quantities;
+pub mod report;
+pub mod runner;
+pub mod stats;
+pub mod subjects;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use fitroom_producer::anthropometry::{Sex, load_embedded};
+use rayon::prelude::*;
+
+use crate::conditions::Condition;
+use crate::runner::{Record, references, run_subject};
+use crate::subjects::{SubjectRef, is_held_out, sample_held_out};
+
+/// Default number of people in the sample.
+pub const DEFAULT_SUBJECTS: usize = 200;
+/// Default seed of the sample and of the sensor faults.
+pub const DEFAULT_SEED: u64 = 2026;
+/// People in a `--quick` run.
+pub const QUICK_SUBJECTS: usize = 4;
+
+/// `fitroom experiment`: measure real ANSUR II people with fitroom and compare every
+/// output with the ground truth.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ExperimentArgs {
+    /// Report directory to write (created if needed; report files in it are replaced).
+    #[arg(long, default_value = "experiment-report")]
+    pub out: PathBuf,
+    /// Size of the seeded sample of held-out ANSUR II people (half women, half men).
+    #[arg(long, default_value_t = DEFAULT_SUBJECTS)]
+    pub subjects: usize,
+    /// Measure these people instead of a sample: `male:ROW` / `female:ROW` (0-based
+    /// rows), comma separated. Rows must be odd (held out from the fitted table).
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<SubjectRef>,
+    /// Accept even rows in --rows although the fitted proportion table was fitted to them.
+    #[arg(long)]
+    pub include_fit_half: bool,
+    /// Conditions to run, comma separated (default: all). `baseline` is always run.
+    #[arg(long, value_delimiter = ',')]
+    pub conditions: Vec<String>,
+    /// Seed of the sample and of every sensor fault.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+    /// Smoke test: four people, the baseline condition only.
+    #[arg(long)]
+    pub quick: bool,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Do not draw the PNG plots.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+impl Default for ExperimentArgs {
+    fn default() -> Self {
+        Self {
+            out: PathBuf::from("experiment-report"),
+            subjects: DEFAULT_SUBJECTS,
+            rows: Vec::new(),
+            include_fit_half: false,
+            conditions: Vec::new(),
+            seed: DEFAULT_SEED,
+            quick: false,
+            threads: 0,
+            no_plots: false,
+        }
+    }
+}
+
+/// The people and conditions `args` ask for.
+pub fn plan(args: &ExperimentArgs) -> anyhow::Result<(Vec<SubjectRef>, Vec<Condition>)> {
+    let female_rows = load_embedded(Sex::Female)
+        .context("loading the ANSUR II female table")?
+        .len();
+    let male_rows = load_embedded(Sex::Male)
+        .context("loading the ANSUR II male table")?
+        .len();
+    let subjects = if !args.rows.is_empty() {
+        for s in &args.rows {
+            let rows = match s.sex {
+                Sex::Female => female_rows,
+                Sex::Male => male_rows,
+            };
+            if s.row >= rows {
+                bail!("--rows {s}: the {} table has {rows} rows", s.sex);
+            }
+            if !is_held_out(s.row) && !args.include_fit_half {
+                bail!(
+                    "--rows {s}: even rows are the half the fitted proportion table was \
+                     fitted to; pass --include-fit-half to measure them anyway"
+                );
+            }
+        }
+        args.rows.clone()
+    } else {
+        let count = if args.quick {
+            QUICK_SUBJECTS
+        } else {
+            args.subjects
+        };
+        sample_held_out(count, args.seed, female_rows, male_rows)
+    };
+    if subjects.is_empty() {
+        bail!("no subjects to measure (--subjects 0)");
+    }
+    let mut names = if args.quick || args.conditions.is_empty() {
+        if args.quick {
+            vec!["baseline".to_owned()]
+        } else {
+            conditions::all_conditions()
+                .iter()
+                .map(|c| c.name.to_owned())
+                .collect()
+        }
+    } else {
+        args.conditions.clone()
+    };
+    if !names.iter().any(|n| n == "baseline") {
+        names.push("baseline".to_owned());
+    }
+    let conditions = conditions::select(&names).map_err(anyhow::Error::msg)?;
+    Ok((subjects, conditions))
+}
+
+/// Runs the experiment `args` describe and writes its report directory.
+pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let (subjects, conditions) = plan(args)?;
+    let refs = references()?;
+    eprintln!(
+        "experiment: {} people × {} conditions → {}",
+        subjects.len(),
+        conditions.len(),
+        args.out.display()
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()
+        .context("starting the worker threads")?;
+    let done = AtomicUsize::new(0);
+    let total = subjects.len();
+    let step = total.div_ceil(10).max(1);
+    let per_subject: Vec<Vec<Record>> = pool.install(|| {
+        subjects
+            .par_iter()
+            .map(|&s| {
+                let records = run_subject(s, &conditions, args.seed, &refs);
+                let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if n.is_multiple_of(step) || n == total {
+                    eprintln!(
+                        "experiment: {n}/{total} people ({:.0} %) after {:.0} s",
+                        100.0 * n as f64 / total as f64,
+                        started.elapsed().as_secs_f64()
+                    );
+                }
+                records
+            })
+            .collect::<Result<_, _>>()
+    })?;
+    let records: Vec<Record> = per_subject.into_iter().flatten().collect();
+    let elapsed_s = started.elapsed().as_secs_f64();
+
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let summary = report::Summary::of(&records, &conditions);
+    let results_path = args.out.join("results.csv");
+    report::write_results_csv(&results_path, &records, &conditions)
+        .with_context(|| format!("writing {}", results_path.display()))?;
+    let summary_csv = args.out.join("summary.csv");
+    report::write_summary_csv(&summary_csv, &summary)
+        .with_context(|| format!("writing {}", summary_csv.display()))?;
+    let plots = if args.no_plots {
+        Vec::new()
+    } else {
+        plots::draw_all(&args.out, &records, &summary)?
+    };
+    let meta = report::RunInfo {
+        people: subjects.len(),
+        female: subjects.iter().filter(|s| s.sex == Sex::Female).count(),
+        seed: args.seed,
+        elapsed_s,
+        threads: pool.current_num_threads(),
+        command: command_line(args),
+        plots,
+    };
+    let md = report::summary_markdown(&summary, &meta);
+    let md_path = args.out.join("summary.md");
+    std::fs::write(&md_path, md).with_context(|| format!("writing {}", md_path.display()))?;
+    eprintln!(
+        "experiment: done in {elapsed_s:.0} s; {} rows; see {}",
+        records.len(),
+        md_path.display()
+    );
+    Ok(())
+}
+
+/// The `fitroom experiment` command line that regenerates this report.
+fn command_line(args: &ExperimentArgs) -> String {
+    let mut cmd = format!("fitroom experiment --out {}", args.out.display());
+    if args.quick {
+        cmd.push_str(" --quick");
+    }
+    if !args.rows.is_empty() {
+        let rows: Vec<String> = args.rows.iter().map(ToString::to_string).collect();
+        cmd.push_str(&format!(" --rows {}", rows.join(",")));
+    } else if !args.quick && args.subjects != DEFAULT_SUBJECTS {
+        cmd.push_str(&format!(" --subjects {}", args.subjects));
+    }
+    if !args.conditions.is_empty() && !args.quick {
+        cmd.push_str(&format!(" --conditions {}", args.conditions.join(",")));
+    }
+    if args.seed != DEFAULT_SEED {
+        cmd.push_str(&format!(" --seed {}", args.seed));
+    }
+    cmd
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plan_refuses_rows_the_fitted_table_was_fitted_to() {
+        let args = ExperimentArgs {
+            rows: vec!["male:2".parse().unwrap()],
+            ..ExperimentArgs::default()
+        };
+        let err = plan(&args).unwrap_err().to_string();
+        assert!(
+            err.contains("male:2") && err.contains("--include-fit-half"),
+            "{err}"
+        );
+        let args = ExperimentArgs {
+            include_fit_half: true,
+            ..args
+        };
+        assert_eq!(plan(&args).unwrap().0.len(), 1);
+    }
+
+    #[test]
+    fn quick_plan_is_four_people_and_the_baseline_and_baseline_is_always_run() {
+        let (people, conditions) = plan(&ExperimentArgs {
+            quick: true,
+            ..ExperimentArgs::default()
+        })
+        .unwrap();
+        assert_eq!(people.len(), QUICK_SUBJECTS);
+        assert_eq!(conditions.len(), 1);
+        let (_, conditions) = plan(&ExperimentArgs {
+            conditions: vec!["t-pose".to_owned()],
+            subjects: 2,
+            ..ExperimentArgs::default()
+        })
+        .unwrap();
+        let names: Vec<&str> = conditions.iter().map(|c| c.name).collect();
+        assert_eq!(names, ["baseline", "t-pose"]);
+        let err = plan(&ExperimentArgs {
+            conditions: vec!["fog".to_owned()],
+            ..ExperimentArgs::default()
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("fog"));
+    }
+}

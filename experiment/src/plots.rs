@@ -1,0 +1,427 @@
+//! The report's PNG plots: estimated vs true height with the identity line,
+//! Bland–Altman plots of height and shoulder width, and error against distance and
+//! against frames per window.
+//!
+//! Drawn with `plotters`' bitmap backend into a buffer and encoded with `image`; text is
+//! rasterised by `ab_glyph` from DejaVu Sans embedded by the `dejavu` crate, so no system
+//! font library or font file is needed.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::{Context, anyhow};
+use fitroom_producer::anthropometry::Sex;
+use fitroom_shared_types::Measure;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::quantities::Quantity;
+use crate::report::Summary;
+use crate::runner::Record;
+use crate::stats::mean_sd;
+
+const SIZE: (u32, u32) = (900, 650);
+const FONT: &str = "sans-serif";
+const FEMALE: RGBColor = RGBColor(200, 40, 90);
+const MALE: RGBColor = RGBColor(30, 90, 200);
+const THIRD: RGBColor = RGBColor(20, 140, 60);
+
+fn register_font() -> anyhow::Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!("the embedded DejaVu Sans font does not load"))
+    }
+}
+
+/// Draws into an RGB buffer with `draw` and writes it as PNG to `path`.
+fn png(
+    path: &Path,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let (w, h) = SIZE;
+    let mut buffer = vec![0u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        draw(&root)?;
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    let image = image::RgbImage::from_raw(w, h, buffer)
+        .ok_or_else(|| anyhow!("plot buffer has the wrong size"))?;
+    image
+        .save_with_format(path, image::ImageFormat::Png)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn e(err: impl std::fmt::Display) -> anyhow::Error {
+    anyhow!("drawing a plot: {err}")
+}
+
+/// (estimate, truth, sex) of `quantity` under condition `c`.
+fn pairs(records: &[Record], c: usize, quantity: Quantity) -> Vec<(f64, f64, Sex)> {
+    records
+        .iter()
+        .filter(|r| r.condition == c && r.quantity == quantity)
+        .filter_map(|r| Some((r.estimate?, r.truth?, r.subject.sex)))
+        .collect()
+}
+
+fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if lo.is_finite() && hi.is_finite() {
+        let span = (hi - lo).max(1.0);
+        (lo - pad * span, hi + pad * span)
+    } else {
+        (0.0, 1.0)
+    }
+}
+
+fn estimated_vs_true(path: &Path, data: &[(f64, f64, Sex)], title: &str) -> anyhow::Result<()> {
+    png(path, |root| {
+        let (lo, hi) = range(data.iter().flat_map(|d| [d.0, d.1]), 0.05);
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 24))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(75)
+            .build_cartesian_2d(lo..hi, lo..hi)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("true stature (mm)")
+            .y_desc("estimated height (mm)")
+            .label_style((FONT, 16))
+            .axis_desc_style((FONT, 18))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new([(lo, lo), (hi, hi)], BLACK.stroke_width(1)))
+            .map_err(e)?
+            .label("estimate = truth")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+        for (sex, colour) in [(Sex::Female, FEMALE), (Sex::Male, MALE)] {
+            chart
+                .draw_series(
+                    data.iter()
+                        .filter(|d| d.2 == sex)
+                        .map(|d| Circle::new((d.1, d.0), 3, colour.mix(0.7).filled())),
+                )
+                .map_err(e)?
+                .label(sex.name())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font((FONT, 16))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+        Ok(())
+    })
+}
+
+fn bland_altman(
+    path: &Path,
+    data: &[(f64, f64, Sex)],
+    title: &str,
+    what: &str,
+) -> anyhow::Result<()> {
+    let points: Vec<(f64, f64, Sex)> = data
+        .iter()
+        .map(|&(est, truth, sex)| ((est + truth) / 2.0, est - truth, sex))
+        .collect();
+    let diffs: Vec<f64> = points.iter().map(|p| p.1).collect();
+    let (bias, sd) = mean_sd(&diffs);
+    let (lo_a, hi_a) = (bias - 1.96 * sd, bias + 1.96 * sd);
+    png(path, |root| {
+        let (x0, x1) = range(points.iter().map(|p| p.0), 0.05);
+        let (y0, y1) = range(points.iter().map(|p| p.1).chain([lo_a, hi_a, 0.0]), 0.1);
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 24))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(75)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("mean of estimate and truth, {what} (mm)"))
+            .y_desc("estimate − truth (mm)")
+            .label_style((FONT, 16))
+            .axis_desc_style((FONT, 18))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(x0, 0.0), (x1, 0.0)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(x0, bias), (x1, bias)],
+                THIRD.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(format!("bias {bias:+.1} mm"))
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], THIRD.stroke_width(2)));
+        let grey = RGBColor(120, 120, 120);
+        for limit in [lo_a, hi_a] {
+            chart
+                .draw_series(LineSeries::new(
+                    [(x0, limit), (x1, limit)],
+                    grey.stroke_width(2),
+                ))
+                .map_err(e)?;
+        }
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                [(x0, hi_a), (x0, hi_a)],
+                grey.stroke_width(2),
+            )))
+            .map_err(e)?
+            .label(format!(
+                "limits of agreement {lo_a:+.1} / {hi_a:+.1} mm (bias ± 1.96 SD)"
+            ))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], grey.stroke_width(2)));
+        for (sex, colour) in [(Sex::Female, FEMALE), (Sex::Male, MALE)] {
+            chart
+                .draw_series(
+                    points
+                        .iter()
+                        .filter(|p| p.2 == sex)
+                        .map(|p| Circle::new((p.0, p.1), 3, colour.mix(0.7).filled())),
+                )
+                .map_err(e)?
+                .label(sex.name())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 16))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+        Ok(())
+    })
+}
+
+/// One line of an error-vs-factor plot: label, colour, (x, MAE) points.
+type Line = (String, RGBColor, Vec<(f64, f64)>);
+
+fn error_lines(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    lines: &[Line],
+    x_ticks: &[f64],
+    log_x: bool,
+) -> anyhow::Result<()> {
+    png(path, |root| {
+        let y1 = lines
+            .iter()
+            .flat_map(|l| l.2.iter().map(|p| p.1))
+            .filter(|v| v.is_finite())
+            .fold(1.0f64, f64::max)
+            * 1.15;
+        let tx = |x: f64| if log_x { x.log10() } else { x };
+        let (x0, x1) = range(x_ticks.iter().map(|&x| tx(x)), 0.08);
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 24))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(75)
+            .build_cartesian_2d(x0..x1, 0.0..y1)
+            .map_err(e)?;
+        let ticks: Vec<f64> = x_ticks.to_vec();
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc("mean absolute error (mm)")
+            .x_labels(0)
+            .label_style((FONT, 16))
+            .axis_desc_style((FONT, 18))
+            .draw()
+            .map_err(e)?;
+        // Tick labels at the factor's levels only.
+        for &t in &ticks {
+            let label = if t.fract() == 0.0 {
+                format!("{t:.0}")
+            } else {
+                format!("{t:.1}")
+            };
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    label,
+                    (tx(t), 0.0),
+                    (FONT, 16).into_font().color(&BLACK).pos(
+                        plotters::style::text_anchor::Pos::new(
+                            plotters::style::text_anchor::HPos::Center,
+                            plotters::style::text_anchor::VPos::Top,
+                        ),
+                    ),
+                )))
+                .map_err(e)?;
+        }
+        for (label, colour, points) in lines {
+            let colour = *colour;
+            let pts: Vec<(f64, f64)> = points
+                .iter()
+                .filter(|p| p.1.is_finite())
+                .map(|&(x, y)| (tx(x), y))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(3)))
+                .map_err(e)?
+                .label(label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(3))
+                });
+            chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 5, colour.filled())))
+                .map_err(e)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 16))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+        Ok(())
+    })
+}
+
+/// Draws every plot the run's conditions allow into `dir`; returns (file, caption) pairs.
+pub fn draw_all(
+    dir: &Path,
+    records: &[Record],
+    summary: &Summary,
+) -> anyhow::Result<Vec<(String, String)>> {
+    register_font()?;
+    let mut out = Vec::new();
+    let height = Quantity::Body(Measure::Height);
+    let width = Quantity::Body(Measure::ShoulderWidth);
+    if let Some(base) = summary.condition("baseline") {
+        let h = pairs(records, base, height);
+        if !h.is_empty() {
+            let file = "height_estimated_vs_true.png";
+            estimated_vs_true(&dir.join(file), &h, "Estimated vs true height (baseline)")?;
+            out.push((
+                file.to_owned(),
+                format!(
+                    "Estimated vs true height of {} people at the baseline; on the line the estimate is exact.",
+                    h.len()
+                ),
+            ));
+            let file = "bland_altman_height.png";
+            bland_altman(
+                &dir.join(file),
+                &h,
+                "Bland–Altman: height (baseline)",
+                "height",
+            )?;
+            out.push((
+                file.to_owned(),
+                "Bland–Altman plot of height: error against size, with the bias and the 95 % limits of agreement.".to_owned(),
+            ));
+        }
+        let w = pairs(records, base, width);
+        if !w.is_empty() {
+            let file = "bland_altman_shoulder_width.png";
+            bland_altman(
+                &dir.join(file),
+                &w,
+                "Bland–Altman: shoulder width (baseline)",
+                "shoulder width",
+            )?;
+            out.push((
+                file.to_owned(),
+                "Bland–Altman plot of shoulder width (biacromial breadth).".to_owned(),
+            ));
+        }
+    }
+    let series = |levels: &[(&str, f64)]| -> Vec<Line> {
+        let mae = |name: &str, q: Quantity| summary.get(name, q).map_or(f64::NAN, |s| s.mae);
+        vec![
+            (
+                "height".to_owned(),
+                MALE,
+                levels.iter().map(|&(n, x)| (x, mae(n, height))).collect(),
+            ),
+            (
+                "shoulder width".to_owned(),
+                FEMALE,
+                levels.iter().map(|&(n, x)| (x, mae(n, width))).collect(),
+            ),
+            (
+                "sphere radius (15 joints)".to_owned(),
+                THIRD,
+                levels
+                    .iter()
+                    .map(|&(n, x)| (x, summary.spheres_pooled(n).map_or(f64::NAN, |p| p.mae)))
+                    .collect(),
+            ),
+        ]
+    };
+    let present = |levels: &[(&'static str, f64)]| -> Vec<(&'static str, f64)> {
+        levels
+            .iter()
+            .copied()
+            .filter(|(n, _)| summary.condition(n).is_some())
+            .collect()
+    };
+    let distance = present(&[
+        ("distance-2.5m", 2.5),
+        ("baseline", 3.0),
+        ("distance-3.5m", 3.5),
+    ]);
+    if distance.len() > 1 {
+        let file = "error_vs_distance.png";
+        let ticks: Vec<f64> = distance.iter().map(|d| d.1).collect();
+        error_lines(
+            &dir.join(file),
+            "Error against distance (kinect-v1, all faults)",
+            "camera to shopper (m)",
+            &series(&distance),
+            &ticks,
+            false,
+        )?;
+        out.push((
+            file.to_owned(),
+            "Mean absolute error of height, shoulder width and sphere radius at 2.5, 3.0 and 3.5 m.".to_owned(),
+        ));
+    }
+    let frames = present(&[("frames-1", 1.0), ("frames-10", 10.0), ("baseline", 30.0)]);
+    if frames.len() > 1 {
+        let file = "error_vs_frames.png";
+        let ticks: Vec<f64> = frames.iter().map(|d| d.1).collect();
+        error_lines(
+            &dir.join(file),
+            "What temporal averaging buys (trimmed mean)",
+            "frames per window (log scale)",
+            &series(&frames),
+            &ticks,
+            true,
+        )?;
+        out.push((
+            file.to_owned(),
+            "Mean absolute error against the number of frames averaged per window.".to_owned(),
+        ));
+    }
+    Ok(out)
+}

@@ -1,0 +1,287 @@
+//! What the experiment compares with ground truth, and where each truth comes from.
+//!
+//! - every body measure the processor reports (Table 1, eq. 6–7), against contract 2's
+//!   truth keys (the synthetic sensor's [`Truth`]: stature and biacromial breadth from the
+//!   body geometry, the rest from the subject's ANSUR II row);
+//! - the proportion-scaled estimates of eq. 6 one by one (ratio × measured part), so the
+//!   bias each ratio of a table brings is visible, not only their mean;
+//! - each collision sphere's radius, against the distance from the joint centre to the
+//!   nearest surface point of the body;
+//! - the avatar's and the garment's scale factors (Alg. 3), against the same factors
+//!   computed from the true stature and shoulder width.
+//!
+//! A measure with no truth key (`torso_height_mm`) gets estimates only; no truth is
+//! invented for it.
+
+use fitroom_consumer::ReferenceBody;
+use fitroom_processor::ProportionTable;
+use fitroom_producer::truth::Truth;
+use fitroom_shared_types::{JOINT_COUNT, Joint, MEASURE_COUNT, Measure, SimulationParameters};
+
+/// Which mesh a scale factor scales.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Mesh {
+    Avatar,
+    Garment,
+}
+
+/// One compared quantity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Quantity {
+    /// A body measure as the consumer averaged it (contract 3's `body`).
+    Body(Measure),
+    /// Body height estimated from one part alone: the table's ratio × the averaged part.
+    HeightFrom(Measure),
+    /// Shoulder width estimated from one part alone: ratio × the averaged part.
+    ShoulderWidthFrom(Measure),
+    /// The averaged collision-sphere radius of a joint.
+    SphereRadius(Joint),
+    /// A scale factor; axis 0, 1, 2 = x, y, z.
+    Scale(Mesh, usize),
+}
+
+/// What a quantity's numbers are.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kind {
+    /// A body dimension, mm.
+    BodyMm,
+    /// A proportion-scaled estimate of a primary dimension, mm.
+    ProportionMm,
+    /// A collision-sphere radius, mm.
+    SphereMm,
+    /// A dimensionless scale factor.
+    Scale,
+}
+
+impl Kind {
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Kind::BodyMm => "body",
+            Kind::ProportionMm => "proportion",
+            Kind::SphereMm => "sphere",
+            Kind::Scale => "scale",
+        }
+    }
+
+    /// The unit of the quantity's estimate, truth and error.
+    #[must_use]
+    pub const fn unit(self) -> &'static str {
+        match self {
+            Kind::Scale => "ratio",
+            _ => "mm",
+        }
+    }
+}
+
+/// The parts eq. 6 scales to a body height.
+pub const HEIGHT_PARTS: [Measure; 4] = [
+    Measure::HeadHeight,
+    Measure::HipHeight,
+    Measure::ElbowFingertip,
+    Measure::WristFingertip,
+];
+/// The parts eq. 6 scales to a shoulder width.
+pub const WIDTH_PARTS: [Measure; 1] = [Measure::HeadWidth];
+
+impl Quantity {
+    /// Every quantity, in report order.
+    #[must_use]
+    pub fn all() -> Vec<Quantity> {
+        let mut out: Vec<Quantity> = Measure::ALL.iter().map(|&m| Quantity::Body(m)).collect();
+        out.extend(HEIGHT_PARTS.iter().map(|&m| Quantity::HeightFrom(m)));
+        out.extend(WIDTH_PARTS.iter().map(|&m| Quantity::ShoulderWidthFrom(m)));
+        out.extend(Joint::ALL.iter().map(|&j| Quantity::SphereRadius(j)));
+        for mesh in [Mesh::Avatar, Mesh::Garment] {
+            out.extend((0..3).map(|axis| Quantity::Scale(mesh, axis)));
+        }
+        debug_assert_eq!(
+            out.len(),
+            MEASURE_COUNT + HEIGHT_PARTS.len() + WIDTH_PARTS.len() + JOINT_COUNT + 6
+        );
+        out
+    }
+
+    /// The quantity's name in the CSV and the summary (contract-3 style keys).
+    #[must_use]
+    pub fn name(self) -> String {
+        match self {
+            Quantity::Body(m) => m.key().to_owned(),
+            Quantity::HeightFrom(m) => format!("height_from_{}", m.key()),
+            Quantity::ShoulderWidthFrom(m) => format!("shoulder_width_from_{}", m.key()),
+            Quantity::SphereRadius(j) => format!("sphere_radius_{}_mm", j.name()),
+            Quantity::Scale(mesh, axis) => format!(
+                "{}_scale_{}",
+                match mesh {
+                    Mesh::Avatar => "avatar",
+                    Mesh::Garment => "garment",
+                },
+                ["x", "y", "z"][axis.min(2)]
+            ),
+        }
+    }
+
+    #[must_use]
+    pub const fn kind(self) -> Kind {
+        match self {
+            Quantity::Body(_) => Kind::BodyMm,
+            Quantity::HeightFrom(_) | Quantity::ShoulderWidthFrom(_) => Kind::ProportionMm,
+            Quantity::SphereRadius(_) => Kind::SphereMm,
+            Quantity::Scale(..) => Kind::Scale,
+        }
+    }
+
+    /// The ground truth, or `None` when the truth does not define this quantity.
+    #[must_use]
+    pub fn truth(self, truth: &Truth, references: &References) -> Option<f64> {
+        let mm = |v: f32| Some(f64::from(v));
+        match self {
+            Quantity::Body(m) => match m {
+                Measure::Height | Measure::HeightDirect => mm(truth.stature_mm),
+                Measure::ShoulderWidth | Measure::ShoulderWidthDirect => {
+                    mm(truth.shoulder_width_mm)
+                }
+                Measure::HeadHeight => mm(truth.head_height_mm),
+                Measure::HeadWidth => mm(truth.head_breadth_mm),
+                Measure::HipHeight => mm(truth.hip_height_mm),
+                Measure::ElbowFingertip => mm(truth.forearm_hand_length_mm),
+                Measure::WristFingertip => mm(truth.hand_length_mm),
+                Measure::HipWidth => mm(truth.hip_breadth_mm),
+                // Neck to mid-hip: contract 2 has no truth key for it.
+                Measure::TorsoHeight => None,
+            },
+            Quantity::HeightFrom(_) => mm(truth.stature_mm),
+            Quantity::ShoulderWidthFrom(_) => mm(truth.shoulder_width_mm),
+            Quantity::SphereRadius(j) => mm(truth.sphere_radius_mm.get(j)),
+            Quantity::Scale(mesh, axis) => {
+                let reference = match mesh {
+                    Mesh::Avatar => references.avatar,
+                    Mesh::Garment => references.garment,
+                };
+                let (measured, reference) = if axis == 1 {
+                    (truth.stature_mm, reference.height_mm)
+                } else {
+                    (truth.shoulder_width_mm, reference.shoulder_width_mm)
+                };
+                finite(f64::from(measured) / f64::from(reference))
+            }
+        }
+    }
+
+    /// The estimate in one window's parameters, or `None` when the window has none.
+    /// `table` is the proportion table the processor used (for the per-part estimates).
+    #[must_use]
+    pub fn estimate(self, p: &SimulationParameters, table: &ProportionTable) -> Option<f64> {
+        match self {
+            Quantity::Body(m) => p.body(m).and_then(|v| finite(f64::from(v))),
+            Quantity::HeightFrom(part) => {
+                let ratio = table.height_ratios().find(|(m, _)| *m == part)?.1;
+                finite(f64::from(ratio) * f64::from(p.body(part)?))
+            }
+            Quantity::ShoulderWidthFrom(part) => {
+                let ratio = table.width_ratios().find(|(m, _)| *m == part)?.1;
+                finite(f64::from(ratio) * f64::from(p.body(part)?))
+            }
+            Quantity::SphereRadius(j) => finite(f64::from(p.spheres[j.index()].radius_mm)),
+            Quantity::Scale(mesh, axis) => {
+                let s = match mesh {
+                    Mesh::Avatar => p.avatar_scale,
+                    Mesh::Garment => p.garment_scale,
+                };
+                finite(f64::from(*s.get(axis)?))
+            }
+        }
+    }
+}
+
+/// The reference bodies the scale factors divide by.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct References {
+    pub avatar: ReferenceBody,
+    pub garment: ReferenceBody,
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bytemuck::Zeroable;
+    use fitroom_producer::anthropometry::{Sex, embedded_subject};
+    use fitroom_producer::body::{Body, Pose};
+
+    fn truth() -> Truth {
+        let s = embedded_subject(Sex::Male, 1).unwrap();
+        Truth::of(&s, &Body::build(&s, Pose::APose, 0.0))
+    }
+
+    const REFS: References = References {
+        avatar: ReferenceBody {
+            shoulder_width_mm: 400.0,
+            height_mm: 1800.0,
+        },
+        garment: ReferenceBody {
+            shoulder_width_mm: 500.0,
+            height_mm: 1500.0,
+        },
+    };
+
+    #[test]
+    fn names_are_unique() {
+        let all = Quantity::all();
+        for (i, a) in all.iter().enumerate() {
+            assert!(
+                all[i + 1..].iter().all(|b| b.name() != a.name()),
+                "{}",
+                a.name()
+            );
+        }
+    }
+
+    #[test]
+    fn every_measure_but_torso_height_has_a_truth_and_torso_height_has_none() {
+        let t = truth();
+        for m in Measure::ALL {
+            let v = Quantity::Body(m).truth(&t, &REFS);
+            assert_eq!(v.is_none(), m == Measure::TorsoHeight, "{m}");
+        }
+        assert_eq!(
+            Quantity::Body(Measure::Height).truth(&t, &REFS),
+            Some(f64::from(t.stature_mm))
+        );
+        assert_eq!(
+            Quantity::Body(Measure::WristFingertip).truth(&t, &REFS),
+            Some(f64::from(t.hand_length_mm))
+        );
+    }
+
+    #[test]
+    fn scale_truth_is_true_dimension_over_reference_and_z_follows_x() {
+        let t = truth();
+        let x = Quantity::Scale(Mesh::Garment, 0).truth(&t, &REFS).unwrap();
+        let y = Quantity::Scale(Mesh::Garment, 1).truth(&t, &REFS).unwrap();
+        let z = Quantity::Scale(Mesh::Garment, 2).truth(&t, &REFS).unwrap();
+        assert!((x - f64::from(t.shoulder_width_mm) / 500.0).abs() < 1e-9);
+        assert!((y - f64::from(t.stature_mm) / 1500.0).abs() < 1e-9);
+        assert_eq!(z, x);
+        let ay = Quantity::Scale(Mesh::Avatar, 1).truth(&t, &REFS).unwrap();
+        assert!((ay - f64::from(t.stature_mm) / 1800.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn per_part_estimate_is_the_tables_ratio_times_the_averaged_part() {
+        let mut p = SimulationParameters::zeroed();
+        p.body_mm = [f32::NAN; MEASURE_COUNT];
+        p.body_mm[Measure::HeadHeight.index()] = 250.0;
+        let canon = ProportionTable::paper_canon().unwrap();
+        let q = Quantity::HeightFrom(Measure::HeadHeight);
+        assert_eq!(q.estimate(&p, &canon), Some(1750.0));
+        assert_eq!(
+            Quantity::HeightFrom(Measure::HipHeight).estimate(&p, &canon),
+            None
+        );
+        assert_eq!(Quantity::Body(Measure::Height).estimate(&p, &canon), None);
+    }
+}

@@ -1,0 +1,1153 @@
+//! The experiment's report: the per-row CSV, the per-condition statistics
+//! ([`Summary`], `summary.csv`) and the Markdown summary that says in words where the
+//! method is good, where it is not, and what its remaining error is made of. Every number
+//! and every judgement in the text is computed from the records; nothing is written in
+//! by hand.
+
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use fitroom_consumer::ConsumerConfig;
+use fitroom_shared_types::{Joint, Measure};
+
+use crate::conditions::Condition;
+use crate::quantities::{HEIGHT_PARTS, Kind, Mesh, Quantity};
+use crate::runner::Record;
+use crate::stats::{ErrorStats, mean_sd};
+
+/// A condition as the report names it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConditionInfo {
+    pub name: &'static str,
+    pub factor: &'static str,
+    pub level: &'static str,
+}
+
+/// Statistics of every quantity under every condition.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    pub conditions: Vec<ConditionInfo>,
+    pub quantities: Vec<Quantity>,
+    /// `[condition][quantity]`, for quantities with a truth.
+    pub stats: Vec<Vec<ErrorStats>>,
+    /// `[condition][quantity]`: number and mean of the estimates (any quantity).
+    pub estimates: Vec<Vec<(usize, f64)>>,
+    /// `[condition]`: fraction of the people whose window completed.
+    pub window_rate: Vec<f64>,
+    /// Baseline height and shoulder-width statistics per sex: (sex, height, width).
+    pub by_sex: Vec<(&'static str, ErrorStats, ErrorStats)>,
+    /// Half the smallest step between neighbouring sizes of the garment catalogue:
+    /// (shoulder width, height), mm.
+    pub half_size_step_mm: (f64, f64),
+    /// Each proportion table's own bias on the held-out people's TRUE dimensions
+    /// (ratio × true part − true primary): (table, estimate name, statistics).
+    pub table_bias: Vec<(String, String, ErrorStats)>,
+}
+
+/// Each ratio of the canon and the fitted table applied to the true parts of the people
+/// in `records` (one truth per person and quantity), against the true primary dimension.
+fn table_bias(records: &[Record]) -> Vec<(String, String, ErrorStats)> {
+    let mut truths: HashMap<crate::subjects::SubjectRef, HashMap<Quantity, f64>> = HashMap::new();
+    for r in records {
+        if let (Quantity::Body(_), Some(t)) = (r.quantity, r.truth) {
+            truths.entry(r.subject).or_default().insert(r.quantity, t);
+        }
+    }
+    let mut people: Vec<_> = truths.keys().copied().collect();
+    people.sort_by_key(|p| (p.sex.name(), p.row));
+    let mut out = Vec::new();
+    let tables = [
+        fitroom_processor::ProportionTable::paper_canon(),
+        fitroom_processor::ProportionTable::ansur2_fitted(),
+    ];
+    for table in tables.into_iter().flatten() {
+        let groups = [
+            (
+                table.height_ratios().collect::<Vec<_>>(),
+                Measure::Height,
+                "height",
+            ),
+            (
+                table.width_ratios().collect::<Vec<_>>(),
+                Measure::ShoulderWidth,
+                "shoulder_width",
+            ),
+        ];
+        for (ratios, primary, primary_name) in groups {
+            for (part, ratio) in ratios {
+                let errors: Vec<f64> = people
+                    .iter()
+                    .filter_map(|p| {
+                        let t = &truths[p];
+                        let part_mm = t.get(&Quantity::Body(part))?;
+                        let primary_mm = t.get(&Quantity::Body(primary))?;
+                        Some(f64::from(ratio) * part_mm - primary_mm)
+                    })
+                    .collect();
+                if !errors.is_empty() {
+                    out.push((
+                        table.name.clone(),
+                        format!("{primary_name} = {ratio:.3} × {}", part.key()),
+                        ErrorStats::of(&errors, 0),
+                    ));
+                }
+            }
+        }
+    }
+    out
+}
+
+impl Summary {
+    /// Aggregates `records` of a run of `conditions`.
+    #[must_use]
+    pub fn of(records: &[Record], conditions: &[Condition]) -> Self {
+        let quantities = Quantity::all();
+        let qi: HashMap<Quantity, usize> = quantities
+            .iter()
+            .enumerate()
+            .map(|(i, q)| (*q, i))
+            .collect();
+        let (nc, nq) = (conditions.len(), quantities.len());
+        let mut errors = vec![vec![Vec::<f64>::new(); nq]; nc];
+        let mut missing = vec![vec![0usize; nq]; nc];
+        let mut values = vec![vec![Vec::<f64>::new(); nq]; nc];
+        let mut windows = vec![(0usize, 0usize); nc];
+        for r in records {
+            let Some(&q) = qi.get(&r.quantity) else {
+                continue;
+            };
+            if r.condition >= nc {
+                continue;
+            }
+            if q == 0 {
+                windows[r.condition].1 += 1;
+                if r.frames_used > 0 {
+                    windows[r.condition].0 += 1;
+                }
+            }
+            if let Some(e) = r.estimate {
+                values[r.condition][q].push(e);
+            }
+            match (r.error(), r.truth) {
+                (Some(e), _) => errors[r.condition][q].push(e),
+                (None, Some(_)) => missing[r.condition][q] += 1,
+                (None, None) => {}
+            }
+        }
+        let stats = (0..nc)
+            .map(|c| {
+                (0..nq)
+                    .map(|q| ErrorStats::of(&errors[c][q], missing[c][q]))
+                    .collect()
+            })
+            .collect();
+        let estimates = values
+            .iter()
+            .map(|row| row.iter().map(|v| (v.len(), mean_sd(v).0)).collect())
+            .collect();
+        let window_rate = windows
+            .iter()
+            .map(|&(done, all)| {
+                if all == 0 {
+                    f64::NAN
+                } else {
+                    done as f64 / all as f64
+                }
+            })
+            .collect();
+        let mut by_sex = Vec::new();
+        if let Some(base) = conditions.iter().position(|c| c.name == "baseline") {
+            for sex in [
+                fitroom_producer::anthropometry::Sex::Female,
+                fitroom_producer::anthropometry::Sex::Male,
+            ] {
+                let of = |quantity: Quantity| {
+                    let (e, m): (Vec<Option<f64>>, usize) = records
+                        .iter()
+                        .filter(|r| {
+                            r.condition == base && r.subject.sex == sex && r.quantity == quantity
+                        })
+                        .fold((Vec::new(), 0), |(mut v, m), r| {
+                            v.push(r.error());
+                            (v, m + usize::from(r.error().is_none()))
+                        });
+                    let e: Vec<f64> = e.into_iter().flatten().collect();
+                    ErrorStats::of(&e, m)
+                };
+                by_sex.push((
+                    sex.name(),
+                    of(Quantity::Body(Measure::Height)),
+                    of(Quantity::Body(Measure::ShoulderWidth)),
+                ));
+            }
+        }
+        Self {
+            conditions: conditions
+                .iter()
+                .map(|c| ConditionInfo {
+                    name: c.name,
+                    factor: c.factor,
+                    level: c.level,
+                })
+                .collect(),
+            quantities,
+            stats,
+            estimates,
+            window_rate,
+            by_sex,
+            half_size_step_mm: half_size_step_mm(&ConsumerConfig::default()),
+            table_bias: table_bias(records),
+        }
+    }
+
+    /// Index of the condition named `name`.
+    #[must_use]
+    pub fn condition(&self, name: &str) -> Option<usize> {
+        self.conditions.iter().position(|c| c.name == name)
+    }
+
+    /// The statistics of `quantity` under condition `name`.
+    #[must_use]
+    pub fn get(&self, name: &str, quantity: Quantity) -> Option<&ErrorStats> {
+        let c = self.condition(name)?;
+        let q = self.quantities.iter().position(|x| *x == quantity)?;
+        self.stats.get(c)?.get(q).filter(|s| s.n > 0)
+    }
+
+    /// Statistics pooled over the 15 sphere radii under condition `name`.
+    #[must_use]
+    pub fn spheres_pooled(&self, name: &str) -> Option<PooledSpheres> {
+        let c = self.condition(name)?;
+        let mut n = 0usize;
+        let (mut abs, mut sq, mut cross, mut cross_mm, mut missing) = (0.0, 0.0, 0.0, 0.0, 0);
+        let mut worst: f64 = 0.0;
+        for (q, quantity) in self.quantities.iter().enumerate() {
+            if quantity.kind() != Kind::SphereMm {
+                continue;
+            }
+            let s = &self.stats[c][q];
+            missing += s.missing;
+            if s.n == 0 {
+                continue;
+            }
+            let k = s.n as f64;
+            n += s.n;
+            abs += s.mae * k;
+            sq += s.rmse * s.rmse * k;
+            cross += s.positive_rate * k;
+            cross_mm += s.positive_mean * s.positive_rate * k;
+            if s.max > worst {
+                worst = s.max;
+            }
+        }
+        (n > 0).then(|| {
+            let k = n as f64;
+            PooledSpheres {
+                n,
+                missing,
+                mae: abs / k,
+                rmse: (sq / k).sqrt(),
+                crossing_rate: cross / k,
+                crossing_mean_mm: if cross > 0.0 { cross_mm / cross } else { 0.0 },
+                worst_crossing_mm: worst.max(0.0),
+            }
+        })
+    }
+}
+
+/// Sphere-radius errors pooled over every joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PooledSpheres {
+    pub n: usize,
+    pub missing: usize,
+    pub mae: f64,
+    pub rmse: f64,
+    pub crossing_rate: f64,
+    /// Mean excess of the crossing spheres, mm.
+    pub crossing_mean_mm: f64,
+    pub worst_crossing_mm: f64,
+}
+
+/// Half the smallest step between neighbouring sizes of one garment line (garments whose
+/// ids share the part before the last `-`, like `tshirt-s`/`tshirt-m`/`tshirt-l`) in
+/// shoulder width and in height: an error below it cannot move a shopper a whole size, mm.
+#[must_use]
+pub fn half_size_step_mm(config: &ConsumerConfig) -> (f64, f64) {
+    let garments = &config.garments.garments;
+    let line = |id: &str| {
+        id.rsplit_once('-')
+            .map_or(id.to_owned(), |(l, _)| l.to_owned())
+    };
+    let step = |dim: fn(&fitroom_consumer::Garment) -> f32| {
+        let mut smallest = f64::INFINITY;
+        for g in garments {
+            let mut v: Vec<f64> = garments
+                .iter()
+                .filter(|h| line(&h.id) == line(&g.id))
+                .map(|h| f64::from(dim(h)))
+                .collect();
+            v.sort_unstable_by(f64::total_cmp);
+            for w in v.windows(2) {
+                let d = w[1] - w[0];
+                if d > 1.0 {
+                    smallest = smallest.min(d);
+                }
+            }
+        }
+        smallest / 2.0
+    };
+    (step(|g| g.shoulder_width_mm), step(|g| g.height_mm))
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.4}")).unwrap_or_default()
+}
+
+/// Writes every record as a CSV row (empty fields where there is no estimate or truth).
+pub fn write_results_csv(
+    path: &Path,
+    records: &[Record],
+    conditions: &[Condition],
+) -> Result<(), csv::Error> {
+    let mut w = csv::Writer::from_path(path)?;
+    w.write_record([
+        "condition",
+        "factor",
+        "sex",
+        "row",
+        "subject_id",
+        "quantity",
+        "kind",
+        "unit",
+        "estimate",
+        "truth",
+        "error",
+        "frames_used",
+        "frames_rejected",
+        "frames_rendered",
+    ])?;
+    for r in records {
+        let c = &conditions[r.condition.min(conditions.len().saturating_sub(1))];
+        w.write_record([
+            c.name.to_owned(),
+            c.factor.to_owned(),
+            r.subject.sex.name().to_owned(),
+            r.subject.row.to_string(),
+            r.subject_id.to_string(),
+            r.quantity.name(),
+            r.quantity.kind().name().to_owned(),
+            r.quantity.kind().unit().to_owned(),
+            opt(r.estimate),
+            opt(r.truth),
+            // The error is computed from the two values as written, so a reader of the
+            // file finds error = estimate − truth to the printed digits.
+            match (r.estimate, r.truth) {
+                (Some(e), Some(t)) => {
+                    let e: f64 = format!("{e:.4}").parse().unwrap_or(e);
+                    let t: f64 = format!("{t:.4}").parse().unwrap_or(t);
+                    format!("{:.4}", e - t)
+                }
+                _ => String::new(),
+            },
+            r.frames_used.to_string(),
+            r.frames_rejected.to_string(),
+            r.frames_rendered.to_string(),
+        ])?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+fn num(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.4}")
+    } else {
+        String::new()
+    }
+}
+
+/// Writes the statistics of every condition × quantity with a truth.
+pub fn write_summary_csv(path: &Path, summary: &Summary) -> Result<(), csv::Error> {
+    let mut w = csv::Writer::from_path(path)?;
+    w.write_record([
+        "condition",
+        "factor",
+        "quantity",
+        "kind",
+        "unit",
+        "n",
+        "missing",
+        "bias",
+        "mae",
+        "rmse",
+        "sd",
+        "p95_abs",
+        "worst",
+        "positive_rate",
+        "positive_mean",
+    ])?;
+    for (c, info) in summary.conditions.iter().enumerate() {
+        for (q, quantity) in summary.quantities.iter().enumerate() {
+            let s = &summary.stats[c][q];
+            if s.n == 0 && s.missing == 0 {
+                continue;
+            }
+            w.write_record([
+                info.name.to_owned(),
+                info.factor.to_owned(),
+                quantity.name(),
+                quantity.kind().name().to_owned(),
+                quantity.kind().unit().to_owned(),
+                s.n.to_string(),
+                s.missing.to_string(),
+                num(s.bias),
+                num(s.mae),
+                num(s.rmse),
+                num(s.sd),
+                num(s.p95_abs),
+                num(s.worst),
+                num(s.positive_rate),
+                num(s.positive_mean),
+            ])?;
+        }
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Facts about the run for the summary's header.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunInfo {
+    pub people: usize,
+    pub female: usize,
+    pub seed: u64,
+    pub elapsed_s: f64,
+    pub threads: usize,
+    pub command: String,
+    /// (file name, caption) of each plot drawn.
+    pub plots: Vec<(String, String)>,
+}
+
+fn mm(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:+.1}")
+    } else {
+        "–".to_owned()
+    }
+}
+
+fn mm_abs(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.1}")
+    } else {
+        "–".to_owned()
+    }
+}
+
+fn pct(v: f64) -> String {
+    if v.is_finite() {
+        format!("{:.0} %", 100.0 * v)
+    } else {
+        "–".to_owned()
+    }
+}
+
+/// The value in the unit the summary prints: mm, or percent for a scale factor.
+fn shown(q: Quantity, v: f64) -> f64 {
+    if q.kind() == Kind::Scale {
+        100.0 * v
+    } else {
+        v
+    }
+}
+
+/// The Markdown summary.
+#[must_use]
+pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
+    let mut md = String::new();
+    let base = "baseline";
+    let height = Quantity::Body(Measure::Height);
+    let width = Quantity::Body(Measure::ShoulderWidth);
+    let _ = writeln!(
+        md,
+        "# How well fitroom measures people: accuracy against ground truth\n"
+    );
+    let _ = writeln!(
+        md,
+        "{} held-out ANSUR II people ({} women, {} men; odd table rows, which the fitted \
+         proportion table never saw) rendered by the synthetic depth sensor, measured by the \
+         processing library and averaged by the consumer library under {} conditions. \
+         Seed {}; {:.0} s on {} threads.\n",
+        info.people,
+        info.female,
+        info.people - info.female,
+        s.conditions.len(),
+        info.seed,
+        info.elapsed_s,
+        info.threads
+    );
+    let _ = writeln!(md, "Regenerate: `{}`\n", info.command);
+    let _ = writeln!(
+        md,
+        "Every row of `results.csv` is one person × condition × quantity (estimate, truth, \
+         error = estimate − truth); `summary.csv` holds the statistics below for every \
+         quantity. Errors are in mm (scale factors: in percent of the factor). Bias = mean \
+         error, MAE = mean |error|, p95 = 95th percentile of |error|, worst = the error of \
+         largest magnitude.\n"
+    );
+
+    // ---- findings in brief
+    let _ = writeln!(md, "## Findings in brief\n");
+    let (half_w, half_h) = s.half_size_step_mm;
+    let _ = writeln!(
+        md,
+        "A shop picks a size from height and shoulder width. Neighbouring sizes of the \
+         garment catalogue are {:.0} mm apart in shoulder width and {:.0} mm in height, so an \
+         error below half of that ({half_w:.1} mm, {half_h:.1} mm) cannot move a shopper by a \
+         whole size.\n",
+        2.0 * half_w,
+        2.0 * half_h
+    );
+    for (q, half, what) in [
+        (height, half_h, "Body height"),
+        (width, half_w, "Shoulder width"),
+    ] {
+        if let Some(b) = s.get(base, q) {
+            let verdict = if b.p95_abs < half {
+                "good enough to choose a size for 95 % of people"
+            } else if b.mae < half {
+                "right on average, but not for every person: the 95th-percentile error exceeds half a size step"
+            } else {
+                "not good enough to choose a size: the typical error exceeds half a size step"
+            };
+            let _ = writeln!(
+                md,
+                "- **{what}** (baseline): bias {} mm, MAE {} mm, p95 {} mm, worst {} mm, \
+                 measured for {} of people — {verdict}.",
+                mm(b.bias),
+                mm_abs(b.mae),
+                mm_abs(b.p95_abs),
+                mm(b.worst),
+                pct(b.coverage())
+            );
+        }
+    }
+    // Good and poor measures by relative error.
+    let bi = s.condition(base);
+    if let Some(bi) = bi {
+        let mut good = Vec::new();
+        let mut poor = Vec::new();
+        for (q, quantity) in s.quantities.iter().enumerate() {
+            if quantity.kind() != Kind::BodyMm {
+                continue;
+            }
+            let st = &s.stats[bi][q];
+            let mean_truth = s.estimates[bi][q].1 - st.bias;
+            if st.n == 0 || !mean_truth.is_finite() || mean_truth <= 0.0 {
+                continue;
+            }
+            let rel = st.mae / mean_truth;
+            let item = format!("`{}` ({:.1} %)", quantity.name(), 100.0 * rel);
+            if rel < 0.03 {
+                good.push(item);
+            } else if rel >= 0.08 {
+                poor.push(item);
+            }
+        }
+        if !good.is_empty() {
+            let _ = writeln!(
+                md,
+                "- Good (MAE under 3 % of the true value): {}.",
+                good.join(", ")
+            );
+        }
+        if !poor.is_empty() {
+            let _ = writeln!(
+                md,
+                "- Poor (MAE 8 % of the true value or more): {}.",
+                poor.join(", ")
+            );
+        }
+    }
+    // The 7-head canon: first the tables on true dimensions, then as measured.
+    let canon_rows: Vec<String> = s
+        .table_bias
+        .iter()
+        .filter(|(t, _, _)| t == fitroom_processor::proportions::PAPER_CANON)
+        .map(|(_, what, st)| {
+            format!(
+                "`{what}` bias {} mm (MAE {} mm)",
+                mm(st.bias),
+                mm_abs(st.mae)
+            )
+        })
+        .collect();
+    let fitted_rows: Vec<String> = s
+        .table_bias
+        .iter()
+        .filter(|(t, _, _)| t == fitroom_processor::proportions::ANSUR2_FITTED)
+        .map(|(_, what, st)| format!("`{what}` {} mm ({} mm)", mm(st.bias), mm_abs(st.mae)))
+        .collect();
+    if !canon_rows.is_empty() {
+        let _ = writeln!(
+            md,
+            "- **The paper's 7-head canon is biased for real adults**, before any sensor error: \
+             applied to the held-out people's TRUE dimensions, {}. The table fitted to the \
+             other half of ANSUR II: {}.",
+            canon_rows.join("; "),
+            fitted_rows.join("; ")
+        );
+    }
+    if s.condition("paper-canon").is_some() {
+        let mut parts = Vec::new();
+        for part in HEIGHT_PARTS {
+            let q = Quantity::HeightFrom(part);
+            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(base, q)) {
+                parts.push(format!(
+                    "from {}: {} mm (canon) vs {} mm (fitted)",
+                    part.key(),
+                    mm(c.bias),
+                    mm(f.bias)
+                ));
+            }
+        }
+        let qw = Quantity::ShoulderWidthFrom(Measure::HeadWidth);
+        if let (Some(c), Some(f)) = (s.get("paper-canon", qw), s.get(base, qw)) {
+            parts.push(format!(
+                "shoulder width from head width: {} mm vs {} mm",
+                mm(c.bias),
+                mm(f.bias)
+            ));
+        }
+        let _ = writeln!(
+            md,
+            "  On the MEASURED parts (baseline sensor) the single-part estimates are biased \
+             by both the ratio and the part's measurement error: {}.",
+            parts.join("; ")
+        );
+        for (q, what) in [(height, "height"), (width, "shoulder width")] {
+            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(base, q)) {
+                let _ = writeln!(
+                    md,
+                    "  The optimised {what} (eq. 7's combination) with the canon: bias {} mm, \
+                     MAE {} mm; with the fitted table: {} mm, {} mm.",
+                    mm(c.bias),
+                    mm_abs(c.mae),
+                    mm(f.bias),
+                    mm_abs(f.mae)
+                );
+            }
+        }
+    }
+    // Conditions under which the primary dimensions get clearly worse.
+    if let (Some(bh), Some(bw)) = (s.get(base, height), s.get(base, width)) {
+        let mut worse = Vec::new();
+        for info in s.conditions.iter().filter(|c| c.name != base) {
+            for (q, b, what) in [(height, bh, "height"), (width, bw, "shoulder width")] {
+                if let Some(x) = s.get(info.name, q)
+                    && x.mae > 1.5 * b.mae
+                    && x.mae > b.mae + 3.0
+                {
+                    let direct = match q {
+                        Quantity::Body(Measure::Height) => Some(Measure::HeightDirect),
+                        Quantity::Body(Measure::ShoulderWidth) => {
+                            Some(Measure::ShoulderWidthDirect)
+                        }
+                        _ => None,
+                    };
+                    let coverage = direct
+                        .and_then(|d| {
+                            let c = s.condition(info.name)?;
+                            let qi = s.quantities.iter().position(|y| *y == Quantity::Body(d))?;
+                            Some(s.stats[c][qi].coverage())
+                        })
+                        .map(|c| format!(", its direct measure made for {} of people", pct(c)))
+                        .unwrap_or_default();
+                    worse.push(format!(
+                        "{what} at `{}` ({}): MAE {} mm vs {} mm{coverage}",
+                        info.name,
+                        info.level,
+                        mm_abs(x.mae),
+                        mm_abs(b.mae)
+                    ));
+                }
+            }
+        }
+        if !worse.is_empty() {
+            let _ = writeln!(
+                md,
+                "- **Where it is not good** (MAE 1.5 × the baseline's or more): {}.",
+                worse.join("; ")
+            );
+        }
+    }
+    if let (Some(p), Some(b)) = (s.get("paper-as-written", height), s.get(base, height)) {
+        let pw = s.get("paper-as-written", width);
+        let bw = s.get(base, width);
+        let _ = writeln!(
+            md,
+            "- The paper's method as written (Alg. 1–4 literally, the canon, the plain mean) \
+             measures height with bias {} mm / MAE {} mm{}; fitroom's baseline: {} mm / {} mm{}.",
+            mm(p.bias),
+            mm_abs(p.mae),
+            pw.map(|w| format!(
+                " and shoulder width with {} mm / {} mm",
+                mm(w.bias),
+                mm_abs(w.mae)
+            ))
+            .unwrap_or_default(),
+            mm(b.bias),
+            mm_abs(b.mae),
+            bw.map(|w| format!(" and {} mm / {} mm", mm(w.bias), mm_abs(w.mae)))
+                .unwrap_or_default(),
+        );
+    }
+    if let Some(sp) = s.spheres_pooled(base) {
+        let _ = writeln!(
+            md,
+            "- **Collision spheres** (baseline, all 15 joints pooled): radius MAE {} mm; {} of \
+             the spheres reach outside the true body surface, by {} mm on average and {} mm at \
+             worst.",
+            mm_abs(sp.mae),
+            pct(sp.crossing_rate),
+            mm_abs(sp.crossing_mean_mm),
+            mm_abs(sp.worst_crossing_mm)
+        );
+        if let Some(bi) = bi {
+            let mut joints: Vec<(Joint, f64)> = Joint::ALL
+                .iter()
+                .filter_map(|&j| {
+                    let q = s
+                        .quantities
+                        .iter()
+                        .position(|x| *x == Quantity::SphereRadius(j))?;
+                    let st = &s.stats[bi][q];
+                    (st.n > 0).then_some((j, st.positive_rate))
+                })
+                .collect();
+            joints.sort_by(|a, b| b.1.total_cmp(&a.1));
+            let worst: Vec<String> = joints
+                .iter()
+                .take(3)
+                .map(|(j, r)| format!("{j} ({})", pct(*r)))
+                .collect();
+            let _ = writeln!(md, "  Most often crossing: {}.", worst.join(", "));
+        }
+    }
+    // Error decomposition.
+    let decomposition = |q: Quantity| -> Option<String> {
+        let b = s.get(base, q)?;
+        let img = s.get("image-exact", q)?;
+        let joints = s.get("joints-exact", q)?;
+        let none = s.get("noise-off", q)?;
+        let b2 = b.rmse * b.rmse;
+        if b2 <= 0.0 {
+            return None;
+        }
+        let change = |x: f64| format!("{:+.0} %", 100.0 * (x * x / b2 - 1.0));
+        Some(format!(
+            "RMSE {} mm; exact joints change its square by {}, an exact depth image by {}, and \
+             {} of it remains with no fault at all (RMSE {} mm, bias {} mm: the silhouette's \
+             pixel resolution and the method's own modelling error)",
+            mm_abs(b.rmse),
+            change(joints.rmse),
+            change(img.rmse),
+            pct(none.rmse * none.rmse / b2),
+            mm_abs(none.rmse),
+            mm(none.bias)
+        ))
+    };
+    let mut parts = Vec::new();
+    for (q, what) in [(height, "height"), (width, "shoulder width")] {
+        if let Some(d) = decomposition(q) {
+            parts.push(format!("{what}: {d}"));
+        }
+    }
+    if !parts.is_empty() {
+        let _ = writeln!(
+            md,
+            "- **What the remaining error is made of** (mean squared error against the \
+             baseline; the shares need not add to 100 %, the faults interact): {}.",
+            parts.join("; ")
+        );
+    }
+    // Temporal averaging.
+    let frames: Vec<(&str, u32)> = [("frames-1", 1), ("frames-10", 10), (base, 30)]
+        .into_iter()
+        .filter(|(n, _)| s.condition(n).is_some())
+        .collect();
+    if frames.len() > 1 {
+        let line = |q: Quantity| -> String {
+            frames
+                .iter()
+                .filter_map(|(n, f)| Some(format!("{} mm at {f}", mm_abs(s.get(n, q)?.mae))))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let sph: Vec<String> = frames
+            .iter()
+            .filter_map(|(n, f)| Some(format!("{} mm at {f}", mm_abs(s.spheres_pooled(n)?.mae))))
+            .collect();
+        let _ = writeln!(
+            md,
+            "- **Temporal averaging** (MAE by frames per window): height {}; shoulder width {}; \
+             sphere radii {}.",
+            line(height),
+            line(width),
+            sph.join(", ")
+        );
+    }
+    if let (Some(m), Some(r)) = (s.get("mean", height), s.get(base, height)) {
+        let md_ = s.get("median", height);
+        let _ = writeln!(
+            md,
+            "- Plain mean vs robust averaging: height MAE {} mm (mean) vs {} mm (trimmed mean){}.",
+            mm_abs(m.mae),
+            mm_abs(r.mae),
+            md_.map(|x| format!(", {} mm (median)", mm_abs(x.mae)))
+                .unwrap_or_default()
+        );
+    }
+    // Estimates only.
+    if let Some(bi) = bi {
+        let only: Vec<String> = s
+            .quantities
+            .iter()
+            .enumerate()
+            .filter(|(q, _)| s.stats[bi][*q].n == 0 && s.stats[bi][*q].missing == 0)
+            .filter(|(q, _)| s.estimates[bi][*q].0 > 0)
+            .map(|(q, quantity)| {
+                format!(
+                    "`{}` (mean estimate {} mm over {} people)",
+                    quantity.name(),
+                    mm_abs(s.estimates[bi][q].1),
+                    s.estimates[bi][q].0
+                )
+            })
+            .collect();
+        if !only.is_empty() {
+            let _ = writeln!(
+                md,
+                "- Without ground truth (contract 2 defines no truth for it), so estimates only: {}.",
+                only.join(", ")
+            );
+        }
+    }
+    let _ = writeln!(md);
+
+    // ---- plots
+    if !info.plots.is_empty() {
+        let _ = writeln!(md, "## Plots\n");
+        for (file, caption) in &info.plots {
+            let _ = writeln!(md, "![{caption}]({file})\n\n*{caption}*\n");
+        }
+    }
+
+    // ---- per-condition tables of the primary dimensions
+    let _ = writeln!(md, "## Height and shoulder width under each condition\n");
+    let _ = writeln!(
+        md,
+        "| condition | factor: level | windows | height bias | MAE | p95 | worst | n | shoulder bias | MAE | p95 | worst | n |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (c, info) in s.conditions.iter().enumerate() {
+        let cell = |q: Quantity| {
+            s.get(info.name, q)
+                .map_or("– | – | – | – | 0".to_owned(), |x| {
+                    format!(
+                        "{} | {} | {} | {} | {}",
+                        mm(x.bias),
+                        mm_abs(x.mae),
+                        mm_abs(x.p95_abs),
+                        mm(x.worst),
+                        x.n
+                    )
+                })
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {}: {} | {} | {} | {} |",
+            info.name,
+            info.factor,
+            info.level,
+            pct(s.window_rate[c]),
+            cell(height),
+            cell(width)
+        );
+    }
+    let _ = writeln!(md);
+    if !s.by_sex.is_empty() {
+        let _ = writeln!(md, "Baseline by sex:\n");
+        let _ = writeln!(
+            md,
+            "| sex | height bias | MAE | p95 | shoulder bias | MAE | p95 |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+        for (sex, h, w) in &s.by_sex {
+            let _ = writeln!(
+                md,
+                "| {sex} | {} | {} | {} | {} | {} | {} |",
+                mm(h.bias),
+                mm_abs(h.mae),
+                mm_abs(h.p95_abs),
+                mm(w.bias),
+                mm_abs(w.mae),
+                mm_abs(w.p95_abs)
+            );
+        }
+        let _ = writeln!(md);
+    }
+
+    // ---- spheres per condition
+    let _ = writeln!(
+        md,
+        "## Collision spheres under each condition (15 joints pooled)\n"
+    );
+    let _ = writeln!(
+        md,
+        "A sphere crosses the true surface when its radius exceeds the distance from the \
+         joint centre to the nearest surface point.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| condition | radius MAE | RMSE | crossing | mean crossing | worst crossing | spheres | no sphere |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for info in &s.conditions {
+        if let Some(p) = s.spheres_pooled(info.name) {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                info.name,
+                mm_abs(p.mae),
+                mm_abs(p.rmse),
+                pct(p.crossing_rate),
+                mm_abs(p.crossing_mean_mm),
+                mm_abs(p.worst_crossing_mm),
+                p.n,
+                p.missing
+            );
+        }
+    }
+    let _ = writeln!(md);
+
+    // ---- baseline, every quantity
+    if let Some(bi) = bi {
+        let _ = writeln!(md, "## Baseline: every quantity\n");
+        let _ = writeln!(
+            md,
+            "| quantity | n | missing | bias | MAE | RMSE | p95 | worst | > truth | mean excess |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+        for (q, quantity) in s.quantities.iter().enumerate() {
+            let st = &s.stats[bi][q];
+            if st.n == 0 && st.missing == 0 {
+                continue;
+            }
+            let v = |x: f64| shown(*quantity, x);
+            let _ = writeln!(
+                md,
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                quantity.name(),
+                st.n,
+                st.missing,
+                mm(v(st.bias)),
+                mm_abs(v(st.mae)),
+                mm_abs(v(st.rmse)),
+                mm_abs(v(st.p95_abs)),
+                mm(v(st.worst)),
+                pct(st.positive_rate),
+                mm_abs(v(st.positive_mean))
+            );
+        }
+        let _ = writeln!(md);
+    }
+
+    // ---- body measures per condition (MAE)
+    let _ = writeln!(
+        md,
+        "## Mean absolute error of every body measure, by condition (mm)\n"
+    );
+    let body: Vec<(usize, Quantity)> = s
+        .quantities
+        .iter()
+        .enumerate()
+        .filter(|(_, q)| matches!(q.kind(), Kind::BodyMm | Kind::ProportionMm))
+        .map(|(i, q)| (i, *q))
+        .collect();
+    let _ = write!(md, "| quantity |");
+    for info in &s.conditions {
+        let _ = write!(md, " {} |", info.name);
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|".repeat(s.conditions.len()));
+    for (q, quantity) in &body {
+        if s.stats.iter().all(|row| row[*q].n == 0) {
+            continue;
+        }
+        let _ = write!(md, "| `{}` |", quantity.name());
+        for c in 0..s.conditions.len() {
+            let st = &s.stats[c][*q];
+            let _ = write!(
+                md,
+                " {} |",
+                if st.n > 0 {
+                    format!("{} ({})", mm_abs(st.mae), mm(st.bias))
+                } else {
+                    "–".to_owned()
+                }
+            );
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(
+        md,
+        "\nEach cell: MAE (bias). `height_from_*` / `shoulder_width_from_*` are eq. 6's single-part estimates (the condition's ratio × the measured part).\n"
+    );
+
+    // ---- scale factors
+    let scale: Vec<Quantity> = [Mesh::Avatar, Mesh::Garment]
+        .into_iter()
+        .flat_map(|m| [Quantity::Scale(m, 0), Quantity::Scale(m, 1)])
+        .collect();
+    let _ = writeln!(md, "## Scale factors (Alg. 3), error in percent\n");
+    let _ = writeln!(
+        md,
+        "z follows x (DESIGN.md reading 4), so only x and y are shown.\n"
+    );
+    let _ = write!(md, "| condition |");
+    for q in &scale {
+        let _ = write!(md, " `{}` bias | MAE |", q.name());
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|---|".repeat(scale.len()));
+    for info in &s.conditions {
+        let _ = write!(md, "| {} |", info.name);
+        for q in &scale {
+            match s.get(info.name, *q) {
+                Some(st) => {
+                    let _ = write!(
+                        md,
+                        " {:+.2} | {:.2} |",
+                        shown(*q, st.bias),
+                        shown(*q, st.mae)
+                    );
+                }
+                None => {
+                    let _ = write!(md, " – | – |");
+                }
+            }
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(md);
+
+    if !s.table_bias.is_empty() {
+        let _ = writeln!(
+            md,
+            "## Proportion tables on the held-out people's true dimensions\n"
+        );
+        let _ = writeln!(
+            md,
+            "Ratio × true part − true primary dimension (no sensor involved), mm.\n"
+        );
+        let _ = writeln!(md, "| table | estimate | bias | MAE | p95 | worst |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|");
+        for (table, what, st) in &s.table_bias {
+            let _ = writeln!(
+                md,
+                "| {table} | `{what}` | {} | {} | {} | {} |",
+                mm(st.bias),
+                mm_abs(st.mae),
+                mm_abs(st.p95_abs),
+                mm(st.worst)
+            );
+        }
+        let _ = writeln!(md);
+    }
+
+    let _ = writeln!(md, "## Caveats\n");
+    let _ = writeln!(
+        md,
+        "- The people are real (ANSUR II rows) but the sensor is a model: analytic body \
+         primitives, the Kinect v1 noise of Khoshelham & Elberink, a simulated tracker whose \
+         joint jitter (σ 8 mm) and per-person bias (σ 15 mm) are assumptions. A real \
+         middleware's joint error is what the `joints-exact` row shows the method is most \
+         sensitive to, and it should be measured on real recordings.\n\
+         - Truth of head height (vertex to chin) is derived from ANSUR's tragion and \
+         sellion–menton measures (`AnsurSubject::head_height_mm`); stature and biacromial \
+         breadth come from the rendered body itself.\n\
+         - A person whose window never completed (every frame rejected) or whose measure was \
+         never made counts as missing, not as an error: read `n` and `missing` beside every \
+         error.\n"
+    );
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conditions::baseline;
+    use crate::subjects::SubjectRef;
+    use fitroom_producer::anthropometry::Sex;
+
+    fn record(row: usize, quantity: Quantity, estimate: Option<f64>, truth: Option<f64>) -> Record {
+        Record {
+            subject: SubjectRef {
+                sex: Sex::Male,
+                row,
+            },
+            subject_id: row as u32,
+            condition: 0,
+            quantity,
+            estimate,
+            truth,
+            frames_used: 30,
+            frames_rejected: 0,
+            frames_rendered: 30,
+        }
+    }
+
+    #[test]
+    fn summary_separates_errors_missing_values_and_estimates_without_truth() {
+        let h = Quantity::Body(Measure::Height);
+        let t = Quantity::Body(Measure::TorsoHeight);
+        let records = vec![
+            record(1, h, Some(1710.0), Some(1700.0)),
+            record(3, h, Some(1790.0), Some(1800.0)),
+            record(5, h, None, Some(1750.0)),
+            record(1, t, Some(500.0), None),
+        ];
+        let s = Summary::of(&records, &[baseline()]);
+        let st = s.get("baseline", h).unwrap();
+        assert_eq!((st.n, st.missing), (2, 1));
+        assert_eq!(st.bias, 0.0);
+        assert_eq!(st.mae, 10.0);
+        assert!(s.get("baseline", t).is_none());
+        let ti = s.quantities.iter().position(|q| *q == t).unwrap();
+        assert_eq!(s.estimates[0][ti], (1, 500.0));
+        let md = summary_markdown(
+            &s,
+            &RunInfo {
+                people: 3,
+                female: 0,
+                seed: 1,
+                elapsed_s: 1.0,
+                threads: 1,
+                command: "fitroom experiment".to_owned(),
+                plots: Vec::new(),
+            },
+        );
+        assert!(md.contains("torso_height_mm"), "{md}");
+        assert!(md.contains("| baseline |"), "{md}");
+    }
+
+    #[test]
+    fn half_size_step_comes_from_the_catalogue() {
+        let (w, h) = half_size_step_mm(&ConsumerConfig::default());
+        // tshirt S/M/L: 392/415/441 mm wide, 1669/1755/1844 mm tall; the dress and the
+        // trousers have one size each, so they add no step.
+        assert_eq!((w, h), (11.5, 43.0));
+    }
+}

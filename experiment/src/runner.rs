@@ -1,0 +1,330 @@
+//! One subject through every selected condition: the synthetic sensor renders the
+//! person (`fitroom_producer::synthetic`), the processing library measures each frame
+//! (`FrameProcessor`, Alg. 1–3), the consumer library averages the first complete window
+//! (`SessionTracker`, Alg. 4 and the scale of Alg. 3), and every quantity of that window
+//! is set beside its truth.
+//!
+//! Conditions sharing a sensor setting share its frames; those also sharing a processor
+//! setting share its per-frame measurements (see [`crate::conditions`]).
+
+use bytemuck::Zeroable;
+use fitroom_consumer::{ConsumerConfig, SessionTracker, WindowConfig};
+use fitroom_processor::{FrameProcessor, ProportionTable};
+use fitroom_producer::synthetic::SyntheticSensor;
+use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, SimulationParameters};
+
+use crate::conditions::{Condition, ConsumerSetting, ProcessorSetting, SensorSetting};
+use crate::quantities::{Quantity, References};
+use crate::subjects::{SubjectRef, subject_seed};
+
+/// A frame budget: a window that has not completed after this many frames per used
+/// frame (rejected frames do not count toward a window) gets no estimate.
+pub const FRAME_BUDGET_FACTOR: u32 = 3;
+
+/// The experiment could not run a subject.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("subject {subject}, condition `{condition}`: synthetic sensor: {source}")]
+    Sensor {
+        subject: SubjectRef,
+        condition: &'static str,
+        #[source]
+        source: fitroom_producer::synthetic::SyntheticError,
+    },
+    #[error("subject {subject}, condition `{condition}`, frame {frame}: {source}")]
+    Render {
+        subject: SubjectRef,
+        condition: &'static str,
+        frame: u64,
+        #[source]
+        source: fitroom_producer::source::SourceError,
+    },
+    #[error("condition `{condition}`: processor config: {source}")]
+    Processor {
+        condition: &'static str,
+        #[source]
+        source: fitroom_processor::ConfigError,
+    },
+    #[error("condition `{condition}`: consumer config: {source}")]
+    Consumer {
+        condition: &'static str,
+        #[source]
+        source: fitroom_consumer::ConfigError,
+    },
+}
+
+/// One subject × condition × quantity.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Record {
+    pub subject: SubjectRef,
+    /// The ANSUR II `subjectid`.
+    pub subject_id: u32,
+    /// Index into the run's condition list.
+    pub condition: usize,
+    pub quantity: Quantity,
+    pub estimate: Option<f64>,
+    pub truth: Option<f64>,
+    /// Frames the window averaged (0 when no window completed).
+    pub frames_used: u32,
+    /// Frames the processor rejected before the window completed.
+    pub frames_rejected: u32,
+    /// Frames rendered for this condition's sensor setting.
+    pub frames_rendered: u64,
+}
+
+impl Record {
+    /// estimate − truth, when both exist.
+    #[must_use]
+    pub fn error(&self) -> Option<f64> {
+        Some(self.estimate? - self.truth?)
+    }
+}
+
+/// The consumer configuration of a condition.
+#[must_use]
+pub fn consumer_config(setting: &ConsumerSetting) -> ConsumerConfig {
+    ConsumerConfig {
+        window: WindowConfig {
+            frames: setting.frames,
+            max_span_ms: 0,
+        },
+        averaging: setting.averaging.averaging(),
+        ..ConsumerConfig::default()
+    }
+}
+
+/// The reference bodies the default consumer scales against.
+pub fn references() -> Result<References, RunError> {
+    let config = ConsumerConfig::default();
+    let garment = config
+        .garments
+        .get(&config.garment)
+        .map(|g| g.reference())
+        .ok_or_else(|| RunError::Consumer {
+            condition: "baseline",
+            source: fitroom_consumer::ConfigError::Invalid {
+                key: "garment".to_owned(),
+                problem: format!("\"{}\" is not in the catalogue", config.garment),
+            },
+        })?;
+    Ok(References {
+        avatar: config.avatar.reference(),
+        garment,
+    })
+}
+
+struct Lane {
+    condition: usize,
+    processor: usize,
+    tracker: SessionTracker,
+    window: Option<SimulationParameters>,
+    frames: u32,
+}
+
+/// Runs `subject` through `conditions` (all of them, in groups of shared settings) and
+/// returns one record per condition and quantity, in condition order.
+pub fn run_subject(
+    subject: SubjectRef,
+    conditions: &[Condition],
+    experiment_seed: u64,
+    references: &References,
+) -> Result<Vec<Record>, RunError> {
+    let seed = subject_seed(experiment_seed, subject);
+    let quantities = Quantity::all();
+    let mut records: Vec<Option<Vec<Record>>> = vec![None; conditions.len()];
+    let mut sensors: Vec<SensorSetting> = Vec::new();
+    for c in conditions {
+        if !sensors.contains(&c.sensor) {
+            sensors.push(c.sensor);
+        }
+    }
+    for sensor_setting in sensors {
+        let group: Vec<usize> = (0..conditions.len())
+            .filter(|&i| conditions[i].sensor == sensor_setting)
+            .collect();
+        let first = conditions[group[0]].name;
+        let mut sensor =
+            SyntheticSensor::new(sensor_setting.sensor_config(subject.sex, subject.row, seed))
+                .map_err(|source| RunError::Sensor {
+                    subject,
+                    condition: first,
+                    source,
+                })?;
+        let Some(truth) = sensor.truth().copied() else {
+            continue;
+        };
+        let subject_id = sensor.truths().first().map_or(0, |(_, s, _)| s.subject_id);
+
+        let mut processor_settings: Vec<ProcessorSetting> = Vec::new();
+        for &i in &group {
+            if !processor_settings.contains(&conditions[i].processor) {
+                processor_settings.push(conditions[i].processor);
+            }
+        }
+        let mut processors = Vec::with_capacity(processor_settings.len());
+        let mut tables: Vec<ProportionTable> = Vec::with_capacity(processor_settings.len());
+        for p in &processor_settings {
+            let condition = conditions[group[0]].name;
+            let processor = FrameProcessor::new(p.processor_config())
+                .map_err(|source| RunError::Processor { condition, source })?;
+            tables.push(processor.proportions().clone());
+            processors.push(processor);
+        }
+        let mut lanes = Vec::with_capacity(group.len());
+        for &i in &group {
+            let c = &conditions[i];
+            let tracker = SessionTracker::new(consumer_config(&c.consumer)).map_err(|source| {
+                RunError::Consumer {
+                    condition: c.name,
+                    source,
+                }
+            })?;
+            lanes.push(Lane {
+                condition: i,
+                processor: processor_settings
+                    .iter()
+                    .position(|p| *p == c.processor)
+                    .unwrap_or(0),
+                tracker,
+                window: None,
+                frames: c.consumer.frames,
+            });
+        }
+
+        let budget = u64::from(
+            lanes
+                .iter()
+                .map(|l| l.frames)
+                .max()
+                .unwrap_or(1)
+                .saturating_mul(FRAME_BUDGET_FACTOR),
+        );
+        let k = sensor.config().preset.intrinsics();
+        let mut header = FrameHeader::zeroed();
+        let mut depth = vec![0u16; k.pixel_count()];
+        let mut labels = vec![0u8; k.pixel_count()];
+        let mut measurement = FrameMeasurement::zeroed();
+        let mut rendered = 0u64;
+        for frame in 0..budget {
+            if lanes.iter().all(|l| l.window.is_some()) {
+                break;
+            }
+            let produced = sensor
+                .render_frame(frame, &mut header, &mut depth, &mut labels)
+                .map_err(|source| RunError::Render {
+                    subject,
+                    condition: first,
+                    frame,
+                    source,
+                })?;
+            if !produced {
+                break;
+            }
+            rendered += 1;
+            header.frame_id = frame;
+            let view = FrameView {
+                header: &header,
+                depth: &depth,
+                labels: &labels,
+            };
+            for (p, processor) in processors.iter_mut().enumerate() {
+                if lanes.iter().all(|l| l.processor != p || l.window.is_some()) {
+                    continue;
+                }
+                processor.process(view, &mut measurement);
+                for lane in lanes
+                    .iter_mut()
+                    .filter(|l| l.processor == p && l.window.is_none())
+                {
+                    lane.window = lane.tracker.push(&measurement).into_iter().next();
+                }
+            }
+        }
+
+        for lane in &lanes {
+            let table = &tables[lane.processor];
+            let (frames_used, frames_rejected) = lane
+                .window
+                .map_or((0, lane.tracker.stats().frames_rejected as u32), |w| {
+                    (w.frames_used, w.frames_rejected)
+                });
+            records[lane.condition] = Some(
+                quantities
+                    .iter()
+                    .map(|&quantity| Record {
+                        subject,
+                        subject_id,
+                        condition: lane.condition,
+                        quantity,
+                        estimate: lane
+                            .window
+                            .as_ref()
+                            .and_then(|w| quantity.estimate(w, table)),
+                        truth: quantity.truth(&truth, references),
+                        frames_used,
+                        frames_rejected,
+                        frames_rendered: rendered,
+                    })
+                    .collect(),
+            );
+        }
+    }
+    Ok(records.into_iter().flatten().flatten().collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conditions::{all_conditions, baseline};
+    use fitroom_producer::anthropometry::Sex;
+    use fitroom_shared_types::Measure;
+
+    #[test]
+    fn exact_sensor_measures_height_within_a_few_centimetres() {
+        let mut c = all_conditions()
+            .into_iter()
+            .find(|c| c.name == "noise-off")
+            .unwrap();
+        c.consumer.frames = 2;
+        let subject = SubjectRef {
+            sex: Sex::Male,
+            row: 1,
+        };
+        let records = run_subject(subject, &[c], 1, &references().unwrap()).unwrap();
+        assert_eq!(records.len(), Quantity::all().len());
+        let height = records
+            .iter()
+            .find(|r| r.quantity == Quantity::Body(Measure::Height))
+            .unwrap();
+        assert_eq!(height.frames_used, 2);
+        let err = height.error().unwrap();
+        assert!(err.abs() < 60.0, "{err}");
+        let torso = records
+            .iter()
+            .find(|r| r.quantity == Quantity::Body(Measure::TorsoHeight))
+            .unwrap();
+        assert!(torso.truth.is_none() && torso.error().is_none());
+    }
+
+    #[test]
+    fn conditions_sharing_frames_see_the_same_frames() {
+        // The 1-frame window is the first frame of the 30-frame window's stream: with
+        // one frame, mean and trimmed mean agree.
+        let mut one = baseline();
+        one.consumer.frames = 1;
+        let mut mean = one.clone();
+        mean.name = "mean-1";
+        mean.consumer.averaging = crate::conditions::AveragingSetting::Mean;
+        let subject = SubjectRef {
+            sex: Sex::Female,
+            row: 3,
+        };
+        let r = run_subject(subject, &[one, mean], 5, &references().unwrap()).unwrap();
+        let n = Quantity::all().len();
+        assert_eq!(r.len(), 2 * n);
+        for (a, b) in r[..n].iter().zip(&r[n..]) {
+            assert_eq!(a.estimate, b.estimate, "{}", a.quantity.name());
+            assert_eq!(a.frames_rendered, 1);
+        }
+    }
+}
