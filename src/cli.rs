@@ -1,4 +1,4 @@
-//! `fitroom`: the launcher of the three-process pipeline.
+//! The `fitroom` command line: the launcher of the three-process pipeline.
 //!
 //! - no arguments: the demo (three synthetic shoppers, their parameters beside the truth);
 //! - `run`: the kiosk, supervised until SIGTERM/SIGINT;
@@ -6,10 +6,6 @@
 //! - `record ...`: the producer library's recorder;
 //! - `producer` / `processor` / `consumer`: one process, as the launcher starts it (or by
 //!   hand in a terminal).
-
-mod config;
-mod demo;
-mod supervisor;
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -21,6 +17,7 @@ use clap::{Parser, Subcommand};
 use fitroom_shared_types::services::IpcConfig;
 
 use crate::config::FitroomConfig;
+use crate::demo;
 use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, describe};
 
 #[derive(Parser, Debug)]
@@ -96,7 +93,8 @@ enum Command {
     Consumer(fitroom_consumer::ipc::ConsumerArgs),
 }
 
-fn main() -> ExitCode {
+/// Parses the command line and runs the chosen command.
+pub fn main() -> ExitCode {
     let cli = Cli::parse();
     fitroom_producer::ipc::init_tracing();
     let result = match cli.command {

@@ -1,0 +1,9 @@
+//! `fitroom`: the launcher of the three-process pipeline (demo, kiosk, replay, record),
+//! and the tools around it. `main.rs` only calls [`main`].
+
+mod cli;
+pub mod config;
+pub mod demo;
+pub mod supervisor;
+
+pub use cli::main;
