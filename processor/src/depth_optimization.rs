@@ -132,20 +132,32 @@ fn madd<const FMA: bool>(acc: f32, k: f32, s: f32) -> f32 {
     if FMA { s.mul_add(k, acc) } else { acc + k * s }
 }
 
+/// Outputs computed together, their accumulators held in registers across all taps.
+const BLOCK: usize = 16;
+
 #[inline(always)]
 fn convolve_row_generic<const FMA: bool>(src: &[f32], taps: &[f32], dst: &mut [f32]) {
     let n = dst.len();
-    let Some(k0) = taps.first() else { return };
-    if src.len() + 1 < n + taps.len() {
+    if taps.is_empty() || src.len() + 1 < n + taps.len() {
         return;
     }
-    for (d, s) in dst.iter_mut().zip(&src[..n]) {
-        *d = k0 * s;
-    }
-    for (t, &k) in taps.iter().enumerate().skip(1) {
-        for (d, s) in dst.iter_mut().zip(&src[t..t + n]) {
-            *d = madd::<FMA>(*d, k, *s);
+    let mut x = 0;
+    while x + BLOCK <= n {
+        let mut acc = [0.0f32; BLOCK];
+        for (t, &k) in taps.iter().enumerate() {
+            let s: &[f32; BLOCK] = src[x + t..x + t + BLOCK].try_into().unwrap_or(&[0.0; BLOCK]);
+            for (a, &v) in acc.iter_mut().zip(s) {
+                *a = madd::<FMA>(*a, k, v);
+            }
         }
+        dst[x..x + BLOCK].copy_from_slice(&acc);
+        x += BLOCK;
+    }
+    for (i, d) in dst.iter_mut().enumerate().skip(x) {
+        *d = taps
+            .iter()
+            .zip(&src[i..])
+            .fold(0.0, |acc, (&k, &v)| madd::<FMA>(acc, k, v));
     }
 }
 
@@ -157,18 +169,27 @@ fn convolve_column_generic<const FMA: bool>(
     dst: &mut [f32],
 ) {
     let n = dst.len();
-    let Some(k0) = taps.first() else { return };
-    if n > stride || plane.len() < (taps.len() - 1) * stride + n {
+    if taps.is_empty() || n > stride || plane.len() < (taps.len() - 1) * stride + n {
         return;
     }
-    for (d, s) in dst.iter_mut().zip(&plane[..n]) {
-        *d = k0 * s;
-    }
-    for (t, &k) in taps.iter().enumerate().skip(1) {
-        let row = &plane[t * stride..t * stride + n];
-        for (d, s) in dst.iter_mut().zip(row) {
-            *d = madd::<FMA>(*d, k, *s);
+    let mut x = 0;
+    while x + BLOCK <= n {
+        let mut acc = [0.0f32; BLOCK];
+        for (t, &k) in taps.iter().enumerate() {
+            let o = t * stride + x;
+            let s: &[f32; BLOCK] = plane[o..o + BLOCK].try_into().unwrap_or(&[0.0; BLOCK]);
+            for (a, &v) in acc.iter_mut().zip(s) {
+                *a = madd::<FMA>(*a, k, v);
+            }
         }
+        dst[x..x + BLOCK].copy_from_slice(&acc);
+        x += BLOCK;
+    }
+    for (i, d) in dst.iter_mut().enumerate().skip(x) {
+        *d = taps
+            .iter()
+            .enumerate()
+            .fold(0.0, |acc, (t, &k)| madd::<FMA>(acc, k, plane[t * stride + i]));
     }
 }
 
@@ -601,7 +622,7 @@ fn subject_stats(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> Subjec
         let Some(first) = find_first(labels, s) else {
             continue;
         };
-        let last = labels.iter().rposition(|&l| l == s).unwrap_or(first);
+        let last = find_last(labels, s).unwrap_or(first);
         let depth = &input.depth[v * w + first..=v * w + last];
         let (mut count, mut sum) = (0u32, 0u64);
         for (&l, &d) in labels[first..=last].iter().zip(depth) {
@@ -645,6 +666,19 @@ fn find_first(labels: &[u8], s: u8) -> Option<usize> {
         .iter()
         .position(|&l| l == s)
         .map(|i| base + i)
+}
+
+/// Index of the last `s` in `labels`, 32 bytes at a time from the end.
+fn find_last(labels: &[u8], s: u8) -> Option<usize> {
+    let mut chunks = labels.rchunks_exact(32);
+    let mut end = labels.len();
+    for chunk in chunks.by_ref() {
+        if chunk.iter().fold(false, |acc, &l| acc | (l == s)) {
+            return chunk.iter().rposition(|&l| l == s).map(|i| end - 32 + i);
+        }
+        end -= 32;
+    }
+    chunks.remainder().iter().rposition(|&l| l == s)
 }
 
 struct RowContext<'a, 'b> {
@@ -740,30 +774,30 @@ impl RowContext<'_, '_> {
         let s = self.input.subject;
         let fill = self.settings.fill_holes;
         let min_weight = self.settings.hole_min_weight;
-        let mut filled = 0;
-        for (((o, &l), &d), (&a, &b)) in out
-            .iter_mut()
-            .zip(labels)
-            .zip(depth)
-            .zip(col_a.iter().zip(col_b.iter()))
-        {
-            *o = if l != s {
-                0.0
-            } else if d != 0 {
-                if self.normalized { a / b } else { a }
-            } else if !fill {
-                0.0
-            } else if self.normalized {
-                if b >= min_weight && b > 0.0 {
-                    filled += 1;
-                    a / b
-                } else {
-                    0.0
-                }
-            } else {
-                filled += 1;
-                a
-            };
+        // Branch-free so that it vectorises: a division where b = 0 is selected away.
+        let mut filled = 0u32;
+        if self.normalized {
+            for (((o, &l), &d), (&a, &b)) in out
+                .iter_mut()
+                .zip(labels)
+                .zip(depth)
+                .zip(col_a.iter().zip(col_b.iter()))
+            {
+                let subject = l == s;
+                let reading = d != 0;
+                let fillable = fill & (b >= min_weight) & (b > 0.0);
+                let keep = subject & (reading | fillable);
+                *o = if keep { a / b } else { 0.0 };
+                filled += u32::from(subject & !reading & fillable);
+            }
+        } else {
+            for (((o, &l), &d), &a) in out.iter_mut().zip(labels).zip(depth).zip(col_a.iter()) {
+                let subject = l == s;
+                let reading = d != 0;
+                let keep = subject & (reading | fill);
+                *o = if keep { a } else { 0.0 };
+                filled += u32::from(subject & !reading & fill);
+            }
         }
         let first = out.iter().position(|&o| o > 0.0);
         let last = out.iter().rposition(|&o| o > 0.0);

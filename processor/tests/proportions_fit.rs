@@ -1,0 +1,77 @@
+//! The committed `ansur2-fitted.toml` is what the fit on the even ANSUR II rows gives,
+//! and on the held-out odd rows it predicts better than the paper's 7-head canon.
+
+#![allow(clippy::unwrap_used)]
+
+use fitroom_processor::ProportionTable;
+use fitroom_processor::proportions::{BodyDimensions, fit_table};
+use fitroom_producer::anthropometry::{AnsurSubject, Sex, load_embedded};
+
+fn dimensions(s: &AnsurSubject) -> BodyDimensions {
+    let t = s.truth();
+    BodyDimensions {
+        stature_mm: f64::from(t.stature_mm),
+        head_height_mm: f64::from(t.head_height_mm),
+        hip_height_mm: f64::from(t.hip_height_mm),
+        elbow_fingertip_mm: f64::from(t.forearm_hand_length_mm),
+        wrist_fingertip_mm: f64::from(t.hand_length_mm),
+        shoulder_width_mm: f64::from(t.shoulder_width_mm),
+        head_width_mm: f64::from(t.head_breadth_mm),
+    }
+}
+
+fn halves() -> (Vec<BodyDimensions>, Vec<BodyDimensions>) {
+    let (mut even, mut odd) = (Vec::new(), Vec::new());
+    for sex in [Sex::Male, Sex::Female] {
+        for (i, s) in load_embedded(sex).unwrap().iter().enumerate() {
+            if i % 2 == 0 { even.push(dimensions(s)) } else { odd.push(dimensions(s)) }
+        }
+    }
+    (even, odd)
+}
+
+#[test]
+fn fitted_table_file_is_what_the_fit_produces() {
+    let (even, _) = halves();
+    let fit = fit_table(&even, "ansur2-fitted", "");
+    let file = ProportionTable::ansur2_fitted().unwrap();
+    let pairs = fit
+        .height_estimates()
+        .zip(file.height_estimates())
+        .chain(fit.width_estimates().zip(file.width_estimates()));
+    for ((m, r, e), (m2, r2, e2)) in pairs {
+        assert_eq!(m, m2);
+        assert!((r - r2).abs() <= 1e-5 * r, "{m}: fit {r}, file {r2}: rerun the fit_proportions example");
+        assert!((e.unwrap() - e2.unwrap()).abs() < 1e-2, "{m}: residual");
+    }
+}
+
+#[test]
+fn fitted_ratios_beat_the_canon_on_the_held_out_half() {
+    let (_, odd) = halves();
+    let canon = ProportionTable::paper_canon().unwrap();
+    let fitted = ProportionTable::ansur2_fitted().unwrap();
+    let mae = |table: &ProportionTable, measure, get: fn(&BodyDimensions) -> f64, primary: fn(&BodyDimensions) -> f64| {
+        let ratio = table
+            .height_estimates()
+            .chain(table.width_estimates())
+            .find(|(m, _, _)| *m == measure)
+            .unwrap()
+            .1;
+        odd.iter().map(|p| (primary(p) - f64::from(ratio) * get(p)).abs()).sum::<f64>() / odd.len() as f64
+    };
+    use fitroom_shared_types::Measure::*;
+    let stature = |p: &BodyDimensions| p.stature_mm;
+    let cases: [(_, fn(&BodyDimensions) -> f64, fn(&BodyDimensions) -> f64); 5] = [
+        (HeadHeight, |p| p.head_height_mm, stature),
+        (HipHeight, |p| p.hip_height_mm, stature),
+        (ElbowFingertip, |p| p.elbow_fingertip_mm, stature),
+        (WristFingertip, |p| p.wrist_fingertip_mm, stature),
+        (HeadWidth, |p| p.head_width_mm, |p| p.shoulder_width_mm),
+    ];
+    for (measure, get, primary) in cases {
+        let (c, f) = (mae(&canon, measure, get, primary), mae(&fitted, measure, get, primary));
+        println!("held-out MAE from {measure}: canon {c:.1} mm, fitted {f:.1} mm");
+        assert!(f < c, "{measure}: fitted {f:.1} mm is not better than the canon's {c:.1} mm");
+    }
+}
