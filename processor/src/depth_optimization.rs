@@ -145,7 +145,9 @@ fn convolve_row_generic<const FMA: bool>(src: &[f32], taps: &[f32], dst: &mut [f
     while x + BLOCK <= n {
         let mut acc = [0.0f32; BLOCK];
         for (t, &k) in taps.iter().enumerate() {
-            let s: &[f32; BLOCK] = src[x + t..x + t + BLOCK].try_into().unwrap_or(&[0.0; BLOCK]);
+            let s: &[f32; BLOCK] = src[x + t..x + t + BLOCK]
+                .try_into()
+                .unwrap_or(&[0.0; BLOCK]);
             for (a, &v) in acc.iter_mut().zip(s) {
                 *a = madd::<FMA>(*a, k, v);
             }
@@ -186,10 +188,9 @@ fn convolve_column_generic<const FMA: bool>(
         x += BLOCK;
     }
     for (i, d) in dst.iter_mut().enumerate().skip(x) {
-        *d = taps
-            .iter()
-            .enumerate()
-            .fold(0.0, |acc, (t, &k)| madd::<FMA>(acc, k, plane[t * stride + i]));
+        *d = taps.iter().enumerate().fold(0.0, |acc, (t, &k)| {
+            madd::<FMA>(acc, k, plane[t * stride + i])
+        });
     }
 }
 

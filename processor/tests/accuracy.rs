@@ -48,14 +48,21 @@ fn errors(sex: Sex, row: usize, faults: SensorFaults, frames: u64) -> Vec<(f32, 
     for frame in 0..frames {
         {
             let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
-            assert!(sensor.render_frame(frame, &mut header, depth, labels).unwrap());
+            assert!(
+                sensor
+                    .render_frame(frame, &mut header, depth, labels)
+                    .unwrap()
+            );
         }
         let h: &FrameHeader = &header;
         processor.process(FrameView::new(h, &payload).unwrap(), &mut out);
         assert_eq!(out.status(), Ok(()), "{sex:?} {row} frame {frame}");
         let height = out.measure(Measure::Height).unwrap();
         let shoulder = out.measure(Measure::ShoulderWidth).unwrap();
-        result.push((height - truth.stature_mm, shoulder - truth.shoulder_width_mm));
+        result.push((
+            height - truth.stature_mm,
+            shoulder - truth.shoulder_width_mm,
+        ));
     }
     result
 }
@@ -63,7 +70,10 @@ fn errors(sex: Sex, row: usize, faults: SensorFaults, frames: u64) -> Vec<(f32, 
 #[test]
 fn noise_free_frames_measure_height_and_shoulder_width_within_sane_bounds() {
     for (sex, row) in PEOPLE {
-        for (frame, (dh, dw)) in errors(sex, row, SensorFaults::none(), 2).into_iter().enumerate() {
+        for (frame, (dh, dw)) in errors(sex, row, SensorFaults::none(), 2)
+            .into_iter()
+            .enumerate()
+        {
             println!("{sex:?} {row} frame {frame}: height {dh:+.1} mm, shoulder width {dw:+.1} mm");
             assert!(dh.abs() < 20.0, "{sex:?} {row}: height off by {dh}");
             assert!(dw.abs() < 15.0, "{sex:?} {row}: shoulder width off by {dw}");
@@ -79,13 +89,21 @@ fn one_second_average_with_sensor_noise_stays_within_sane_bounds() {
         let n = e.len() as f32;
         let dh = e.iter().map(|x| x.0).sum::<f32>() / n;
         let dw = e.iter().map(|x| x.1).sum::<f32>() / n;
-        println!("{sex:?} {row}: 30-frame mean error height {dh:+.1} mm, shoulder width {dw:+.1} mm");
+        println!(
+            "{sex:?} {row}: 30-frame mean error height {dh:+.1} mm, shoulder width {dw:+.1} mm"
+        );
         height_mae += dh.abs() / PEOPLE.len() as f32;
         shoulder_mae += dw.abs() / PEOPLE.len() as f32;
     }
-    println!("MAE over {} people: height {height_mae:.1} mm, shoulder width {shoulder_mae:.1} mm", PEOPLE.len());
+    println!(
+        "MAE over {} people: height {height_mae:.1} mm, shoulder width {shoulder_mae:.1} mm",
+        PEOPLE.len()
+    );
     // The aim is 10 mm and 15 mm; measured 2026-12-14: 11.0 mm and 19.3 mm (see
     // processor/BENCHMARKS.md). These bounds catch regressions, not the aim.
     assert!(height_mae <= 20.0, "height MAE {height_mae:.1} mm");
-    assert!(shoulder_mae <= 30.0, "shoulder width MAE {shoulder_mae:.1} mm");
+    assert!(
+        shoulder_mae <= 30.0,
+        "shoulder width MAE {shoulder_mae:.1} mm"
+    );
 }

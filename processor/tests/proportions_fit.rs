@@ -24,7 +24,11 @@ fn halves() -> (Vec<BodyDimensions>, Vec<BodyDimensions>) {
     let (mut even, mut odd) = (Vec::new(), Vec::new());
     for sex in [Sex::Male, Sex::Female] {
         for (i, s) in load_embedded(sex).unwrap().iter().enumerate() {
-            if i % 2 == 0 { even.push(dimensions(s)) } else { odd.push(dimensions(s)) }
+            if i % 2 == 0 {
+                even.push(dimensions(s))
+            } else {
+                odd.push(dimensions(s))
+            }
         }
     }
     (even, odd)
@@ -41,7 +45,10 @@ fn fitted_table_file_is_what_the_fit_produces() {
         .chain(fit.width_estimates().zip(file.width_estimates()));
     for ((m, r, e), (m2, r2, e2)) in pairs {
         assert_eq!(m, m2);
-        assert!((r - r2).abs() <= 1e-5 * r, "{m}: fit {r}, file {r2}: rerun the fit_proportions example");
+        assert!(
+            (r - r2).abs() <= 1e-5 * r,
+            "{m}: fit {r}, file {r2}: rerun the fit_proportions example"
+        );
         assert!((e.unwrap() - e2.unwrap()).abs() < 1e-2, "{m}: residual");
     }
 }
@@ -51,14 +58,20 @@ fn fitted_ratios_beat_the_canon_on_the_held_out_half() {
     let (_, odd) = halves();
     let canon = ProportionTable::paper_canon().unwrap();
     let fitted = ProportionTable::ansur2_fitted().unwrap();
-    let mae = |table: &ProportionTable, measure, get: fn(&BodyDimensions) -> f64, primary: fn(&BodyDimensions) -> f64| {
+    let mae = |table: &ProportionTable,
+               measure,
+               get: fn(&BodyDimensions) -> f64,
+               primary: fn(&BodyDimensions) -> f64| {
         let ratio = table
             .height_estimates()
             .chain(table.width_estimates())
             .find(|(m, _, _)| *m == measure)
             .unwrap()
             .1;
-        odd.iter().map(|p| (primary(p) - f64::from(ratio) * get(p)).abs()).sum::<f64>() / odd.len() as f64
+        odd.iter()
+            .map(|p| (primary(p) - f64::from(ratio) * get(p)).abs())
+            .sum::<f64>()
+            / odd.len() as f64
     };
     use fitroom_shared_types::Measure::*;
     let stature = |p: &BodyDimensions| p.stature_mm;
@@ -70,8 +83,14 @@ fn fitted_ratios_beat_the_canon_on_the_held_out_half() {
         (HeadWidth, |p| p.head_width_mm, |p| p.shoulder_width_mm),
     ];
     for (measure, get, primary) in cases {
-        let (c, f) = (mae(&canon, measure, get, primary), mae(&fitted, measure, get, primary));
+        let (c, f) = (
+            mae(&canon, measure, get, primary),
+            mae(&fitted, measure, get, primary),
+        );
         println!("held-out MAE from {measure}: canon {c:.1} mm, fitted {f:.1} mm");
-        assert!(f < c, "{measure}: fitted {f:.1} mm is not better than the canon's {c:.1} mm");
+        assert!(
+            f < c,
+            "{measure}: fitted {f:.1} mm is not better than the canon's {c:.1} mm"
+        );
     }
 }
