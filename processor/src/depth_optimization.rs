@@ -625,14 +625,15 @@ fn subject_stats(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> Subjec
         };
         let last = find_last(labels, s).unwrap_or(first);
         let depth = &input.depth[v * w + first..=v * w + last];
-        let (mut count, mut sum) = (0u32, 0u64);
+        // u32 lanes vectorise; a row of ≤ 65 536 pixels of u16 cannot overflow them.
+        let (mut count, mut sum) = (0u32, 0u32);
         for (&l, &d) in labels[first..=last].iter().zip(depth) {
-            let on = u32::from(l == s && d != 0);
+            let on = u32::from((l == s) & (d != 0));
             count += on;
-            sum += u64::from(u32::from(d) * on);
+            sum = sum.wrapping_add(u32::from(d) * on);
         }
         st.count += u64::from(count);
-        st.sum += sum;
+        st.sum += u64::from(sum);
         st.u_min = st.u_min.min(first);
         st.u_max = st.u_max.max(last);
         st.v_min = st.v_min.min(v);
@@ -776,7 +777,6 @@ impl RowContext<'_, '_> {
         let fill = self.settings.fill_holes;
         let min_weight = self.settings.hole_min_weight;
         // Branch-free so that it vectorises: a division where b = 0 is selected away.
-        let mut filled = 0u32;
         if self.normalized {
             for (((o, &l), &d), (&a, &b)) in out
                 .iter_mut()
@@ -784,20 +784,21 @@ impl RowContext<'_, '_> {
                 .zip(depth)
                 .zip(col_a.iter().zip(col_b.iter()))
             {
-                let subject = l == s;
-                let reading = d != 0;
                 let fillable = fill & (b >= min_weight) & (b > 0.0);
-                let keep = subject & (reading | fillable);
+                let keep = (l == s) & ((d != 0) | fillable);
                 *o = if keep { a / b } else { 0.0 };
-                filled += u32::from(subject & !reading & fillable);
             }
         } else {
             for (((o, &l), &d), &a) in out.iter_mut().zip(labels).zip(depth).zip(col_a.iter()) {
-                let subject = l == s;
-                let reading = d != 0;
-                let keep = subject & (reading | fill);
+                let keep = (l == s) & ((d != 0) | fill);
                 *o = if keep { a } else { 0.0 };
-                filled += u32::from(subject & !reading & fill);
+            }
+        }
+        // Holes that were given a depth (a separate, narrow pass).
+        let mut filled = 0u32;
+        if fill {
+            for ((&o, &l), &d) in out.iter().zip(labels).zip(depth) {
+                filled += u32::from((l == s) & (d == 0) & (o > 0.0));
             }
         }
         let first = out.iter().position(|&o| o > 0.0);
