@@ -75,7 +75,8 @@ fn fitted_ratios_beat_the_canon_on_the_held_out_half() {
     };
     use fitroom_shared_types::Measure::*;
     let stature = |p: &BodyDimensions| p.stature_mm;
-    let cases: [(_, fn(&BodyDimensions) -> f64, fn(&BodyDimensions) -> f64); 5] = [
+    type Dim = fn(&BodyDimensions) -> f64;
+    let cases: [(_, Dim, Dim); 5] = [
         (HeadHeight, |p| p.head_height_mm, stature),
         (HipHeight, |p| p.hip_height_mm, stature),
         (ElbowFingertip, |p| p.elbow_fingertip_mm, stature),
