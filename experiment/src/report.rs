@@ -640,6 +640,51 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             }
         }
     }
+    // The canon's optimised height can beat the fitted table's by errors cancelling.
+    if let (Some(c), Some(f)) = (s.get("paper-canon", height), s.get(base, height))
+        && c.mae < f.mae
+    {
+        let direct = s.get(base, Quantity::Body(Measure::HeightDirect));
+        let part_bias: Vec<String> = HEIGHT_PARTS
+            .iter()
+            .filter_map(|&p| {
+                let st = s.get(base, Quantity::Body(p))?;
+                Some(format!("{} {} mm", p.key(), mm(st.bias)))
+            })
+            .collect();
+        let _ = writeln!(
+            md,
+            "  The canon's smaller height error is errors cancelling, not a better table: its \
+             ratios are wrong on true dimensions (above), and they happen to offset the \
+             measured parts' own biases ({}){}.",
+            part_bias.join(", "),
+            direct
+                .map(|d| format!(" and the direct height's {} mm", mm(d.bias)))
+                .unwrap_or_default()
+        );
+    }
+    // Eq. 7's combination against the direct measure alone.
+    for (combined, direct, what) in [
+        (height, Measure::HeightDirect, "height"),
+        (width, Measure::ShoulderWidthDirect, "shoulder width"),
+    ] {
+        if let (Some(c), Some(d)) = (s.get(base, combined), s.get(base, Quantity::Body(direct))) {
+            let verdict = if d.mae < c.mae {
+                "the proportion estimates eq. 7 mixes in make it WORSE than the direct measure alone"
+            } else {
+                "the combination beats the direct measure alone"
+            };
+            let _ = writeln!(
+                md,
+                "- Eq. 7 for {what}: combined MAE {} mm (bias {}), direct `{}` MAE {} mm (bias {}): {verdict}.",
+                mm_abs(c.mae),
+                mm(c.bias),
+                direct.key(),
+                mm_abs(d.mae),
+                mm(d.bias)
+            );
+        }
+    }
     // Conditions under which the primary dimensions get clearly worse.
     if let (Some(bh), Some(bw)) = (s.get(base, height), s.get(base, width)) {
         let mut worse = Vec::new();
