@@ -4,6 +4,7 @@
 //! - `run`: the kiosk, supervised until SIGTERM/SIGINT;
 //! - `replay DIR`: a contract-2 recording through the three processes, contract 3 out;
 //! - `record ...`: the producer library's recorder;
+//! - `experiment ...`: the accuracy experiments against ground truth;
 //! - `producer` / `processor` / `consumer`: one process, as the launcher starts it (or by
 //!   hand in a terminal).
 
@@ -77,6 +78,9 @@ enum Command {
     },
     /// Records a contract-2 recording.
     Record(fitroom_producer::record::RecordArgs),
+    /// Runs ANSUR II people through the synthetic sensor and the processing library under
+    /// one-factor-at-a-time conditions and writes an accuracy report (CSV, Markdown, PNG).
+    Experiment(fitroom_experiment::ExperimentArgs),
     /// Prints the configuration as TOML: the defaults, or FILE's values once validated.
     Config {
         /// Configuration file to validate and print.
@@ -119,6 +123,7 @@ pub fn main() -> ExitCode {
             &ipc,
         ),
         Some(Command::Record(args)) => fitroom_producer::record::run(&args),
+        Some(Command::Experiment(args)) => fitroom_experiment::run(&args),
         Some(Command::Config { file }) => FitroomConfig::load(file.as_deref()).and_then(|c| {
             let text = toml::to_string_pretty(&c).context("cannot print the configuration")?;
             print!("{text}");
