@@ -438,9 +438,9 @@ impl OptimizedDepth {
 
         // Pass 1: the subject's label bounding box, pixel count and depth sum.
         let stats = if parallel {
-            subject_stats_parallel(input)
+            subject_stats_parallel(input, kernel.simd)
         } else {
-            subject_stats(input, 0, h)
+            subject_stats(input, 0, h, kernel.simd)
         };
         if stats.count == 0 {
             return Err(OptimizeError::NoSubjectPixels);
@@ -462,11 +462,6 @@ impl OptimizedDepth {
         // Background value of each plane: the mean (paper) or no weight (normalised).
         let background_a = if normalized { 0.0 } else { mean_mm };
         let tmp_rows = roi.height + 2 * r;
-        resize(&mut self.tmp_a, tmp_rows * roi.width);
-        resize(
-            &mut self.tmp_b,
-            if normalized { tmp_rows * roi.width } else { 0 },
-        );
         resize(&mut self.depth_mm, roi.width * roi.height);
         resize(&mut self.row_first_u, roi.height);
         resize(&mut self.row_last_u, roi.height);
@@ -475,6 +470,135 @@ impl OptimizedDepth {
         resize(&mut self.col_a, roi.width);
         resize(&mut self.col_b, roi.width);
 
+        let ctx = RowContext {
+            input,
+            roi,
+            r,
+            mean_mm,
+            normalized,
+            kernel,
+            settings,
+        };
+        self.filled_holes = if parallel {
+            self.filter_planes(&ctx, tmp_rows, background_a)
+        } else {
+            self.filter_streaming(&ctx, tmp_rows, background_a)
+        };
+        Ok(())
+    }
+
+    /// Single-threaded passes 2 and 3, fused: each horizontally filtered row goes into a
+    /// ring of `size` rows that stays in L1, and every output row is produced as soon as
+    /// its window is complete. The ring holds each row twice (slots `k` and `k + size`) so
+    /// any window is `size` consecutive rows for [`GaussianKernel::convolve_column`].
+    /// Compared with filtering into whole-frame planes this saves writing and re-reading a
+    /// frame-sized plane per pass, which is what the frame's time went to (memory, not
+    /// arithmetic). Returns the number of holes filled.
+    fn filter_streaming(
+        &mut self,
+        ctx: &RowContext<'_, '_>,
+        tmp_rows: usize,
+        background_a: f32,
+    ) -> u32 {
+        match ctx.kernel.simd {
+            Simd::Baseline => self.filter_streaming_generic(ctx, tmp_rows, background_a),
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Simd::Avx2Fma` is only chosen after `is_x86_feature_detected!`
+            // confirmed AVX2 and FMA on this CPU.
+            Simd::Avx2Fma => unsafe { self.filter_streaming_avx2(ctx, tmp_rows, background_a) },
+        }
+    }
+
+    /// [`Self::filter_streaming_generic`] compiled for AVX2 + FMA, so that the per-pixel
+    /// selection and write-back loops around the convolutions (u8/u16/f32 lanes) are
+    /// vectorised too, not only the convolutions.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn filter_streaming_avx2(
+        &mut self,
+        ctx: &RowContext<'_, '_>,
+        tmp_rows: usize,
+        background_a: f32,
+    ) -> u32 {
+        self.filter_streaming_generic(ctx, tmp_rows, background_a)
+    }
+
+    #[inline(always)]
+    fn filter_streaming_generic(
+        &mut self,
+        ctx: &RowContext<'_, '_>,
+        tmp_rows: usize,
+        background_a: f32,
+    ) -> u32 {
+        let (roi, r) = (ctx.roi, ctx.r);
+        let size = 2 * r + 1;
+        let stride = roi.width;
+        resize(&mut self.tmp_a, 2 * size * stride);
+        resize(
+            &mut self.tmp_b,
+            if ctx.normalized { 2 * size * stride } else { 0 },
+        );
+        let mut filled = 0;
+        for j in 0..tmp_rows {
+            // Ring row j is image row roi.v0 + j - r; rows outside the box are background,
+            // their horizontal pass the background value times the kernel sum (1).
+            let slot = (j % size) * stride;
+            let twin = slot + size * stride;
+            let inside = j >= r && j < r + roi.height;
+            let a = &mut self.tmp_a[slot..slot + stride];
+            if ctx.normalized {
+                let b = &mut self.tmp_b[slot..slot + stride];
+                if inside {
+                    ctx.horizontal(j - r, &mut self.row_a, Some(&mut self.row_b), a, Some(b));
+                } else {
+                    a.fill(0.0);
+                    b.fill(0.0);
+                }
+                self.tmp_b.copy_within(slot..slot + stride, twin);
+            } else if inside {
+                ctx.horizontal(j - r, &mut self.row_a, None, a, None);
+            } else {
+                a.fill(background_a);
+            }
+            self.tmp_a.copy_within(slot..slot + stride, twin);
+            if j + 1 < size {
+                continue;
+            }
+            // Output row i's window is ring rows i..=i + 2r, starting at slot i % size.
+            let i = j + 1 - size;
+            let start = (i % size) * stride;
+            let window_b = self.tmp_b.get(start..).unwrap_or(&[]);
+            let out = &mut self.depth_mm[i * stride..(i + 1) * stride];
+            filled += ctx.vertical(
+                &self.tmp_a[start..],
+                window_b,
+                &mut self.col_a,
+                &mut self.col_b,
+                i,
+                out,
+                &mut self.row_first_u[i],
+                &mut self.row_last_u[i],
+            );
+        }
+        filled
+    }
+
+    /// Passes 2 and 3 over whole-frame planes, each row pass spread over rayon's pool.
+    /// Returns the number of holes filled.
+    fn filter_planes(
+        &mut self,
+        ctx: &RowContext<'_, '_>,
+        tmp_rows: usize,
+        background_a: f32,
+    ) -> u32 {
+        use rayon::prelude::*;
+        let (roi, r) = (ctx.roi, ctx.r);
+        let normalized = ctx.normalized;
+        resize(&mut self.tmp_a, tmp_rows * roi.width);
+        resize(
+            &mut self.tmp_b,
+            if normalized { tmp_rows * roi.width } else { 0 },
+        );
         // Rows above and below the box are all background: their horizontal pass is the
         // background value times the kernel sum (1).
         let pad = r * roi.width;
@@ -486,91 +610,53 @@ impl OptimizedDepth {
             self.tmp_b[last - pad..last].fill(0.0);
         }
 
-        let ctx = RowContext {
-            input,
-            roi,
-            r,
-            mean_mm,
-            normalized,
-            kernel,
-            settings,
-        };
         // Pass 2: horizontal convolution of the box rows.
         let body_a = &mut self.tmp_a[pad..last - pad];
         if normalized {
             let body_b = &mut self.tmp_b[pad..last - pad];
-            if parallel {
-                use rayon::prelude::*;
-                body_a
-                    .par_chunks_mut(roi.width)
-                    .zip(body_b.par_chunks_mut(roi.width))
-                    .enumerate()
-                    .for_each_init(
-                        || (vec![0.0; roi.width + 2 * r], vec![0.0; roi.width + 2 * r]),
-                        |(ra, rb), (i, (a, b))| ctx.horizontal(i, ra, Some(rb), a, Some(b)),
-                    );
-            } else {
-                for (i, (a, b)) in body_a
-                    .chunks_exact_mut(roi.width)
-                    .zip(body_b.chunks_exact_mut(roi.width))
-                    .enumerate()
-                {
-                    ctx.horizontal(i, &mut self.row_a, Some(&mut self.row_b), a, Some(b));
-                }
-            }
-        } else if parallel {
-            use rayon::prelude::*;
+            body_a
+                .par_chunks_mut(roi.width)
+                .zip(body_b.par_chunks_mut(roi.width))
+                .enumerate()
+                .for_each_init(
+                    || (vec![0.0; roi.width + 2 * r], vec![0.0; roi.width + 2 * r]),
+                    |(ra, rb), (i, (a, b))| ctx.horizontal(i, ra, Some(rb), a, Some(b)),
+                );
+        } else {
             body_a.par_chunks_mut(roi.width).enumerate().for_each_init(
                 || vec![0.0; roi.width + 2 * r],
                 |ra, (i, a)| ctx.horizontal(i, ra, None, a, None),
             );
-        } else {
-            for (i, a) in body_a.chunks_exact_mut(roi.width).enumerate() {
-                ctx.horizontal(i, &mut self.row_a, None, a, None);
-            }
         }
 
         // Pass 3: vertical convolution, write-back at subject pixels, row extents.
+        let stride = roi.width;
         let tmp_a = &self.tmp_a;
         let tmp_b = &self.tmp_b;
-        let filled = if parallel {
-            use rayon::prelude::*;
-            self.depth_mm
-                .par_chunks_mut(roi.width)
-                .zip(self.row_first_u.par_chunks_mut(1))
-                .zip(self.row_last_u.par_chunks_mut(1))
-                .enumerate()
-                .map_init(
-                    || (vec![0.0; roi.width], vec![0.0; roi.width]),
-                    |(ca, cb), (i, ((out, first), last))| {
-                        ctx.vertical(i, tmp_a, tmp_b, ca, cb, out, &mut first[0], &mut last[0])
-                    },
-                )
-                .sum::<u32>()
-        } else {
-            let mut filled = 0;
-            for (i, ((out, first), last)) in self
-                .depth_mm
-                .chunks_exact_mut(roi.width)
-                .zip(self.row_first_u.iter_mut())
-                .zip(self.row_last_u.iter_mut())
-                .enumerate()
-            {
-                filled += ctx.vertical(
-                    i,
-                    tmp_a,
-                    tmp_b,
-                    &mut self.col_a,
-                    &mut self.col_b,
-                    out,
-                    first,
-                    last,
-                );
-            }
-            filled
-        };
-        self.filled_holes = filled;
-        Ok(())
+        self.depth_mm
+            .par_chunks_mut(roi.width)
+            .zip(self.row_first_u.par_chunks_mut(1))
+            .zip(self.row_last_u.par_chunks_mut(1))
+            .enumerate()
+            .map_init(
+                || (vec![0.0; roi.width], vec![0.0; roi.width]),
+                |(ca, cb), (i, ((out, first), last))| {
+                    // tmp row i is image row roi.v0 + i - r: output row i's window.
+                    let window_a = tmp_a.get(i * stride..).unwrap_or(&[]);
+                    let window_b = tmp_b.get(i * stride..).unwrap_or(&[]);
+                    ctx.vertical(
+                        window_a,
+                        window_b,
+                        ca,
+                        cb,
+                        i,
+                        out,
+                        &mut first[0],
+                        &mut last[0],
+                    )
+                },
+            )
+            .sum::<u32>()
     }
 }
 
@@ -614,7 +700,24 @@ impl SubjectStats {
 
 /// Bounding box of the subject's labels (holes included, so they can be filled) and the
 /// count and sum of its pixels with a reading, over rows `v_begin..v_end`.
-fn subject_stats(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> SubjectStats {
+fn subject_stats(input: &DepthInput<'_>, v_begin: usize, v_end: usize, simd: Simd) -> SubjectStats {
+    match simd {
+        Simd::Baseline => subject_stats_generic(input, v_begin, v_end),
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Simd::Avx2Fma` is only chosen after `is_x86_feature_detected!`
+        // confirmed AVX2 and FMA on this CPU.
+        Simd::Avx2Fma => unsafe { subject_stats_avx2(input, v_begin, v_end) },
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn subject_stats_avx2(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> SubjectStats {
+    subject_stats_generic(input, v_begin, v_end)
+}
+
+#[inline(always)]
+fn subject_stats_generic(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> SubjectStats {
     let w = input.width;
     let s = input.subject;
     let mut st = SubjectStats::EMPTY;
@@ -642,18 +745,19 @@ fn subject_stats(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> Subjec
     st
 }
 
-fn subject_stats_parallel(input: &DepthInput<'_>) -> SubjectStats {
+fn subject_stats_parallel(input: &DepthInput<'_>, simd: Simd) -> SubjectStats {
     let h = input.height;
     let mid = h / 2;
     let (a, b) = rayon::join(
-        || subject_stats(input, 0, mid),
-        || subject_stats(input, mid, h),
+        || subject_stats(input, 0, mid, simd),
+        || subject_stats(input, mid, h, simd),
     );
     a.merge(b)
 }
 
 /// Index of the first `s` in `labels`, scanning 32 bytes at a time so the common case (a
 /// row of background) vectorises.
+#[inline(always)]
 fn find_first(labels: &[u8], s: u8) -> Option<usize> {
     let mut chunks = labels.chunks_exact(32);
     let mut base = 0;
@@ -671,6 +775,7 @@ fn find_first(labels: &[u8], s: u8) -> Option<usize> {
 }
 
 /// Index of the last `s` in `labels`, 32 bytes at a time from the end.
+#[inline(always)]
 fn find_last(labels: &[u8], s: u8) -> Option<usize> {
     let mut chunks = labels.rchunks_exact(32);
     let mut end = labels.len();
@@ -696,6 +801,7 @@ struct RowContext<'a, 'b> {
 impl RowContext<'_, '_> {
     /// Horizontal pass of ROI row `i`: builds the padded input row (subject depth or the
     /// background value) and convolves it.
+    #[inline(always)]
     fn horizontal(
         &self,
         i: usize,
@@ -725,7 +831,7 @@ impl RowContext<'_, '_> {
                 .zip(labels)
                 .zip(depth)
             {
-                let on = l == s && d != 0;
+                let on = (l == s) & (d != 0);
                 *b = if on { 1.0 } else { 0.0 };
                 *a = if on { f32::from(d) * unit } else { 0.0 };
             }
@@ -736,7 +842,7 @@ impl RowContext<'_, '_> {
             row_a[..r].fill(mean);
             row_a[n - r..].fill(mean);
             for ((a, &l), &d) in row_a[r..n - r].iter_mut().zip(labels).zip(depth) {
-                *a = if l == s && d != 0 {
+                *a = if (l == s) & (d != 0) {
                     f32::from(d) * unit
                 } else {
                     mean
@@ -746,28 +852,28 @@ impl RowContext<'_, '_> {
         }
     }
 
-    /// Vertical pass of ROI row `i`, then the write-back at subject pixels (and filled
+    /// Vertical pass of ROI row `i` from its window of rows, then the write-back at subject pixels (and filled
     /// holes); records the row's extent. Returns the number of holes filled.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn vertical(
         &self,
-        i: usize,
-        tmp_a: &[f32],
-        tmp_b: &[f32],
+        window_a: &[f32],
+        window_b: &[f32],
         col_a: &mut [f32],
         col_b: &mut [f32],
+        i: usize,
         out: &mut [f32],
         first_u: &mut u32,
         last_u: &mut u32,
     ) -> u32 {
         let (w, roi) = (self.input.width, self.roi);
         let stride = roi.width;
-        // tmp row i is image row roi.v0 + i - r: the window for output row i starts there.
-        self.kernel
-            .convolve_column(&tmp_a[i * stride..], stride, col_a);
+        // `window_*` start at the first of the `size` horizontally filtered rows around
+        // output row i (image rows roi.v0 + i - r ..= roi.v0 + i + r), row stride `stride`.
+        self.kernel.convolve_column(window_a, stride, col_a);
         if self.normalized {
-            self.kernel
-                .convolve_column(&tmp_b[i * stride..], stride, col_b);
+            self.kernel.convolve_column(window_b, stride, col_b);
         }
         let v = roi.v0 + i;
         let start = v * w + roi.u0;
