@@ -15,6 +15,10 @@ pub struct ProcSample {
     pub cpu_ticks: u64,
     pub rss_kib: u64,
     pub hwm_kib: u64,
+    /// The private (heap, stack) part of the RSS: RssAnon. VmRSS also counts the shared
+    /// memory pages a process has touched so far, which grows as iceoryx2's sample slots
+    /// are first used without being a leak.
+    pub anon_kib: u64,
 }
 
 /// utime + stime (fields 14 and 15) of a `/proc/<pid>/stat` line, in clock ticks. The
@@ -49,6 +53,7 @@ pub fn sample(pid: u32) -> Option<ProcSample> {
         cpu_ticks: parse_stat_cpu_ticks(&stat)?,
         rss_kib: parse_status_kib(&status, "VmRSS").unwrap_or(0),
         hwm_kib: parse_status_kib(&status, "VmHWM").unwrap_or(0),
+        anon_kib: parse_status_kib(&status, "RssAnon").unwrap_or(0),
     })
 }
 
@@ -82,6 +87,11 @@ pub struct ProcResources {
     pub rss_last_mib: f64,
     /// Resident set growth after the warm-up, in KiB per minute (a least-squares slope).
     pub rss_growth_kib_per_min: f64,
+    /// The private part (RssAnon) at the end of the warm-up and at the last reading, MiB,
+    /// and its growth after the warm-up, KiB per minute.
+    pub anon_rss_after_warmup_mib: f64,
+    pub anon_rss_last_mib: f64,
+    pub anon_rss_growth_kib_per_min: f64,
     pub samples: usize,
 }
 
@@ -115,10 +125,12 @@ impl ProcTrack {
         } else {
             0.0
         };
-        let points: Vec<(f64, f64)> = steady
-            .iter()
-            .map(|(t, s)| (*t as f64 / 60e9, s.rss_kib as f64))
-            .collect();
+        let points = |kib: fn(&ProcSample) -> u64| -> Vec<(f64, f64)> {
+            steady
+                .iter()
+                .map(|(t, s)| (*t as f64 / 60e9, kib(s) as f64))
+                .collect()
+        };
         ProcResources {
             pid,
             cpu_s: last.1.cpu_ticks as f64 / ticks_per_s as f64,
@@ -131,7 +143,10 @@ impl ProcTrack {
                 .unwrap_or(0)),
             rss_after_warmup_mib: mib(start.1.rss_kib),
             rss_last_mib: mib(last.1.rss_kib),
-            rss_growth_kib_per_min: slope(&points),
+            rss_growth_kib_per_min: slope(&points(|s| s.rss_kib)),
+            anon_rss_after_warmup_mib: mib(start.1.anon_kib),
+            anon_rss_last_mib: mib(last.1.anon_kib),
+            anon_rss_growth_kib_per_min: slope(&points(|s| s.anon_kib)),
             samples: self.samples.len(),
         }
     }
@@ -218,6 +233,7 @@ mod tests {
                 cpu_ticks: 0,
                 rss_kib: 1000,
                 hwm_kib: 5000,
+                anon_kib: 500,
             },
         );
         for i in 0..=60u64 {
@@ -227,12 +243,14 @@ mod tests {
                     cpu_ticks: 100 + i * 25,
                     rss_kib: 2000 + i,
                     hwm_kib: 5000,
+                    anon_kib: 700,
                 },
             );
         }
         let r = track.resources(7, 1_000_000_000, 100);
         assert!((r.cpu_percent_of_core - 25.0).abs() < 1e-9, "{r:?}");
         assert!((r.rss_growth_kib_per_min - 60.0).abs() < 1e-6, "{r:?}");
+        assert!(r.anon_rss_growth_kib_per_min.abs() < 1e-6, "{r:?}");
         assert!((r.peak_rss_mib - 5000.0 / 1024.0).abs() < 1e-9);
         assert_eq!(r.samples, 62);
     }

@@ -251,7 +251,7 @@ impl Report {
         let _ = writeln!(t);
         let _ = writeln!(
             t,
-            "resources              CPU s   % core (steady)   peak RSS   RSS after warm-up → last   growth"
+            "resources          CPU s  % core (steady)  peak RSS  RSS after warm-up → last (growth)  private RSS (growth)"
         );
         let r = &self.resources;
         for (name, p) in [
@@ -262,13 +262,16 @@ impl Report {
         ] {
             let _ = writeln!(
                 t,
-                "  {name:<18} {:>8.2} {:>17.1} {:>7.1} MiB {:>9.1} → {:>6.1} MiB {:>7.0} KiB/min",
+                "  {name:<12} {:>8.2} {:>16.1} {:>5.1} MiB {:>7.1} → {:>5.1} MiB ({:>5.0} KiB/min) {:>6.1} → {:>5.1} MiB ({:>4.0} KiB/min)",
                 p.cpu_s,
                 p.cpu_percent_of_core,
                 p.peak_rss_mib,
                 p.rss_after_warmup_mib,
                 p.rss_last_mib,
-                p.rss_growth_kib_per_min
+                p.rss_growth_kib_per_min,
+                p.anon_rss_after_warmup_mib,
+                p.anon_rss_last_mib,
+                p.anon_rss_growth_kib_per_min
             );
         }
         let _ = writeln!(

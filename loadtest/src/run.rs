@@ -343,24 +343,25 @@ impl Taps {
 
 /// The run's configuration file: the synthetic sensor in cycle mode, one subject always in
 /// view, at the preset and rate asked for.
-fn config_text(args: &LoadtestArgs, ipc: &IpcConfig) -> String {
+fn config_text(args: &LoadtestArgs, ipc: &IpcConfig) -> anyhow::Result<String> {
     let (rate, fps) = match args.rate {
         TargetRate::Fps(fps) => ("live", fps),
         TargetRate::Max => ("max", 30),
     };
-    format!(
+    // The preset as the configuration's serde reads it (which may differ from `name()`).
+    let preset = serde_json::to_string(&args.preset).context("cannot name the preset")?;
+    Ok(format!(
         "# Written by `fitroom loadtest`.\n\
          [source]\nkind = \"synthetic\"\nrate = \"{rate}\"\n\n\
-         [source.synthetic]\npreset = \"{preset}\"\nfps = {fps}\nmode = \"cycle\"\n\
+         [source.synthetic]\npreset = {preset}\nfps = {fps}\nmode = \"cycle\"\n\
          cycle-frames = {cycle}\nseed = {seed}\n\n\
          [ipc]\nservice-root = \"{root}\"\niceoryx2-prefix = \"{prefix}\"\nlossless = {lossless}\n",
-        preset = args.preset.name(),
         cycle = args.cycle_frames,
         seed = args.seed,
         root = ipc.service_root,
         prefix = ipc.iceoryx2_prefix,
         lossless = ipc.lossless,
-    )
+    ))
 }
 
 fn machine_description() -> String {
@@ -412,7 +413,7 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
         }
     };
     let config_path = dir.join("fitroom-loadtest.toml");
-    std::fs::write(&config_path, config_text(args, &ipc))
+    std::fs::write(&config_path, config_text(args, &ipc)?)
         .with_context(|| format!("cannot write {}", config_path.display()))?;
     let mut common = vec![
         "--config".to_owned(),
@@ -661,4 +662,53 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
         tracing_free_warn("interrupted: the report covers the run so far");
     }
     Ok(report)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use fitroom_producer::ipc::{Rate, SourceConfig};
+    use fitroom_producer::synthetic::RenderMode;
+    use fitroom_shared_types::SensorPreset;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: LoadtestArgs,
+    }
+
+    #[test]
+    fn generated_configuration_is_what_the_producer_reads_for_every_preset() {
+        let ipc = Isolation::new().ipc.clone();
+        for preset in SensorPreset::ALL {
+            for rate in ["60", "max"] {
+                let cli = <Cli as clap::Parser>::parse_from([
+                    "loadtest",
+                    "--preset",
+                    preset.name(),
+                    "--rate",
+                    rate,
+                ]);
+                let text = config_text(&cli.args, &ipc).unwrap();
+                let mut table: toml::Table = text.parse().unwrap();
+                let source: SourceConfig = table.remove("source").unwrap().try_into().unwrap();
+                assert_eq!(source.synthetic.preset, preset, "{text}");
+                assert_eq!(source.synthetic.mode, RenderMode::Cycle);
+                assert!(
+                    source.synthetic.shoppers.is_empty(),
+                    "one subject, always in view"
+                );
+                match rate {
+                    "max" => assert_eq!(source.rate, Rate::Max),
+                    _ => {
+                        assert_eq!(source.rate, Rate::Live);
+                        assert_eq!(source.synthetic.fps, 60);
+                    }
+                }
+                let ipc_read: IpcConfig = table.remove("ipc").unwrap().try_into().unwrap();
+                assert_eq!(ipc_read.iceoryx2_prefix, ipc.iceoryx2_prefix);
+            }
+        }
+    }
 }
