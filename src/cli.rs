@@ -5,6 +5,7 @@
 //! - `replay DIR`: a contract-2 recording through the three processes, contract 3 out;
 //! - `record ...`: the producer library's recorder;
 //! - `experiment ...`: the accuracy experiments against ground truth;
+//! - `loadtest ...`: the whole pipeline under synthetic load;
 //! - `producer` / `processor` / `consumer`: one process, as the launcher starts it (or by
 //!   hand in a terminal).
 
@@ -81,6 +82,9 @@ enum Command {
     /// Runs ANSUR II people through the synthetic sensor and the processing library under
     /// one-factor-at-a-time conditions and writes an accuracy report (CSV, Markdown, PNG).
     Experiment(fitroom_experiment::ExperimentArgs),
+    /// Drives the three real processes with the synthetic sensor's fast mode for a set
+    /// duration and rate, and reports throughput, per-hop latency, CPU, RSS and shared memory.
+    Loadtest(fitroom_loadtest::LoadtestArgs),
     /// Prints the configuration as TOML: the defaults, or FILE's values once validated.
     Config {
         /// Configuration file to validate and print.
@@ -124,6 +128,9 @@ pub fn main() -> ExitCode {
         ),
         Some(Command::Record(args)) => fitroom_producer::record::run(&args),
         Some(Command::Experiment(args)) => fitroom_experiment::run(&args),
+        Some(Command::Loadtest(args)) => std::env::current_exe()
+            .context("cannot find the fitroom executable to start the processes")
+            .and_then(|exe| fitroom_loadtest::run(&args, &exe)),
         Some(Command::Config { file }) => FitroomConfig::load(file.as_deref()).and_then(|c| {
             let text = toml::to_string_pretty(&c).context("cannot print the configuration")?;
             print!("{text}");
