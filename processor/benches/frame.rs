@@ -1,7 +1,8 @@
 //! Per-stage and whole-frame cost of the processor at the four contract-1 sensor sizes,
 //! single-threaded and with rayon, plus the Gaussian pass against libblur's
 //! `gaussian_blur_f32` (≈ OpenCV's f32 GaussianBlur, notes/crates.md) on the same frame
-//! and kernel.
+//! and kernel. `opencv_gaussian.py` next to this file times OpenCV itself on the same
+//! frames, kernel and σ, for the side-by-side table in `BENCHMARKS.md`.
 //!
 //! `cargo bench -p fitroom-processor --bench frame`
 

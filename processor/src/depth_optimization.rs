@@ -15,6 +15,9 @@
 //! (normalised), the filter is computed only over the bounding box of the subject's labels
 //! — exactly equal to filtering the whole frame, at a fraction of the cost. The separable
 //! kernel runs tap-major over rows so it vectorises (AVX2 + FMA when the CPU has them).
+//! Single-threaded, the two passes are streamed: each horizontally filtered row goes into
+//! a small ring of rows that stays in cache, and the per-pixel selection and write-back
+//! loops are compiled for AVX2 too (see `BENCHMARKS.md`).
 //!
 //! The result lives in reused buffers of [`OptimizedDepth`]: after the first frame of a
 //! size, optimising a frame allocates nothing.
