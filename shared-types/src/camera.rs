@@ -78,14 +78,19 @@ impl CameraIntrinsics {
 #[serde(rename_all = "kebab-case")]
 pub enum SensorPreset {
     /// 640×480, fx = fy = 575.8 (OpenNI default, 58.1°×45.3°).
+    #[serde(rename = "kinect-v1")]
     KinectV1,
     /// 640×576, fx = fy = 504 (Azure Kinect NFOV unbinned).
+    #[serde(rename = "azure-nfov")]
     AzureNfov,
     /// 1024×1024, fx = fy = 295.6 (Azure Kinect WFOV unbinned, pinhole approximation).
+    #[serde(rename = "azure-wfov")]
     AzureWfov,
     /// 1280×720, fx = fy = 640 (RealSense D4xx class).
+    #[serde(rename = "realsense-720p")]
     Realsense720p,
     /// 1920×1080, fx = fy = 960: not a contract-1 preset, a load-test stress size.
+    #[serde(rename = "stress-1080p")]
     Stress1080p,
 }
 
@@ -184,6 +189,11 @@ mod tests {
             assert!(p.intrinsics().is_valid());
         }
         assert!("kinect".parse::<SensorPreset>().is_err());
+        // The configuration's serde names are the contract-1 names.
+        for p in SensorPreset::ALL {
+            let json = serde_json::to_string(&p).unwrap();
+            assert_eq!(json, format!("\"{}\"", p.name()));
+        }
         let fov = 2.0 * (320.0f32 / 575.8).atan().to_degrees();
         assert!((fov - 58.1).abs() < 0.2, "{fov}");
     }
