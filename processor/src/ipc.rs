@@ -14,11 +14,12 @@
 //! Once a second it logs frames in/out/dropped/rejected and the p50/p99 latency from
 //! capture to measurement.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::{Context, anyhow, bail};
+use fitroom_shared_types::config_file::read_section;
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::services::{IpcConfig, ServiceNames, remove_dead_nodes};
 use fitroom_shared_types::{
@@ -48,36 +49,6 @@ pub struct ProcessorArgs {
     /// Exits (after forwarding it) at the first end-of-stream.
     #[arg(long)]
     pub exit_on_end_of_stream: bool,
-}
-
-/// The sections a configuration file may have.
-const CONFIG_SECTIONS: [&str; 4] = ["source", "processor", "consumer", "ipc"];
-
-/// Reads one section of a configuration file, failing on unknown sections and keys.
-fn read_section<T: serde::de::DeserializeOwned + Default>(
-    path: Option<&Path>,
-    section: &str,
-) -> anyhow::Result<T> {
-    let Some(path) = path else {
-        return Ok(T::default());
-    };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read configuration {}", path.display()))?;
-    let mut table: toml::Table = text
-        .parse()
-        .with_context(|| format!("{} is not valid TOML", path.display()))?;
-    if let Some(unknown) = table
-        .keys()
-        .find(|k| !CONFIG_SECTIONS.contains(&k.as_str()))
-    {
-        bail!("{}: unknown section [{unknown}]", path.display());
-    }
-    match table.remove(section) {
-        None => Ok(T::default()),
-        Some(value) => value
-            .try_into()
-            .with_context(|| format!("{}: in [{section}]", path.display())),
-    }
 }
 
 /// Everything the processor process needs, after the command line was applied.

@@ -15,12 +15,13 @@
 //!   slows the writer but never freezes it (the lossless-mode trap of upstream #314). The
 //!   publisher's backpressure handler applies the same bound to any other subscriber.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::{Context, anyhow, bail};
 use bytemuck::Zeroable as _;
+use fitroom_shared_types::config_file::read_section;
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::services::{IpcConfig, ServiceNames, remove_dead_nodes};
 use fitroom_shared_types::{
@@ -119,41 +120,6 @@ pub struct ProducerSettings {
     pub source: SourceConfig,
     pub max_frames: u64,
     pub source_id: u32,
-}
-
-/// The sections of a configuration file a process reads; the others are checked by name
-/// only (the launcher validates the whole file).
-pub const CONFIG_SECTIONS: [&str; 4] = ["source", "processor", "consumer", "ipc"];
-
-/// Reads one section of a configuration file, failing on unknown sections and keys.
-pub fn read_section<T: serde::de::DeserializeOwned + Default>(
-    path: Option<&Path>,
-    section: &str,
-) -> anyhow::Result<T> {
-    let Some(path) = path else {
-        return Ok(T::default());
-    };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read configuration {}", path.display()))?;
-    let mut table: toml::Table = text
-        .parse()
-        .with_context(|| format!("{} is not valid TOML", path.display()))?;
-    if let Some(unknown) = table
-        .keys()
-        .find(|k| !CONFIG_SECTIONS.contains(&k.as_str()))
-    {
-        bail!(
-            "{}: unknown section [{unknown}] (expected one of {})",
-            path.display(),
-            CONFIG_SECTIONS.join(", ")
-        );
-    }
-    match table.remove(section) {
-        None => Ok(T::default()),
-        Some(value) => value
-            .try_into()
-            .with_context(|| format!("{}: in [{section}]", path.display())),
-    }
 }
 
 impl ProducerSettings {

@@ -6,6 +6,7 @@
 //! It depends on nothing heavy, so a simulator links only this crate and iceoryx2.
 
 pub mod camera;
+pub mod config_file;
 pub mod frame;
 pub mod joints;
 pub mod measurement;
