@@ -3,7 +3,7 @@
 //! - no arguments: the demo (three synthetic shoppers, their parameters beside the truth);
 //! - `run`: the kiosk, supervised until SIGTERM/SIGINT;
 //! - `replay DIR`: a contract-2 recording through the three processes, contract 3 out;
-//! - `record ...`: the producer library's recorder;
+//! - `record ...`: a contract-2 recording of the synthetic sensor;
 //! - `experiment ...`: the accuracy experiments against ground truth;
 //! - `loadtest ...`: the whole pipeline under synthetic load;
 //! - `producer` / `processor` / `consumer`: one process, as the launcher starts it (or by
@@ -17,10 +17,11 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 use fitroom_shared_types::services::IpcConfig;
+use fitroom_transport::cli::IpcArgs;
 
 use crate::config::FitroomConfig;
 use crate::demo;
-use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, describe};
+use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, child_args, describe};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -31,17 +32,6 @@ use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, descr
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
-}
-
-/// Where the pipeline's services live; overrides `[ipc]`.
-#[derive(clap::Args, Debug, Clone, Default)]
-struct IpcOverrides {
-    /// Overrides `ipc.service-root`.
-    #[arg(long)]
-    service_root: Option<String>,
-    /// Overrides `ipc.iceoryx2-prefix`.
-    #[arg(long)]
-    iceoryx2_prefix: Option<String>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -58,7 +48,7 @@ enum Command {
         #[arg(long)]
         output: Option<PathBuf>,
         #[command(flatten)]
-        ipc: IpcOverrides,
+        ipc: IpcArgs,
     },
     /// Plays a contract-2 recording through the three processes (lossless) and writes the
     /// contract-3 lines.
@@ -75,10 +65,10 @@ enum Command {
         #[arg(long, default_value_t = 600)]
         timeout_s: u64,
         #[command(flatten)]
-        ipc: IpcOverrides,
+        ipc: IpcArgs,
     },
     /// Records a contract-2 recording.
-    Record(fitroom_producer::record::RecordArgs),
+    Record(crate::record::RecordArgs),
     /// Runs ANSUR II people through the synthetic sensor and the processing library under
     /// one-factor-at-a-time conditions and writes an accuracy report (CSV, Markdown, PNG).
     Experiment(fitroom_experiment::ExperimentArgs),
@@ -92,19 +82,19 @@ enum Command {
     },
     /// The producer process.
     #[command(hide = true)]
-    Producer(fitroom_producer::ipc::ProducerArgs),
+    Producer(crate::nodes::producer::ProducerArgs),
     /// The processor process.
     #[command(hide = true)]
-    Processor(fitroom_processor::ipc::ProcessorArgs),
+    Processor(crate::nodes::processor::ProcessorArgs),
     /// The consumer process.
     #[command(hide = true)]
-    Consumer(fitroom_consumer::ipc::ConsumerArgs),
+    Consumer(crate::nodes::consumer::ConsumerArgs),
 }
 
 /// Parses the command line and runs the chosen command.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    fitroom_producer::ipc::init_tracing();
+    fitroom_transport::cli::init_logging();
     let result = match cli.command {
         None => demo::run(&demo::DemoArgs::default()),
         Some(Command::Demo(args)) => demo::run(&args),
@@ -126,7 +116,7 @@ pub fn main() -> ExitCode {
             Duration::from_secs(timeout_s),
             &ipc,
         ),
-        Some(Command::Record(args)) => fitroom_producer::record::run(&args),
+        Some(Command::Record(args)) => crate::record::run(&args),
         Some(Command::Experiment(args)) => fitroom_experiment::run(&args),
         Some(Command::Loadtest(args)) => std::env::current_exe()
             .context("cannot find the fitroom executable to start the processes")
@@ -136,41 +126,16 @@ pub fn main() -> ExitCode {
             print!("{text}");
             Ok(())
         }),
-        Some(Command::Producer(args)) => fitroom_producer::ipc::run(&args),
-        Some(Command::Processor(args)) => fitroom_processor::ipc::run(&args),
-        Some(Command::Consumer(args)) => fitroom_consumer::ipc::run(&args),
+        Some(Command::Producer(args)) => crate::nodes::producer::main(&args),
+        Some(Command::Processor(args)) => crate::nodes::processor::main(&args),
+        Some(Command::Consumer(args)) => crate::nodes::consumer::main(&args),
     };
-    fitroom_producer::ipc::exit_code(result)
+    fitroom_transport::cli::exit_code(result)
 }
 
 /// The effective `[ipc]` of a configuration with the command line applied.
-fn effective_ipc(config: &FitroomConfig, overrides: &IpcOverrides) -> anyhow::Result<IpcConfig> {
-    let mut ipc = config.ipc.clone();
-    if let Some(root) = &overrides.service_root {
-        ipc.service_root.clone_from(root);
-    }
-    if let Some(prefix) = &overrides.iceoryx2_prefix {
-        ipc.iceoryx2_prefix.clone_from(prefix);
-    }
-    ipc.validate()?;
-    Ok(ipc)
-}
-
-/// The arguments every child gets: the configuration file and the resolved `[ipc]`
-/// location, so the three always meet.
-fn common_args(config: Option<&Path>, ipc: &IpcConfig) -> Vec<OsString> {
-    let mut args: Vec<OsString> = Vec::new();
-    if let Some(path) = config {
-        args.push("--config".into());
-        args.push(path.into());
-    }
-    args.push("--service-root".into());
-    args.push(ipc.service_root.clone().into());
-    if !ipc.iceoryx2_prefix.is_empty() {
-        args.push("--iceoryx2-prefix".into());
-        args.push(ipc.iceoryx2_prefix.clone().into());
-    }
-    args
+fn effective_ipc(config: &FitroomConfig, overrides: &IpcArgs) -> anyhow::Result<IpcConfig> {
+    overrides.apply(config.ipc.clone())
 }
 
 /// How long the children get to stop after SIGTERM before SIGKILL.
@@ -179,14 +144,14 @@ const SHUTDOWN_GRACE: Duration = Duration::from_millis(900);
 fn run_kiosk(
     config_path: Option<&Path>,
     output: Option<&Path>,
-    overrides: &IpcOverrides,
+    overrides: &IpcArgs,
 ) -> anyhow::Result<()> {
     let config = FitroomConfig::load(config_path)?;
     let ipc = effective_ipc(&config, overrides)?;
     if ipc.lossless {
         bail!("ipc.lossless = true is for replay; the kiosk runs live");
     }
-    let mut supervisor = Supervisor::new(common_args(config_path, &ipc), ipc.iceoryx2_config()?)?;
+    let mut supervisor = Supervisor::new(child_args(config_path, &ipc), ipc.clone())?;
     let mut consumer_args: Vec<OsString> = Vec::new();
     if let Some(path) = output {
         consumer_args.push("--output".into());
@@ -224,7 +189,7 @@ fn replay(
     output: Option<&Path>,
     config_path: Option<&Path>,
     timeout: Duration,
-    overrides: &IpcOverrides,
+    overrides: &IpcArgs,
 ) -> anyhow::Result<()> {
     // A malformed recording fails here, with the reader's error, before any process runs.
     let reader = fitroom_producer::recording::RecordingReader::open(dir)
@@ -237,12 +202,12 @@ fn replay(
         ipc.service_root = format!("{}-replay-{}", ipc.service_root, std::process::id());
     }
     ipc.lossless = true;
-    ipc.validate()?;
+    fitroom_transport::validate_ipc(&ipc)?;
     if let Some(path) = output {
         std::fs::File::create(path)
             .with_context(|| format!("cannot create --output {}", path.display()))?;
     }
-    let mut supervisor = Supervisor::new(common_args(config_path, &ipc), ipc.iceoryx2_config()?)?;
+    let mut supervisor = Supervisor::new(child_args(config_path, &ipc), ipc.clone())?;
     let mut consumer_args: Vec<OsString> =
         vec!["--lossless".into(), "--exit-on-end-of-stream".into()];
     if let Some(path) = output {

@@ -8,8 +8,8 @@ use std::path::Path;
 use anyhow::Context;
 use fitroom_consumer::ConsumerConfig;
 use fitroom_processor::ProcessorConfig;
-use fitroom_producer::ipc::SourceConfig;
 use fitroom_shared_types::services::IpcConfig;
+use fitroom_world::SourceConfig;
 use serde::{Deserialize, Serialize};
 
 /// The whole configuration file.
@@ -46,12 +46,12 @@ impl FitroomConfig {
 
     /// Checks every section; the error names the key.
     pub fn validate(&self) -> anyhow::Result<()> {
-        self.ipc.validate()?;
+        fitroom_transport::validate_ipc(&self.ipc)?;
         self.processor.validate().context("in [processor]")?;
         self.consumer.validate().context("in [consumer]")?;
         fitroom_consumer::SessionTracker::new(self.consumer.clone()).context("in [consumer]")?;
         fitroom_processor::FrameProcessor::new(self.processor.clone()).context("in [processor]")?;
-        if self.source.rate == fitroom_producer::ipc::Rate::Max && !self.ipc.lossless {
+        if self.source.rate == fitroom_world::Rate::Max && !self.ipc.lossless {
             anyhow::bail!("source.rate = \"max\" needs ipc.lossless = true");
         }
         Ok(())

@@ -8,13 +8,15 @@ use std::ffi::OsString;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use fitroom_producer::synthetic::{SyntheticConfig, SyntheticSensor};
 use fitroom_producer::truth::Truth;
 use fitroom_shared_types::parameters::SimulationParametersJson;
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{Joint, Measure};
+use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
 
-use crate::supervisor::{ChildSpec, Event, Role, Supervisor, describe};
+use fitroom_transport::cli::IpcArgs;
+
+use crate::supervisor::{ChildSpec, Event, Role, Supervisor, child_args, describe};
 
 /// Options of `fitroom demo`.
 #[derive(clap::Args, Debug, Clone)]
@@ -22,20 +24,17 @@ pub struct DemoArgs {
     /// Gives up (non-zero exit) when the shoppers' parameters did not all arrive in time.
     #[arg(long, default_value_t = 50)]
     pub timeout_s: u64,
-    /// Overrides the service root (default: one of its own, so a kiosk is not disturbed).
-    #[arg(long)]
-    pub service_root: Option<String>,
-    /// Overrides the iceoryx2 prefix.
-    #[arg(long)]
-    pub iceoryx2_prefix: Option<String>,
+    /// Where the demo's pipeline lives (default: a service root of its own, so a kiosk is
+    /// not disturbed).
+    #[command(flatten)]
+    pub ipc: IpcArgs,
 }
 
 impl Default for DemoArgs {
     fn default() -> Self {
         Self {
             timeout_s: 50,
-            service_root: None,
-            iceoryx2_prefix: None,
+            ipc: IpcArgs::default(),
         }
     }
 }
@@ -71,28 +70,17 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         .map(|s| u64::from(s.frames) + u64::from(script.gap_frames))
         .sum();
 
-    let mut ipc = IpcConfig {
+    let ipc = args.ipc.apply(IpcConfig {
         service_root: format!("fitroom-demo-{}", std::process::id()),
         ..IpcConfig::default()
-    };
-    if let Some(root) = &args.service_root {
-        ipc.service_root.clone_from(root);
-    }
-    if let Some(prefix) = &args.iceoryx2_prefix {
-        ipc.iceoryx2_prefix.clone_from(prefix);
-    }
-    ipc.validate()?;
-    let mut common: Vec<OsString> = vec!["--service-root".into(), ipc.service_root.clone().into()];
-    if !ipc.iceoryx2_prefix.is_empty() {
-        common.push("--iceoryx2-prefix".into());
-        common.push(ipc.iceoryx2_prefix.clone().into());
-    }
+    })?;
+    let common = child_args(None, &ipc);
     println!(
         "fitroom demo: {} synthetic shoppers step in and out ({} frames at 30 fps)…",
         shoppers.len(),
         script_frames
     );
-    let mut supervisor = Supervisor::new(common, ipc.iceoryx2_config()?)?;
+    let mut supervisor = Supervisor::new(common, ipc.clone())?;
     // The producer's default source is this script (repeating); the demo plays it once.
     for (role, extra) in [
         (Role::Consumer, Vec::<OsString>::new()),

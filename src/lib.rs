@@ -4,6 +4,8 @@
 mod cli;
 pub mod config;
 pub mod demo;
+pub mod nodes;
+pub mod record;
 pub mod supervisor;
 
 pub use cli::main;

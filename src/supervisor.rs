@@ -9,13 +9,14 @@ use std::collections::VecDeque;
 use std::ffi::OsString;
 use std::io::BufRead;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
-use fitroom_shared_types::services::remove_dead_nodes;
+use fitroom_shared_types::services::IpcConfig;
+use fitroom_transport::remove_dead_nodes;
 use signal_hook::consts::{SIGCHLD, SIGINT, SIGKILL, SIGTERM};
 
 /// One of the three pipeline processes.
@@ -92,7 +93,7 @@ pub struct Supervisor {
     exe: PathBuf,
     /// Arguments every child gets (config file, service root, iceoryx2 prefix).
     common_args: Vec<OsString>,
-    iceoryx2_config: iceoryx2::config::Config,
+    ipc: IpcConfig,
     tx: Sender<Raw>,
     rx: Receiver<Raw>,
     pending: VecDeque<Event>,
@@ -117,10 +118,7 @@ pub fn next_backoff(current: Duration) -> Duration {
 impl Supervisor {
     /// Installs the signal handlers (SIGTERM, SIGINT, SIGCHLD) and cleans up the resources
     /// of dead nodes a previous run left (a kiosk that lost power starts clean).
-    pub fn new(
-        common_args: Vec<OsString>,
-        iceoryx2_config: iceoryx2::config::Config,
-    ) -> anyhow::Result<Self> {
+    pub fn new(common_args: Vec<OsString>, ipc: IpcConfig) -> anyhow::Result<Self> {
         let exe = std::env::current_exe().context("cannot find the fitroom executable")?;
         let (tx, rx) = channel();
         let mut signals = signal_hook::iterator::Signals::new([SIGTERM, SIGINT, SIGCHLD])
@@ -140,7 +138,7 @@ impl Supervisor {
         let supervisor = Self {
             exe,
             common_args,
-            iceoryx2_config,
+            ipc,
             tx,
             rx,
             pending: VecDeque::new(),
@@ -154,7 +152,7 @@ impl Supervisor {
     /// Removes the iceoryx2 resources of every dead fitroom node (iceoryx2's dead-node
     /// cleanup); returns how many were removed.
     pub fn cleanup_dead_nodes(&self) -> usize {
-        match remove_dead_nodes(&self.iceoryx2_config, "fitroom") {
+        match remove_dead_nodes(&self.ipc, "fitroom") {
             Ok(report) => {
                 if report.removed + report.failed > 0 {
                     tracing::info!(
@@ -166,7 +164,7 @@ impl Supervisor {
                 report.removed
             }
             Err(e) => {
-                tracing::warn!("cannot list iceoryx2 nodes: {e:?}");
+                tracing::warn!("{e}");
                 0
             }
         }
@@ -423,6 +421,23 @@ fn send_signal_to_group(pid: u32, signal: i32) {
             std::io::Error::last_os_error()
         );
     }
+}
+
+/// The arguments every child gets: the configuration file and the resolved `[ipc]`
+/// location, so the three always meet.
+pub fn child_args(config: Option<&Path>, ipc: &IpcConfig) -> Vec<OsString> {
+    let mut args: Vec<OsString> = Vec::new();
+    if let Some(path) = config {
+        args.push("--config".into());
+        args.push(path.into());
+    }
+    args.push("--service-root".into());
+    args.push(ipc.service_root.clone().into());
+    if !ipc.iceoryx2_prefix.is_empty() {
+        args.push("--iceoryx2-prefix".into());
+        args.push(ipc.iceoryx2_prefix.clone().into());
+    }
+    args
 }
 
 /// A readable description of how a child ended.

@@ -19,10 +19,11 @@ use fitroom_consumer::{ConsumerConfig, SessionTracker};
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
 use fitroom_producer::recording::{RecordingReader, RecordingWriter};
 use fitroom_producer::source::FrameSource;
-use fitroom_producer::synthetic::{Shopper, SyntheticConfig, SyntheticSensor};
 use fitroom_shared_types::parameters::SimulationParametersJson;
 use fitroom_shared_types::services::{IpcConfig, ServiceNames};
-use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, frame_payload_len};
+use fitroom_shared_types::{FrameHeader, FrameMeasurement, frame_payload_len};
+use fitroom_transport::{FRAMES, Ipc, ReaderRole, Transport};
+use fitroom_world::synthetic::{Shopper, SyntheticConfig, SyntheticSensor};
 use iceoryx2::node::NodeState;
 use iceoryx2::prelude::*;
 
@@ -82,14 +83,17 @@ impl Isolation {
         ]
     }
 
-    fn iceoryx2_config(&self) -> iceoryx2::config::Config {
+    fn ipc(&self) -> IpcConfig {
         IpcConfig {
             service_root: self.root.clone(),
             iceoryx2_prefix: self.prefix.clone(),
             ..IpcConfig::default()
         }
-        .iceoryx2_config()
-        .unwrap()
+    }
+
+    /// The iceoryx2 configuration a program outside fitroom would build for this run.
+    fn iceoryx2_config(&self) -> iceoryx2::config::Config {
+        fitroom_transport::iceoryx2_config(&self.ipc()).unwrap()
     }
 
     /// Pids of the running pipeline processes of this test (`role`: producer, ...).
@@ -153,11 +157,11 @@ impl Drop for Isolation {
         }
         // Nothing of this prefix runs any more, so iceoryx2's per-prefix node counter
         // can go too (the rest went with the nodes).
-        let config = self.iceoryx2_config();
-        let _ = fitroom_shared_types::services::remove_dead_nodes(&config, "");
+        let ipc = self.ipc();
+        let _ = fitroom_transport::remove_dead_nodes(&ipc, "");
         // SAFETY: every process of this unique prefix has been killed above; no other
         // process uses this iceoryx2 domain.
-        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) };
+        let _ = unsafe { fitroom_transport::remove_prefix_management_file(&ipc) };
     }
 }
 
@@ -294,7 +298,7 @@ fn short_script() -> SyntheticConfig {
                 ..Shopper::default()
             },
             Shopper {
-                sex: fitroom_producer::anthropometry::Sex::Female,
+                sex: fitroom_world::anthropometry::Sex::Female,
                 row: 2,
                 frames: 40,
                 label: 2,
@@ -346,7 +350,7 @@ fn replay_gives_the_contract_3_lines_the_libraries_compute_in_process() {
             frame_id += 1;
             let mut m =
                 FrameMeasurement::empty(header.frame_id, header.timestamp_us, header.subject);
-            processor.process(FrameView::new(&header, &payload).unwrap(), &mut m);
+            processor.process_frame(&header, &payload, &mut m);
             for p in tracker.push(&m) {
                 expected.push(p.to_json_line());
             }
@@ -534,24 +538,12 @@ fn sigterm_stops_every_process_within_a_second_and_leaves_no_resources() {
 
 /// Frames the producer published in `window`, seen by a subscriber of our own.
 fn frames_published_during(isolation: &Isolation, window: Duration) -> u64 {
-    let node = NodeBuilder::new()
-        .config(&isolation.iceoryx2_config())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap();
-    let names = ServiceNames::new(&isolation.root);
-    let service = node
-        .service_builder(&ServiceName::new(&names.frames()).unwrap())
-        .publish_subscribe::<[u16]>()
-        .user_header::<FrameHeader>()
-        .open()
-        .unwrap();
-    let subscriber = service.subscriber_builder().create().unwrap();
+    let transport = Transport::<Ipc>::open(&isolation.ipc(), "fitroom-test-tap").unwrap();
+    let frames = transport.reader(FRAMES, ReaderRole::Tap).unwrap();
     let deadline = Instant::now() + window;
     let (mut first, mut last) = (None, 0);
     while Instant::now() < deadline {
-        while let Some(sample) = subscriber.receive().unwrap() {
-            let id = sample.user_header().frame_id;
+        while let Some(id) = frames.take(|h, _| h.frame_id).unwrap() {
             first.get_or_insert(id);
             last = id;
         }
@@ -683,32 +675,15 @@ fn lossless_producer_is_slowed_but_never_frozen_by_a_reader_that_stopped_reading
     let config = tmp.path().join("fitroom.toml");
     std::fs::write(&config, "[ipc]\nlossless-timeout-ms = 100\n").unwrap();
 
-    // A reader that subscribes to the frames and never takes one (like a SIGSTOPped
-    // processor): the service as the producer creates it in lossless mode.
-    let ipc = IpcConfig::default();
-    let node = NodeBuilder::new()
-        .config(&isolation.iceoryx2_config())
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .unwrap();
-    let names = ServiceNames::new(&isolation.root);
-    let service = node
-        .service_builder(&ServiceName::new(&names.frames()).unwrap())
-        .publish_subscribe::<[u16]>()
-        .user_header::<FrameHeader>()
-        .enable_safe_overflow(false)
-        .subscriber_max_buffer_size(ipc.frame_queue)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(0)
-        .max_subscribers(ipc.max_subscribers)
-        .max_publishers(2)
-        .open_or_create()
-        .unwrap();
-    let _stuck_reader = service
-        .subscriber_builder()
-        .buffer_size(ipc.frame_queue)
-        .create()
-        .unwrap();
+    // A processor's reader of the frames that never takes one (like a SIGSTOPped
+    // processor), opened in lossless mode as the processor opens it.
+    let ipc = IpcConfig {
+        lossless: true,
+        lossless_timeout_ms: 100,
+        ..isolation.ipc()
+    };
+    let transport = Transport::<Ipc>::open(&ipc, "fitroom-test-stuck").unwrap();
+    let _stuck_reader = transport.reader(FRAMES, ReaderRole::Pipeline).unwrap();
 
     let mut args = vec![
         "producer".to_owned(),

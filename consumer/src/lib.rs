@@ -11,7 +11,6 @@
 
 pub mod config;
 pub mod garments;
-pub mod ipc;
 pub mod scale;
 pub mod sessions;
 pub mod temporal_averaging;

@@ -15,11 +15,11 @@
 use fitroom_consumer::Averaging;
 use fitroom_processor::proportions::{ANSUR2_FITTED, PAPER_CANON};
 use fitroom_processor::{DirectDepth, FilterMode, FloorMethod, ProcessorConfig, SphereMethod};
-use fitroom_producer::anthropometry::Sex;
-use fitroom_producer::body::Pose;
-use fitroom_producer::faults::SensorFaults;
-use fitroom_producer::synthetic::{RenderMode, SyntheticConfig};
 use fitroom_shared_types::SensorPreset;
+use fitroom_world::anthropometry::Sex;
+use fitroom_world::body::Pose;
+use fitroom_world::faults::SensorFaults;
+use fitroom_world::synthetic::{RenderMode, SyntheticConfig};
 
 /// Which of the synthetic sensor's faults are on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -30,7 +30,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use fitroom_producer::anthropometry::{Sex, load_embedded};
+use fitroom_world::anthropometry::{Sex, load_embedded};
 use rayon::prelude::*;
 
 use crate::conditions::Condition;

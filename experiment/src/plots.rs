@@ -10,8 +10,8 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use anyhow::{Context, anyhow};
-use fitroom_producer::anthropometry::Sex;
 use fitroom_shared_types::Measure;
+use fitroom_world::anthropometry::Sex;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 

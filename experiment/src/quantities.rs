@@ -209,12 +209,13 @@ fn finite(v: f64) -> Option<f64> {
 mod tests {
     use super::*;
     use bytemuck::Zeroable;
-    use fitroom_producer::anthropometry::{Sex, embedded_subject};
-    use fitroom_producer::body::{Body, Pose};
+    use fitroom_world::anthropometry::{Sex, embedded_subject};
+    use fitroom_world::body::{Body, Pose};
+    use fitroom_world::truth::truth_of;
 
     fn truth() -> Truth {
         let s = embedded_subject(Sex::Male, 1).unwrap();
-        Truth::of(&s, &Body::build(&s, Pose::APose, 0.0))
+        truth_of(&s, &Body::build(&s, Pose::APose, 0.0))
     }
 
     const REFS: References = References {

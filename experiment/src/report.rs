@@ -159,8 +159,8 @@ impl Summary {
         let mut by_sex = Vec::new();
         if let Some(base) = conditions.iter().position(|c| c.name == "baseline") {
             for sex in [
-                fitroom_producer::anthropometry::Sex::Female,
-                fitroom_producer::anthropometry::Sex::Male,
+                fitroom_world::anthropometry::Sex::Female,
+                fitroom_world::anthropometry::Sex::Male,
             ] {
                 let of = |quantity: Quantity| {
                     let (e, m): (Vec<Option<f64>>, usize) = records
@@ -1135,7 +1135,7 @@ mod tests {
     use super::*;
     use crate::conditions::baseline;
     use crate::subjects::SubjectRef;
-    use fitroom_producer::anthropometry::Sex;
+    use fitroom_world::anthropometry::Sex;
 
     fn record(row: usize, quantity: Quantity, estimate: Option<f64>, truth: Option<f64>) -> Record {
         Record {

@@ -1,5 +1,5 @@
 //! One subject through every selected condition: the synthetic sensor renders the
-//! person (`fitroom_producer::synthetic`), the processing library measures each frame
+//! person (`fitroom_world::synthetic`), the processing library measures each frame
 //! (`FrameProcessor`, Alg. 1–3), the consumer library averages the first complete window
 //! (`SessionTracker`, Alg. 4 and the scale of Alg. 3), and every quantity of that window
 //! is set beside its truth.
@@ -10,8 +10,8 @@
 use bytemuck::Zeroable;
 use fitroom_consumer::{ConsumerConfig, SessionTracker, WindowConfig};
 use fitroom_processor::{FrameProcessor, ProportionTable};
-use fitroom_producer::synthetic::SyntheticSensor;
 use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, SimulationParameters};
+use fitroom_world::synthetic::SyntheticSensor;
 
 use crate::conditions::{Condition, ConsumerSetting, ProcessorSetting, SensorSetting};
 use crate::quantities::{Quantity, References};
@@ -29,7 +29,7 @@ pub enum RunError {
         subject: SubjectRef,
         condition: &'static str,
         #[source]
-        source: fitroom_producer::synthetic::SyntheticError,
+        source: fitroom_world::synthetic::SyntheticError,
     },
     #[error("subject {subject}, condition `{condition}`, frame {frame}: {source}")]
     Render {
@@ -276,8 +276,8 @@ pub fn run_subject(
 mod tests {
     use super::*;
     use crate::conditions::{all_conditions, baseline};
-    use fitroom_producer::anthropometry::Sex;
     use fitroom_shared_types::Measure;
+    use fitroom_world::anthropometry::Sex;
 
     #[test]
     fn exact_sensor_measures_height_within_a_few_centimetres() {

@@ -10,7 +10,7 @@
 
 use std::str::FromStr;
 
-use fitroom_producer::anthropometry::Sex;
+use fitroom_world::anthropometry::Sex;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;

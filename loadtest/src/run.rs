@@ -9,12 +9,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
 use fitroom_shared_types::frame::monotonic_now_ns;
-use fitroom_shared_types::services::{IpcConfig, ServiceNames, remove_dead_nodes};
+use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{
     FrameHeader, FrameMeasurement, SimulationParameters, frame_payload_len,
 };
-use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
+use fitroom_transport::{
+    Ended, FRAMES, Flow, HopReader, Ipc, MEASUREMENTS, ReaderRole, SIMULATION_PARAMETERS,
+    Transport, Wakers, remove_dead_nodes, remove_prefix_management_file,
+};
 
 use crate::args::{Delivery, LoadtestArgs, TargetRate};
 use crate::latency::{LatencyCollector, MeasurementTimes, ParametersTimes};
@@ -68,14 +70,11 @@ impl Isolation {
 
 impl Drop for Isolation {
     fn drop(&mut self) {
-        if let Ok(config) = self.ipc.iceoryx2_config() {
-            let _ = remove_dead_nodes(&config, "");
-            // SAFETY: every process of this run's unique prefix has been stopped (the
-            // children guard drops first) and the harness's node is gone; nothing else
-            // uses this iceoryx2 domain.
-            let _ =
-                unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) };
-        }
+        let _ = remove_dead_nodes(&self.ipc, "");
+        // SAFETY: every process of this run's unique prefix has been stopped (the
+        // children guard drops first) and the harness's node is gone; nothing else uses
+        // this iceoryx2 domain.
+        let _ = unsafe { remove_prefix_management_file(&self.ipc) };
     }
 }
 
@@ -210,89 +209,25 @@ impl Procs {
     }
 }
 
-fn iox<T, E: std::fmt::Debug>(result: Result<T, E>, what: &str) -> anyhow::Result<T> {
-    result.map_err(|e| anyhow!("{what}: {e:?}"))
-}
-
-fn service_name(name: &str) -> anyhow::Result<ServiceName> {
-    iox(ServiceName::new(name), "invalid service name")
-}
-
-type FramesSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, [u16], FrameHeader>;
-type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
-
-/// The harness's subscribers and listeners on the pipeline's services.
+/// The harness's taps on the pipeline's hops: readers that only open what the processor
+/// and consumer created (so the pipeline's own settings stand) and never acknowledge.
 struct Taps {
-    frames: Option<(FramesSubscriber, Listener)>,
-    measurements: iceoryx2::port::subscriber::Subscriber<ipc::Service, FrameMeasurement, ()>,
-    measurements_listener: Listener,
-    parameters: iceoryx2::port::subscriber::Subscriber<ipc::Service, SimulationParameters, ()>,
-    parameters_listener: Listener,
+    frames: Option<HopReader<Ipc, [u16], FrameHeader>>,
+    measurements: HopReader<Ipc, FrameMeasurement, ()>,
+    parameters: HopReader<Ipc, SimulationParameters, ()>,
 }
 
 impl Taps {
-    /// Opens the services the processor and consumer created (never creates one, so the
-    /// pipeline's own QoS stands).
-    fn open(node: &Node<ipc::Service>, ipc: &IpcConfig, tap_frames: bool) -> anyhow::Result<Self> {
-        let names: ServiceNames = ipc.service_names();
-        let event = |name: String| -> anyhow::Result<_> {
-            let service = iox(
-                node.service_builder(&service_name(&name)?).event().open(),
-                "cannot open an event service",
-            )?;
-            iox(
-                service.listener_builder().create(),
-                "cannot create a listener",
-            )
-        };
+    fn open(transport: &Transport<Ipc>, tap_frames: bool) -> anyhow::Result<Self> {
         let frames = if tap_frames {
-            let service = iox(
-                node.service_builder(&service_name(&names.frames())?)
-                    .publish_subscribe::<[u16]>()
-                    .user_header::<FrameHeader>()
-                    .open(),
-                "cannot open the frames service",
-            )?;
-            let subscriber = iox(
-                service
-                    .subscriber_builder()
-                    .buffer_size(ipc.frame_queue)
-                    .create(),
-                "cannot subscribe to the frames",
-            )?;
-            Some((subscriber, event(names.frames_event())?))
+            Some(transport.reader(FRAMES, ReaderRole::Tap)?)
         } else {
             None
         };
-        let service = iox(
-            node.service_builder(&service_name(&names.measurements())?)
-                .publish_subscribe::<FrameMeasurement>()
-                .open(),
-            "cannot open the measurements service",
-        )?;
-        let measurements = iox(
-            service
-                .subscriber_builder()
-                .buffer_size(ipc.measurement_queue)
-                .create(),
-            "cannot subscribe to the measurements",
-        )?;
-        let service = iox(
-            node.service_builder(&service_name(&names.simulation_parameters())?)
-                .publish_subscribe::<SimulationParameters>()
-                .open(),
-            "cannot open the simulation-parameters service",
-        )?;
-        let parameters = iox(
-            service.subscriber_builder().create(),
-            "cannot subscribe to the simulation parameters",
-        )?;
         Ok(Self {
             frames,
-            measurements,
-            measurements_listener: event(names.measurements_event())?,
-            parameters,
-            parameters_listener: event(names.simulation_parameters_event())?,
+            measurements: transport.reader(MEASUREMENTS, ReaderRole::Tap)?,
+            parameters: transport.reader(SIMULATION_PARAMETERS, ReaderRole::Tap)?,
         })
     }
 
@@ -300,19 +235,15 @@ impl Taps {
     /// then measurements, so a window's last measurement is known before its parameters.
     /// Returns the highest measured frame id seen.
     fn drain(&self, collector: &mut LatencyCollector, last_id: &mut Option<u64>) {
-        if let Some((subscriber, listener)) = &self.frames {
-            let _ = listener.try_wait(|_| {});
-            while let Ok(Some(sample)) = subscriber.receive() {
-                let h = sample.user_header();
+        if let Some(frames) = &self.frames {
+            while let Ok(Some(())) = frames.take(|h, _| {
                 collector.on_frame(h.source_id, h.frame_id, h.publish_monotonic_ns);
-            }
+            }) {}
         }
-        let _ = self.measurements_listener.try_wait(|_| {});
-        while let Ok(Some(sample)) = self.measurements.receive() {
+        while let Ok(Some(())) = self.measurements.take(|(), m| {
             let seen_ns = monotonic_now_ns();
-            let m = sample.payload();
             if m.is_end_of_stream() {
-                continue;
+                return;
             }
             collector.on_measurement(
                 &MeasurementTimes {
@@ -326,10 +257,8 @@ impl Taps {
                 seen_ns,
             );
             *last_id = Some(last_id.map_or(m.frame_id, |l| l.max(m.frame_id)));
-        }
-        let _ = self.parameters_listener.try_wait(|_| {});
-        while let Ok(Some(sample)) = self.parameters.receive() {
-            let p = sample.payload();
+        }) {}
+        while let Ok(Some(())) = self.parameters.take(|(), p| {
             collector.on_parameters(&ParametersTimes {
                 source_id: p.source_id,
                 last_capture_ns: p.last_capture_monotonic_ns,
@@ -337,7 +266,7 @@ impl Taps {
                 first_timestamp_us: p.first_timestamp_us,
                 last_timestamp_us: p.last_timestamp_us,
             });
-        }
+        }) {}
     }
 }
 
@@ -438,19 +367,12 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     )?;
     procs.spawn(fitroom_exe, &dir, "processor", &common, &[])?;
 
-    let iceoryx2_config = ipc.iceoryx2_config()?;
-    let node = iox(
-        NodeBuilder::new()
-            .name(&iox(NodeName::new("fitroom-loadtest"), "node name")?)
-            .config(&iceoryx2_config)
-            .create::<ipc::Service>(),
-        "cannot create the harness's iceoryx2 node",
-    )?;
+    let node = Transport::<Ipc>::open(&ipc, "fitroom-loadtest")?;
     // The consumer and processor create the services; wait for them.
     let tap_frames = !ipc.lossless;
     let open_deadline = Instant::now() + Duration::from_secs(20);
     let taps = loop {
-        match Taps::open(&node, &ipc, tap_frames) {
+        match Taps::open(&node, tap_frames) {
             Ok(t) => break t,
             Err(e) if Instant::now() >= open_deadline => {
                 return Err(e.context("the processor and consumer did not create their services"));
@@ -467,26 +389,13 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     }
     procs.spawn(fitroom_exe, &dir, "producer", &common, &producer_args)?;
 
-    let waitset = iox(
-        WaitSetBuilder::new().create::<ipc::Service>(),
-        "cannot create the harness's WaitSet",
-    )?;
-    let guards = {
-        let mut guards = Vec::new();
-        if let Some((_, listener)) = &taps.frames {
-            guards.push(iox(waitset.attach_notification(listener), "attach")?);
-        }
-        guards.push(iox(
-            waitset.attach_notification(&taps.measurements_listener),
-            "attach",
-        )?);
-        guards.push(iox(
-            waitset.attach_notification(&taps.parameters_listener),
-            "attach",
-        )?);
-        guards
-    };
-    let tick = iox(waitset.attach_interval(SAMPLE_PERIOD), "attach interval")?;
+    let mut wakers = Wakers::new();
+    if let Some(frames) = &taps.frames {
+        wakers.listen(frames, None);
+    }
+    wakers.listen(&taps.measurements, None);
+    wakers.listen(&taps.parameters, None);
+    wakers.every(SAMPLE_PERIOD);
 
     let origin_ns = monotonic_now_ns();
     let mut collector = LatencyCollector::new(origin_ns, u64::MAX)?;
@@ -497,18 +406,8 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     let startup_deadline = Instant::now() + args.startup_timeout;
     let duration_ns = u64::try_from(args.duration.as_nanos()).unwrap_or(u64::MAX);
     let warmup_ns = u64::try_from(args.warmup.as_nanos()).unwrap_or(u64::MAX);
-    let mut interrupted = false;
     let mut last_sample = 0u64;
-    loop {
-        let result = waitset.wait_and_process_once(|_| CallbackProgression::Continue);
-        match result {
-            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
-                interrupted = true;
-                break;
-            }
-            Ok(_) => {}
-            Err(e) => bail!("the harness's WaitSet failed: {e:?}"),
-        }
+    let ended = wakers.run(|_| {
         taps.drain(&mut collector, &mut last_id);
         let now = monotonic_now_ns();
         if started.is_none() && collector.counts().measurements_seen > 0 {
@@ -542,10 +441,11 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
                     args.startup_timeout
                 );
             }
-            Some(s) if now.saturating_sub(s) >= duration_ns => break,
-            _ => {}
+            Some(s) if now.saturating_sub(s) >= duration_ns => Ok(Flow::Stop),
+            _ => Ok(Flow::Continue),
         }
-    }
+    })?;
+    let interrupted = ended == Ended::Terminated;
     let end_ns = monotonic_now_ns();
     let run_s = started.map_or(0.0, |s| end_ns.saturating_sub(s) as f64 / 1e9);
 
@@ -580,9 +480,7 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
         .get("consumer")
         .and_then(|p| crate::logs::consumer_counts(&p.log_text()))
         .ok_or_else(|| anyhow!("the consumer did not log its counters"))?;
-    drop(tick);
-    drop(guards);
-    drop(waitset);
+    drop(wakers);
     drop(taps);
     drop(node);
 
@@ -668,9 +566,9 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use fitroom_producer::ipc::{Rate, SourceConfig};
-    use fitroom_producer::synthetic::RenderMode;
     use fitroom_shared_types::SensorPreset;
+    use fitroom_world::synthetic::RenderMode;
+    use fitroom_world::{Rate, SourceConfig};
 
     #[derive(clap::Parser)]
     struct Cli {

@@ -10,7 +10,7 @@
 use anyhow::Context;
 use fitroom_processor::ProportionTable;
 use fitroom_processor::proportions::{BodyDimensions, fit_table};
-use fitroom_producer::anthropometry::{AnsurSubject, Sex, load_embedded};
+use fitroom_world::anthropometry::{AnsurSubject, Sex, load_embedded};
 
 fn dimensions(s: &AnsurSubject) -> BodyDimensions {
     let t = s.truth();
@@ -43,7 +43,7 @@ fn main() -> anyhow::Result<()> {
          Ratios primary / measure (eq. 6), least squares through the origin over {} of the\n\
          {total} ANSUR II people (even rows of the male and the female table); the odd rows\n\
          are held out for evaluation. Head height is vertex to chin as\n\
-         fitroom_producer::anthropometry derives it; elbow-fingertip is forearmhandlength,\n\
+         fitroom_world::anthropometry derives it; elbow-fingertip is forearmhandlength,\n\
          wrist-fingertip handlength, hip height trochanterionheight, shoulder width\n\
          biacromialbreadth, head width headbreadth.",
         people.len()

@@ -23,9 +23,107 @@ use fitroom_shared_types::{
     CameraIntrinsics, JOINT_COUNT, Joint, JointSample, MEASURE_COUNT, Measure, NotMeasuredReason,
 };
 
-use crate::config::{BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod};
+use serde::{Deserialize, Serialize};
+
 use crate::depth_optimization::OptimizedDepth;
 use crate::proportions::ProportionTable;
+
+// Table 1's settings live here, beside the measurements they select, so that this module
+// depends only on the stages below it; `config` composes them into the processor's
+// configuration and validates them.
+
+/// Where the direct shoulder width comes from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShoulderWidthMethod {
+    /// The 3-D distance between the two shoulder joints (biacromial-like).
+    #[default]
+    Joints,
+    /// The silhouette's width at the shoulder joints' row, back-projected at their depth
+    /// (the deltoids are included: bideltoid-like).
+    Silhouette,
+}
+
+/// Which depth the silhouette's top and bottom edges are back-projected at.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DirectDepth {
+    /// The mean optimised depth of the edge row's subject pixels (the paper's reading:
+    /// measure on the depth map). Biased at the top: the top row sees the face in front
+    /// of the head's contour.
+    Surface,
+    /// The depth of the body part's joint: the head's contour lies in its centre plane.
+    #[default]
+    Joints,
+}
+
+/// Where the floor under the subject is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FloorMethod {
+    /// The lowest subject pixel's lower edge (the paper's reading). From a camera above
+    /// the feet that edge is the front of the foot, a centimetre or two above the floor.
+    LowestPixel,
+    /// The floor itself: the back-projected readings of the background pixels just below
+    /// the feet; the lowest subject pixel when there are none.
+    #[default]
+    Background,
+}
+
+/// How eq. 7 combines the direct measure with the proportion-scaled ones.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Combine {
+    /// The plain mean (eq. 7 as written).
+    Mean,
+    /// Weighted by inverse variance: each proportion estimate by its table's residual
+    /// over ANSUR II (the population's spread), the direct one by its sensor sigma.
+    #[default]
+    InverseVariance,
+}
+
+/// Table 1 measurement settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct BodyConfig {
+    pub shoulder_width: ShoulderWidthMethod,
+    pub direct_depth: DirectDepth,
+    pub floor: FloorMethod,
+    /// `shoulder-width = "joints"`: how far each acromion (the end of biacromial breadth)
+    /// lies lateral to the shoulder joint, mm. The glenohumeral centre, where trackers put
+    /// the shoulder joint, sits ≈ 20 mm medial to the acromion's tip; 0 = the joints'
+    /// distance as is.
+    pub shoulder_joint_to_acromion_mm: f32,
+    /// Where the hand joint lies past the wrist crease, as a fraction of hand length:
+    /// trackers put it at the palm's centre, half a palm past the wrist (ANSUR II mean
+    /// palmlength / 2·handlength = 0.30). Wrist–fingertip = (hand joint → fingertip) /
+    /// (1 − this); 0 = the hand joint is the wrist (the paper's reading).
+    pub hand_joint_past_wrist: f32,
+    pub combine: Combine,
+    /// `combine = "inverse-variance"`: standard error of one frame's direct body height.
+    pub height_direct_sigma_mm: f32,
+    /// `combine = "inverse-variance"`: standard error of one frame's direct shoulder width.
+    pub shoulder_width_direct_sigma_mm: f32,
+    /// Add the arm's half-width at the elbow to elbow–fingertip, as Table 1's measure
+    /// runs from the back of the elbow, one elbow radius behind the joint.
+    pub elbow_back_of_joint: bool,
+}
+
+impl Default for BodyConfig {
+    fn default() -> Self {
+        Self {
+            shoulder_width: ShoulderWidthMethod::Joints,
+            direct_depth: DirectDepth::Joints,
+            floor: FloorMethod::Background,
+            shoulder_joint_to_acromion_mm: 20.0,
+            hand_joint_past_wrist: 0.30,
+            elbow_back_of_joint: true,
+            combine: Combine::InverseVariance,
+            height_direct_sigma_mm: 15.0,
+            shoulder_width_direct_sigma_mm: 15.0,
+        }
+    }
+}
 
 /// One frame's measures, indexed by [`Measure`].
 pub type Measures = [Result<f32, NotMeasuredReason>; MEASURE_COUNT];

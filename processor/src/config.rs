@@ -2,6 +2,13 @@
 //! "where the paper is ambiguous") and the improvements, each selectable so both can be
 //! measured. TOML keys are kebab-case; unknown keys are an error naming the key.
 //!
+//! Each stage's settings and mode enums live beside the algorithm they select
+//! ([`FilterConfig`] in `depth_optimization`, [`BodyConfig`] in `body_dimensions`,
+//! [`SphereMethod`] in `sphere_fitting`); this module only composes them, validates the
+//! whole naming the bad key, and resolves what they name — the Gaussian kernel and the
+//! proportion table — for the frame processor. The dependency goes one way: the
+//! algorithms never import from here.
+//!
 //! ```toml
 //! proportions = "ansur2-fitted"       # or "paper-canon", or a path to a table file
 //! spheres = "surface-distance"       # or "paper" (Alg. 2 as written)
@@ -27,144 +34,15 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::depth_optimization::{GaussianKernel, MAX_KERNEL_SIZE};
-use crate::proportions::ProportionTable;
+use crate::depth_optimization::{GaussianKernel, KernelError, MAX_KERNEL_SIZE};
+use crate::proportions::{ProportionTable, ProportionsError};
+
+// Re-exported so that `config::FilterMode` and the like keep working.
+pub use crate::body_dimensions::{
+    BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod,
+};
+pub use crate::depth_optimization::{FilterConfig, FilterMode};
 pub use crate::sphere_fitting::SphereMethod;
-
-/// How Alg. 1 filters the subject's depth.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FilterMode {
-    /// Alg. 1 as written: background and holes take the subject's mean depth, then a
-    /// Gaussian filter, written back at subject pixels.
-    Paper,
-    /// Normalised convolution `blur(depth · mask) / blur(mask)`: the silhouette edge is
-    /// not pulled toward the mean and holes are filled from their neighbours.
-    #[default]
-    Normalized,
-}
-
-/// Alg. 1 settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
-pub struct FilterConfig {
-    pub mode: FilterMode,
-    /// Gaussian kernel size in pixels (odd, 1..=63); 1 disables smoothing.
-    pub kernel_size: usize,
-    /// Gaussian σ in pixels.
-    pub sigma_px: f32,
-    /// Give holes (subject label, depth 0) a filtered depth.
-    pub fill_holes: bool,
-    /// Normalised mode: fill a hole only where at least this fraction of the kernel's
-    /// weight falls on subject pixels with a reading.
-    pub hole_min_weight: f32,
-}
-
-impl Default for FilterConfig {
-    fn default() -> Self {
-        Self {
-            mode: FilterMode::Normalized,
-            kernel_size: 5,
-            // OpenCV's σ for a 5-tap kernel (0.3·((5−1)/2 − 1) + 0.8).
-            sigma_px: 1.1,
-            fill_holes: true,
-            hole_min_weight: 0.3,
-        }
-    }
-}
-
-/// Where the direct shoulder width comes from.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ShoulderWidthMethod {
-    /// The 3-D distance between the two shoulder joints (biacromial-like).
-    #[default]
-    Joints,
-    /// The silhouette's width at the shoulder joints' row, back-projected at their depth
-    /// (the deltoids are included: bideltoid-like).
-    Silhouette,
-}
-
-/// Which depth the silhouette's top and bottom edges are back-projected at.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DirectDepth {
-    /// The mean optimised depth of the edge row's subject pixels (the paper's reading:
-    /// measure on the depth map). Biased at the top: the top row sees the face in front
-    /// of the head's contour.
-    Surface,
-    /// The depth of the body part's joint: the head's contour lies in its centre plane.
-    #[default]
-    Joints,
-}
-
-/// Where the floor under the subject is.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FloorMethod {
-    /// The lowest subject pixel's lower edge (the paper's reading). From a camera above
-    /// the feet that edge is the front of the foot, a centimetre or two above the floor.
-    LowestPixel,
-    /// The floor itself: the back-projected readings of the background pixels just below
-    /// the feet; the lowest subject pixel when there are none.
-    #[default]
-    Background,
-}
-
-/// How eq. 7 combines the direct measure with the proportion-scaled ones.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Combine {
-    /// The plain mean (eq. 7 as written).
-    Mean,
-    /// Weighted by inverse variance: each proportion estimate by its table's residual
-    /// over ANSUR II (the population's spread), the direct one by its sensor sigma.
-    #[default]
-    InverseVariance,
-}
-
-/// Table 1 measurement settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
-pub struct BodyConfig {
-    pub shoulder_width: ShoulderWidthMethod,
-    pub direct_depth: DirectDepth,
-    pub floor: FloorMethod,
-    /// `shoulder-width = "joints"`: how far each acromion (the end of biacromial breadth)
-    /// lies lateral to the shoulder joint, mm. The glenohumeral centre, where trackers put
-    /// the shoulder joint, sits ≈ 20 mm medial to the acromion's tip; 0 = the joints'
-    /// distance as is.
-    pub shoulder_joint_to_acromion_mm: f32,
-    /// Where the hand joint lies past the wrist crease, as a fraction of hand length:
-    /// trackers put it at the palm's centre, half a palm past the wrist (ANSUR II mean
-    /// palmlength / 2·handlength = 0.30). Wrist–fingertip = (hand joint → fingertip) /
-    /// (1 − this); 0 = the hand joint is the wrist (the paper's reading).
-    pub hand_joint_past_wrist: f32,
-    pub combine: Combine,
-    /// `combine = "inverse-variance"`: standard error of one frame's direct body height.
-    pub height_direct_sigma_mm: f32,
-    /// `combine = "inverse-variance"`: standard error of one frame's direct shoulder width.
-    pub shoulder_width_direct_sigma_mm: f32,
-    /// Add the arm's half-width at the elbow to elbow–fingertip, as Table 1's measure
-    /// runs from the back of the elbow, one elbow radius behind the joint.
-    pub elbow_back_of_joint: bool,
-}
-
-impl Default for BodyConfig {
-    fn default() -> Self {
-        Self {
-            shoulder_width: ShoulderWidthMethod::Joints,
-            direct_depth: DirectDepth::Joints,
-            floor: FloorMethod::Background,
-            shoulder_joint_to_acromion_mm: 20.0,
-            hand_joint_past_wrist: 0.30,
-            elbow_back_of_joint: true,
-            combine: Combine::InverseVariance,
-            height_direct_sigma_mm: 15.0,
-            shoulder_width_direct_sigma_mm: 15.0,
-        }
-    }
-}
 
 /// Everything the frame processor needs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -204,8 +82,8 @@ impl Default for ProcessorConfig {
 pub enum ConfigError {
     #[error("config key `{key}`: {message}")]
     Invalid { key: &'static str, message: String },
-    #[error("proportion table `{origin}`: {message}")]
-    Proportions { origin: String, message: String },
+    #[error(transparent)]
+    Proportions(#[from] ProportionsError),
     #[error("proportion table file `{path}`: {source}")]
     ProportionsFile {
         path: String,
@@ -227,22 +105,8 @@ impl ProcessorConfig {
     /// Checks every value, naming the first bad key.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let f = &self.filter;
-        if f.kernel_size.is_multiple_of(2) || f.kernel_size == 0 || f.kernel_size > MAX_KERNEL_SIZE
-        {
-            return Err(ConfigError::Invalid {
-                key: "filter.kernel-size",
-                message: format!(
-                    "{} must be odd and between 1 and {MAX_KERNEL_SIZE}",
-                    f.kernel_size
-                ),
-            });
-        }
-        if !(f.sigma_px.is_finite() && f.sigma_px > 0.0) {
-            return Err(ConfigError::Invalid {
-                key: "filter.sigma-px",
-                message: format!("{} must be finite and positive", f.sigma_px),
-            });
-        }
+        // The kernel's own constructor is the one rule for its size and σ.
+        self.kernel()?;
         if !(0.0..=1.0).contains(&f.hole_min_weight) {
             return Err(ConfigError::Invalid {
                 key: "filter.hole-min-weight",
@@ -299,23 +163,30 @@ impl ProcessorConfig {
         Ok(())
     }
 
-    /// The Gaussian kernel of `filter`.
+    /// The Gaussian kernel of `filter`: the one place it is built (the frame processor
+    /// and [`validate`](Self::validate) both come here), an error naming the bad key.
     pub fn kernel(&self) -> Result<GaussianKernel, ConfigError> {
-        GaussianKernel::new(self.filter.kernel_size, self.filter.sigma_px).map_err(|e| {
-            ConfigError::Invalid {
-                key: "filter",
-                message: e.to_string(),
-            }
+        GaussianKernel::new(self.filter.kernel_size, self.filter.sigma_px).map_err(|e| match e {
+            KernelError::Size(size) => ConfigError::Invalid {
+                key: "filter.kernel-size",
+                message: format!("{size} must be odd and between 1 and {MAX_KERNEL_SIZE}"),
+            },
+            KernelError::Sigma(sigma) => ConfigError::Invalid {
+                key: "filter.sigma-px",
+                message: format!("{sigma} must be finite and positive"),
+            },
         })
     }
 
     /// The proportion table: the inline one, a built-in, or the file `proportions` names.
+    /// The one place it is resolved (the frame processor calls this once, when built);
+    /// [`validate`](Self::validate) reads no file.
     pub fn proportion_table(&self) -> Result<ProportionTable, ConfigError> {
         if let Some(table) = &self.proportions_table {
             return Ok(table.clone());
         }
         if let Some(table) = ProportionTable::builtin(&self.proportions) {
-            return table;
+            return Ok(table?);
         }
         let text = std::fs::read_to_string(&self.proportions).map_err(|source| {
             ConfigError::ProportionsFile {
@@ -323,7 +194,7 @@ impl ProcessorConfig {
                 source,
             }
         })?;
-        ProportionTable::from_toml_str(&text, &self.proportions)
+        Ok(ProportionTable::from_toml_str(&text, &self.proportions)?)
     }
 }
 

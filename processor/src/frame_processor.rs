@@ -5,7 +5,8 @@
 //! panics on any input; after the first frame of a size nothing allocates.
 
 use fitroom_shared_types::{
-    FrameMeasurement, FrameView, MEASUREMENT_FLAG_END_OF_STREAM, RejectReason,
+    FrameHeader, FrameMeasurement, FrameView, MEASUREMENT_FLAG_END_OF_STREAM, RejectReason,
+    split_frame,
 };
 
 use crate::body_dimensions::{BodyInput, RawFrame, measure_body};
@@ -27,17 +28,13 @@ pub struct FrameProcessor {
 }
 
 impl FrameProcessor {
-    /// Validates `config`, resolves its proportion table (reading the file once if it
-    /// names a path) and builds the kernel.
+    /// Validates `config` and takes what it resolves: the kernel and the proportion
+    /// table (the file is read once here if `proportions` names a path).
     pub fn new(config: ProcessorConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let kernel = config.kernel()?;
         let proportions = config.proportion_table()?;
-        let settings = FilterSettings {
-            mode: config.filter.mode,
-            fill_holes: config.filter.fill_holes,
-            hole_min_weight: config.filter.hole_min_weight,
-        };
+        let settings = config.filter.settings();
         Ok(Self {
             config,
             kernel,
@@ -73,30 +70,73 @@ impl FrameProcessor {
         );
     }
 
-    /// Measures one frame into `out` (which lives in a loaned shared-memory sample);
-    /// never panics; sets `out.rejected` or the measures and spheres with reasons.
+    /// Measures one frame as it arrives — its header and raw payload (depth, then the
+    /// label bytes, as contract 1 lays them out) — into `out`, which may live in a
+    /// loaned shared-memory sample. The processing entry point of the IPC shell, so that
+    /// the shell and every in-process caller produce the same bytes.
     ///
-    /// Copies `frame_id`, `timestamp_us`, `subject` and `source_id` from the header; the
-    /// three `*_monotonic_ns` fields are the IPC loop's and are left as they are.
-    pub fn process(&mut self, frame: FrameView<'_>, out: &mut FrameMeasurement) {
-        let header = frame.header;
-        let (capture, received, measured) = (
-            out.capture_monotonic_ns,
-            out.received_monotonic_ns,
-            out.measured_monotonic_ns,
+    /// Writes every field from the header: `frame_id`, `timestamp_us`, `subject`,
+    /// `source_id`, `capture_monotonic_ns`, the end-of-stream flag; then the measures
+    /// and spheres, or `rejected` with its reason (a payload that does not fit the
+    /// header's size is [`RejectReason::PayloadSize`]). Leaves only the shell's two
+    /// clocks, `received_monotonic_ns` and `measured_monotonic_ns`, as they are. Never
+    /// panics.
+    pub fn process_frame(
+        &mut self,
+        header: &FrameHeader,
+        payload: &[u16],
+        out: &mut FrameMeasurement,
+    ) {
+        if Self::begin(header, out) {
+            return;
+        }
+        // A payload that disagrees with the header's size still goes through the
+        // header's checks, so a frame is rejected for the same reason here as through
+        // `process`: with empty images the size check says `PayloadSize`.
+        let (depth, labels) =
+            split_frame(payload, header.intrinsics.width, header.intrinsics.height)
+                .unwrap_or((&[], &[]));
+        self.finish(
+            FrameView {
+                header,
+                depth,
+                labels,
+            },
+            out,
         );
+    }
+
+    /// Measures one already split frame into `out`: exactly
+    /// [`process_frame`](Self::process_frame) for a frame whose payload was split by
+    /// `FrameView::new`, kept for callers that hold the depth and label images apart.
+    pub fn process(&mut self, frame: FrameView<'_>, out: &mut FrameMeasurement) {
+        if Self::begin(frame.header, out) {
+            return;
+        }
+        self.finish(frame, out);
+    }
+
+    /// Writes the header's fields into `out` over whatever it held (a loaned sample is
+    /// uninitialised or last frame's), keeping the shell's two clocks. True when the
+    /// header ends the stream: such a frame carries no image and no measurement.
+    fn begin(header: &FrameHeader, out: &mut FrameMeasurement) -> bool {
+        let (received, measured) = (out.received_monotonic_ns, out.measured_monotonic_ns);
         *out = FrameMeasurement::empty(header.frame_id, header.timestamp_us, header.subject);
-        out.capture_monotonic_ns = capture;
+        out.capture_monotonic_ns = header.capture_monotonic_ns;
         out.received_monotonic_ns = received;
         out.measured_monotonic_ns = measured;
         out.source_id = header.source_id;
+        if header.is_end_of_stream() {
+            out.flags |= MEASUREMENT_FLAG_END_OF_STREAM;
+            return true;
+        }
         for (slot, joint) in out.spheres.iter_mut().zip(&header.joints) {
             slot.center_mm = joint.position_mm;
         }
-        if header.is_end_of_stream() {
-            out.flags |= MEASUREMENT_FLAG_END_OF_STREAM;
-            return;
-        }
+        false
+    }
+
+    fn finish(&mut self, frame: FrameView<'_>, out: &mut FrameMeasurement) {
         if let Err(reason) = self.measure(frame, out) {
             out.reject(reason);
         }
@@ -185,8 +225,8 @@ mod tests {
     use super::*;
     use bytemuck::Zeroable;
     use fitroom_shared_types::{
-        CameraIntrinsics, FRAME_FLAG_END_OF_STREAM, FrameHeader, Joint, JointSample, Measure,
-        NoSphereReason, frame_payload_len,
+        CameraIntrinsics, FRAME_FLAG_END_OF_STREAM, Joint, JointSample, Measure, NoSphereReason,
+        NotMeasuredReason, frame_payload_len,
     };
     use proptest::prelude::*;
 
@@ -232,21 +272,15 @@ mod tests {
         let mut out = FrameMeasurement::empty(0, 0, 0);
         out.capture_monotonic_ns = 5;
         out.received_monotonic_ns = 6;
-        let view = FrameView {
-            header,
-            depth: &payload[..header.intrinsics.pixel_count().min(payload.len())],
-            labels: bytemuck::cast_slice(
-                &payload[header.intrinsics.pixel_count().min(payload.len())..],
-            ),
-        };
-        let labels = &view.labels[..view.labels.len().min(header.intrinsics.pixel_count())];
-        p.process(FrameView { labels, ..view }, &mut out);
+        out.measured_monotonic_ns = 7;
+        p.process_frame(header, payload, &mut out);
         out
     }
 
     #[test]
-    fn measures_a_frame_and_copies_the_header_ids_but_not_the_clocks() {
-        let (header, payload) = frame();
+    fn measures_a_frame_and_copies_the_header_but_not_the_shells_clocks() {
+        let (mut header, payload) = frame();
+        header.capture_monotonic_ns = 4;
         let out = run(&header, &payload);
         assert_eq!(out.status(), Ok(()));
         assert_eq!(
@@ -254,9 +288,14 @@ mod tests {
             (41, 1_366_666, 1, 3)
         );
         assert_eq!(
-            (out.capture_monotonic_ns, out.received_monotonic_ns),
-            (5, 6)
+            (
+                out.capture_monotonic_ns,
+                out.received_monotonic_ns,
+                out.measured_monotonic_ns
+            ),
+            (4, 6, 7)
         );
+        assert_eq!(out.flags, 0);
         assert_eq!(out.subject_pixels, 480);
         assert!(out.sphere(Joint::Head).is_ok());
         assert_eq!(out.sphere(Joint::Neck), Err(NoSphereReason::JointLost));
@@ -268,6 +307,87 @@ mod tests {
             (height - (20.0 * 42.0 + 20.0 * 40.0)).abs() < 1.0,
             "{height}"
         );
+    }
+
+    #[test]
+    fn process_frame_and_process_write_the_same_bytes_whatever_out_held() {
+        let (mut header, payload) = frame();
+        header.capture_monotonic_ns = 4;
+        let mut p = FrameProcessor::new(ProcessorConfig::default()).unwrap();
+        // Last frame's leftovers (a reused loaned sample) must not leak through.
+        let mut stale = FrameMeasurement::empty(9, 9, 9);
+        stale.flags = MEASUREMENT_FLAG_END_OF_STREAM;
+        stale.rejected = 3;
+        stale._pad = 0xdead;
+        let mut a = stale;
+        p.process_frame(&header, &payload, &mut a);
+        let mut b = stale;
+        p.process(FrameView::new(&header, &payload).unwrap(), &mut b);
+        assert_eq!(bytemuck::bytes_of(&a), bytemuck::bytes_of(&b));
+        let mut fresh = FrameMeasurement::zeroed();
+        p.process_frame(&header, &payload, &mut fresh);
+        assert_eq!(bytemuck::bytes_of(&a), bytemuck::bytes_of(&fresh));
+    }
+
+    #[test]
+    fn short_or_long_payload_is_rejected_as_payload_size_with_the_header_fields_set() {
+        let (mut header, payload) = frame();
+        header.capture_monotonic_ns = 4;
+        for len in [0, 1, payload.len() - 1, payload.len() + 1] {
+            let mut long = payload.clone();
+            long.resize(len, 0);
+            let out = run(&header, &long);
+            assert_eq!(out.status(), Err(RejectReason::PayloadSize), "len {len}");
+            assert_eq!(
+                (
+                    out.frame_id,
+                    out.timestamp_us,
+                    out.subject,
+                    out.source_id,
+                    out.capture_monotonic_ns,
+                    out.received_monotonic_ns,
+                    out.flags
+                ),
+                (41, 1_366_666, 1, 3, 4, 6, 0),
+                "len {len}"
+            );
+            assert_eq!(out.subject_pixels, 0);
+            assert_eq!(
+                out.measure(Measure::Height),
+                Err(NotMeasuredReason::NoEstimate)
+            );
+        }
+    }
+
+    #[test]
+    fn end_of_stream_header_with_an_empty_payload_is_flagged_with_its_fields() {
+        let (mut header, _) = frame();
+        header.flags = FRAME_FLAG_END_OF_STREAM;
+        header.capture_monotonic_ns = 4;
+        let out = run(&header, &[]);
+        assert!(out.is_end_of_stream());
+        assert_eq!(out.flags, MEASUREMENT_FLAG_END_OF_STREAM);
+        assert_eq!(out.status(), Ok(()));
+        assert_eq!(
+            (
+                out.frame_id,
+                out.timestamp_us,
+                out.subject,
+                out.source_id,
+                out.capture_monotonic_ns,
+                out.received_monotonic_ns
+            ),
+            (41, 1_366_666, 1, 3, 4, 6)
+        );
+        assert_eq!(out.subject_pixels, 0);
+        // It carries no measurement: nothing but the header's fields differs from empty.
+        let mut expected = FrameMeasurement::empty(41, 1_366_666, 1);
+        expected.source_id = 3;
+        expected.capture_monotonic_ns = 4;
+        expected.received_monotonic_ns = 6;
+        expected.measured_monotonic_ns = 7;
+        expected.flags = MEASUREMENT_FLAG_END_OF_STREAM;
+        assert_eq!(bytemuck::bytes_of(&out), bytemuck::bytes_of(&expected));
     }
 
     #[test]
@@ -382,6 +502,29 @@ mod tests {
             p.process(FrameView { header: &header, depth: &depth, labels: &labels }, &mut out);
             // Every frame is accounted for: measured or rejected with a known reason.
             prop_assert!(out.rejected == 0 || RejectReason::from_code(out.rejected as u8).is_some());
+        }
+
+        #[test]
+        fn never_panics_on_arbitrary_raw_payloads(
+            w in 0u32..24,
+            h in 0u32..24,
+            subject in 0u32..4,
+            flags in 0u32..4,
+            payload in proptest::collection::vec(any::<u16>(), 0..900),
+        ) {
+            let (mut header, _) = frame();
+            header.intrinsics.width = w;
+            header.intrinsics.height = h;
+            header.subject = subject;
+            header.flags = flags;
+            let mut p = FrameProcessor::new(ProcessorConfig::default()).unwrap();
+            let mut out = FrameMeasurement::empty(0, 0, 0);
+            p.process_frame(&header, &payload, &mut out);
+            prop_assert_eq!(out.frame_id, header.frame_id);
+            prop_assert_eq!(out.is_end_of_stream(), header.is_end_of_stream());
+            if payload.len() != frame_payload_len(w, h) && header.intrinsics.is_valid() && !header.is_end_of_stream() {
+                prop_assert_eq!(out.status(), Err(RejectReason::PayloadSize));
+            }
         }
     }
 }

@@ -6,7 +6,9 @@
 //! - [`body_dimensions`]: Table 1, Algorithm 3's measurements, eq. 6–7;
 //! - [`proportions`]: Table 1's ratios as data (the paper's canon, an ANSUR II fit);
 //! - [`frame_processor`]: the orchestration into a `FrameMeasurement`;
-//! - [`config`]: the paper's readings and the improvements, selectable.
+//! - [`config`]: the paper's readings and the improvements, selectable: composes each
+//!   stage's settings (which live beside their algorithm) and resolves the kernel and
+//!   the proportion table.
 
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
@@ -14,13 +16,14 @@ pub mod body_dimensions;
 pub mod config;
 pub mod depth_optimization;
 pub mod frame_processor;
-pub mod ipc;
 pub mod proportions;
 pub mod sphere_fitting;
 
-pub use config::{
-    BodyConfig, Combine, ConfigError, DirectDepth, FilterConfig, FilterMode, FloorMethod,
-    ProcessorConfig, ShoulderWidthMethod, SphereMethod,
-};
+// Each stage's settings from their home beside the algorithm; the composition from
+// `config`.
+pub use body_dimensions::{BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod};
+pub use config::{ConfigError, ProcessorConfig};
+pub use depth_optimization::{FilterConfig, FilterMode};
 pub use frame_processor::FrameProcessor;
-pub use proportions::ProportionTable;
+pub use proportions::{ProportionTable, ProportionsError};
+pub use sphere_fitting::SphereMethod;

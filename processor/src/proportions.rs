@@ -14,7 +14,16 @@ use serde::{Deserialize, Serialize};
 
 use fitroom_shared_types::Measure;
 
-use crate::config::ConfigError;
+/// A proportion table is unusable: it does not parse, or a ratio or residual is not
+/// finite and positive. Its own type (not the processor's `ConfigError`) so that this
+/// module, a leaf, depends on nothing above it; `ConfigError` wraps it.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("proportion table `{origin}`: {message}")]
+pub struct ProportionsError {
+    /// The table's name or path.
+    pub origin: String,
+    pub message: String,
+}
 
 /// Name of the paper's 7-head canon.
 pub const PAPER_CANON: &str = "paper-canon";
@@ -61,7 +70,7 @@ pub struct ProportionTable {
 impl ProportionTable {
     /// A built-in table by name, or `None` when `name` is not one.
     #[must_use]
-    pub fn builtin(name: &str) -> Option<Result<Self, ConfigError>> {
+    pub fn builtin(name: &str) -> Option<Result<Self, ProportionsError>> {
         let text = match name {
             PAPER_CANON => PAPER_CANON_TOML,
             ANSUR2_FITTED => ANSUR2_FITTED_TOML,
@@ -71,18 +80,18 @@ impl ProportionTable {
     }
 
     /// The paper's 7-head canon.
-    pub fn paper_canon() -> Result<Self, ConfigError> {
+    pub fn paper_canon() -> Result<Self, ProportionsError> {
         Self::from_toml_str(PAPER_CANON_TOML, PAPER_CANON)
     }
 
     /// The table fitted to ANSUR II.
-    pub fn ansur2_fitted() -> Result<Self, ConfigError> {
+    pub fn ansur2_fitted() -> Result<Self, ProportionsError> {
         Self::from_toml_str(ANSUR2_FITTED_TOML, ANSUR2_FITTED)
     }
 
     /// Parses a table; `origin` (a name or path) goes into any error.
-    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let table: Self = toml::from_str(text).map_err(|e| ConfigError::Proportions {
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ProportionsError> {
+        let table: Self = toml::from_str(text).map_err(|e| ProportionsError {
             origin: origin.to_owned(),
             message: e.to_string(),
         })?;
@@ -91,12 +100,12 @@ impl ProportionTable {
     }
 
     /// Every ratio must be finite and positive.
-    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+    pub fn validate(&self, origin: &str) -> Result<(), ProportionsError> {
         for (measure, _, residual) in self.height_estimates().chain(self.width_estimates()) {
             if let Some(e) = residual
                 && !(e.is_finite() && e > 0.0)
             {
-                return Err(ConfigError::Proportions {
+                return Err(ProportionsError {
                     origin: origin.to_owned(),
                     message: format!(
                         "residual of {measure} is {e} mm, must be finite and positive"
@@ -106,7 +115,7 @@ impl ProportionTable {
         }
         for (measure, ratio) in self.height_ratios().chain(self.width_ratios()) {
             if !(ratio.is_finite() && ratio > 0.0) {
-                return Err(ConfigError::Proportions {
+                return Err(ProportionsError {
                     origin: origin.to_owned(),
                     message: format!("ratio of {measure} is {ratio}, must be finite and positive"),
                 });

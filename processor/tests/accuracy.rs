@@ -1,4 +1,4 @@
-//! Accuracy against the synthetic sensor's ground truth (`fitroom_producer::synthetic`):
+//! Accuracy against the synthetic sensor's ground truth (`fitroom_world::synthetic`):
 //! ANSUR II people from the ODD rows (the fitted proportion table saw only the even
 //! ones), A-pose, kinect-v1 at 3 m. Noise off: every frame within sane bounds. Noise on:
 //! the 30-frame (one second) average, mean absolute error over the people. The
@@ -8,14 +8,14 @@
 #![allow(clippy::unwrap_used)]
 
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
-use fitroom_producer::anthropometry::Sex;
-use fitroom_producer::body::Pose;
-use fitroom_producer::faults::SensorFaults;
-use fitroom_producer::synthetic::{SyntheticConfig, SyntheticSensor};
 use fitroom_shared_types::{
     FrameHeader, FrameMeasurement, FrameView, Measure, SensorPreset, frame_payload_len,
     split_frame_mut,
 };
+use fitroom_world::anthropometry::Sex;
+use fitroom_world::body::Pose;
+use fitroom_world::faults::SensorFaults;
+use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
 
 const PEOPLE: [(Sex, usize); 6] = [
     (Sex::Male, 1),

@@ -17,9 +17,9 @@ fn steady_state_frames_allocate_nothing() {
     let frames = [
         support::typical(SensorPreset::KinectV1),
         support::render(
-            fitroom_producer::anthropometry::Sex::Female,
+            fitroom_world::anthropometry::Sex::Female,
             10,
-            fitroom_producer::body::Pose::TPose,
+            fitroom_world::body::Pose::TPose,
             SensorPreset::KinectV1,
             2500.0,
         ),

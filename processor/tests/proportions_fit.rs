@@ -5,7 +5,7 @@
 
 use fitroom_processor::ProportionTable;
 use fitroom_processor::proportions::{BodyDimensions, fit_table};
-use fitroom_producer::anthropometry::{AnsurSubject, Sex, load_embedded};
+use fitroom_world::anthropometry::{AnsurSubject, Sex, load_embedded};
 
 fn dimensions(s: &AnsurSubject) -> BodyDimensions {
     let t = s.truth();

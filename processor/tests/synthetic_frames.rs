@@ -7,9 +7,9 @@
 mod support;
 
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
-use fitroom_producer::anthropometry::Sex;
-use fitroom_producer::body::Pose;
 use fitroom_shared_types::{FrameMeasurement, Joint, Measure, NotMeasuredReason, SensorPreset};
+use fitroom_world::anthropometry::Sex;
+use fitroom_world::body::Pose;
 
 fn measure(frame: &support::RenderedFrame, config: ProcessorConfig) -> FrameMeasurement {
     let mut processor = FrameProcessor::new(config).unwrap();
@@ -94,7 +94,7 @@ fn noise_free_a_pose_measures_are_close_to_the_truth() {
 #[test]
 fn arms_over_the_thighs_hide_the_fingertips_as_limb_over_body() {
     // Arms swung 10° inward: the hands lie over the thighs in the silhouette.
-    let subject = fitroom_producer::anthropometry::embedded_subject(Sex::Male, 0).unwrap();
+    let subject = fitroom_world::anthropometry::embedded_subject(Sex::Male, 0).unwrap();
     let frame = support::render_with_abduction(subject, -10.0, SensorPreset::KinectV1, 3000.0);
     let out = measure(&frame, ProcessorConfig::default());
     assert_eq!(out.status(), Ok(()));

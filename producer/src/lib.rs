@@ -1,18 +1,18 @@
-//! fitroom's producer: where depth frames come from. A real sensor, the synthetic
-//! sensor (bodies of real ANSUR II people rendered by a pinhole camera with a real
-//! sensor's faults, with ground truth), or a contract-2 recording replayed.
+//! fitroom's producer library: where depth frames come from, apart from the simulator.
+//!
+//! - [`source`]: the [`FrameSource`](source::FrameSource) trait every source implements
+//!   (a real sensor, the synthetic sensor of `fitroom-world`, a recording) and its
+//!   [`SourceError`](source::SourceError);
+//! - [`recording`]: contract 2, the on-disk recording: its validating reader (a
+//!   `FrameSource` that replays it) and its writer;
+//! - [`truth`]: contract 2's `truth.json`, the ground truth a recording may carry, as
+//!   data (computing it from a body is `fitroom-world`'s job).
+//!
+//! The layering is `fitroom-shared-types` ← `fitroom-producer` ← `fitroom-world`; the IPC
+//! process that publishes a source's frames lives in the launcher.
 
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
-pub mod anthropometry;
-pub mod body;
-pub mod faults;
-pub mod geometry;
-pub mod ipc;
-pub mod preview;
-pub mod record;
 pub mod recording;
-pub mod render;
 pub mod source;
-pub mod synthetic;
 pub mod truth;

@@ -65,6 +65,12 @@ pub enum RecordingError {
     },
 }
 
+impl From<RecordingError> for SourceError {
+    fn from(error: RecordingError) -> Self {
+        SourceError::other(error)
+    }
+}
+
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RecordingError + '_ {
     move |source| RecordingError::Io {
         path: path.to_owned(),

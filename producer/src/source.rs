@@ -1,6 +1,10 @@
 //! Where frames come from: a sensor, the synthetic sensor, or a recording. The
 //! producer's IPC loop loans a shared-memory sample and asks its source to fill it in
 //! place, so a frame's pixels are written exactly once.
+//!
+//! This module knows no particular source: a source's own failures travel boxed in
+//! [`SourceError::Other`] (the recording reader's errors convert into it), so the sources
+//! depend on this module and not the other way round.
 
 use fitroom_shared_types::{CameraIntrinsics, FrameHeader};
 
@@ -29,9 +33,11 @@ pub trait FrameSource {
 /// A source could not produce its next frame.
 #[derive(Debug, thiserror::Error)]
 pub enum SourceError {
-    /// A recording's frame could not be read.
+    /// The source failed for a reason of its own (a recording's frame could not be read,
+    /// a sensor went away). The message is the source's error, which names the source
+    /// (a recording's errors name the file and line); downcast to get at it.
     #[error(transparent)]
-    Recording(#[from] crate::recording::RecordingError),
+    Other(Box<dyn std::error::Error + Send + Sync + 'static>),
     /// The buffers handed in do not fit the source's frame size.
     #[error(
         "buffers of {depth} depth and {labels} label pixels handed to a {width}×{height} source"
@@ -42,4 +48,11 @@ pub enum SourceError {
         depth: usize,
         labels: usize,
     },
+}
+
+impl SourceError {
+    /// Wraps a source's own error.
+    pub fn other(error: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Other(Box::new(error))
+    }
 }

@@ -1,18 +1,11 @@
-//! Ground truth of a synthetic subject: contract 2's `truth.json`, with exactly its keys.
-//!
-//! The dimensions come from the body geometry where the body defines them (stature =
-//! floor to vertex, shoulder width = the acromia's distance) and from the ANSUR II row
-//! the body was built to (breadths, lengths, hip height, head height of
-//! [`AnsurSubject::head_height_mm`]). The collision radius of a joint is the distance
-//! from the joint centre to the nearest surface point of the posed body.
+//! Contract 2's `truth.json`, with exactly its keys: the ground truth of the subject of a
+//! recording, as data. Where the numbers come from (a synthetic body and the ANSUR II
+//! row it was built to) is `fitroom_world::truth`.
 
 use fitroom_shared_types::{JOINT_COUNT, Joint};
 use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-use crate::anthropometry::AnsurSubject;
-use crate::body::Body;
 
 /// One true collision radius per joint, serialised as a map keyed by contract-1 names
 /// in contract-1 order.
@@ -82,64 +75,9 @@ pub struct Truth {
     pub sphere_radius_mm: SphereRadii,
 }
 
-impl Truth {
-    /// The truth of `subject` built as `body` (body coordinates, at rest).
-    #[must_use]
-    pub fn of(subject: &AnsurSubject, body: &Body) -> Self {
-        let row = subject.truth();
-        Truth {
-            stature_mm: body.vertex.y,
-            shoulder_width_mm: (body.acromia[0] - body.acromia[1]).norm(),
-            bideltoid_breadth_mm: row.bideltoid_breadth_mm,
-            hip_breadth_mm: row.hip_breadth_mm,
-            head_breadth_mm: row.head_breadth_mm,
-            head_height_mm: row.head_height_mm,
-            forearm_hand_length_mm: row.forearm_hand_length_mm,
-            hand_length_mm: row.hand_length_mm,
-            hip_height_mm: row.hip_height_mm,
-            sphere_radius_mm: SphereRadii(body.sphere_radii_mm()),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::anthropometry::{Sex, embedded_subject};
-    use crate::body::Pose;
-
-    #[test]
-    fn truth_json_has_the_contract_keys_and_round_trips() {
-        let s = embedded_subject(Sex::Male, 0).unwrap();
-        let truth = Truth::of(&s, &Body::build(&s, Pose::APose, 0.0));
-        let json = serde_json::to_value(truth).unwrap();
-        let keys: Vec<&str> = json
-            .as_object()
-            .unwrap()
-            .keys()
-            .map(String::as_str)
-            .collect();
-        for key in [
-            "stature_mm",
-            "shoulder_width_mm",
-            "bideltoid_breadth_mm",
-            "hip_breadth_mm",
-            "head_breadth_mm",
-            "head_height_mm",
-            "forearm_hand_length_mm",
-            "hand_length_mm",
-            "hip_height_mm",
-            "sphere_radius_mm",
-        ] {
-            assert!(keys.contains(&key), "{key}");
-        }
-        assert_eq!(keys.len(), 10);
-        assert_eq!(json["sphere_radius_mm"].as_object().unwrap().len(), 15);
-        let back: Truth = serde_json::from_value(json).unwrap();
-        assert_eq!(back, truth);
-        assert_eq!(truth.stature_mm, 1776.0);
-        assert!((truth.shoulder_width_mm - 401.0).abs() < 1e-3);
-    }
 
     #[test]
     fn rejects_radii_without_every_joint() {

@@ -1,185 +1,16 @@
-//! Contract 2 end to end: `record` writes a recording the reader accepts, whose truth
-//! agrees with the ANSUR row and the rendered silhouette, reproducibly; and the reader
-//! rejects every kind of malformed recording with an error naming file and line.
+//! Contract 2's reader and writer: a written recording reads back exactly and its PNGs
+//! open in ordinary image tools; and the reader rejects every kind of malformed
+//! recording with an error naming file and line. (`fitroom record`, which writes the
+//! synthetic sensor as a recording, is tested in the launcher's `tests/record.rs`.)
 
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 
 use bytemuck::Zeroable;
-use fitroom_producer::anthropometry::{Sex, embedded_subject};
-use fitroom_producer::body::Pose;
-use fitroom_producer::record::{RecordArgs, Switch, run};
 use fitroom_producer::recording::{RecordingError, RecordingReader, RecordingWriter};
-use fitroom_producer::source::FrameSource;
-use fitroom_shared_types::{CameraIntrinsics, FrameHeader, JOINT_COUNT, JointSample, SensorPreset};
-
-fn args(out: &Path) -> RecordArgs {
-    RecordArgs {
-        out: out.to_owned(),
-        sex: Sex::Male,
-        row: 0,
-        pose: Pose::APose,
-        preset: SensorPreset::KinectV1,
-        distance_mm: 3000.0,
-        camera_height_mm: 1000.0,
-        frames: 4,
-        noise: Switch::On,
-        seed: 7,
-        preview: false,
-    }
-}
-
-fn files_of(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_owned()];
-    while let Some(d) = stack.pop() {
-        for entry in std::fs::read_dir(&d).unwrap() {
-            let p = entry.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.push((
-                    p.strip_prefix(dir).unwrap().to_owned(),
-                    std::fs::read(&p).unwrap(),
-                ));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-#[test]
-fn recording_written_by_record_passes_the_reader_and_opens_in_image_tools() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("rec");
-    run(&RecordArgs {
-        preview: true,
-        ..args(&dir)
-    })
-    .unwrap();
-    let mut reader = RecordingReader::open(&dir).unwrap();
-    assert_eq!(reader.len(), 4);
-    let k = reader.intrinsics();
-    assert_eq!((k.width, k.height), (640, 480));
-    let mut header = FrameHeader::zeroed();
-    let mut depth = vec![0u16; k.pixel_count()];
-    let mut labels = vec![0u8; k.pixel_count()];
-    let mut frames = 0;
-    while reader
-        .next_frame(&mut header, &mut depth, &mut labels)
-        .unwrap()
-    {
-        assert_eq!(header.subject, 1);
-        assert_eq!(header.depth_unit_mm, 1.0);
-        assert_eq!(header.timestamp_us, frames * 1_000_000 / 30);
-        frames += 1;
-    }
-    assert_eq!(frames, 4);
-
-    // Ordinary image tools read the PNGs as 16-bit and 8-bit grayscale.
-    let d = image::open(dir.join("depth/000000.png")).unwrap();
-    assert!(matches!(d, image::DynamicImage::ImageLuma16(_)));
-    let l = image::open(dir.join("labels/000000.png")).unwrap();
-    assert!(matches!(l, image::DynamicImage::ImageLuma8(_)));
-    let p = image::open(dir.join("preview.png")).unwrap();
-    assert_eq!((p.width(), p.height()), (640, 480));
-    let d = d.into_luma16();
-    reader.read_frame(0, &mut depth, &mut labels).unwrap();
-    assert_eq!(d.as_raw(), &depth);
-}
-
-#[test]
-fn truth_agrees_with_the_ansur_row_and_the_rendered_silhouette() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("exact");
-    run(&RecordArgs {
-        noise: Switch::Off,
-        frames: 1,
-        ..args(&dir)
-    })
-    .unwrap();
-    let mut reader = RecordingReader::open(&dir).unwrap();
-    let truth = reader.truth().unwrap().unwrap();
-    let row = embedded_subject(Sex::Male, 0).unwrap();
-    assert_eq!(truth.stature_mm, row.stature_mm);
-    assert!((truth.shoulder_width_mm - row.biacromial_breadth_mm).abs() < 1e-3);
-    assert_eq!(truth.hip_height_mm, row.trochanterion_height_mm);
-
-    let k = reader.intrinsics();
-    let mut depth = vec![0u16; k.pixel_count()];
-    let mut labels = vec![0u8; k.pixel_count()];
-    let head = reader
-        .read_frame(0, &mut depth, &mut labels)
-        .unwrap()
-        .joints[0];
-    let top = labels.iter().position(|&l| l == 1).unwrap();
-    let (u, v) = (top % k.width as usize, top / k.width as usize);
-    // Back-project at the head's depth (its centre's plane holds the vertex): the pixel's
-    // own reading is the front of the skull, which the first row's ray cuts lower down.
-    let z = head.position_mm[2];
-    assert!(
-        depth[top] as f32 <= z,
-        "the top pixel sees the front of the head"
-    );
-    let [_, y, _] = k.point_in_camera(u as f32, v as f32, z);
-    let stature_seen = y + 1000.0;
-    let footprint = z / k.fy;
-    assert!(
-        (stature_seen - row.stature_mm).abs() <= footprint,
-        "top of head at {stature_seen} mm, stature {} mm, pixel {footprint} mm",
-        row.stature_mm
-    );
-}
-
-#[test]
-fn seeded_recordings_are_reproducible_to_the_byte() {
-    let tmp = tempfile::tempdir().unwrap();
-    let (a, b, c) = (
-        tmp.path().join("a"),
-        tmp.path().join("b"),
-        tmp.path().join("c"),
-    );
-    run(&args(&a)).unwrap();
-    run(&args(&b)).unwrap();
-    run(&RecordArgs {
-        seed: 8,
-        ..args(&c)
-    })
-    .unwrap();
-    let (fa, fb, fc) = (files_of(&a), files_of(&b), files_of(&c));
-    assert_eq!(fa.len(), 2 + 1 + 4 * 2);
-    assert!(fa == fb, "same seed, different bytes");
-    let depth_a = &fa
-        .iter()
-        .find(|(p, _)| p.ends_with("depth/000001.png"))
-        .unwrap()
-        .1;
-    let depth_c = &fc
-        .iter()
-        .find(|(p, _)| p.ends_with("depth/000001.png"))
-        .unwrap()
-        .1;
-    assert_ne!(depth_a, depth_c);
-}
-
-#[test]
-fn record_refuses_to_overwrite_a_recording() {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("r");
-    run(&RecordArgs {
-        frames: 1,
-        ..args(&dir)
-    })
-    .unwrap();
-    let err = run(&RecordArgs {
-        frames: 1,
-        ..args(&dir)
-    })
-    .unwrap_err();
-    assert!(format!("{err:#}").contains("camera.json"), "{err:#}");
-}
+use fitroom_producer::source::{FrameSource, SourceError};
+use fitroom_shared_types::{CameraIntrinsics, FrameHeader, JOINT_COUNT, JointSample};
 
 // ---- malformed recordings -------------------------------------------------------
 
@@ -251,6 +82,58 @@ fn fixture() -> (tempfile::TempDir, PathBuf) {
     let dir = tmp.path().join("rec");
     small_recording(&dir);
     (tmp, dir)
+}
+
+#[test]
+fn written_pngs_open_in_image_tools_as_the_reader_decodes_them() {
+    let (_tmp, dir) = fixture();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    assert_eq!(reader.len(), 2);
+    let (mut depth, mut labels) = (vec![0u16; 48], vec![0u8; 48]);
+    reader.read_frame(0, &mut depth, &mut labels).unwrap();
+    // Ordinary image tools read the PNGs as 16-bit and 8-bit grayscale, with the values
+    // the reader decodes.
+    let d = image::open(dir.join("depth/000000.png")).unwrap();
+    assert!(matches!(d, image::DynamicImage::ImageLuma16(_)));
+    assert_eq!(d.into_luma16().as_raw(), &depth);
+    let l = image::open(dir.join("labels/000000.png")).unwrap();
+    assert!(matches!(l, image::DynamicImage::ImageLuma8(_)));
+    assert_eq!(l.into_luma8().as_raw(), &labels);
+}
+
+#[test]
+fn the_reader_replays_as_a_frame_source_and_its_errors_keep_file_and_line() {
+    let (_tmp, dir) = fixture();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    assert_eq!(reader.intrinsics(), K);
+    assert_eq!(reader.frame_period_us(), 33_333);
+    let mut header = FrameHeader::zeroed();
+    let (mut depth, mut labels) = (vec![0u16; 48], vec![0u8; 48]);
+    assert!(
+        reader
+            .next_frame(&mut header, &mut depth, &mut labels)
+            .unwrap()
+    );
+    assert_eq!((header.subject, header.timestamp_us), (1, 0));
+    assert_eq!(header.joints[0].position_mm, [1.0, 2.0, 3000.0]);
+    assert_eq!(header.intrinsics, K);
+    assert_eq!(header.depth_unit_mm, 1.0);
+    std::fs::write(dir.join("labels/000001.png"), b"\x89PNG\r\n\x1a\nbroken").unwrap();
+    let err = reader
+        .next_frame(&mut header, &mut depth, &mut labels)
+        .unwrap_err();
+    let e = err.to_string();
+    assert!(
+        e.contains("labels/000001.png") && e.contains("frames.jsonl:2"),
+        "{e}"
+    );
+    let SourceError::Other(inner) = &err else {
+        panic!("{err:?}")
+    };
+    assert!(matches!(
+        inner.downcast_ref::<RecordingError>(),
+        Some(RecordingError::Image { line: 2, .. })
+    ));
 }
 
 #[test]

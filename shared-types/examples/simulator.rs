@@ -92,8 +92,13 @@ fn print(out: &mut impl Write, p: &SimulationParameters) -> std::io::Result<()> 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let options = parse_options()?;
     let names = ServiceNames::new(&options.ipc.service_root);
+    // The iceoryx2 prefix (`global.prefix`) must be the kiosk's: it names the files.
+    let mut config = iceoryx2::config::Config::default();
+    if !options.ipc.iceoryx2_prefix.is_empty() {
+        config.global.prefix = FileName::new(options.ipc.iceoryx2_prefix.as_bytes())?;
+    }
     let node = NodeBuilder::new()
-        .config(&options.ipc.iceoryx2_config()?)
+        .config(&config)
         .create::<ipc::Service>()?;
     let parameters = node
         .service_builder(&ServiceName::new(&names.simulation_parameters())?)
@@ -125,9 +130,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let mut received = 0u64;
     loop {
-        match waitset.wait_and_process_once(|_| CallbackProgression::Continue)? {
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => break,
-            _ => {}
+        let woke = waitset.wait_and_process_once(|_| CallbackProgression::Continue)?;
+        // Only SIGTERM/SIGINT stop it: another signal (SIGCONT after SIGSTOP, SIGWINCH)
+        // that interrupts the wait is not a request to stop.
+        if woke == WaitSetRunResult::TerminationRequest {
+            break;
         }
         listener.try_wait(|_| {})?;
         while let Some(sample) = subscriber.receive()? {

@@ -7,13 +7,18 @@
 //! `X = (u - cx) * Z / fx`, `Y = (cy - v) * Z / fy`, `Z = depth`.
 
 use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// Pinhole intrinsics of a depth image, in pixels.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("fitroom::CameraIntrinsics::v1")]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable, Serialize, Deserialize)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::CameraIntrinsics::v1")
+)]
 pub struct CameraIntrinsics {
     pub width: u32,
     pub height: u32,

@@ -13,6 +13,7 @@
 //! [`split_frame`] and [`split_frame_mut`] are the only code that knows this layout.
 
 use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::camera::CameraIntrinsics;
@@ -21,8 +22,12 @@ use crate::joints::{JOINT_COUNT, Joint};
 /// One joint as the middleware reports it: a point in camera coordinates (mm, contract 1)
 /// and a confidence in [0, 1], where 0 means the middleware lost the joint.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("fitroom::JointSample::v1")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::JointSample::v1")
+)]
 pub struct JointSample {
     pub position_mm: [f32; 3],
     pub confidence: f32,
@@ -62,8 +67,12 @@ pub const FRAME_FLAG_END_OF_STREAM: u32 = 1;
 
 /// The iceoryx2 user header of a depth frame.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("fitroom::FrameHeader::v1")]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::FrameHeader::v1")
+)]
 pub struct FrameHeader {
     /// Sequence number assigned by the producer, from 0, per source.
     pub frame_id: u64,

@@ -3,6 +3,7 @@
 //! reason for everything that could not be measured this frame.
 
 use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
@@ -240,8 +241,12 @@ impl RadiusBound {
 
 /// A collision sphere, as it travels in a [`FrameMeasurement`].
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("fitroom::SphereMeasurement::v1")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::SphereMeasurement::v1")
+)]
 pub struct SphereMeasurement {
     /// The joint position in camera coordinates, mm.
     pub center_mm: [f32; 3],
@@ -308,8 +313,12 @@ pub const MEASUREMENT_FLAG_END_OF_STREAM: u32 = 1;
 
 /// The processor's result for one frame: measured, or rejected with a reason.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("fitroom::FrameMeasurement::v1")]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::FrameMeasurement::v1")
+)]
 pub struct FrameMeasurement {
     pub frame_id: u64,
     /// Sensor time of the frame's capture.

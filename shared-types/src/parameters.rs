@@ -5,6 +5,7 @@
 use std::fmt;
 
 use bytemuck::{Pod, Zeroable};
+#[cfg(feature = "iceoryx2")]
 use iceoryx2::prelude::ZeroCopySend;
 use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
@@ -19,8 +20,12 @@ pub const GARMENT_ID_LEN: usize = 32;
 
 /// One averaged collision sphere.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("fitroom::SphereParameters::v1")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::SphereParameters::v1")
+)]
 pub struct SphereParameters {
     pub center_mm: [f32; 3],
     /// NaN when no frame of the window fitted this sphere.
@@ -32,8 +37,12 @@ pub struct SphereParameters {
 
 /// The simulator parameters of one completed window (contract 3, version 1).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable, ZeroCopySend)]
-#[type_name("fitroom::SimulationParameters::v1")]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::SimulationParameters::v1")
+)]
 pub struct SimulationParameters {
     pub session: u64,
     pub first_timestamp_us: u64,

@@ -4,13 +4,11 @@
 //! Also the `[ipc]` settings every fitroom process shares ([`IpcConfig`]): the service
 //! root, the iceoryx2 file prefix (`global.prefix`, which isolates a test's or a second
 //! kiosk's shared memory), the queue sizes and the bounded wait of lossless mode, and the
-//! start-up cleanup of dead nodes ([`remove_dead_nodes`]).
+//! iceoryx2 configuration and the dead-node cleanup built from it are the transport's
+//! (`fitroom-transport`).
 
 use std::time::Duration;
 
-use iceoryx2::config::Config as Iceoryx2Config;
-use iceoryx2::node::{Node, NodeState, NodeView};
-use iceoryx2::prelude::{CallbackProgression, FileName, SemanticString, ipc};
 use serde::{Deserialize, Serialize};
 
 /// The root of a kiosk's services.
@@ -176,14 +174,11 @@ impl IpcConfig {
         if self.service_root.trim_matches('/').is_empty() {
             return invalid("service-root", "must not be empty");
         }
-        if iceoryx2::prelude::ServiceName::new(&self.service_names().frames_consumed_event())
-            .is_err()
-        {
-            return invalid("service-root", "is not a valid iceoryx2 service name");
-        }
+        // A file-name prefix: portable file-name characters only (the transport checks
+        // the names iceoryx2 forms from it as well).
+        let portable = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-');
         if !self.iceoryx2_prefix.is_empty()
-            && (FileName::new(self.iceoryx2_prefix.as_bytes()).is_err()
-                || self.iceoryx2_prefix.len() > 32)
+            && (!self.iceoryx2_prefix.chars().all(portable) || self.iceoryx2_prefix.len() > 32)
         {
             return invalid(
                 "iceoryx2-prefix",
@@ -211,67 +206,11 @@ impl IpcConfig {
         Ok(())
     }
 
-    /// The iceoryx2 configuration: iceoryx2's defaults with `iceoryx2-prefix` applied.
-    pub fn iceoryx2_config(&self) -> Result<Iceoryx2Config, IpcConfigError> {
-        let mut config = Iceoryx2Config::default();
-        if !self.iceoryx2_prefix.is_empty() {
-            config.global.prefix = FileName::new(self.iceoryx2_prefix.as_bytes()).map_err(|e| {
-                IpcConfigError::Invalid {
-                    key: "iceoryx2-prefix",
-                    problem: format!("not a valid file name ({e:?})"),
-                }
-            })?;
-        }
-        Ok(config)
-    }
-
     /// The bounded wait of lossless mode.
     #[must_use]
     pub fn lossless_timeout(&self) -> Duration {
         Duration::from_millis(self.lossless_timeout_ms)
     }
-}
-
-/// What [`remove_dead_nodes`] did.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct DeadNodeCleanup {
-    /// Dead nodes whose stale resources were removed.
-    pub removed: usize,
-    /// Dead nodes whose resources could not be removed (permissions, another cleaner).
-    pub failed: usize,
-    /// Nodes that are alive.
-    pub alive: usize,
-}
-
-/// Removes the stale shared memory and files of every dead node under `config` whose name
-/// starts with `name_prefix` (iceoryx2's dead-node cleanup), so a kiosk that lost power, or
-/// a child that was killed, leaves nothing behind. Nodes that are alive are counted, not
-/// touched.
-pub fn remove_dead_nodes(
-    config: &Iceoryx2Config,
-    name_prefix: &str,
-) -> Result<DeadNodeCleanup, iceoryx2::node::NodeListFailure> {
-    let mut report = DeadNodeCleanup::default();
-    Node::<ipc::Service>::list(config, |state| {
-        match state {
-            NodeState::Alive(_) => report.alive += 1,
-            NodeState::Dead(view) => {
-                let ours = view
-                    .details()
-                    .as_ref()
-                    .is_none_or(|d| d.name().as_str().starts_with(name_prefix));
-                if ours {
-                    match view.try_remove_stale_resources() {
-                        Ok(()) => report.removed += 1,
-                        Err(_) => report.failed += 1,
-                    }
-                }
-            }
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
-        }
-        CallbackProgression::Continue
-    })?;
-    Ok(report)
 }
 
 #[cfg(test)]
@@ -322,16 +261,6 @@ mod tests {
                 .to_string()
                 .contains("ipc.service-root")
         );
-    }
-
-    #[test]
-    fn ipc_config_applies_the_iceoryx2_prefix() {
-        let ipc = IpcConfig {
-            iceoryx2_prefix: "fitroom_test_".to_owned(),
-            ..IpcConfig::default()
-        };
-        let config = ipc.iceoryx2_config().unwrap();
-        assert_eq!(config.global.prefix.to_string(), "fitroom_test_");
     }
 
     #[test]

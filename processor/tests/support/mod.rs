@@ -1,18 +1,18 @@
 //! Frames for the processor's integration tests and benchmarks: a real ANSUR II person
-//! built by `fitroom_producer::body`, rendered noise-free by its pinhole renderer, with
+//! built by `fitroom_world::body`, rendered noise-free by its pinhole renderer, with
 //! the joints where the synthetic middleware puts them.
 
 #![allow(dead_code, clippy::unwrap_used)]
 
 use bytemuck::Zeroable;
-use fitroom_producer::anthropometry::{AnsurSubject, Sex, embedded_subject};
-use fitroom_producer::body::{Body, Pose};
-use fitroom_producer::geometry::Vec3;
-use fitroom_producer::render::{Renderer, Scene};
 use fitroom_shared_types::{
     CameraIntrinsics, FrameHeader, FrameView, JOINT_COUNT, JointSample, SensorPreset,
     frame_payload_len, split_frame_mut,
 };
+use fitroom_world::anthropometry::{AnsurSubject, Sex, embedded_subject};
+use fitroom_world::body::{Body, Pose};
+use fitroom_world::geometry::Vec3;
+use fitroom_world::render::{Renderer, Scene};
 use nalgebra::Matrix3;
 
 /// One rendered frame and the body that made it (in camera coordinates).

@@ -5,7 +5,7 @@
 //! - `cycle`: the motion cycle pre-rendered once, per frame a copy plus the faults.
 //!   ≥ 1,000 frames/s needs a median ≤ 1 ms per frame.
 //!
-//! Run: `cargo bench -p fitroom-producer --bench synthetic`.
+//! Run: `cargo bench -p fitroom-world --bench synthetic`.
 
 #![allow(clippy::unwrap_used)]
 
@@ -14,8 +14,8 @@ use std::hint::black_box;
 use bytemuck::Zeroable;
 use criterion::{Criterion, criterion_group, criterion_main};
 use fitroom_producer::source::FrameSource;
-use fitroom_producer::synthetic::{RenderMode, SyntheticConfig, SyntheticSensor};
 use fitroom_shared_types::FrameHeader;
+use fitroom_world::synthetic::{RenderMode, SyntheticConfig, SyntheticSensor};
 
 fn bench_mode(c: &mut Criterion, name: &str, mode: RenderMode) {
     let mut sensor = SyntheticSensor::new(SyntheticConfig {

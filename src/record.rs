@@ -5,16 +5,14 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use bytemuck::Zeroable;
+use fitroom_producer::recording::RecordingWriter;
+use fitroom_producer::source::FrameSource;
 use fitroom_shared_types::{FrameHeader, SensorPreset};
-
-use crate::anthropometry::Sex;
-use crate::body::Pose;
-use crate::faults::SensorFaults;
-use crate::preview::{self, PreviewFrame};
-use crate::recording::RecordingWriter;
-use crate::source::FrameSource;
-use crate::synthetic::{SyntheticConfig, SyntheticSensor};
+use fitroom_world::anthropometry::Sex;
+use fitroom_world::body::Pose;
+use fitroom_world::faults::SensorFaults;
+use fitroom_world::preview::{self, PreviewFrame};
+use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
 
 /// On or off.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -101,7 +99,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
             .write_truth(truth)
             .context("cannot write truth.json")?;
     }
-    let mut header = FrameHeader::zeroed();
+    let mut header = FrameHeader::default();
     let mut depth = vec![0u16; k.pixel_count()];
     let mut labels = vec![0u8; k.pixel_count()];
     let started = Instant::now();

@@ -223,4 +223,36 @@ mod tests {
         );
         assert_eq!(*image.get_pixel(20, 15), Rgb([255, 0, 255]));
     }
+
+    #[test]
+    fn writes_a_png_that_image_tools_open() {
+        let k = CameraIntrinsics {
+            width: 40,
+            height: 30,
+            fx: 40.0,
+            fy: 40.0,
+            cx: 19.5,
+            cy: 14.5,
+        };
+        let depth = vec![3000u16; 1200];
+        let labels = vec![0u8; 1200];
+        let joints = [JointSample::default(); JOINT_COUNT];
+        let radii = [50.0; JOINT_COUNT];
+        let frame = PreviewFrame {
+            intrinsics: k,
+            depth: &depth,
+            depth_unit_mm: 1.0,
+            labels: &labels,
+            subject: 0,
+            joints: &joints,
+            sphere_radius_mm: Some(&radii),
+        };
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("preview.png");
+        write(&path, &frame).unwrap();
+        let image = image::open(&path).unwrap();
+        assert!(matches!(image, image::DynamicImage::ImageRgb8(_)));
+        assert_eq!((image.width(), image.height()), (40, 30));
+        assert_eq!(image.into_rgb8(), render(&frame).unwrap());
+    }
 }

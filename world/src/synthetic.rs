@@ -11,6 +11,7 @@
 //! A scripted sequence of shoppers stepping in and out (each present for some frames,
 //! an empty room between them: label 0 everywhere, `subject` 0) drives the demo.
 
+use fitroom_producer::source::{FrameSource, SourceError};
 use fitroom_shared_types::{CameraIntrinsics, FrameHeader, JOINT_COUNT, JointSample, SensorPreset};
 use nalgebra::{Matrix3, Rotation3};
 use rayon::prelude::*;
@@ -21,8 +22,7 @@ use crate::body::{Body, Pose};
 use crate::faults::{FastRng, FaultModel, SensorFaults, Silhouette};
 use crate::geometry::Vec3;
 use crate::render::{Renderer, Scene};
-use crate::source::{FrameSource, SourceError};
-use crate::truth::Truth;
+use crate::truth::{Truth, truth_of};
 
 /// How frames are produced (the output is the same).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -267,7 +267,7 @@ impl SyntheticSensor {
             let subject = embedded_subject(person.sex, person.row)?;
             let abduction_deg = person.pose.arm_abduction_deg(&subject);
             let rest_body = Body::build_with_abduction(&subject, abduction_deg, 0.0);
-            let truth = Truth::of(&subject, &rest_body);
+            let truth = truth_of(&subject, &rest_body);
             let bias_mm = sensor.faults.joint_bias(&mut FastRng::for_stream(
                 sensor.config.seed,
                 0xB1A5_0000 + i as u64,

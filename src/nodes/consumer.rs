@@ -1,0 +1,225 @@
+//! The consumer process: wakes on the measurements hop, feeds every measurement to the
+//! [`SessionTracker`] (Alg. 4 and the session rules are the library's), and for every
+//! completed window publishes the `#[repr(C)]` contract-3 sample on the
+//! simulation-parameters hop (history 1, so a simulator that joins late gets the latest)
+//! and then writes it as a JSON line (stdout or `--output FILE`, flushed per line).
+//!
+//! Every measurement taken is acknowledged (the processor's lossless credit). With
+//! `--exit-on-end-of-stream` (replay) it exits after the end of stream, once the output
+//! is flushed. Once a second it logs measurements in/dropped/rejected, windows out and
+//! the p50/p99 latency from capture to arrival.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use fitroom_consumer::{ConsumerConfig, SessionEvent, SessionTracker};
+use fitroom_shared_types::frame::monotonic_now_ns;
+use fitroom_shared_types::{FrameMeasurement, SimulationParameters};
+use fitroom_transport::cli::CommonArgs;
+use fitroom_transport::stats::{FieldNames, HopStats};
+use fitroom_transport::{
+    Flow, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole, SIMULATION_PARAMETERS,
+    Transport, Wakers,
+};
+
+/// Command-line arguments of `fitroom consumer`.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct ConsumerArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Appends the contract-3 JSON lines to this file instead of stdout.
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    /// Exits 0 at the first end of stream, after flushing the output.
+    #[arg(long)]
+    pub exit_on_end_of_stream: bool,
+}
+
+/// `fitroom consumer`: runs until SIGTERM/SIGINT (or the end of stream with
+/// `--exit-on-end-of-stream`).
+pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
+    let config: ConsumerConfig = args.common.section("consumer")?;
+    let tracker = SessionTracker::new(config).context("in [consumer]")?;
+    let ipc = args.common.ipc()?;
+    let output: Box<dyn Write> = match &args.output {
+        Some(path) => Box::new(
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .with_context(|| format!("cannot open --output {}", path.display()))?,
+        ),
+        None => Box::new(std::io::stdout()),
+    };
+    let transport = Transport::<Ipc>::open(&ipc, "fitroom-consumer")?;
+    run(&transport, args.exit_on_end_of_stream, tracker, output)
+}
+
+/// Runs the consumer loop, writing JSON lines to `output`.
+pub fn run<S: NodeService>(
+    transport: &Transport<S>,
+    exit_on_end_of_stream: bool,
+    mut tracker: SessionTracker,
+    mut output: Box<dyn Write>,
+) -> anyhow::Result<()> {
+    let ipc = transport.ipc();
+    let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
+    let parameters = transport.writer(SIMULATION_PARAMETERS, 0)?;
+    let mut wakers = Wakers::new();
+    let input = wakers.listen(
+        &measurements,
+        Some(Duration::from_millis(ipc.silence_warning_ms)),
+    );
+    let stats_key = wakers.every(Duration::from_millis(ipc.stats_interval_ms));
+    tracing::info!(
+        service = measurements.service_name(),
+        parameters = parameters.service_name(),
+        mode = if ipc.lossless { "lossless" } else { "live" },
+        "consumer started"
+    );
+    let mut stats = HopStats::new().context("cannot create the latency histogram")?;
+    let mut events: Vec<SessionEvent> = Vec::new();
+    let mut silent_logged = false;
+    let mut end_of_stream = false;
+    let mut simulators = 0;
+    wakers.run(|wake| {
+        if input.is_some_and(|k| wake.missed(k)) && !silent_logged {
+            tracing::warn!(
+                after_ms = ipc.silence_warning_ms,
+                "no measurements: the processor is silent"
+            );
+            silent_logged = true;
+        }
+        while !(end_of_stream && exit_on_end_of_stream) {
+            events.clear();
+            let taken = measurements.take(|(), m: &FrameMeasurement| {
+                let arrived_ns = monotonic_now_ns();
+                measurements.acknowledge(m.frame_id);
+                tracker.push_events(m, &mut events);
+                (
+                    m.frame_id,
+                    m.is_end_of_stream(),
+                    m.rejected != 0,
+                    arrived_ns,
+                    m.capture_monotonic_ns,
+                )
+            });
+            let (frame_id, eos, rejected, arrived_ns, capture_ns) = match taken {
+                Ok(Some(t)) => t,
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!("{e}");
+                    break;
+                }
+            };
+            silent_logged = false;
+            stats.on_taken(frame_id);
+            if eos {
+                end_of_stream = true;
+            } else {
+                if rejected {
+                    stats.on_rejected();
+                }
+                stats.on_latency_us(arrived_ns.saturating_sub(capture_ns) / 1000);
+            }
+            for event in &events {
+                handle_event(event, &parameters, &mut output, &mut stats)?;
+            }
+        }
+        if wake.fired(stats_key) {
+            log_stats(&mut stats, &tracker);
+            simulators = parameters.welcome_late_readers(simulators);
+        }
+        if end_of_stream && exit_on_end_of_stream {
+            tracing::info!("end of stream: exiting");
+            return Ok::<_, anyhow::Error>(Flow::Stop);
+        }
+        Ok(Flow::Continue)
+    })?;
+    output.flush().context("cannot flush the output")?;
+    log_stats(&mut stats, &tracker);
+    let s = tracker.stats();
+    tracing::info!(
+        frames_in = s.frames_in,
+        frames_used = s.frames_used,
+        frames_rejected = s.frames_rejected,
+        sessions_started = s.sessions_started,
+        windows_emitted = s.windows_emitted,
+        "consumer stopped"
+    );
+    Ok(())
+}
+
+fn log_stats(stats: &mut HopStats, tracker: &SessionTracker) {
+    const NAMES: FieldNames = FieldNames {
+        taken: "measurements_in",
+        written: "windows_out",
+        total_written: Some("total_windows"),
+    };
+    let fields = stats.take_report().fields(&NAMES);
+    let open_sessions = tracker.open_sessions();
+    tracing::info!("consumer {fields} open_sessions={open_sessions}");
+}
+
+fn handle_event<S: NodeService>(
+    event: &SessionEvent,
+    parameters_hop: &HopWriter<S, SimulationParameters, ()>,
+    output: &mut Box<dyn Write>,
+    stats: &mut HopStats,
+) -> anyhow::Result<()> {
+    match *event {
+        SessionEvent::Started {
+            session,
+            source_id,
+            subject,
+            timestamp_us,
+        } => {
+            tracing::info!(session, source_id, subject, timestamp_us, "session started");
+        }
+        SessionEvent::Ended {
+            session,
+            subject,
+            reason,
+            windows_emitted,
+            frames_discarded,
+            ..
+        } => {
+            tracing::info!(
+                session,
+                subject,
+                reason = reason.label(),
+                windows_emitted,
+                frames_discarded,
+                "session ended"
+            );
+        }
+        SessionEvent::Window {
+            window,
+            mut parameters,
+        } => {
+            parameters.emitted_monotonic_ns = monotonic_now_ns();
+            // The simulator first: a failing output file must not keep it waiting.
+            parameters_hop
+                .write(parameters, |_| Ok(Publish::Send))
+                .context("cannot publish the parameters")?;
+            let line = parameters.to_json_line();
+            writeln!(output, "{line}").context("cannot write a parameters line")?;
+            output.flush().context("cannot flush a parameters line")?;
+            stats.on_written();
+            tracing::info!(
+                session = parameters.session,
+                window,
+                subject = parameters.subject,
+                frames_used = parameters.frames_used,
+                latency_ms = parameters
+                    .emitted_monotonic_ns
+                    .saturating_sub(parameters.last_capture_monotonic_ns)
+                    / 1_000_000,
+                "parameters emitted"
+            );
+        }
+    }
+    Ok(())
+}

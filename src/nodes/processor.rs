@@ -1,0 +1,238 @@
+//! The processor process: wakes on the frames hop, reads each frame in place in shared
+//! memory, and lets [`FrameProcessor::process_frame`] write its measurement straight
+//! into a loaned measurements sample; the shell stamps only the receive and measure
+//! times.
+//!
+//! Every frame taken is acknowledged (the producer's lossless credit). In lossless mode
+//! the processor takes a frame only while the consumer has room for its measurement,
+//! waiting at most `ipc.lossless-timeout-ms`. Frame-id gaps are counted as frames dropped
+//! upstream. Once a second it logs frames in/out/dropped/rejected and the p50/p99 latency
+//! from capture to measurement.
+
+use std::time::Duration;
+
+use anyhow::Context;
+use bytemuck::Zeroable as _;
+use fitroom_processor::{FrameProcessor, ProcessorConfig};
+use fitroom_shared_types::frame::monotonic_now_ns;
+use fitroom_shared_types::services::IpcConfig;
+use fitroom_shared_types::{FrameHeader, FrameMeasurement};
+use fitroom_transport::cli::CommonArgs;
+use fitroom_transport::credit::{Admit, Credit};
+use fitroom_transport::stats::{FieldNames, HopStats};
+use fitroom_transport::{
+    FRAMES, Flow, HopReader, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole,
+    Transport, Wake, WakeKey, Wakers,
+};
+
+/// Command-line arguments of `fitroom processor`.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct ProcessorArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Exits (after forwarding it) at the first end of stream.
+    #[arg(long)]
+    pub exit_on_end_of_stream: bool,
+}
+
+/// `fitroom processor`: runs until SIGTERM/SIGINT (or the end of stream with
+/// `--exit-on-end-of-stream`).
+pub fn main(args: &ProcessorArgs) -> anyhow::Result<()> {
+    let config: ProcessorConfig = args.common.section("processor")?;
+    let processor = FrameProcessor::new(config).context("in [processor]")?;
+    let transport = Transport::<Ipc>::open(&args.common.ipc()?, "fitroom-processor")?;
+    run(&transport, args.exit_on_end_of_stream, processor).map(|_| ())
+}
+
+/// Runs the processor loop; returns the run's totals.
+pub fn run<S: NodeService>(
+    transport: &Transport<S>,
+    exit_on_end_of_stream: bool,
+    mut processor: FrameProcessor,
+) -> anyhow::Result<fitroom_transport::stats::Counts> {
+    let ipc = transport.ipc();
+    let frames = transport.reader(FRAMES, ReaderRole::Pipeline)?;
+    let measurements = transport.writer(MEASUREMENTS, 0)?;
+    let mut wakers = Wakers::new();
+    let frames_key = wakers.listen(&frames, Some(Duration::from_millis(ipc.silence_warning_ms)));
+    let stats_key = wakers.every(Duration::from_millis(ipc.stats_interval_ms));
+    let _acks = wakers.listen(&measurements, Some(ipc.lossless_timeout()));
+    tracing::info!(
+        service = frames.service_name(),
+        mode = if ipc.lossless { "lossless" } else { "live" },
+        "processor started"
+    );
+    let timeout_ns = u64::try_from(ipc.lossless_timeout().as_nanos()).unwrap_or(u64::MAX);
+    let mut node = ProcessorNode {
+        ipc,
+        frames: &frames,
+        measurements: &measurements,
+        processor: &mut processor,
+        credit: Credit::new(ipc.measurement_queue, timeout_ns, 1),
+        stats: HopStats::new().context("cannot create the latency histogram")?,
+        end_of_stream: false,
+        silent_logged: false,
+    };
+    wakers.run(|wake| {
+        node.step(wake, frames_key, stats_key)?;
+        Ok::<_, anyhow::Error>(if node.end_of_stream && exit_on_end_of_stream {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    })?;
+    if node.end_of_stream && exit_on_end_of_stream {
+        node.wait_for_final_ack()?;
+    }
+    node.log_stats(false);
+    tracing::info!("processor stopped");
+    Ok(node.stats.total())
+}
+
+struct ProcessorNode<'a, S: NodeService> {
+    ipc: &'a IpcConfig,
+    frames: &'a HopReader<S, [u16], FrameHeader>,
+    measurements: &'a HopWriter<S, FrameMeasurement, ()>,
+    processor: &'a mut FrameProcessor,
+    /// Lossless: the consumer's room for measurements.
+    credit: Credit,
+    stats: HopStats,
+    end_of_stream: bool,
+    silent_logged: bool,
+}
+
+impl<S: NodeService> ProcessorNode<'_, S> {
+    fn step(
+        &mut self,
+        wake: Wake,
+        frames_key: Option<WakeKey>,
+        stats_key: WakeKey,
+    ) -> anyhow::Result<()> {
+        self.measurements.drain_acks(|id| self.credit.on_ack(id));
+        if frames_key.is_some_and(|k| wake.missed(k)) && !self.silent_logged {
+            tracing::warn!(
+                after_ms = self.ipc.silence_warning_ms,
+                "no frames: the producer is silent"
+            );
+            self.silent_logged = true;
+        }
+        self.process_available()?;
+        if wake.fired(stats_key) {
+            let waiting = self.measurements.is_acknowledged()
+                && (self.measurements.readers() == 0 || !self.credit.has_room());
+            self.log_stats(waiting);
+        }
+        Ok(())
+    }
+
+    /// Takes every queued frame (lossless: while the consumer has room).
+    fn process_available(&mut self) -> anyhow::Result<()> {
+        let lossless = self.measurements.is_acknowledged();
+        loop {
+            let mut deliver = true;
+            if lossless {
+                // Nothing is measured before a consumer is there to take it.
+                if self.measurements.readers() == 0 {
+                    return Ok(());
+                }
+                match self.credit.admit(monotonic_now_ns()) {
+                    Admit::Send => {}
+                    Admit::Wait => return Ok(()),
+                    // The consumer made no room in time: this frame's result is dropped.
+                    Admit::Expired => deliver = false,
+                }
+            }
+            let frames = self.frames;
+            let measurements = self.measurements;
+            let processor = &mut *self.processor;
+            let taken = frames.take(|header, payload| {
+                let received_ns = monotonic_now_ns();
+                frames.acknowledge(header.frame_id);
+                let mut measured = FrameMeasurement::zeroed();
+                let publish = measurements.write(FrameMeasurement::zeroed(), |m| {
+                    m.received_monotonic_ns = received_ns;
+                    processor.process_frame(header, payload, m);
+                    m.measured_monotonic_ns = monotonic_now_ns();
+                    measured = *m;
+                    Ok(if deliver || m.is_end_of_stream() {
+                        Publish::Send
+                    } else {
+                        Publish::Discard
+                    })
+                });
+                publish.map(|p| (p, measured))
+            });
+            let (publish, m) = match taken {
+                Ok(Some(result)) => result?,
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    tracing::warn!("{e}");
+                    return Ok(());
+                }
+            };
+            self.account(publish, &m);
+        }
+    }
+
+    fn account(&mut self, publish: Publish, m: &FrameMeasurement) {
+        self.silent_logged = false;
+        self.stats.on_taken(m.frame_id);
+        if m.is_end_of_stream() {
+            self.end_of_stream = true;
+            tracing::info!(frame_id = m.frame_id, "end of stream");
+        }
+        match publish {
+            Publish::Discard => {
+                self.stats.on_dropped(1);
+                tracing::warn!(
+                    frame_id = m.frame_id,
+                    "the consumer made no room in time: measurement dropped"
+                );
+            }
+            Publish::Send => {
+                if self.measurements.is_acknowledged() {
+                    self.credit.on_sent(m.frame_id);
+                }
+                if !m.is_end_of_stream() {
+                    self.stats.on_written();
+                    if m.rejected != 0 {
+                        self.stats.on_rejected();
+                    }
+                    self.stats.on_latency_us(
+                        m.measured_monotonic_ns
+                            .saturating_sub(m.capture_monotonic_ns)
+                            / 1000,
+                    );
+                }
+            }
+        }
+    }
+
+    /// Waits (bounded) until the consumer took the end of stream, so exiting cannot take
+    /// it out of shared memory first.
+    fn wait_for_final_ack(&mut self) -> anyhow::Result<()> {
+        if self.credit.all_acknowledged() {
+            return Ok(());
+        }
+        let mut wakers = Wakers::new();
+        let Some(acks) = wakers.listen(self.measurements, Some(self.ipc.lossless_timeout())) else {
+            return Ok(());
+        };
+        wakers.run(|wake| {
+            self.measurements.drain_acks(|id| self.credit.on_ack(id));
+            let done = self.credit.all_acknowledged() || wake.missed(acks);
+            Ok::<_, anyhow::Error>(if done { Flow::Stop } else { Flow::Continue })
+        })?;
+        Ok(())
+    }
+
+    fn log_stats(&mut self, waiting_for_consumer: bool) {
+        const NAMES: FieldNames = FieldNames {
+            taken: "frames_in",
+            written: "out",
+            total_written: None,
+        };
+        let fields = self.stats.take_report().fields(&NAMES);
+        tracing::info!("processor {fields} waiting_for_consumer={waiting_for_consumer}");
+    }
+}

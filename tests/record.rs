@@ -1,0 +1,192 @@
+//! `fitroom record` end to end: it writes a contract-2 recording of the synthetic sensor
+//! that the reader accepts, whose truth agrees with the ANSUR row and the rendered
+//! silhouette, reproducibly to the byte, and it never overwrites a recording. (The
+//! reader's own validation is tested in `producer/tests/recording.rs`.)
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+
+use fitroom::record::{RecordArgs, Switch, run};
+use fitroom_producer::recording::RecordingReader;
+use fitroom_producer::source::FrameSource;
+use fitroom_shared_types::{FrameHeader, SensorPreset};
+use fitroom_world::anthropometry::{Sex, embedded_subject};
+use fitroom_world::body::Pose;
+
+/// Width, height, colour type and bit depth from a PNG's IHDR chunk.
+fn png_header(path: &Path) -> (u32, u32, u8, u8) {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(
+        &bytes[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is not a PNG",
+        path.display()
+    );
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let be = |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    (be(16), be(20), bytes[25], bytes[24])
+}
+
+fn args(out: &Path) -> RecordArgs {
+    RecordArgs {
+        out: out.to_owned(),
+        sex: Sex::Male,
+        row: 0,
+        pose: Pose::APose,
+        preset: SensorPreset::KinectV1,
+        distance_mm: 3000.0,
+        camera_height_mm: 1000.0,
+        frames: 4,
+        noise: Switch::On,
+        seed: 7,
+        preview: false,
+    }
+}
+
+fn files_of(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_owned()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().to_owned(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn recording_written_by_record_passes_the_reader_and_opens_in_image_tools() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("rec");
+    run(&RecordArgs {
+        preview: true,
+        ..args(&dir)
+    })
+    .unwrap();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    assert_eq!(reader.len(), 4);
+    let k = reader.intrinsics();
+    assert_eq!((k.width, k.height), (640, 480));
+    let mut header = FrameHeader::default();
+    let mut depth = vec![0u16; k.pixel_count()];
+    let mut labels = vec![0u8; k.pixel_count()];
+    let mut frames = 0;
+    while reader
+        .next_frame(&mut header, &mut depth, &mut labels)
+        .unwrap()
+    {
+        assert_eq!(header.subject, 1);
+        assert_eq!(header.depth_unit_mm, 1.0);
+        assert_eq!(header.timestamp_us, frames * 1_000_000 / 30);
+        frames += 1;
+    }
+    assert_eq!(frames, 4);
+
+    // The PNGs are 16-bit and 8-bit grayscale (colour type 0), the preview 8-bit RGB (2),
+    // all 640×480. (That image tools decode them as the reader does is tested with the
+    // writer in `producer/tests/recording.rs`, the preview in `fitroom_world::preview`.)
+    assert_eq!(png_header(&dir.join("depth/000000.png")), (640, 480, 0, 16));
+    assert_eq!(png_header(&dir.join("labels/000000.png")), (640, 480, 0, 8));
+    assert_eq!(png_header(&dir.join("preview.png")), (640, 480, 2, 8));
+}
+
+#[test]
+fn truth_agrees_with_the_ansur_row_and_the_rendered_silhouette() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("exact");
+    run(&RecordArgs {
+        noise: Switch::Off,
+        frames: 1,
+        ..args(&dir)
+    })
+    .unwrap();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    let truth = reader.truth().unwrap().unwrap();
+    let row = embedded_subject(Sex::Male, 0).unwrap();
+    assert_eq!(truth.stature_mm, row.stature_mm);
+    assert!((truth.shoulder_width_mm - row.biacromial_breadth_mm).abs() < 1e-3);
+    assert_eq!(truth.hip_height_mm, row.trochanterion_height_mm);
+
+    let k = reader.intrinsics();
+    let mut depth = vec![0u16; k.pixel_count()];
+    let mut labels = vec![0u8; k.pixel_count()];
+    let head = reader
+        .read_frame(0, &mut depth, &mut labels)
+        .unwrap()
+        .joints[0];
+    let top = labels.iter().position(|&l| l == 1).unwrap();
+    let (u, v) = (top % k.width as usize, top / k.width as usize);
+    // Back-project at the head's depth (its centre's plane holds the vertex): the pixel's
+    // own reading is the front of the skull, which the first row's ray cuts lower down.
+    let z = head.position_mm[2];
+    assert!(
+        depth[top] as f32 <= z,
+        "the top pixel sees the front of the head"
+    );
+    let [_, y, _] = k.point_in_camera(u as f32, v as f32, z);
+    let stature_seen = y + 1000.0;
+    let footprint = z / k.fy;
+    assert!(
+        (stature_seen - row.stature_mm).abs() <= footprint,
+        "top of head at {stature_seen} mm, stature {} mm, pixel {footprint} mm",
+        row.stature_mm
+    );
+}
+
+#[test]
+fn seeded_recordings_are_reproducible_to_the_byte() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
+    run(&args(&a)).unwrap();
+    run(&args(&b)).unwrap();
+    run(&RecordArgs {
+        seed: 8,
+        ..args(&c)
+    })
+    .unwrap();
+    let (fa, fb, fc) = (files_of(&a), files_of(&b), files_of(&c));
+    assert_eq!(fa.len(), 2 + 1 + 4 * 2);
+    assert!(fa == fb, "same seed, different bytes");
+    let depth_a = &fa
+        .iter()
+        .find(|(p, _)| p.ends_with("depth/000001.png"))
+        .unwrap()
+        .1;
+    let depth_c = &fc
+        .iter()
+        .find(|(p, _)| p.ends_with("depth/000001.png"))
+        .unwrap()
+        .1;
+    assert_ne!(depth_a, depth_c);
+}
+
+#[test]
+fn record_refuses_to_overwrite_a_recording() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("r");
+    run(&RecordArgs {
+        frames: 1,
+        ..args(&dir)
+    })
+    .unwrap();
+    let err = run(&RecordArgs {
+        frames: 1,
+        ..args(&dir)
+    })
+    .unwrap_err();
+    assert!(format!("{err:#}").contains("camera.json"), "{err:#}");
+}

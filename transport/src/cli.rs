@@ -1,0 +1,90 @@
+//! What every fitroom process shares on its command line, its logging and its exit code.
+
+use std::io::IsTerminal as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use fitroom_shared_types::config_file::read_section;
+use fitroom_shared_types::services::IpcConfig;
+
+/// Where a pipeline's services live: overrides of `[ipc]` (every command that starts or
+/// joins a pipeline takes them).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct IpcArgs {
+    /// Overrides `ipc.service-root`.
+    #[arg(long)]
+    pub service_root: Option<String>,
+    /// Overrides `ipc.iceoryx2-prefix`.
+    #[arg(long)]
+    pub iceoryx2_prefix: Option<String>,
+}
+
+impl IpcArgs {
+    /// `ipc` with these overrides applied, validated.
+    pub fn apply(&self, mut ipc: IpcConfig) -> anyhow::Result<IpcConfig> {
+        if let Some(root) = &self.service_root {
+            ipc.service_root.clone_from(root);
+        }
+        if let Some(prefix) = &self.iceoryx2_prefix {
+            ipc.iceoryx2_prefix.clone_from(prefix);
+        }
+        crate::validate_ipc(&ipc)?;
+        Ok(ipc)
+    }
+}
+
+/// The arguments every process takes (flattened into each process's own).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct CommonArgs {
+    /// Configuration file (TOML, see config/fitroom.example.toml); every key has a default.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub ipc: IpcArgs,
+    /// Lossless mode (replay): overrides `ipc.lossless`.
+    #[arg(long)]
+    pub lossless: bool,
+}
+
+impl CommonArgs {
+    /// The configuration file's `[ipc]` with the command line applied, validated.
+    pub fn ipc(&self) -> anyhow::Result<IpcConfig> {
+        let mut ipc: IpcConfig = read_section(self.config.as_deref(), "ipc")?;
+        ipc.lossless |= self.lossless;
+        let ipc = self.ipc.apply(ipc)?;
+        Ok(ipc)
+    }
+
+    /// The configuration file's section `name` (defaults where it is absent).
+    pub fn section<T: serde::de::DeserializeOwned + Default>(
+        &self,
+        name: &'static str,
+    ) -> anyhow::Result<T> {
+        Ok(read_section(self.config.as_deref(), name)?)
+    }
+}
+
+/// Logs with `tracing` to stderr, filtered by `RUST_LOG` (default `info`); colour only
+/// when stderr is a terminal; iceoryx2's own log limited to warnings.
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // A second initialisation (tests, the launcher) keeps the first subscriber.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .try_init();
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+}
+
+/// Logs the error chain once and turns the result into the process exit code.
+pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! What failed in the transport, with the hop, the service name and the iceoryx2 error.
+
+/// A transport operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// The `[ipc]` settings cannot be used.
+    #[error(transparent)]
+    Config(#[from] fitroom_shared_types::services::IpcConfigError),
+    /// iceoryx2 refused an operation on one hop.
+    #[error("{what} `{service}`: {cause}{hint}")]
+    Hop {
+        what: &'static str,
+        service: String,
+        cause: String,
+        /// What to change, where the error has a known cause ("" otherwise).
+        hint: String,
+    },
+    /// iceoryx2 refused an operation of the node or its WaitSet.
+    #[error("{what}: {cause}")]
+    Node { what: &'static str, cause: String },
+}
+
+impl TransportError {
+    pub(crate) fn hop(what: &'static str, service: &str, cause: impl std::fmt::Debug) -> Self {
+        let cause = format!("{cause:?}");
+        let hint = hint_for(&cause);
+        Self::Hop {
+            what,
+            service: service.to_owned(),
+            cause,
+            hint: hint.to_owned(),
+        }
+    }
+
+    pub(crate) fn node(what: &'static str, cause: impl std::fmt::Debug) -> Self {
+        Self::Node {
+            what,
+            cause: format!("{cause:?}"),
+        }
+    }
+}
+
+/// A sentence for the open errors whose cause is a setting that differs between the
+/// creator of a service and the one opening it.
+fn hint_for(cause: &str) -> &'static str {
+    match cause {
+        "IncompatibleOverflowBehavior" => {
+            " (the service was created with the other ipc.lossless; do all processes agree?)"
+        }
+        "IncompatibleTypes" => {
+            " (the service was created for another payload type or iceoryx2 version)"
+        }
+        "DoesNotSupportRequestedMinBufferSize" => {
+            " (the service was created with a smaller queue than this process asks for: ipc.frame-queue / ipc.measurement-queue differ, or another program created it first)"
+        }
+        "DoesNotSupportRequestedAmountOfSubscribers" => {
+            " (the service was created for fewer subscribers: ipc.max-subscribers differs, or another program created it first)"
+        }
+        "DoesNotSupportRequestedAmountOfPublishers" => {
+            " (the service was created for fewer publishers than this process asks for)"
+        }
+        "DoesNotSupportRequestedMinHistorySize" => {
+            " (the service was created without the history this process needs)"
+        }
+        "ExceedsMaxSupportedPublishers" => {
+            " (another writer is already publishing on this hop: is a second pipeline running on this service root?)"
+        }
+        "HangsInCreation" => {
+            " (a process died while creating this service; its remains must be removed)"
+        }
+        _ => "",
+    }
+}

@@ -1,0 +1,216 @@
+//! The pipeline's hops, each declared ONCE: both ends open a hop from this declaration,
+//! so a writer and its reader cannot ask for different settings.
+//!
+//! | hop | payload + user header | queue | overflow | history | acknowledged |
+//! |---|---|---|---|---|---|
+//! | frames | `[u16]` + [`FrameHeader`] | `ipc.frame-queue` | safe (live) / lossless | 0 | in lossless mode |
+//! | measurements | [`FrameMeasurement`] | `ipc.measurement-queue` | safe (live) / lossless | 0 | in lossless mode |
+//! | simulation-parameters | [`SimulationParameters`] | 4 | always safe | 1 (late joiners) | never |
+//!
+//! Every hop is paired with an event service (`<name>/ready`) that wakes its readers; an
+//! acknowledged hop also has `<name>/consumed` (`u64`: the last id its reader took) and
+//! `<name>/consumed/ready`, the writer's credit in lossless mode.
+
+use std::marker::PhantomData;
+
+use fitroom_shared_types::services::{IpcConfig, ServiceNames};
+use fitroom_shared_types::{FrameHeader, FrameMeasurement, SimulationParameters};
+
+/// How deep a hop's subscriber queue is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QueueDepth {
+    /// `ipc.frame-queue`.
+    FrameQueue,
+    /// `ipc.measurement-queue`.
+    MeasurementQueue,
+    /// A fixed depth.
+    Fixed(usize),
+}
+
+/// What a hop does when a reader's queue is full.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Overflow {
+    /// Live mode: the oldest sample is dropped (counted by the reader as a gap); lossless
+    /// mode (`ipc.lossless`): the writer waits, bounded by `ipc.lossless-timeout-ms`.
+    FollowsMode,
+    /// Always drop the oldest (the latest value is all a reader wants).
+    AlwaysSafe,
+}
+
+/// How a service's name is formed from the pipeline's [`ServiceNames`].
+pub type NameOf = fn(&ServiceNames) -> String;
+
+/// The settings of one hop, as data.
+#[derive(Clone, Copy, Debug)]
+pub struct HopDecl {
+    /// Short name for messages ("frames").
+    pub label: &'static str,
+    /// The data service's name under the service root.
+    pub service: NameOf,
+    /// The event service that wakes the readers.
+    pub ready: NameOf,
+    /// The acknowledgement services (data, event) of lossless mode; `None`: never
+    /// acknowledged.
+    pub consumed: Option<(NameOf, NameOf)>,
+    pub queue: QueueDepth,
+    pub overflow: Overflow,
+    /// Samples a late subscriber receives on joining.
+    pub history: usize,
+    /// Samples a reader may hold at once.
+    pub borrowed: usize,
+    /// Writers the service admits.
+    pub max_publishers: usize,
+    /// A slice payload whose length is chosen by the writer (frames).
+    pub dynamic_slice: bool,
+}
+
+/// The settings of one hop resolved against the `[ipc]` section.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HopSettings {
+    pub queue: usize,
+    pub safe_overflow: bool,
+    pub history: usize,
+    pub borrowed: usize,
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    /// Lossless and acknowledged: the writer sends only on credit.
+    pub acknowledged: bool,
+}
+
+impl HopDecl {
+    /// This hop's settings under `ipc`.
+    #[must_use]
+    pub fn settings(&self, ipc: &IpcConfig) -> HopSettings {
+        let queue = match self.queue {
+            QueueDepth::FrameQueue => ipc.frame_queue,
+            QueueDepth::MeasurementQueue => ipc.measurement_queue,
+            QueueDepth::Fixed(n) => n,
+        };
+        let safe_overflow = match self.overflow {
+            Overflow::FollowsMode => !ipc.lossless,
+            Overflow::AlwaysSafe => true,
+        };
+        HopSettings {
+            queue,
+            safe_overflow,
+            history: self.history,
+            borrowed: self.borrowed,
+            max_publishers: self.max_publishers,
+            max_subscribers: ipc.max_subscribers,
+            acknowledged: ipc.lossless && self.consumed.is_some(),
+        }
+    }
+}
+
+/// A hop declaration with its payload type `P` and user header `H`.
+#[derive(Debug)]
+pub struct Hop<P: ?Sized, H> {
+    pub decl: HopDecl,
+    types: PhantomData<fn(&P, &H)>,
+}
+
+impl<P: ?Sized, H> Clone for Hop<P, H> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<P: ?Sized, H> Copy for Hop<P, H> {}
+
+/// Depth frames, producer → processor: `[u16]` (depth then packed labels) with a
+/// [`FrameHeader`]; the writer loans and fills the slice in place.
+pub const FRAMES: Hop<[u16], FrameHeader> = Hop {
+    decl: HopDecl {
+        label: "frames",
+        service: ServiceNames::frames,
+        ready: ServiceNames::frames_event,
+        consumed: Some((
+            ServiceNames::frames_consumed,
+            ServiceNames::frames_consumed_event,
+        )),
+        queue: QueueDepth::FrameQueue,
+        overflow: Overflow::FollowsMode,
+        history: 0,
+        borrowed: 2,
+        max_publishers: 2,
+        dynamic_slice: true,
+    },
+    types: PhantomData,
+};
+
+/// Per-frame measurements, processor → consumer.
+pub const MEASUREMENTS: Hop<FrameMeasurement, ()> = Hop {
+    decl: HopDecl {
+        label: "measurements",
+        service: ServiceNames::measurements,
+        ready: ServiceNames::measurements_event,
+        consumed: Some((
+            ServiceNames::measurements_consumed,
+            ServiceNames::measurements_consumed_event,
+        )),
+        queue: QueueDepth::MeasurementQueue,
+        overflow: Overflow::FollowsMode,
+        history: 0,
+        borrowed: 2,
+        max_publishers: 2,
+        dynamic_slice: false,
+    },
+    types: PhantomData,
+};
+
+/// Contract 3, consumer → simulators: the latest window is kept for a simulator that
+/// joins late.
+pub const SIMULATION_PARAMETERS: Hop<SimulationParameters, ()> = Hop {
+    decl: HopDecl {
+        label: "simulation-parameters",
+        service: ServiceNames::simulation_parameters,
+        ready: ServiceNames::simulation_parameters_event,
+        consumed: None,
+        queue: QueueDepth::Fixed(4),
+        overflow: Overflow::AlwaysSafe,
+        history: 1,
+        borrowed: 2,
+        max_publishers: 2,
+        dynamic_slice: false,
+    },
+    types: PhantomData,
+};
+
+/// The acknowledgement channel's own settings (one `u64`, the latest id, always safe).
+pub(crate) const ACK_QUEUE: usize = 1;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn live_hops_overflow_safely_and_lossless_ones_are_acknowledged() {
+        let live = IpcConfig::default();
+        let lossless = IpcConfig {
+            lossless: true,
+            ..IpcConfig::default()
+        };
+        assert!(FRAMES.decl.settings(&live).safe_overflow);
+        assert!(!FRAMES.decl.settings(&live).acknowledged);
+        assert!(!FRAMES.decl.settings(&lossless).safe_overflow);
+        assert!(FRAMES.decl.settings(&lossless).acknowledged);
+        assert_eq!(FRAMES.decl.settings(&live).queue, live.frame_queue);
+        assert_eq!(
+            MEASUREMENTS.decl.settings(&live).queue,
+            live.measurement_queue
+        );
+        // The simulators' hop never waits for a simulator.
+        let p = SIMULATION_PARAMETERS.decl.settings(&lossless);
+        assert!(p.safe_overflow && !p.acknowledged && p.history == 1);
+    }
+
+    #[test]
+    fn hop_names_hang_off_the_service_root() {
+        let names = ServiceNames::new("kiosk-7");
+        assert_eq!((FRAMES.decl.service)(&names), "kiosk-7/frames");
+        assert_eq!((FRAMES.decl.ready)(&names), "kiosk-7/frames/ready");
+        assert_eq!(
+            (SIMULATION_PARAMETERS.decl.service)(&names),
+            "kiosk-7/simulation-parameters"
+        );
+    }
+}

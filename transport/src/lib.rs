@@ -1,0 +1,72 @@
+//! fitroom's transport: the ONE place that opens iceoryx2 nodes, services and ports.
+//!
+//! The three processes (and the load test's taps) see only what this crate offers:
+//!
+//! - [`hops`]: each hop of the pipeline (frames, measurements, simulation parameters)
+//!   declared once, as data — payload and user header types, queue depth, overflow,
+//!   history, publisher and subscriber limits, the acknowledgement channel of lossless
+//!   mode. Both ends open a hop from the same declaration, so they cannot disagree.
+//! - [`Transport`]: a process's node (prefix, dead-node cleanup) and the writers and
+//!   readers it opens from those declarations.
+//! - [`HopWriter`] / [`HopReader`]: the data service bundled with its wake-up event and,
+//!   in lossless mode, the acknowledgement channel (iceoryx2's `CustomPublisher` pattern).
+//! - [`credit`]: lossless credit, bounded waits and the final acknowledgement, as pure
+//!   logic over a caller-supplied clock (unit-tested without processes).
+//! - [`stats`]: per-hop counters, frame-id gaps and the latency histogram.
+//! - [`event_loop`]: the WaitSet loop every node runs: listeners, deadlines, intervals;
+//!   only SIGTERM/SIGINT end it, any other interrupting signal is waited through.
+//! - [`cli`]: the arguments every process shares, logging set-up and exit codes.
+//!
+//! Everything is generic over the iceoryx2 service type: processes use [`Ipc`], the
+//! in-process tests of the node loops use [`Local`].
+
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
+pub mod cli;
+pub mod credit;
+mod error;
+pub mod event_loop;
+pub mod hops;
+mod node;
+mod ports;
+pub mod stats;
+
+pub use error::TransportError;
+pub use event_loop::{Ended, Flow, Wake, WakeKey, Wakers};
+pub use hops::{FRAMES, Hop, HopDecl, MEASUREMENTS, SIMULATION_PARAMETERS};
+pub use node::{
+    DeadNodeCleanup, Transport, iceoryx2_config, remove_dead_nodes, remove_prefix_management_file,
+    validate_ipc,
+};
+pub use ports::{Attachable, HopHeader, HopPayload, HopReader, HopWriter, Publish, ReaderRole};
+
+/// The iceoryx2 service types a node can run on.
+pub use iceoryx2::service::Service;
+
+/// A service type whose listeners a WaitSet can wait on (both of fitroom's are).
+pub trait NodeService: Service {
+    #[doc(hidden)]
+    fn multiplexed(listener: &iceoryx2::port::listener::Listener<Self>) -> &(dyn Multiplexed + '_);
+}
+
+#[doc(hidden)]
+pub trait Multiplexed: iceoryx2::prelude::SynchronousMultiplexing + std::fmt::Debug {}
+impl<T: iceoryx2::prelude::SynchronousMultiplexing + std::fmt::Debug> Multiplexed for T {}
+
+impl NodeService for Ipc {
+    fn multiplexed(listener: &iceoryx2::port::listener::Listener<Self>) -> &(dyn Multiplexed + '_) {
+        listener
+    }
+}
+
+impl NodeService for Local {
+    fn multiplexed(listener: &iceoryx2::port::listener::Listener<Self>) -> &(dyn Multiplexed + '_) {
+        listener
+    }
+}
+
+/// Inter-process shared memory: what the kiosk's processes use.
+pub type Ipc = iceoryx2::service::ipc::Service;
+
+/// Process-local memory: the in-process tests of the node loops.
+pub type Local = iceoryx2::service::local::Service;

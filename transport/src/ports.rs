@@ -1,0 +1,540 @@
+//! The two ends of a hop. A [`HopWriter`] bundles the publisher with the notifier that
+//! wakes the readers and, when the hop is acknowledged (lossless mode), the subscriber
+//! and listener of the readers' acknowledgements. A [`HopReader`] bundles the subscriber
+//! with its listener and, when acknowledged, the acknowledgement publisher and notifier.
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use fitroom_shared_types::services::{IpcConfig, ServiceNames};
+use iceoryx2::node::Node;
+use iceoryx2::port::ReceiveError;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::{
+    AllocationStrategy, BackpressureStrategy, IceoryxSend, ServiceName, ZeroCopySend,
+};
+use iceoryx2::service::builder::publish_subscribe::{
+    Builder as PubSubBuilder, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+
+use crate::Service;
+use crate::error::TransportError;
+use crate::hops::{ACK_QUEUE, Hop, HopDecl, HopSettings};
+
+/// A user header type a hop can carry.
+pub trait HopHeader: Debug + ZeroCopySend + Copy + 'static {}
+impl<T: Debug + ZeroCopySend + Copy + 'static> HopHeader for T {}
+
+/// A payload type a hop can carry: a fixed-size `#[repr(C)]` value, or the frames'
+/// `[u16]` slice. iceoryx2 opens the two kinds through different builder methods; this
+/// trait is where that difference lives.
+pub trait HopPayload: Debug + IceoryxSend + 'static {
+    #[doc(hidden)]
+    fn open_or_create<S: Service, H: HopHeader>(
+        builder: PubSubBuilder<Self, H, S>,
+    ) -> Result<PortFactory<S, Self, H>, PublishSubscribeOpenOrCreateError>;
+    #[doc(hidden)]
+    fn open_existing<S: Service, H: HopHeader>(
+        builder: PubSubBuilder<Self, H, S>,
+    ) -> Result<PortFactory<S, Self, H>, PublishSubscribeOpenError>;
+    #[doc(hidden)]
+    fn receive<S: Service, H: HopHeader, R>(
+        subscriber: &Subscriber<S, Self, H>,
+        read: impl FnOnce(&H, &Self) -> R,
+    ) -> Result<Option<R>, ReceiveError>;
+    #[doc(hidden)]
+    fn publisher<S: Service, H: HopHeader>(
+        factory: &PortFactory<S, Self, H>,
+        settings: &HopSettings,
+        bounded_wait: Option<Duration>,
+        initial_len: usize,
+    ) -> Result<Publisher<S, Self, H>, PublisherCreateError>;
+}
+
+/// A writer that waits for a full reader gives up after `timeout` (the lossless-mode
+/// trap of upstream iceoryx2 #314: one stuck reader must not freeze the writer).
+fn bounded(timeout: Duration) -> impl Fn(&BackpressureInfo) -> BackpressureAction + 'static {
+    move |info: &BackpressureInfo| {
+        if info.elapsed_time < timeout {
+            BackpressureAction::Retry
+        } else {
+            BackpressureAction::DiscardData
+        }
+    }
+}
+
+/// iceoryx2 implements these three identically for both payload kinds, but in two
+/// separate `impl` blocks, so they are spelled once here and expanded in both.
+macro_rules! same_for_both_payload_kinds {
+    () => {
+        fn open_or_create<S: Service, H: HopHeader>(
+            builder: PubSubBuilder<Self, H, S>,
+        ) -> Result<PortFactory<S, Self, H>, PublishSubscribeOpenOrCreateError> {
+            builder.open_or_create()
+        }
+        fn open_existing<S: Service, H: HopHeader>(
+            builder: PubSubBuilder<Self, H, S>,
+        ) -> Result<PortFactory<S, Self, H>, PublishSubscribeOpenError> {
+            builder.open()
+        }
+        fn receive<S: Service, H: HopHeader, R>(
+            subscriber: &Subscriber<S, Self, H>,
+            read: impl FnOnce(&H, &Self) -> R,
+        ) -> Result<Option<R>, ReceiveError> {
+            Ok(subscriber
+                .receive()?
+                .map(|sample| read(sample.user_header(), sample.payload())))
+        }
+    };
+}
+
+impl<T: Debug + ZeroCopySend + 'static> HopPayload for T {
+    same_for_both_payload_kinds!();
+    fn publisher<S: Service, H: HopHeader>(
+        factory: &PortFactory<S, Self, H>,
+        _settings: &HopSettings,
+        bounded_wait: Option<Duration>,
+        _initial_len: usize,
+    ) -> Result<Publisher<S, Self, H>, PublisherCreateError> {
+        let builder = factory.publisher_builder();
+        match bounded_wait {
+            Some(timeout) => builder
+                .max_loaned_samples(1)
+                .backpressure_strategy(BackpressureStrategy::DiscardData)
+                .set_backpressure_handler(bounded(timeout))
+                .create(),
+            None => builder.create(),
+        }
+    }
+}
+
+impl<T: Debug + ZeroCopySend + 'static> HopPayload for [T] {
+    same_for_both_payload_kinds!();
+    fn publisher<S: Service, H: HopHeader>(
+        factory: &PortFactory<S, Self, H>,
+        _settings: &HopSettings,
+        bounded_wait: Option<Duration>,
+        initial_len: usize,
+    ) -> Result<Publisher<S, Self, H>, PublisherCreateError> {
+        // PowerOfTwo: a larger sensor resolution grows the segment instead of failing.
+        let builder = factory
+            .publisher_builder()
+            .initial_max_slice_len(initial_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo);
+        match bounded_wait {
+            Some(timeout) => builder
+                .max_loaned_samples(1)
+                .backpressure_strategy(BackpressureStrategy::DiscardData)
+                .set_backpressure_handler(bounded(timeout))
+                .create(),
+            None => builder.create(),
+        }
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|e| TransportError::hop("invalid service name", name, e))
+}
+
+/// The hop's data service with its declared settings: written once, used by both ends.
+fn data_service<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
+    node: &Node<S>,
+    name: &str,
+    settings: &HopSettings,
+    create: bool,
+) -> Result<PortFactory<S, P, H>, TransportError> {
+    let builder = node
+        .service_builder(&service_name(name)?)
+        .publish_subscribe::<P>()
+        .user_header::<H>()
+        .enable_safe_overflow(settings.safe_overflow)
+        .subscriber_max_buffer_size(settings.queue)
+        .subscriber_max_borrowed_samples(settings.borrowed)
+        .history_size(settings.history)
+        .max_subscribers(settings.max_subscribers)
+        .max_publishers(settings.max_publishers);
+    if create {
+        P::open_or_create(builder).map_err(|e| TransportError::hop("cannot open", name, e))
+    } else {
+        P::open_existing(builder).map_err(|e| TransportError::hop("cannot open", name, e))
+    }
+}
+
+/// The acknowledgement channel's data service: one `u64`, the latest id taken.
+fn ack_service<S: Service>(
+    node: &Node<S>,
+    name: &str,
+) -> Result<PortFactory<S, u64, ()>, TransportError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<u64>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(ACK_QUEUE)
+        .history_size(0)
+        .open_or_create()
+        .map_err(|e| TransportError::hop("cannot open", name, e))
+}
+
+fn event_service<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    create: bool,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, TransportError> {
+    let builder = node.service_builder(&service_name(name)?).event();
+    let result = if create {
+        builder.open_or_create().map_err(|e| format!("{e:?}"))
+    } else {
+        builder.open().map_err(|e| format!("{e:?}"))
+    };
+    result.map_err(|e| TransportError::hop("cannot open the event service", name, e))
+}
+
+fn notifier<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    create: bool,
+) -> Result<Notifier<S>, TransportError> {
+    event_service(node, name, create)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| TransportError::hop("cannot create a notifier on", name, e))
+}
+
+fn listener<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    create: bool,
+) -> Result<Listener<S>, TransportError> {
+    event_service(node, name, create)?
+        .listener_builder()
+        .create()
+        .map_err(|e| TransportError::hop("cannot create a listener on", name, e))
+}
+
+/// Anything the event loop can wait on.
+pub trait Attachable<S: Service> {
+    #[doc(hidden)]
+    fn wake_listener(&self) -> Option<&Listener<S>>;
+}
+
+/// Drains a listener's pending notifications (the data is read separately).
+pub(crate) fn drain_notifications<S: Service>(listener: &Listener<S>) {
+    let _ = listener.try_wait(|_| {});
+}
+
+/// Whether and how the writer sends a sample it filled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Publish {
+    /// Send it and wake the readers.
+    Send,
+    /// Give the loan back unsent.
+    Discard,
+}
+
+/// The writing end of a hop.
+pub struct HopWriter<S: Service, P: HopPayload + ?Sized, H: HopHeader> {
+    decl: HopDecl,
+    service_name: String,
+    factory: PortFactory<S, P, H>,
+    publisher: Publisher<S, P, H>,
+    notifier: Notifier<S>,
+    /// Acknowledged hops (lossless mode): the readers' acknowledgements.
+    acks: Option<(Subscriber<S, u64, ()>, Listener<S>)>,
+}
+
+impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> Debug for HopWriter<S, P, H> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HopWriter")
+            .field("service", &self.service_name)
+            .field("acknowledged", &self.acks.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopWriter<S, P, H> {
+    pub(crate) fn open(
+        node: &Node<S>,
+        names: &ServiceNames,
+        ipc: &IpcConfig,
+        hop: Hop<P, H>,
+        initial_len: usize,
+    ) -> Result<Self, TransportError> {
+        let decl = hop.decl;
+        let settings = decl.settings(ipc);
+        let service_name = (decl.service)(names);
+        let factory = data_service::<S, P, H>(node, &service_name, &settings, true)?;
+        let bounded_wait = (!settings.safe_overflow).then(|| ipc.lossless_timeout());
+        let publisher = P::publisher(&factory, &settings, bounded_wait, initial_len)
+            .map_err(|e| TransportError::hop("cannot create the writer of", &service_name, e))?;
+        let notifier = notifier(node, &(decl.ready)(names), true)?;
+        let acks = match decl.consumed {
+            Some((data, ready)) if settings.acknowledged => {
+                let name = data(names);
+                let subscriber = ack_service(node, &name)?
+                    .subscriber_builder()
+                    .buffer_size(ACK_QUEUE)
+                    .create()
+                    .map_err(|e| TransportError::hop("cannot subscribe to", &name, e))?;
+                Some((subscriber, listener(node, &ready(names), true)?))
+            }
+            _ => None,
+        };
+        Ok(Self {
+            decl,
+            service_name,
+            factory,
+            publisher,
+            notifier,
+            acks,
+        })
+    }
+
+    /// The data service's name.
+    #[must_use]
+    pub fn service_name(&self) -> &str {
+        &self.service_name
+    }
+
+    /// Readers subscribed to the hop now (the pipeline's own and any taps).
+    #[must_use]
+    pub fn readers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+
+    /// Whether this writer sends only on its reader's credit (lossless mode).
+    #[must_use]
+    pub fn is_acknowledged(&self) -> bool {
+        self.acks.is_some()
+    }
+
+    /// Wakes the readers (a failure is logged: the readers still find the sample on their
+    /// next wake-up).
+    pub fn notify(&self) {
+        if let Err(e) = self.notifier.notify() {
+            tracing::warn!("cannot wake the readers of {}: {e:?}", self.service_name);
+        }
+    }
+
+    /// Calls `on_ack` with every acknowledgement received since the last call.
+    pub fn drain_acks(&self, mut on_ack: impl FnMut(u64)) {
+        let Some((subscriber, listener)) = &self.acks else {
+            return;
+        };
+        drain_notifications(listener);
+        loop {
+            match subscriber.receive() {
+                Ok(Some(sample)) => on_ack(*sample.payload()),
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!(
+                        "cannot receive the acknowledgements of {}: {e:?}",
+                        self.decl.label
+                    );
+                    break;
+                }
+            }
+        }
+    }
+
+    /// A reader that subscribed since the last call gets the history (delivered when the
+    /// publisher updates its connections) and a wake-up to read it. `known` is the number
+    /// of readers at the last call; returns the number now.
+    pub fn welcome_late_readers(&self, known: usize) -> usize {
+        if let Err(e) = self.publisher.update_connections() {
+            tracing::warn!(
+                "cannot update the connections of {}: {e:?}",
+                self.service_name
+            );
+        }
+        let now = self.readers();
+        if now > known {
+            self.notify();
+        }
+        now
+    }
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static, H: HopHeader> HopWriter<S, [T], H> {
+    /// Loans a slice of `len` elements in shared memory, lets `fill` write the payload
+    /// and the header in place, and sends it (waking the readers) when `fill` says so.
+    pub fn write_slice(
+        &self,
+        len: usize,
+        header: H,
+        fill: impl FnOnce(&mut H, &mut [T]) -> anyhow::Result<Publish>,
+    ) -> anyhow::Result<Publish>
+    where
+        T: Default,
+        H: Default,
+    {
+        let mut sample = self
+            .publisher
+            .loan_slice(len)
+            .map_err(|e| TransportError::hop("cannot loan a sample of", &self.service_name, e))?;
+        let mut h = header;
+        let publish = fill(&mut h, sample.payload_mut())?;
+        if publish == Publish::Discard {
+            return Ok(publish);
+        }
+        *sample.user_header_mut() = h;
+        sample
+            .send()
+            .map_err(|e| TransportError::hop("cannot send on", &self.service_name, e))?;
+        self.notify();
+        Ok(Publish::Send)
+    }
+}
+
+impl<S: Service, P: Debug + ZeroCopySend + 'static> HopWriter<S, P, ()> {
+    /// Loans a sample initialised to `init`, lets `fill` complete it in place, and sends
+    /// it (waking the readers) when `fill` says so.
+    pub fn write(
+        &self,
+        init: P,
+        fill: impl FnOnce(&mut P) -> anyhow::Result<Publish>,
+    ) -> anyhow::Result<Publish> {
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| TransportError::hop("cannot loan a sample of", &self.service_name, e))?
+            .write_payload(init);
+        let publish = fill(sample.payload_mut())?;
+        if publish == Publish::Discard {
+            return Ok(publish);
+        }
+        sample
+            .send()
+            .map_err(|e| TransportError::hop("cannot send on", &self.service_name, e))?;
+        self.notify();
+        Ok(Publish::Send)
+    }
+}
+
+impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> Attachable<S> for HopWriter<S, P, H> {
+    fn wake_listener(&self) -> Option<&Listener<S>> {
+        self.acks.as_ref().map(|(_, l)| l)
+    }
+}
+
+/// Which reader of a hop this is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReaderRole {
+    /// The pipeline's own reader: creates the hop if it does not exist yet, and
+    /// acknowledges what it takes in lossless mode.
+    Pipeline,
+    /// An observer (the load test): opens only what exists, never acknowledges, so the
+    /// pipeline's own settings and credit stand.
+    Tap,
+}
+
+/// The reading end of a hop.
+pub struct HopReader<S: Service, P: HopPayload + ?Sized, H: HopHeader> {
+    decl: HopDecl,
+    service_name: String,
+    subscriber: Subscriber<S, P, H>,
+    listener: Listener<S>,
+    /// Acknowledged hops (lossless mode): the acknowledgement publisher and notifier.
+    acks: Option<(Publisher<S, u64, ()>, Notifier<S>)>,
+}
+
+impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> Debug for HopReader<S, P, H> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HopReader")
+            .field("service", &self.service_name)
+            .field("acknowledges", &self.acks.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopReader<S, P, H> {
+    pub(crate) fn open(
+        node: &Node<S>,
+        names: &ServiceNames,
+        ipc: &IpcConfig,
+        hop: Hop<P, H>,
+        role: ReaderRole,
+    ) -> Result<Self, TransportError> {
+        let decl = hop.decl;
+        let settings = decl.settings(ipc);
+        let create = role == ReaderRole::Pipeline;
+        let service_name = (decl.service)(names);
+        let factory = data_service::<S, P, H>(node, &service_name, &settings, create)?;
+        // A reader that joins late asks for the hop's history (the latest parameters).
+        let subscriber = factory
+            .subscriber_builder()
+            .buffer_size(settings.queue)
+            .history_request(settings.history)
+            .create()
+            .map_err(|e| TransportError::hop("cannot subscribe to", &service_name, e))?;
+        let listener = listener(node, &(decl.ready)(names), create)?;
+        let acks = match decl.consumed {
+            Some((data, ready)) if settings.acknowledged && create => {
+                let name = data(names);
+                let publisher = ack_service(node, &name)?
+                    .publisher_builder()
+                    .create()
+                    .map_err(|e| TransportError::hop("cannot create the writer of", &name, e))?;
+                Some((publisher, notifier(node, &ready(names), true)?))
+            }
+            _ => None,
+        };
+        let reader = Self {
+            decl,
+            service_name,
+            subscriber,
+            listener,
+            acks,
+        };
+        // A lossless writer that waits for its reader learns that one is here.
+        reader.wake_writer();
+        Ok(reader)
+    }
+
+    /// The data service's name.
+    #[must_use]
+    pub fn service_name(&self) -> &str {
+        &self.service_name
+    }
+
+    /// Takes the oldest queued sample and hands its header and payload, in place in
+    /// shared memory, to `read`; the sample goes back to the writer when `read` returns.
+    /// `Ok(None)`: nothing is queued.
+    pub fn take<R>(&self, read: impl FnOnce(&H, &P) -> R) -> Result<Option<R>, TransportError> {
+        P::receive(&self.subscriber, read)
+            .map_err(|e| TransportError::hop("cannot receive from", &self.service_name, e))
+    }
+
+    /// Lossless mode: tells the writer that the sample `id` was taken (its credit). A
+    /// no-op for a live hop or a tap.
+    pub fn acknowledge(&self, id: u64) {
+        let Some((publisher, notifier)) = &self.acks else {
+            return;
+        };
+        if let Err(e) = publisher.send_copy(id) {
+            tracing::warn!("cannot acknowledge {} {id}: {e:?}", self.decl.label);
+        }
+        if let Err(e) = notifier.notify() {
+            tracing::warn!("cannot wake the writer of {}: {e:?}", self.decl.label);
+        }
+    }
+
+    fn wake_writer(&self) {
+        if let Some((_, notifier)) = &self.acks
+            && let Err(e) = notifier.notify()
+        {
+            tracing::warn!("cannot wake the writer of {}: {e:?}", self.decl.label);
+        }
+    }
+}
+
+impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> Attachable<S> for HopReader<S, P, H> {
+    fn wake_listener(&self) -> Option<&Listener<S>> {
+        Some(&self.listener)
+    }
+}

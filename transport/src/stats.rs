@@ -1,0 +1,177 @@
+//! Per-hop statistics: what a reader took, the frame-id gaps (samples the writer sent but
+//! this reader never saw, i.e. live-mode overflow upstream), rejections, what it wrote
+//! on, and a latency histogram, per interval and in total.
+
+use hdrhistogram::Histogram;
+
+/// Counters of one interval or of the whole run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counts {
+    pub taken: u64,
+    pub dropped: u64,
+    pub rejected: u64,
+    pub written: u64,
+}
+
+/// One interval's report.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Report {
+    pub interval: Counts,
+    pub total: Counts,
+    pub p50_us: u64,
+    pub p99_us: u64,
+}
+
+/// What a node calls its counters in its statistics line.
+#[derive(Clone, Copy, Debug)]
+pub struct FieldNames {
+    pub taken: &'static str,
+    pub written: &'static str,
+    /// The total of `written`, where the node reports it.
+    pub total_written: Option<&'static str>,
+}
+
+impl Report {
+    /// The statistics line's `key=value` fields, in the names the node gives them:
+    /// taken, written, dropped, rejected, p50_us, p99_us, total_in, total_dropped and
+    /// the total written.
+    #[must_use]
+    pub fn fields(&self, names: &FieldNames) -> String {
+        let mut line = format!(
+            "{}={} {}={} dropped={} rejected={} p50_us={} p99_us={} total_in={} total_dropped={}",
+            names.taken,
+            self.interval.taken,
+            names.written,
+            self.interval.written,
+            self.interval.dropped,
+            self.interval.rejected,
+            self.p50_us,
+            self.p99_us,
+            self.total.taken,
+            self.total.dropped
+        );
+        if let Some(total) = names.total_written {
+            line.push_str(&format!(" {total}={}", self.total.written));
+        }
+        line
+    }
+}
+
+/// A reader's statistics.
+#[derive(Debug)]
+pub struct HopStats {
+    interval: Counts,
+    total: Counts,
+    expected_id: Option<u64>,
+    latency_us: Histogram<u64>,
+}
+
+impl HopStats {
+    /// Latencies from 1 µs to 60 s, 3 significant digits.
+    ///
+    /// # Errors
+    /// Only if hdrhistogram rejects these bounds.
+    pub fn new() -> Result<Self, hdrhistogram::CreationError> {
+        Ok(Self {
+            interval: Counts::default(),
+            total: Counts::default(),
+            expected_id: None,
+            latency_us: Histogram::new_with_bounds(1, 60_000_000, 3)?,
+        })
+    }
+
+    /// A sample `id` was taken; returns the ids skipped since the previous one. A writer
+    /// that restarted counts from 0 again: the count follows it.
+    pub fn on_taken(&mut self, id: u64) -> u64 {
+        let gap = match self.expected_id {
+            Some(expected) if id > expected => id - expected,
+            _ => 0,
+        };
+        self.expected_id = Some(id.saturating_add(1));
+        self.interval.taken += 1;
+        self.total.taken += 1;
+        self.interval.dropped += gap;
+        self.total.dropped += gap;
+        gap
+    }
+
+    /// `n` samples were dropped here (not delivered on).
+    pub fn on_dropped(&mut self, n: u64) {
+        self.interval.dropped += n;
+        self.total.dropped += n;
+    }
+
+    pub fn on_rejected(&mut self) {
+        self.interval.rejected += 1;
+        self.total.rejected += 1;
+    }
+
+    pub fn on_written(&mut self) {
+        self.interval.written += 1;
+        self.total.written += 1;
+    }
+
+    /// Records one latency (µs; 0 counts as 1).
+    pub fn on_latency_us(&mut self, us: u64) {
+        let _ = self.latency_us.record(us.max(1));
+    }
+
+    #[must_use]
+    pub fn total(&self) -> Counts {
+        self.total
+    }
+
+    /// The interval's report; starts a new interval.
+    pub fn take_report(&mut self) -> Report {
+        let (p50_us, p99_us) = if self.latency_us.is_empty() {
+            (0, 0)
+        } else {
+            (
+                self.latency_us.value_at_quantile(0.5),
+                self.latency_us.value_at_quantile(0.99),
+            )
+        };
+        let report = Report {
+            interval: self.interval,
+            total: self.total,
+            p50_us,
+            p99_us,
+        };
+        self.interval = Counts::default();
+        self.latency_us.reset();
+        report
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaps_count_as_drops_and_a_restarted_writer_is_followed() {
+        let mut s = HopStats::new().unwrap();
+        assert_eq!(s.on_taken(0), 0);
+        assert_eq!(s.on_taken(3), 2);
+        assert_eq!(s.on_taken(0), 0); // restarted writer
+        assert_eq!(s.on_taken(1), 0);
+        s.on_latency_us(0);
+        s.on_latency_us(100);
+        let r = s.take_report();
+        assert_eq!(r.interval.taken, 4);
+        assert_eq!(r.interval.dropped, 2);
+        assert_eq!(r.p50_us, 1);
+        assert!(r.p99_us >= 100);
+        assert_eq!(s.take_report().interval, Counts::default());
+        assert_eq!(s.total().dropped, 2);
+        let names = FieldNames {
+            taken: "frames_in",
+            written: "out",
+            total_written: Some("total_out"),
+        };
+        assert_eq!(
+            r.fields(&names),
+            "frames_in=4 out=0 dropped=2 rejected=0 p50_us=1 p99_us=100 total_in=4 \
+             total_dropped=2 total_out=0"
+        );
+    }
+}
