@@ -148,10 +148,10 @@ mod tests {
     use super::*;
 
     const PRODUCER: &str = "\
-2026-12-14T23:41:00.000001Z  INFO fitroom_producer::ipc: producer started service=\"t/frames\" mode=\"live\" width=640 height=480
-2026-12-14T23:41:05.000001Z  INFO fitroom_producer::ipc: producer sent=150 dropped=0 readers=2
-2026-12-14T23:41:09.000001Z  INFO fitroom_producer::ipc: termination requested
-\u{1b}[2m2026-12-14T23:41:09.000002Z\u{1b}[0m \u{1b}[32m INFO\u{1b}[0m \u{1b}[2mfitroom_producer::ipc\u{1b}[0m\u{1b}[2m:\u{1b}[0m producer stopped \u{1b}[3msent\u{1b}[0m\u{1b}[2m=\u{1b}[0m270 dropped=3
+2026-12-14T23:41:00.000001Z  INFO fitroom::nodes::producer: producer started service=\"t/frames\" mode=\"live\" width=640 height=480
+2026-12-14T23:41:05.000001Z  INFO fitroom::nodes::producer: producer sent=150 dropped=0 readers=2
+2026-12-14T23:41:09.000001Z  INFO fitroom::nodes::producer: termination requested
+\u{1b}[2m2026-12-14T23:41:09.000002Z\u{1b}[0m \u{1b}[32m INFO\u{1b}[0m \u{1b}[2mfitroom::nodes::producer\u{1b}[0m\u{1b}[2m:\u{1b}[0m producer stopped \u{1b}[3msent\u{1b}[0m\u{1b}[2m=\u{1b}[0m270 dropped=3
 ";
 
     #[test]
@@ -171,11 +171,11 @@ mod tests {
     #[test]
     fn processor_intervals_are_summed_and_no_room_drops_separated() {
         let log = "\
-t  INFO fitroom_processor::ipc: processor started service=\"x\"
-t  INFO fitroom_processor::ipc: processor frames_in=30 out=30 dropped=2 rejected=1 p50_us=900 p99_us=1500 total_in=30 total_dropped=2 waiting_for_consumer=false
-t  WARN fitroom_processor::ipc: the consumer made no room in time: measurement dropped frame_id=40
-t  INFO fitroom_processor::ipc: processor frames_in=12 out=11 dropped=1 rejected=0 p50_us=900 p99_us=1500 total_in=42 total_dropped=3 waiting_for_consumer=false
-t  INFO fitroom_processor::ipc: processor stopped
+t  INFO fitroom::nodes::processor: processor started service=\"x\"
+t  INFO fitroom::nodes::processor: processor frames_in=30 out=30 dropped=2 rejected=1 p50_us=900 p99_us=1500 total_in=30 total_dropped=2 waiting_for_consumer=false
+t  WARN fitroom::nodes::processor: the consumer made no room in time: measurement dropped frame_id=40
+t  INFO fitroom::nodes::processor: processor frames_in=12 out=11 dropped=1 rejected=0 p50_us=900 p99_us=1500 total_in=42 total_dropped=3 waiting_for_consumer=false
+t  INFO fitroom::nodes::processor: processor stopped
 ";
         let c = processor_counts(log).unwrap();
         assert_eq!(
@@ -193,10 +193,10 @@ t  INFO fitroom_processor::ipc: processor stopped
     #[test]
     fn consumer_intervals_are_summed() {
         let log = "\
-t  INFO fitroom_consumer::ipc: consumer started service=\"x\"
-t  INFO fitroom_consumer::ipc: consumer measurements_in=30 dropped=0 rejected=0 windows_out=1 p50_us=1 p99_us=2 total_in=30 total_dropped=0 total_windows=1 open_sessions=1
-t  INFO fitroom_consumer::ipc: consumer measurements_in=5 dropped=1 rejected=0 windows_out=0 p50_us=1 p99_us=2 total_in=35 total_dropped=1 total_windows=1 open_sessions=1
-t  INFO fitroom_consumer::ipc: consumer stopped frames_in=35 frames_used=35
+t  INFO fitroom::nodes::consumer: consumer started service=\"x\"
+t  INFO fitroom::nodes::consumer: consumer measurements_in=30 dropped=0 rejected=0 windows_out=1 p50_us=1 p99_us=2 total_in=30 total_dropped=0 total_windows=1 open_sessions=1
+t  INFO fitroom::nodes::consumer: consumer measurements_in=5 dropped=1 rejected=0 windows_out=0 p50_us=1 p99_us=2 total_in=35 total_dropped=1 total_windows=1 open_sessions=1
+t  INFO fitroom::nodes::consumer: consumer stopped frames_in=35 frames_used=35
 ";
         assert_eq!(
             consumer_counts(log).unwrap(),

@@ -88,3 +88,21 @@ pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
         }
     }
 }
+
+/// The `main` of a process binary: parses `A` from the command line (as the program
+/// `name`), sets up logging, runs `run` and turns its result into the exit code.
+pub fn process_main<A: clap::Args + clap::FromArgMatches>(
+    name: &'static str,
+    run: impl FnOnce(&A) -> anyhow::Result<()>,
+) -> ExitCode {
+    let role = name.trim_start_matches("fitroom-");
+    let command = A::augment_args(clap::Command::new(name)).about(format!(
+        "fitroom's {role} process (the same as `fitroom {role}`)"
+    ));
+    let args = match A::from_arg_matches(&command.get_matches()) {
+        Ok(args) => args,
+        Err(e) => e.exit(),
+    };
+    init_logging();
+    exit_code(run(&args))
+}
