@@ -1,0 +1,279 @@
+//! What the end-to-end tests share: each test's own iceoryx2 prefix and service root
+//! (`Isolation`, which kills what is left of its run and removes its files when dropped),
+//! the launcher as a child process (`Launcher`), bounded waits and the kiosk's test
+//! configuration.
+
+#![allow(dead_code, clippy::unwrap_used)]
+
+use std::io::BufRead;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use fitroom_shared_types::parameters::SimulationParametersJson;
+use fitroom_shared_types::services::IpcConfig;
+use iceoryx2::node::NodeState;
+use iceoryx2::prelude::*;
+
+// ---- isolation and clean-up -----------------------------------------------------------
+
+/// At most two pipelines run at once: each renders and measures 30 frames a second, and
+/// the machine has two cores.
+pub static PIPELINES: (Mutex<u32>, Condvar) = (Mutex::new(0), Condvar::new());
+
+pub struct PipelineSlot;
+
+impl PipelineSlot {
+    pub fn take() -> Self {
+        let (lock, cv) = &PIPELINES;
+        let mut running = lock.lock().unwrap_or_else(|e| e.into_inner());
+        while *running >= 2 {
+            running = cv.wait(running).unwrap_or_else(|e| e.into_inner());
+        }
+        *running += 1;
+        PipelineSlot
+    }
+}
+
+impl Drop for PipelineSlot {
+    fn drop(&mut self) {
+        let (lock, cv) = &PIPELINES;
+        let mut running = lock.lock().unwrap_or_else(|e| e.into_inner());
+        *running -= 1;
+        cv.notify_one();
+    }
+}
+
+/// This test's iceoryx2 prefix and service root.
+#[derive(Clone, Debug)]
+pub struct Isolation {
+    pub prefix: String,
+    pub root: String,
+}
+
+impl Isolation {
+    pub fn new(name: &str) -> Self {
+        static NEXT: AtomicU32 = AtomicU32::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let id = format!("{}{}{n}", std::process::id(), &name[..name.len().min(6)]);
+        Self {
+            prefix: format!("fitroomt{id}_"),
+            root: format!("fitroom-test-{id}"),
+        }
+    }
+
+    pub fn args(&self) -> [String; 4] {
+        [
+            "--service-root".to_owned(),
+            self.root.clone(),
+            "--iceoryx2-prefix".to_owned(),
+            self.prefix.clone(),
+        ]
+    }
+
+    pub fn ipc(&self) -> IpcConfig {
+        IpcConfig {
+            service_root: self.root.clone(),
+            iceoryx2_prefix: self.prefix.clone(),
+            ..IpcConfig::default()
+        }
+    }
+
+    /// The iceoryx2 configuration a program outside fitroom would build for this run.
+    pub fn iceoryx2_config(&self) -> iceoryx2::config::Config {
+        fitroom_transport::iceoryx2_config(&self.ipc()).unwrap()
+    }
+
+    /// Pids of the running pipeline processes of this test (`role`: producer, ...).
+    pub fn pids(&self, role: &str) -> Vec<i32> {
+        let mut pids = Vec::new();
+        let Ok(entries) = std::fs::read_dir("/proc") else {
+            return pids;
+        };
+        for entry in entries.flatten() {
+            let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+                continue;
+            };
+            let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+                continue;
+            };
+            let args: Vec<String> = cmdline
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            if args.get(1).map(String::as_str) == Some(role) && args.contains(&self.prefix) {
+                pids.push(pid);
+            }
+        }
+        pids
+    }
+
+    pub fn all_pids(&self) -> Vec<i32> {
+        ["producer", "processor", "consumer"]
+            .iter()
+            .flat_map(|r| self.pids(r))
+            .collect()
+    }
+
+    /// Files of this run in /dev/shm and the iceoryx2 directory, except iceoryx2's
+    /// per-prefix node counter (`*.global_mgmt`), which iceoryx2 keeps by design.
+    pub fn resources(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        collect_files(Path::new("/dev/shm"), &self.prefix, &mut found);
+        collect_files(Path::new("/tmp/iceoryx2"), &self.prefix, &mut found);
+        found.retain(|p| !p.to_string_lossy().ends_with(".global_mgmt"));
+        found
+    }
+
+    pub fn dead_nodes(&self) -> usize {
+        let mut dead = 0;
+        Node::<ipc::Service>::list(&self.iceoryx2_config(), |state| {
+            if matches!(state, NodeState::Dead(_)) {
+                dead += 1;
+            }
+            CallbackProgression::Continue
+        })
+        .unwrap();
+        dead
+    }
+}
+
+impl Drop for Isolation {
+    fn drop(&mut self) {
+        for pid in self.all_pids() {
+            signal(pid, libc::SIGKILL);
+        }
+        // Nothing of this prefix runs any more, so iceoryx2's per-prefix node counter
+        // can go too (the rest went with the nodes).
+        let ipc = self.ipc();
+        let _ = fitroom_transport::remove_dead_nodes(&ipc, "");
+        // SAFETY: every process of this unique prefix has been killed above; no other
+        // process uses this iceoryx2 domain.
+        let _ = unsafe { fitroom_transport::remove_prefix_management_file(&ipc) };
+    }
+}
+
+pub fn collect_files(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            collect_files(&path, prefix, found);
+        } else if entry.file_name().to_string_lossy().contains(prefix) {
+            found.push(path);
+        }
+    }
+}
+
+pub fn signal(pid: i32, sig: i32) {
+    // SAFETY: kill(2) has no memory effects; the pid is one of this test's processes.
+    unsafe {
+        libc::kill(pid, sig);
+    }
+}
+
+/// The launcher, killed (with its children) when the guard drops.
+pub struct Launcher {
+    pub child: Child,
+}
+
+impl Launcher {
+    pub fn start(args: &[String], stdout: Stdio) -> Self {
+        let child = Command::new(env!("CARGO_BIN_EXE_fitroom"))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(Stdio::inherit())
+            .process_group(0)
+            .spawn()
+            .unwrap();
+        Self { child }
+    }
+
+    pub fn pid(&self) -> i32 {
+        i32::try_from(self.child.id()).unwrap()
+    }
+
+    pub fn wait(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return Some(status);
+            }
+            if Instant::now() >= deadline {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Launcher {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            signal(self.pid(), libc::SIGTERM);
+            if self.wait(Duration::from_secs(3)).is_none() {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+            }
+        }
+    }
+}
+
+/// Waits until `f` holds, failing the test after `timeout`.
+pub fn eventually(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+    let deadline = Instant::now() + timeout;
+    while !f() {
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {timeout:?}: {what}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+pub fn read_lines(path: &Path) -> Vec<SimulationParametersJson> {
+    let Ok(file) = std::fs::File::open(path) else {
+        return Vec::new();
+    };
+    std::io::BufReader::new(file)
+        .lines()
+        .map_while(Result::ok)
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(&l).unwrap())
+        .collect()
+}
+
+/// A short kiosk script: shoppers of 45 frames with 10 empty frames between, repeating.
+pub fn kiosk_config(dir: &Path, isolation: &Isolation) -> PathBuf {
+    let path = dir.join("fitroom.toml");
+    let text = format!(
+        r#"
+[source.synthetic]
+gap-frames = 10
+repeat = true
+[[source.synthetic.shoppers]]
+sex = "male"
+row = 0
+frames = 45
+label = 1
+[[source.synthetic.shoppers]]
+sex = "female"
+row = 3
+frames = 45
+label = 2
+
+[ipc]
+service-root = "{}"
+iceoryx2-prefix = "{}"
+"#,
+        isolation.root, isolation.prefix
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
