@@ -14,14 +14,14 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_transport::cli::IpcArgs;
 
 use crate::config::FitroomConfig;
 use crate::demo;
-use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, child_args, describe};
+use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, child_args};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -40,16 +40,7 @@ enum Command {
     /// prints each one's parameters beside the ground truth.
     Demo(demo::DemoArgs),
     /// The kiosk: runs the three processes until SIGTERM/SIGINT, restarting any that dies.
-    Run {
-        /// Configuration file (see config/fitroom.example.toml).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Appends the contract-3 JSON lines to this file (default: stdout).
-        #[arg(long)]
-        output: Option<PathBuf>,
-        #[command(flatten)]
-        ipc: IpcArgs,
-    },
+    Run(crate::kiosk::RunArgs),
     /// Plays a contract-2 recording through the three processes (lossless) and writes the
     /// contract-3 lines.
     Replay {
@@ -98,11 +89,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         None => demo::run(&demo::DemoArgs::default()),
         Some(Command::Demo(args)) => demo::run(&args),
-        Some(Command::Run {
-            config,
-            output,
-            ipc,
-        }) => run_kiosk(config.as_deref(), output.as_deref(), &ipc),
+        Some(Command::Run(args)) => crate::kiosk::run(&args),
         Some(Command::Replay {
             dir,
             output,
@@ -134,55 +121,15 @@ pub fn main() -> ExitCode {
 }
 
 /// The effective `[ipc]` of a configuration with the command line applied.
-fn effective_ipc(config: &FitroomConfig, overrides: &IpcArgs) -> anyhow::Result<IpcConfig> {
+pub(crate) fn effective_ipc(
+    config: &FitroomConfig,
+    overrides: &IpcArgs,
+) -> anyhow::Result<IpcConfig> {
     overrides.apply(config.ipc.clone())
 }
 
 /// How long the children get to stop after SIGTERM before SIGKILL.
-const SHUTDOWN_GRACE: Duration = Duration::from_millis(900);
-
-fn run_kiosk(
-    config_path: Option<&Path>,
-    output: Option<&Path>,
-    overrides: &IpcArgs,
-) -> anyhow::Result<()> {
-    let config = FitroomConfig::load(config_path)?;
-    let ipc = effective_ipc(&config, overrides)?;
-    if ipc.lossless {
-        bail!("ipc.lossless = true is for replay; the kiosk runs live");
-    }
-    let mut supervisor = Supervisor::new(child_args(config_path, &ipc), ipc.clone())?;
-    let mut consumer_args: Vec<OsString> = Vec::new();
-    if let Some(path) = output {
-        consumer_args.push("--output".into());
-        consumer_args.push(path.into());
-    }
-    for (role, args) in [
-        (Role::Consumer, consumer_args),
-        (Role::Processor, Vec::new()),
-        (Role::Producer, Vec::new()),
-    ] {
-        supervisor.spawn(ChildSpec {
-            role,
-            args,
-            capture_stdout: false,
-        })?;
-    }
-    tracing::info!(service_root = ipc.service_root, "kiosk running");
-    loop {
-        match supervisor.next_event(None) {
-            Event::Terminate => break,
-            Event::Exited { role, status } => {
-                tracing::warn!(%role, status = describe(status), "a process died");
-                supervisor.schedule_restart(role);
-            }
-            Event::Line { .. } | Event::Timeout => {}
-        }
-    }
-    tracing::info!("shutting down");
-    supervisor.shutdown(SHUTDOWN_GRACE);
-    Ok(())
-}
+pub(crate) const SHUTDOWN_GRACE: Duration = Duration::from_millis(900);
 
 fn replay(
     dir: &Path,
@@ -191,11 +138,130 @@ fn replay(
     timeout: Duration,
     overrides: &IpcArgs,
 ) -> anyhow::Result<()> {
-    // A malformed recording fails here, with the reader's error, before any process runs.
-    let reader = fitroom_producer::recording::RecordingReader::open(dir)
-        .with_context(|| format!("cannot replay {}", dir.display()))?;
-    drop(reader);
-    let config = FitroomConfig::load(config_path)?;
+    use std::io::{BufRead as _, Write as _};
+
+    use fitroom_producer::recording::{RecordingReader, RecordingSurvey};
+
+    /// A file of the launcher's that the consumer writes the lines to when they cannot
+    /// be counted where they go (stdout, a FIFO); removed when dropped.
+    struct Relay(PathBuf);
+    impl Drop for Relay {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+
+    /// Non-empty lines of the regular file `path`.
+    fn count_lines(path: &Path) -> anyhow::Result<u64> {
+        let file = std::fs::File::open(path)
+            .with_context(|| format!("cannot read the output {}", path.display()))?;
+        let mut reader = std::io::BufReader::new(file);
+        let (mut lines, mut buf) = (0, Vec::new());
+        loop {
+            buf.clear();
+            let n = reader
+                .read_until(b'\n', &mut buf)
+                .with_context(|| format!("cannot read the output {}", path.display()))?;
+            if n == 0 {
+                return Ok(lines);
+            }
+            if buf.iter().any(|b| !b.is_ascii_whitespace()) {
+                lines += 1;
+            }
+        }
+    }
+
+    /// Why a replay of this recording produced nothing, from what the launcher knows.
+    fn no_parameters(dir: &Path, config: &FitroomConfig) -> anyhow::Error {
+        let survey = RecordingReader::open(dir).and_then(|mut r| r.survey());
+        let s: RecordingSurvey = match survey {
+            Ok(s) => s,
+            Err(e) => {
+                return anyhow::anyhow!(
+                    "replay produced no parameters, and {} no longer opens: {e}",
+                    dir.display()
+                );
+            }
+        };
+        let window = config.consumer.window.frames;
+        let max_gap_ms = config.consumer.session.max_gap_ms;
+        let mut causes = Vec::new();
+        if s.frames >= 2 && s.repeated_timestamps == s.frames - 1 {
+            causes.push(format!(
+                "all {} frames have the same timestamp_us ({}): every frame after the first \
+                 is rejected as out of order",
+                s.frames, s.first_timestamp_us
+            ));
+        } else if s.repeated_timestamps > 0 {
+            causes.push(format!(
+                "{} frames repeat the previous frame's timestamp_us (rejected as out of order)",
+                s.repeated_timestamps
+            ));
+        }
+        if s.frames_with_subject == 0 {
+            causes.push("no frame tracks a subject (`subject` is 0 in every frame)".to_owned());
+        } else if s.frames_with_subject_pixels == 0 {
+            causes.push(
+                "no frame has a pixel of its subject in its label image (labels/*.png)".to_owned(),
+            );
+        } else if s.frames_with_subject_pixels < window as usize {
+            causes.push(format!(
+                "a window needs {window} used frames (consumer.window.frames), and only {} \
+                 frames have their subject's pixels",
+                s.frames_with_subject_pixels
+            ));
+        }
+        if s.largest_step_us > max_gap_ms.saturating_mul(1000) {
+            causes.push(format!(
+                "timestamps jump by up to {} ms, more than session.max-gap-ms = {max_gap_ms} \
+                 (each jump ends the sessions)",
+                s.largest_step_us / 1000
+            ));
+        }
+        if causes.is_empty() {
+            causes.push(
+                "the frames look usable: the processor's and consumer's logs give the reasons \
+                 frames were rejected"
+                    .to_owned(),
+            );
+        }
+        anyhow::anyhow!(
+            "replay produced no parameters: {} frames in the recording {} (timestamps {}–{} µs), \
+             {} tracking a subject, {} with their subject's pixels; {}",
+            s.frames,
+            dir.display(),
+            s.first_timestamp_us,
+            s.last_timestamp_us,
+            s.frames_with_subject,
+            s.frames_with_subject_pixels,
+            causes.join("; ")
+        )
+    }
+
+    // Pre-flight: the configuration as the three processes will use it, with `[source]`
+    // replaced by the recording as the producer's `--recording DIR --rate max --lossless`
+    // replaces it. The recording is validated completely here, before any process runs.
+    let mut config = FitroomConfig::read(config_path)?;
+    config.source.kind = fitroom_world::SourceKind::Recording;
+    config.source.recording = Some(dir.to_owned());
+    config.source.rate = fitroom_world::Rate::Max;
+    config.ipc.lossless = true;
+    let origin = config_path.map_or_else(
+        || "the default configuration".to_owned(),
+        |p| p.display().to_string(),
+    );
+    let facts = config.source.validate().map_err(|e| match &e {
+        // Names the recording and the file and line at fault.
+        fitroom_world::OpenSourceError::Recording { .. } => anyhow::Error::new(e),
+        fitroom_world::OpenSourceError::Invalid { key, .. } if key == "source.recording" => {
+            anyhow::Error::new(e).context(format!("cannot replay {}", dir.display()))
+        }
+        _ => anyhow::Error::new(e).context(format!("{origin}: invalid: in [source]")),
+    })?;
+    config
+        .validate_pipeline()
+        .and_then(|()| config.validate_for_source(&facts))
+        .with_context(|| format!("{origin}: invalid for replaying {}", dir.display()))?;
     let mut ipc = effective_ipc(&config, overrides)?;
     if overrides.service_root.is_none() {
         // A replay never meets a kiosk running on the same machine.
@@ -203,17 +269,44 @@ fn replay(
     }
     ipc.lossless = true;
     fitroom_transport::validate_ipc(&ipc)?;
-    if let Some(path) = output {
-        std::fs::File::create(path)
-            .with_context(|| format!("cannot create --output {}", path.display()))?;
+    // The consumer writes to `--output` when it is (or becomes) a regular file, whose lines
+    // are counted afterwards; otherwise (stdout, a FIFO, a device) to a file of the
+    // launcher's, copied there once the consumer is done.
+    if let Some(path) = output
+        && path.is_dir()
+    {
+        anyhow::bail!("--output {} is a directory", path.display());
     }
+    let regular_output = output.filter(|p| std::fs::metadata(p).map_or(true, |m| m.is_file()));
+    let (written, relay) = match regular_output {
+        Some(path) => {
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create --output {}", path.display()))?;
+            (path.to_owned(), None)
+        }
+        None => {
+            let nanos = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.subsec_nanos());
+            let path = std::env::temp_dir().join(format!(
+                "fitroom-replay-{}-{nanos}.jsonl",
+                std::process::id()
+            ));
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+                .with_context(|| format!("cannot create {}", path.display()))?;
+            (path.clone(), Some(Relay(path)))
+        }
+    };
     let mut supervisor = Supervisor::new(child_args(config_path, &ipc), ipc.clone())?;
-    let mut consumer_args: Vec<OsString> =
-        vec!["--lossless".into(), "--exit-on-end-of-stream".into()];
-    if let Some(path) = output {
-        consumer_args.push("--output".into());
-        consumer_args.push(path.into());
-    }
+    let consumer_args: Vec<OsString> = vec![
+        "--lossless".into(),
+        "--exit-on-end-of-stream".into(),
+        "--output".into(),
+        written.clone().into(),
+    ];
     let processor_args: Vec<OsString> = vec!["--lossless".into(), "--exit-on-end-of-stream".into()];
     let producer_args: Vec<OsString> = vec![
         "--lossless".into(),
@@ -254,11 +347,42 @@ fn replay(
     // The producer and processor exit on their own after the end of stream; anything
     // still running is stopped.
     let statuses = supervisor.shutdown(SHUTDOWN_GRACE);
-    outcome?;
+    if let Some(relay) = &relay {
+        // Whatever the consumer wrote reaches its destination, also after a failure.
+        let copied = (|| -> anyhow::Result<()> {
+            let mut from = std::fs::File::open(&relay.0)
+                .with_context(|| format!("cannot read {}", relay.0.display()))?;
+            match output {
+                Some(path) => {
+                    let mut to = std::fs::OpenOptions::new()
+                        .write(true)
+                        .open(path)
+                        .with_context(|| format!("cannot open --output {}", path.display()))?;
+                    std::io::copy(&mut from, &mut to)
+                        .with_context(|| format!("cannot write --output {}", path.display()))?;
+                }
+                None => {
+                    let mut stdout = std::io::stdout().lock();
+                    std::io::copy(&mut from, &mut stdout).context("cannot write stdout")?;
+                    stdout.flush().context("cannot write stdout")?;
+                }
+            }
+            Ok(())
+        })();
+        outcome?;
+        copied?;
+    } else {
+        outcome?;
+    }
     for (role, status) in statuses {
         if role != Role::Consumer && !status.success() && status.code().is_some() {
             check_success(role, status)?;
         }
     }
+    let lines = count_lines(&written)?;
+    if lines == 0 {
+        return Err(no_parameters(dir, &config));
+    }
+    tracing::info!(lines, "replay done");
     Ok(())
 }

@@ -4,8 +4,11 @@
 mod cli;
 pub mod config;
 pub mod demo;
+pub mod instance_lock;
+pub mod kiosk;
 pub mod nodes;
 pub mod record;
+pub mod sd_notify;
 pub mod supervisor;
 
 pub use cli::main;

@@ -16,6 +16,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use fitroom_shared_types::services::IpcConfig;
+
+use crate::instance_lock::InstanceLock;
 use fitroom_transport::remove_dead_nodes;
 use signal_hook::consts::{SIGCHLD, SIGINT, SIGKILL, SIGTERM};
 
@@ -80,6 +82,8 @@ struct Slot {
     backoff: Duration,
     restart_at: Option<Instant>,
     restarts: u32,
+    /// When this child was restarted lately (within [`RESTART_WINDOW`]).
+    recent_restarts: VecDeque<Instant>,
 }
 
 /// The first restart waits this long; each further one twice as long, up to
@@ -88,12 +92,31 @@ pub const MIN_BACKOFF: Duration = Duration::from_millis(100);
 pub const MAX_BACKOFF: Duration = Duration::from_secs(5);
 pub const STABLE_AFTER: Duration = Duration::from_secs(10);
 
+/// A child restarted more than [`RESTART_STORM`] times within this window is in a
+/// restart storm: said loudly, and with `run --max-restarts` the launcher gives up.
+pub const RESTART_WINDOW: Duration = Duration::from_secs(60);
+pub const RESTART_STORM: usize = 5;
+
+/// How many of `restarts` (oldest first) fall within [`RESTART_WINDOW`] of `now`, after
+/// dropping the older ones.
+pub fn restarts_within_window(restarts: &mut VecDeque<Instant>, now: Instant) -> usize {
+    while restarts
+        .front()
+        .is_some_and(|&t| now.saturating_duration_since(t) > RESTART_WINDOW)
+    {
+        restarts.pop_front();
+    }
+    restarts.len()
+}
+
 /// The launcher's children and its event channel.
 pub struct Supervisor {
     exe: PathBuf,
     /// Arguments every child gets (config file, service root, iceoryx2 prefix).
     common_args: Vec<OsString>,
     ipc: IpcConfig,
+    /// One launcher per service root and prefix.
+    _lock: InstanceLock,
     tx: Sender<Raw>,
     rx: Receiver<Raw>,
     pending: VecDeque<Event>,
@@ -135,9 +158,11 @@ impl Supervisor {
                 }
             })
             .context("cannot start the signal thread")?;
+        let lock = InstanceLock::acquire(&ipc)?;
         let supervisor = Self {
             exe,
             common_args,
+            _lock: lock,
             ipc,
             tx,
             rx,
@@ -146,6 +171,18 @@ impl Supervisor {
             signals: handle,
         };
         supervisor.cleanup_dead_nodes();
+        // A start interrupted by a power cut or an early SIGTERM can leave a service
+        // half-created; every later start would fail on it.
+        match fitroom_transport::remove_broken_services(&supervisor.ipc) {
+            Ok(removed) if !removed.is_empty() => {
+                tracing::warn!(
+                    ?removed,
+                    "removed half-created services of an interrupted start"
+                );
+            }
+            Ok(_) => {}
+            Err(e) => return Err(anyhow!(e).context("cannot clear the pipeline's broken services")),
+        }
         Ok(supervisor)
     }
 
@@ -180,6 +217,7 @@ impl Supervisor {
             backoff: MIN_BACKOFF,
             restart_at: None,
             restarts: 0,
+            recent_restarts: VecDeque::new(),
         });
         Ok(())
     }
@@ -198,6 +236,26 @@ impl Supervisor {
             })
             .stderr(Stdio::inherit())
             .process_group(0);
+        // Only the launcher talks to systemd.
+        for var in crate::sd_notify::ENV_VARS {
+            command.env_remove(var);
+        }
+        let launcher = std::process::id();
+        // SAFETY: the closure runs in the child between fork and exec and calls only
+        // async-signal-safe functions (prctl, getppid); it touches no memory of the parent.
+        unsafe {
+            command.pre_exec(move || {
+                // The child dies with the launcher, even when the launcher is SIGKILLed.
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The launcher died before the prctl took effect: do not run orphaned.
+                if u32::try_from(libc::getppid()).ok() != Some(launcher) {
+                    return Err(std::io::Error::other("the launcher is gone"));
+                }
+                Ok(())
+            });
+        }
         let mut child = command
             .spawn()
             .with_context(|| format!("cannot start the {}", spec.role))?;
@@ -218,6 +276,12 @@ impl Supervisor {
                 .context("cannot start a stdout reader")?;
         }
         Ok(child)
+    }
+
+    /// True while every child runs (none is waiting for its restart).
+    #[must_use]
+    pub fn all_running(&self) -> bool {
+        self.slots.iter().all(|s| s.child.is_some())
     }
 
     /// True while any child runs.
@@ -281,23 +345,54 @@ impl Supervisor {
         }
     }
 
-    /// Schedules the restart of the exited child `role` after its back-off (logged).
-    pub fn schedule_restart(&mut self, role: Role) {
+    /// Schedules the restart of the exited child `role` after its back-off (logged), and
+    /// returns how often it was restarted within [`RESTART_WINDOW`], this one included.
+    pub fn schedule_restart(&mut self, role: Role) -> usize {
         let Some(slot) = self.slots.iter_mut().find(|s| s.spec.role == role) else {
-            return;
+            return 0;
         };
         if slot.started.elapsed() >= STABLE_AFTER {
             slot.backoff = MIN_BACKOFF;
         }
         let delay = slot.backoff;
         slot.backoff = next_backoff(slot.backoff);
-        slot.restart_at = Some(Instant::now() + delay);
+        let now = Instant::now();
+        slot.restart_at = Some(now + delay);
+        slot.recent_restarts.push_back(now);
+        let recent = restarts_within_window(&mut slot.recent_restarts, now);
         tracing::warn!(
             %role,
             delay_ms = u64::try_from(delay.as_millis()).unwrap_or(u64::MAX),
             restarts = slot.restarts,
             "restarting after back-off"
         );
+        if recent == RESTART_STORM + 1 {
+            tracing::error!(
+                %role,
+                restarts = recent,
+                window_s = RESTART_WINDOW.as_secs(),
+                "RESTART STORM: the {role} keeps dying; look at its log above"
+            );
+        }
+        recent
+    }
+
+    /// How often each child was restarted, in start order.
+    #[must_use]
+    pub fn restart_counts(&self) -> Vec<(Role, u32)> {
+        self.slots
+            .iter()
+            .map(|s| (s.spec.role, s.restarts))
+            .collect()
+    }
+
+    /// The running children's pids, in start order.
+    #[must_use]
+    pub fn pids(&self) -> Vec<(Role, Option<u32>)> {
+        self.slots
+            .iter()
+            .map(|s| (s.spec.role, s.child.as_ref().map(Child::id)))
+            .collect()
     }
 
     fn next_restart(&self) -> Option<Instant> {
@@ -463,6 +558,17 @@ pub fn check_success(role: Role, status: ExitStatus) -> anyhow::Result<()> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn restarts_older_than_the_window_do_not_count() {
+        let now = Instant::now();
+        let mut restarts: VecDeque<Instant> = VecDeque::new();
+        for ago_s in [120, 90, 30, 5, 0] {
+            restarts.push_back(now - Duration::from_secs(ago_s));
+        }
+        assert_eq!(restarts_within_window(&mut restarts, now), 3);
+        assert_eq!(restarts.len(), 3);
+    }
 
     #[test]
     fn backoff_doubles_from_100_ms_and_stops_at_5_s() {

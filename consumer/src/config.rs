@@ -107,6 +107,34 @@ impl Default for WindowConfig {
     }
 }
 
+impl WindowConfig {
+    /// Checks the window against the source's frame rate: a window of `frames` frames
+    /// spans `(frames − 1) / fps`, and a `max-span-ms` shorter than that drops every
+    /// window before it completes. The consumer does not know the source's rate; the
+    /// launcher calls this with it.
+    pub fn validate_for_fps(&self, fps: f64) -> Result<(), ConfigError> {
+        if self.max_span_ms == 0 || !(fps.is_finite() && fps > 0.0) {
+            return Ok(());
+        }
+        // The span of `frames` frames at integer-µs timestamps, rounded up.
+        let needed_us = (f64::from(self.frames.saturating_sub(1)) * 1e6 / fps).ceil();
+        let allowed_us = self.max_span_ms.saturating_mul(1000) as f64;
+        if allowed_us < needed_us {
+            return Err(invalid(
+                "window.max-span-ms",
+                format!(
+                    "{} ms is shorter than the {:.0} ms that {} frames span at {fps} fps: \
+                     no window would ever complete",
+                    self.max_span_ms,
+                    (needed_us / 1000.0).ceil(),
+                    self.frames
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// When a session ends (see [`crate::sessions`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
@@ -306,6 +334,25 @@ mod tests {
         assert!(error_of(&long_id).contains("garments[0].id"));
         let no_height = "garment = \"a\"\n[[garments]]\nid = \"a\"\nshoulder-width-mm = 400.0\n";
         assert!(error_of(no_height).contains("height-mm"));
+    }
+
+    #[test]
+    fn a_window_needs_a_frame_and_a_span_the_source_can_fill() {
+        assert!(error_of("[window]\nframes = 0\n").contains("window.frames must be ≥ 1"));
+        let w = |frames, max_span_ms| WindowConfig {
+            frames,
+            max_span_ms,
+        };
+        // 30 frames at 30 fps span 966.67 ms.
+        w(30, 0).validate_for_fps(30.0).unwrap();
+        w(30, 967).validate_for_fps(30.0).unwrap();
+        let e = w(30, 966).validate_for_fps(30.0).unwrap_err().to_string();
+        assert!(
+            e.contains("window.max-span-ms") && e.contains("966 ms"),
+            "{e}"
+        );
+        w(30, 500).validate_for_fps(60.0).unwrap();
+        w(1, 1).validate_for_fps(30.0).unwrap();
     }
 
     #[test]

@@ -36,16 +36,24 @@
 //!   [`SessionTracker::frames_pending`]. A value the processor marked measured but that is
 //!   not finite and positive is ignored (and counted), and a frame left with nothing to
 //!   average is rejected as [`Rejection::NothingMeasured`]. Nothing panics on any input.
+//! - **Nothing beyond a sensor's range is averaged**: a measurement carrying a finite
+//!   value the window would use that lies beyond [`MAX_RANGE_MM`] (20 m) — a measure, a
+//!   fitted radius, or a sphere centre farther from the camera (a lost joint's centre is
+//!   never used) — is rejected whole as [`Rejection::OutOfRange`]. The processor never
+//!   sends one; a measurement injected on the measurements hop may.
+//!
+//! [`MAX_RANGE_MM`]: fitroom_shared_types::measurement::MAX_RANGE_MM
 //! - **Memory is bounded**: at most `session.max-open-sessions` sessions (a new subject
 //!   beyond that ends the one seen least recently, [`EndReason::Evicted`]) and
 //!   [`MAX_SOURCES`] sources are tracked; window buffers are reused, so a steady stream
 //!   allocates only in the `Vec` that [`SessionTracker::push`] returns on emission.
 
 use bytemuck::Zeroable;
+use fitroom_shared_types::measurement::{point_in_range, value_in_range};
 use fitroom_shared_types::parameters::GARMENT_ID_LEN;
 use fitroom_shared_types::{
-    FrameMeasurement, JOINT_COUNT, MEASURE_COUNT, Measure, PARAMETERS_VERSION, RejectReason,
-    SimulationParameters, SphereParameters,
+    FrameMeasurement, JOINT_COUNT, Joint, MEASURE_COUNT, Measure, NoSphereReason,
+    PARAMETERS_VERSION, RejectReason, SimulationParameters, SphereParameters,
 };
 
 use crate::config::{ConfigError, ConsumerConfig};
@@ -70,13 +78,18 @@ pub enum Rejection {
     OutOfOrder,
     /// Marked measured, but no measure and no sphere is usable.
     NothingMeasured,
+    /// Marked measured, but a measure, a radius or a sphere centre lies beyond
+    /// [`MAX_RANGE_MM`] (20 m): the measurement did not come from a working processor.
+    ///
+    /// [`MAX_RANGE_MM`]: fitroom_shared_types::measurement::MAX_RANGE_MM
+    OutOfRange,
 }
 
 const PROCESSOR_REASONS: usize = RejectReason::ALL.len();
 
 impl Rejection {
     /// Number of distinct rejections ([`Rejection::index`] is below it).
-    pub const COUNT: usize = PROCESSOR_REASONS + 4;
+    pub const COUNT: usize = PROCESSOR_REASONS + 5;
 
     /// A dense index, for counters.
     #[must_use]
@@ -90,6 +103,7 @@ impl Rejection {
             Rejection::NoSubject => PROCESSOR_REASONS + 1,
             Rejection::OutOfOrder => PROCESSOR_REASONS + 2,
             Rejection::NothingMeasured => PROCESSOR_REASONS + 3,
+            Rejection::OutOfRange => PROCESSOR_REASONS + 4,
         }
     }
 
@@ -104,6 +118,7 @@ impl Rejection {
             1 => Some(Rejection::NoSubject),
             2 => Some(Rejection::OutOfOrder),
             3 => Some(Rejection::NothingMeasured),
+            4 => Some(Rejection::OutOfRange),
             _ => None,
         }
     }
@@ -117,6 +132,7 @@ impl Rejection {
             Rejection::NoSubject => "measured_without_subject",
             Rejection::OutOfOrder => "out_of_order",
             Rejection::NothingMeasured => "nothing_measured",
+            Rejection::OutOfRange => "value_out_of_range",
         }
     }
 
@@ -138,8 +154,29 @@ impl Rejection {
                     .map_or(Rejection::UnknownCode, Rejection::Processor),
             );
         }
-        (m.subject == 0).then_some(Rejection::NoSubject)
+        if m.subject == 0 {
+            return Some(Rejection::NoSubject);
+        }
+        has_value_out_of_range(m).then_some(Rejection::OutOfRange)
     }
+}
+
+/// True when `m` carries a finite value that the window would use and that lies beyond
+/// `MAX_RANGE_MM`: a measure marked measured, a fitted sphere's radius or centre, or
+/// the centre of an unfitted sphere whose joint was not lost. Non-finite values are not
+/// looked at here: [`FrameSample::from_measurement`] ignores them (and counts them).
+fn has_value_out_of_range(m: &FrameMeasurement) -> bool {
+    let beyond = |v: f32| v.is_finite() && !value_in_range(v);
+    let centre_beyond = |c: [f32; 3]| c.iter().all(|v| v.is_finite()) && !point_in_range(c);
+    let measure_beyond = Measure::ALL
+        .iter()
+        .any(|&measure| m.measure(measure).is_ok_and(beyond));
+    measure_beyond
+        || Joint::ALL.iter().any(|&joint| match m.sphere(joint) {
+            Ok(sphere) => beyond(sphere.radius_mm) || centre_beyond(sphere.center_mm),
+            Err(NoSphereReason::JointLost) => false,
+            Err(_) => centre_beyond(m.spheres[joint.index()].center_mm),
+        })
 }
 
 impl std::fmt::Display for Rejection {
@@ -150,6 +187,7 @@ impl std::fmt::Display for Rejection {
             Rejection::NoSubject => f.write_str("measured, but no subject is labelled"),
             Rejection::OutOfOrder => f.write_str("not later than the previous frame"),
             Rejection::NothingMeasured => f.write_str("no measure or sphere is usable"),
+            Rejection::OutOfRange => f.write_str("a measured value lies beyond 20 m"),
         }
     }
 }

@@ -43,7 +43,7 @@ pub struct LoadtestArgs {
     /// `600s`, `500ms`; a bare number is seconds). The warm-up is part of it.
     #[arg(long, default_value = "10s", value_parser = parse_duration)]
     pub duration: Duration,
-    /// Target frame rate: frames per second (`30`, `60`, `90`, ... up to 2000) or `max`
+    /// Target frame rate: frames per second (`30`, `60`, `90`, ... up to 240, the synthetic sensor's limit) or `max`
     /// (as fast as the pipeline takes frames; needs `--delivery lossless`).
     #[arg(long, default_value = "30", value_parser = parse_rate)]
     pub rate: TargetRate,
@@ -105,7 +105,7 @@ pub fn parse_duration(text: &str) -> Result<Duration, String> {
     Ok(Duration::from_secs_f64(seconds))
 }
 
-/// Parses `max` or a frame rate in 1..=2000 fps.
+/// Parses `max` or a frame rate in 1..=240 fps (the synthetic sensor's `fps` range; faster runs use `max`).
 pub fn parse_rate(text: &str) -> Result<TargetRate, String> {
     let text = text.trim();
     if text.eq_ignore_ascii_case("max") {
@@ -116,8 +116,10 @@ pub fn parse_rate(text: &str) -> Result<TargetRate, String> {
         .trim()
         .parse()
         .map_err(|_| format!("`{text}` is not a rate (a number of fps, or `max`)"))?;
-    if !(1..=2000).contains(&fps) {
-        return Err(format!("{fps} fps is out of range (1..=2000)"));
+    if !(1..=240).contains(&fps) {
+        return Err(format!(
+            "{fps} fps is out of range (1..=240; use `max` for faster)"
+        ));
     }
     Ok(TargetRate::Fps(fps))
 }

@@ -3,10 +3,26 @@
 //! 6–7), and write everything into a [`FrameMeasurement`] — which may live in a loaned
 //! shared-memory sample. Every frame ends measured or rejected with a reason; nothing
 //! panics on any input; after the first frame of a size nothing allocates.
+//!
+//! Any process may publish into the frames service, so a header is not trusted: before
+//! anything is computed from it, [`check_frame_header`] holds every field the method
+//! uses to the physical range of a depth sensor (a side of 1..=[`MAX_IMAGE_SIDE_PX`],
+//! focal lengths in [`FOCAL_LENGTH_RANGE_PX`], the principal point at most half the image
+//! outside it, a depth unit in (0, [`MAX_DEPTH_UNIT_MM`]], confidences in [0, 1],
+//! tracked joints within [`MAX_RANGE_MM`] of the camera), and rejects the frame with a
+//! [`RejectReason`] otherwise. What leaves is held to the same range: a sphere centre,
+//! radius or body measure that is not finite or lies beyond [`MAX_RANGE_MM`] is marked
+//! not measured ([`NoSphereReason::Implausible`], [`NotMeasuredReason::Implausible`]),
+//! and a centre beyond it is NaN, whatever the frame's fate.
+//!
+//! [`MAX_RANGE_MM`]: fitroom_shared_types::measurement::MAX_RANGE_MM
 
+use std::ops::RangeInclusive;
+
+use fitroom_shared_types::measurement::{point_in_range, value_in_range};
 use fitroom_shared_types::{
-    FrameHeader, FrameMeasurement, FrameView, MEASUREMENT_FLAG_END_OF_STREAM, RejectReason,
-    split_frame,
+    CameraIntrinsics, FrameHeader, FrameMeasurement, FrameView, MEASUREMENT_FLAG_END_OF_STREAM,
+    Measure, NoSphereReason, NotMeasuredReason, RejectReason, SphereMeasurement, split_frame,
 };
 
 use crate::body_dimensions::{BodyInput, RawFrame, measure_body};
@@ -16,6 +32,130 @@ use crate::depth_optimization::{
 };
 use crate::proportions::ProportionTable;
 use crate::sphere_fitting::fit_spheres;
+
+/// Widest and tallest image a frame may have, in pixels.
+pub const MAX_IMAGE_SIDE_PX: u32 = 4096;
+
+/// Most pixels a frame may have (also bounded by `max-pixels` in the configuration).
+pub const MAX_IMAGE_PIXELS: usize = 16 * 1024 * 1024;
+
+/// The focal lengths a frame's intrinsics may have, in pixels.
+pub const FOCAL_LENGTH_RANGE_PX: RangeInclusive<f32> = 1.0..=100_000.0;
+
+/// Largest `depth_unit_mm` a frame may have (depth units are > 0).
+pub const MAX_DEPTH_UNIT_MM: f32 = 100.0;
+
+/// Checks the intrinsics against a depth sensor's physical range: each side in
+/// 1..=[`MAX_IMAGE_SIDE_PX`] and at most [`MAX_IMAGE_PIXELS`] pixels, `fx` and `fy` finite
+/// and in [`FOCAL_LENGTH_RANGE_PX`], `cx` and `cy` finite and at most half the image's
+/// width (height) outside it. Otherwise [`RejectReason::InvalidIntrinsics`].
+pub fn check_intrinsics(k: &CameraIntrinsics) -> Result<(), RejectReason> {
+    let sides = (1..=MAX_IMAGE_SIDE_PX).contains(&k.width)
+        && (1..=MAX_IMAGE_SIDE_PX).contains(&k.height)
+        && k.pixel_count() <= MAX_IMAGE_PIXELS;
+    // `contains` is false for NaN.
+    let focal = FOCAL_LENGTH_RANGE_PX.contains(&k.fx) && FOCAL_LENGTH_RANGE_PX.contains(&k.fy);
+    let within = |c: f32, side: u32| {
+        let side = side as f32;
+        (-0.5 * side..=1.5 * side).contains(&c)
+    };
+    if sides && focal && within(k.cx, k.width) && within(k.cy, k.height) {
+        Ok(())
+    } else {
+        Err(RejectReason::InvalidIntrinsics)
+    }
+}
+
+/// Checks every header field the method computes with, before anything is computed
+/// from it, in this order (the first failure is the reason):
+///
+/// 1. the intrinsics are usable at all ([`CameraIntrinsics::is_valid`]), else
+///    [`RejectReason::InvalidIntrinsics`];
+/// 2. at most `max_pixels` pixels, else [`RejectReason::FrameTooLarge`];
+/// 3. [`check_intrinsics`];
+/// 4. `depth_unit_mm` finite, > 0 and ≤ [`MAX_DEPTH_UNIT_MM`], else
+///    [`RejectReason::InvalidDepthUnit`].
+///
+/// The payload's size, the subject and the joints are checked next, by
+/// [`check_subject_and_joints`] once the payload is known to fit.
+pub fn check_frame_header(header: &FrameHeader, max_pixels: u32) -> Result<(), RejectReason> {
+    let k = &header.intrinsics;
+    if !k.is_valid() {
+        return Err(RejectReason::InvalidIntrinsics);
+    }
+    if k.pixel_count() > max_pixels as usize {
+        return Err(RejectReason::FrameTooLarge);
+    }
+    check_intrinsics(k)?;
+    let unit = header.depth_unit_mm;
+    if !(unit.is_finite() && unit > 0.0 && unit <= MAX_DEPTH_UNIT_MM) {
+        return Err(RejectReason::InvalidDepthUnit);
+    }
+    Ok(())
+}
+
+/// Checks the subject and the skeleton: a subject is tracked
+/// ([`RejectReason::NoTrackedSubject`]) with a label that fits a label byte
+/// ([`RejectReason::NoSubjectPixels`]); then, joint by joint in contract-1 order, the
+/// confidence is a number in [0, 1] ([`RejectReason::InvalidJointConfidence`]) and a
+/// tracked joint (confidence > 0) has finite coordinates
+/// ([`RejectReason::NonFiniteJoint`]) within [`MAX_RANGE_MM`] of the camera
+/// ([`RejectReason::JointOutOfRange`]). A tracker that reports one joint at 3e38 mm is
+/// broken for the whole frame, so the frame is rejected rather than the joint dropped.
+/// A lost joint's coordinates are never used and may be anything. Returns the subject's
+/// label.
+///
+/// [`MAX_RANGE_MM`]: fitroom_shared_types::measurement::MAX_RANGE_MM
+pub fn check_subject_and_joints(header: &FrameHeader) -> Result<u8, RejectReason> {
+    if header.subject == 0 {
+        return Err(RejectReason::NoTrackedSubject);
+    }
+    let subject = u8::try_from(header.subject).map_err(|_| RejectReason::NoSubjectPixels)?;
+    for joint in &header.joints {
+        if !(0.0..=1.0).contains(&joint.confidence) {
+            return Err(RejectReason::InvalidJointConfidence);
+        }
+        if joint.confidence > 0.0 {
+            if !joint.position_mm.iter().all(|c| c.is_finite()) {
+                return Err(RejectReason::NonFiniteJoint);
+            }
+            if !point_in_range(joint.position_mm) {
+                return Err(RejectReason::JointOutOfRange);
+            }
+        }
+    }
+    Ok(subject)
+}
+
+/// Holds what leaves the processor to `MAX_RANGE_MM`: a fitted sphere whose centre or
+/// radius is not finite or beyond it becomes [`NoSphereReason::Implausible`] (radius
+/// NaN), an unfitted sphere's centre beyond it becomes NaN, and a measure that is not
+/// finite or beyond it becomes [`NotMeasuredReason::Implausible`].
+fn hold_to_range(out: &mut FrameMeasurement) {
+    for slot in &mut out.spheres {
+        let centre_ok = point_in_range(slot.center_mm);
+        if slot.no_sphere == 0 {
+            let radius_ok = value_in_range(slot.radius_mm) && slot.radius_mm >= 0.0;
+            if !(centre_ok && radius_ok) {
+                let centre = if centre_ok {
+                    slot.center_mm
+                } else {
+                    [f32::NAN; 3]
+                };
+                *slot = SphereMeasurement::missing(centre, NoSphereReason::Implausible);
+            }
+        } else if !centre_ok {
+            slot.center_mm = [f32::NAN; 3];
+        }
+    }
+    for measure in Measure::ALL {
+        if let Ok(value) = out.measure(measure)
+            && !value_in_range(value)
+        {
+            out.set_measure(measure, Err(NotMeasuredReason::Implausible));
+        }
+    }
+}
 
 /// The paper's per-frame method with its reused scratch buffers.
 #[derive(Debug)]
@@ -77,10 +217,11 @@ impl FrameProcessor {
     ///
     /// Writes every field from the header: `frame_id`, `timestamp_us`, `subject`,
     /// `source_id`, `capture_monotonic_ns`, the end-of-stream flag; then the measures
-    /// and spheres, or `rejected` with its reason (a payload that does not fit the
-    /// header's size is [`RejectReason::PayloadSize`]). Leaves only the shell's two
-    /// clocks, `received_monotonic_ns` and `measured_monotonic_ns`, as they are. Never
-    /// panics.
+    /// and spheres, or `rejected` with its reason (a header outside a sensor's range:
+    /// see [`check_frame_header`]; a payload that does not fit the header's size:
+    /// [`RejectReason::PayloadSize`]; then [`check_subject_and_joints`]). Leaves only
+    /// the shell's two clocks, `received_monotonic_ns` and `measured_monotonic_ns`, as
+    /// they are. Never panics, and allocates nothing for a rejected frame.
     pub fn process_frame(
         &mut self,
         header: &FrameHeader,
@@ -90,20 +231,22 @@ impl FrameProcessor {
         if Self::begin(header, out) {
             return;
         }
-        // A payload that disagrees with the header's size still goes through the
-        // header's checks, so a frame is rejected for the same reason here as through
-        // `process`: with empty images the size check says `PayloadSize`.
-        let (depth, labels) =
-            split_frame(payload, header.intrinsics.width, header.intrinsics.height)
-                .unwrap_or((&[], &[]));
-        self.finish(
-            FrameView {
-                header,
-                depth,
-                labels,
-            },
-            out,
-        );
+        let result = check_frame_header(header, self.config.max_pixels).and_then(|()| {
+            // A payload that disagrees with the header's size is rejected by the same
+            // check as through `process`: with empty images it says `PayloadSize`.
+            let (depth, labels) =
+                split_frame(payload, header.intrinsics.width, header.intrinsics.height)
+                    .unwrap_or((&[], &[]));
+            self.measure(
+                FrameView {
+                    header,
+                    depth,
+                    labels,
+                },
+                out,
+            )
+        });
+        Self::finish(result, out);
     }
 
     /// Measures one already split frame into `out`: exactly
@@ -113,7 +256,9 @@ impl FrameProcessor {
         if Self::begin(frame.header, out) {
             return;
         }
-        self.finish(frame, out);
+        let result = check_frame_header(frame.header, self.config.max_pixels)
+            .and_then(|()| self.measure(frame, out));
+        Self::finish(result, out);
     }
 
     /// Writes the header's fields into `out` over whatever it held (a loaned sample is
@@ -136,12 +281,15 @@ impl FrameProcessor {
         false
     }
 
-    fn finish(&mut self, frame: FrameView<'_>, out: &mut FrameMeasurement) {
-        if let Err(reason) = self.measure(frame, out) {
+    /// Records the rejection, if any, and holds every value to `MAX_RANGE_MM`.
+    fn finish(result: Result<(), RejectReason>, out: &mut FrameMeasurement) {
+        if let Err(reason) = result {
             out.reject(reason);
         }
+        hold_to_range(out);
     }
 
+    /// The method on a frame whose header passed [`check_frame_header`].
     fn measure(
         &mut self,
         frame: FrameView<'_>,
@@ -149,30 +297,11 @@ impl FrameProcessor {
     ) -> Result<(), RejectReason> {
         let header = frame.header;
         let k = &header.intrinsics;
-        if !k.is_valid() {
-            return Err(RejectReason::InvalidIntrinsics);
-        }
         let pixels = k.pixel_count();
-        if pixels > self.config.max_pixels as usize {
-            return Err(RejectReason::FrameTooLarge);
-        }
         if frame.depth.len() != pixels || frame.labels.len() != pixels {
             return Err(RejectReason::PayloadSize);
         }
-        if !(header.depth_unit_mm.is_finite() && header.depth_unit_mm > 0.0) {
-            return Err(RejectReason::InvalidDepthUnit);
-        }
-        if header.subject == 0 {
-            return Err(RejectReason::NoTrackedSubject);
-        }
-        let subject = u8::try_from(header.subject).map_err(|_| RejectReason::NoSubjectPixels)?;
-        if header
-            .joints
-            .iter()
-            .any(|j| j.confidence > 0.0 && !j.position_mm.iter().all(|c| c.is_finite()))
-        {
-            return Err(RejectReason::NonFiniteJoint);
-        }
+        let subject = check_subject_and_joints(header)?;
         let input = DepthInput {
             width: k.width as usize,
             height: k.height as usize,
@@ -213,7 +342,7 @@ impl FrameProcessor {
             }),
         };
         let measures = measure_body(&body, &self.config.body, &self.proportions);
-        for (measure, value) in fitroom_shared_types::Measure::ALL.iter().zip(measures) {
+        for (measure, value) in Measure::ALL.iter().zip(measures) {
             out.set_measure(*measure, value);
         }
         Ok(())
@@ -224,6 +353,7 @@ impl FrameProcessor {
 mod tests {
     use super::*;
     use bytemuck::Zeroable;
+    use fitroom_shared_types::measurement::MAX_RANGE_MM;
     use fitroom_shared_types::{
         CameraIntrinsics, FRAME_FLAG_END_OF_STREAM, Joint, JointSample, Measure, NoSphereReason,
         NotMeasuredReason, frame_payload_len,
@@ -424,6 +554,69 @@ mod tests {
                 edit(|h| h.joints[3].position_mm[1] = f32::NAN),
                 RejectReason::NonFiniteJoint,
             ),
+            // Outside a sensor's physical range.
+            (
+                edit(|h| h.intrinsics.fx = 1e-30),
+                RejectReason::InvalidIntrinsics,
+            ),
+            (
+                edit(|h| h.intrinsics.fy = 0.5),
+                RejectReason::InvalidIntrinsics,
+            ),
+            (
+                edit(|h| h.intrinsics.fx = 100_001.0),
+                RejectReason::InvalidIntrinsics,
+            ),
+            (
+                edit(|h| h.intrinsics.cx = -20.5),
+                RejectReason::InvalidIntrinsics,
+            ),
+            (
+                edit(|h| h.intrinsics.cy = 90.5),
+                RejectReason::InvalidIntrinsics,
+            ),
+            (
+                edit(|h| h.intrinsics.cy = f32::INFINITY),
+                RejectReason::InvalidIntrinsics,
+            ),
+            // Before the payload's size is looked at.
+            (
+                edit(|h| h.intrinsics.width = 4097),
+                RejectReason::InvalidIntrinsics,
+            ),
+            (
+                edit(|h| h.depth_unit_mm = 1e30),
+                RejectReason::InvalidDepthUnit,
+            ),
+            (
+                edit(|h| h.depth_unit_mm = 100.5),
+                RejectReason::InvalidDepthUnit,
+            ),
+            (
+                edit(|h| h.depth_unit_mm = -1.0),
+                RejectReason::InvalidDepthUnit,
+            ),
+            (
+                edit(|h| h.joints[3].position_mm[2] = 3e38),
+                RejectReason::JointOutOfRange,
+            ),
+            (
+                edit(|h| h.joints[3].position_mm = [15_000.0, 0.0, 15_000.0]),
+                RejectReason::JointOutOfRange,
+            ),
+            (
+                edit(|h| h.joints[3].confidence = 1.5),
+                RejectReason::InvalidJointConfidence,
+            ),
+            (
+                edit(|h| h.joints[3].confidence = -0.1),
+                RejectReason::InvalidJointConfidence,
+            ),
+            // NaN was "lost" before; now it is a broken tracker.
+            (
+                edit(|h| h.joints[9].confidence = f32::NAN),
+                RejectReason::InvalidJointConfidence,
+            ),
         ];
         for (i, (edit, reason)) in cases.iter().enumerate() {
             let mut header = good;
@@ -445,14 +638,86 @@ mod tests {
             );
             assert_eq!(out.status(), Err(*reason), "case {i}");
             assert_eq!(out.frame_id, 41);
+            // A rejected frame carries no number beyond the range either.
+            for s in &out.spheres {
+                assert!(s.center_mm.iter().all(|c| c.is_nan()) || point_in_range(s.center_mm));
+            }
         }
-        // A lost joint with NaN coordinates is not an error: it is just lost.
+        // The bounds themselves are in range.
+        let mut header = good;
+        header.intrinsics.fx = 1.0;
+        header.intrinsics.fy = 100_000.0;
+        header.intrinsics.cx = -20.0;
+        header.intrinsics.cy = 90.0;
+        header.depth_unit_mm = 100.0;
+        header.joints[3] = JointSample {
+            position_mm: [0.0, 0.0, MAX_RANGE_MM],
+            confidence: 1.0,
+        };
+        header.joints[4].confidence = 0.0;
+        assert_eq!(check_frame_header(&header, u32::MAX), Ok(()));
+        assert_eq!(check_subject_and_joints(&header), Ok(1));
+        // A lost joint with NaN or absurd coordinates is not an error: it is just lost,
+        // and its absurd centre does not leave as a number.
         let mut header = good;
         header.joints[5] = JointSample {
             position_mm: [f32::NAN; 3],
             confidence: 0.0,
         };
-        assert_eq!(run(&header, &payload).status(), Ok(()));
+        header.joints[6] = JointSample {
+            position_mm: [0.0, 0.0, 3e38],
+            confidence: 0.0,
+        };
+        let out = run(&header, &payload);
+        assert_eq!(out.status(), Ok(()));
+        assert_eq!(out.sphere(Joint::LeftHand), Err(NoSphereReason::JointLost));
+        assert!(out.spheres[6].center_mm.iter().all(|c| c.is_nan()));
+    }
+
+    #[test]
+    fn out_of_range_outputs_are_marked_implausible_not_sent() {
+        let mut out = FrameMeasurement::empty(0, 0, 1);
+        out.spheres[0] = SphereMeasurement::fitted(fitroom_shared_types::Sphere {
+            center_mm: [0.0, 0.0, 2000.0],
+            radius_mm: 1e30,
+            bound: fitroom_shared_types::RadiusBound::Depth,
+        });
+        out.spheres[1] = SphereMeasurement::fitted(fitroom_shared_types::Sphere {
+            center_mm: [0.0, 0.0, 3e38],
+            radius_mm: 90.0,
+            bound: fitroom_shared_types::RadiusBound::Depth,
+        });
+        out.spheres[2] = SphereMeasurement::fitted(fitroom_shared_types::Sphere {
+            center_mm: [0.0, 0.0, 2000.0],
+            radius_mm: 90.0,
+            bound: fitroom_shared_types::RadiusBound::Depth,
+        });
+        out.spheres[3] =
+            SphereMeasurement::missing([f32::INFINITY, 0.0, 1.0], NoSphereReason::JointOffImage);
+        out.set_measure(Measure::Height, Ok(1e30));
+        out.set_measure(Measure::HeadWidth, Ok(f32::NAN));
+        out.set_measure(Measure::HipWidth, Ok(300.0));
+        hold_to_range(&mut out);
+        assert_eq!(out.sphere(Joint::Head), Err(NoSphereReason::Implausible));
+        assert_eq!(out.spheres[0].center_mm, [0.0, 0.0, 2000.0]);
+        assert!(out.spheres[0].radius_mm.is_nan());
+        assert_eq!(out.sphere(Joint::Neck), Err(NoSphereReason::Implausible));
+        assert!(out.spheres[1].center_mm.iter().all(|c| c.is_nan()));
+        assert_eq!(out.sphere(Joint::LeftShoulder).unwrap().radius_mm, 90.0);
+        assert_eq!(
+            out.sphere(Joint::RightShoulder),
+            Err(NoSphereReason::JointOffImage)
+        );
+        assert!(out.spheres[3].center_mm.iter().all(|c| c.is_nan()));
+        assert_eq!(
+            out.measure(Measure::Height),
+            Err(NotMeasuredReason::Implausible)
+        );
+        assert_eq!(
+            out.measure(Measure::HeadWidth),
+            Err(NotMeasuredReason::Implausible)
+        );
+        assert_eq!(out.measure(Measure::HipWidth), Ok(300.0));
     }
 
     #[test]
@@ -522,7 +787,8 @@ mod tests {
             p.process_frame(&header, &payload, &mut out);
             prop_assert_eq!(out.frame_id, header.frame_id);
             prop_assert_eq!(out.is_end_of_stream(), header.is_end_of_stream());
-            if payload.len() != frame_payload_len(w, h) && header.intrinsics.is_valid() && !header.is_end_of_stream() {
+            let header_ok = check_frame_header(&header, ProcessorConfig::default().max_pixels).is_ok();
+            if payload.len() != frame_payload_len(w, h) && header_ok && !header.is_end_of_stream() {
                 prop_assert_eq!(out.status(), Err(RejectReason::PayloadSize));
             }
         }

@@ -13,11 +13,29 @@
 //! every PNG's header up front, so a replay fails before it starts, with an error naming
 //! the file and line; it never panics on bad input. Unknown keys are ignored. Depth stays
 //! in recording units; `depth_unit_mm` travels in the [`FrameHeader`].
+//!
+//! What the reader accepts is bounded before anything is read or sized:
+//!
+//! - every file it opens must be a regular file (checked before opening: a FIFO or a
+//!   device is refused, never opened) within a size bound ([`MAX_CAMERA_JSON_BYTES`],
+//!   [`MAX_FRAMES_JSONL_BYTES`] with lines of at most [`MAX_FRAME_LINE_BYTES`],
+//!   [`MAX_PNG_BYTES`], [`MAX_TRUTH_JSON_BYTES`]), and reads stop at the bound;
+//! - every path resolves inside the recording directory: the PNG names of
+//!   `frames.jsonl` are relative, without `..`, and a symbolic link that leaves the
+//!   directory is refused;
+//! - `camera.json` is physically plausible ([`CameraIntrinsics::check`]: at most
+//!   [`fitroom_shared_types::camera::MAX_PIXELS`] pixels, focal lengths, principal point,
+//!   depth unit; fps in (0, [`MAX_RECORDING_FPS`]]);
+//! - a recording has at least one frame.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Write};
-use std::path::{Path, PathBuf};
+use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Component, Path, PathBuf};
 
+use fitroom_shared_types::camera::check_depth_unit_mm;
+use fitroom_shared_types::config_file::{
+    ReadFileError, check_regular_file, open_regular_file, read_regular_text,
+};
 use fitroom_shared_types::{
     CameraIntrinsics, FrameHeader, JOINT_COUNT, Joint, JointSample, RECORDING_FORMAT,
     RECORDING_VERSION,
@@ -27,15 +45,36 @@ use serde::{Deserialize, Serialize};
 use crate::source::{FrameSource, SourceError};
 use crate::truth::Truth;
 
+/// Largest `camera.json` read, in bytes.
+pub const MAX_CAMERA_JSON_BYTES: u64 = 1 << 20;
+/// Largest `truth.json` read, in bytes.
+pub const MAX_TRUTH_JSON_BYTES: u64 = 1 << 20;
+/// Largest `frames.jsonl` read, in bytes (256 MiB: about 180,000 frames of ~1.5 KB, an
+/// hour and a half at 30 fps).
+pub const MAX_FRAMES_JSONL_BYTES: u64 = 256 << 20;
+/// Longest line of `frames.jsonl`, in bytes (a frame's line is ~1.5 KB).
+pub const MAX_FRAME_LINE_BYTES: usize = 64 << 10;
+/// Largest depth or label PNG read, in bytes (a 4096×4096 16-bit image stored
+/// uncompressed is 32 MiB).
+pub const MAX_PNG_BYTES: u64 = 64 << 20;
+/// Highest frame rate `camera.json` may claim, in frames per second.
+pub const MAX_RECORDING_FPS: f64 = 1000.0;
+
 /// A recording could not be written or read. Every message names the file and, for
 /// `frames.jsonl`, the line.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
-    #[error("{path}: {source}")]
+    /// A file of the recording that is not read: not a regular file, too large, outside
+    /// the recording directory, missing.
+    #[error("{path}: {reason}")]
+    Refused { path: PathBuf, reason: String },
+    /// `frames.jsonl` lists no frame.
+    #[error("{path}: no frames (a recording needs at least one)")]
+    NoFrames { path: PathBuf },
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}:{line}: {reason}")]
     Invalid {
@@ -72,9 +111,9 @@ impl From<RecordingError> for SourceError {
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> RecordingError + '_ {
-    move |source| RecordingError::Io {
+    move |error| RecordingError::Io {
         path: path.to_owned(),
-        source,
+        error,
     }
 }
 
@@ -157,7 +196,8 @@ pub struct RecordingWriter {
 
 impl RecordingWriter {
     /// Creates the recording in `dir` (created if missing; it must not already hold a
-    /// recording) and writes `camera.json`.
+    /// recording) and writes `camera.json`. Intrinsics, depth unit and fps that the
+    /// reader would refuse are refused here, before anything is written.
     pub fn create(
         dir: &Path,
         intrinsics: CameraIntrinsics,
@@ -165,6 +205,17 @@ impl RecordingWriter {
         fps: u32,
     ) -> Result<Self, RecordingError> {
         let camera_path = dir.join("camera.json");
+        intrinsics
+            .check()
+            .map_err(|e| invalid(&camera_path, 0, format!("implausible intrinsics: {e}")))?;
+        check_depth_unit_mm(depth_unit_mm).map_err(|e| invalid(&camera_path, 0, e.to_string()))?;
+        if fps == 0 || f64::from(fps) > MAX_RECORDING_FPS {
+            return Err(invalid(
+                &camera_path,
+                0,
+                format!("fps must be positive and at most {MAX_RECORDING_FPS}, not {fps}"),
+            ));
+        }
         if camera_path.exists() {
             return Err(invalid(
                 &camera_path,
@@ -318,8 +369,58 @@ pub struct RecordingReader {
     scratch: Vec<u8>,
 }
 
-fn parse_camera(path: &Path) -> Result<CameraInfo, RecordingError> {
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
+/// What a recording holds that decides whether a replay can produce parameters (see
+/// [`RecordingReader::survey`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RecordingSurvey {
+    pub frames: usize,
+    pub first_timestamp_us: u64,
+    pub last_timestamp_us: u64,
+    /// Frames whose `timestamp_us` equals the previous frame's (the pipeline rejects
+    /// them as out of order).
+    pub repeated_timestamps: usize,
+    /// Largest step between consecutive timestamps, in µs.
+    pub largest_step_us: u64,
+    /// Frames that track a subject (`subject` ≠ 0).
+    pub frames_with_subject: usize,
+    /// Of those, frames whose label image has at least one pixel of that subject.
+    pub frames_with_subject_pixels: usize,
+}
+
+/// Checks that `path` (as named, symbolic links followed) is a regular file of at most
+/// `limit` bytes and resolves inside `root` (canonical); returns the resolved path, or
+/// the problem (without the path).
+fn resolve_inside(root: &Path, path: &Path, limit: u64) -> Result<PathBuf, String> {
+    check_regular_file(path, limit).map_err(|e| e.problem())?;
+    let target = std::fs::canonicalize(path).map_err(|e| e.to_string())?;
+    if !target.starts_with(root) {
+        return Err(format!(
+            "resolves to {}, outside the recording {}",
+            target.display(),
+            root.display()
+        ));
+    }
+    Ok(target)
+}
+
+/// [`resolve_inside`] for one of the recording's own files (`camera.json`, ...).
+fn own_file(root: &Path, path: &Path, limit: u64) -> Result<PathBuf, RecordingError> {
+    resolve_inside(root, path, limit).map_err(|reason| RecordingError::Refused {
+        path: path.to_owned(),
+        reason,
+    })
+}
+
+fn refused(path: &Path) -> impl FnOnce(ReadFileError) -> RecordingError + '_ {
+    move |e| RecordingError::Refused {
+        path: path.to_owned(),
+        reason: e.problem(),
+    }
+}
+
+fn parse_camera(root: &Path, path: &Path) -> Result<CameraInfo, RecordingError> {
+    let target = own_file(root, path, MAX_CAMERA_JSON_BYTES)?;
+    let text = read_regular_text(&target, MAX_CAMERA_JSON_BYTES).map_err(refused(path))?;
     let camera: CameraJson = serde_json::from_str(&text)
         .map_err(|e| invalid(path, e.line(), format!("malformed camera.json: {e}")))?;
     if camera.format != RECORDING_FORMAT {
@@ -350,28 +451,19 @@ fn parse_camera(path: &Path) -> Result<CameraInfo, RecordingError> {
         cx: camera.cx,
         cy: camera.cy,
     };
-    if !intrinsics.is_valid() {
-        return Err(invalid(
-            path,
-            1,
-            format!("unusable intrinsics {intrinsics:?}"),
-        ));
-    }
-    if !(camera.depth_unit_mm.is_finite() && camera.depth_unit_mm > 0.0) {
+    // Before anything (the frames hop, the buffers) is sized from them.
+    intrinsics
+        .check()
+        .map_err(|e| invalid(path, 1, format!("implausible intrinsics: {e}")))?;
+    check_depth_unit_mm(camera.depth_unit_mm).map_err(|e| invalid(path, 1, e.to_string()))?;
+    if !(camera.fps.is_finite() && camera.fps > 0.0 && camera.fps <= MAX_RECORDING_FPS) {
         return Err(invalid(
             path,
             1,
             format!(
-                "depth_unit_mm must be positive, not {}",
-                camera.depth_unit_mm
+                "fps must be positive and at most {MAX_RECORDING_FPS}, not {}",
+                camera.fps
             ),
-        ));
-    }
-    if !(camera.fps.is_finite() && camera.fps > 0.0) {
-        return Err(invalid(
-            path,
-            1,
-            format!("fps must be positive, not {}", camera.fps),
         ));
     }
     Ok(CameraInfo {
@@ -391,6 +483,35 @@ fn finite_f32(path: &Path, line: usize, what: &str, v: f32) -> Result<f32, Recor
             format!("{what} is not a finite number ({v})"),
         ))
     }
+}
+
+/// Checks that an image name of `frames.jsonl` is a relative path without `..`.
+fn relative_name(path: &Path, line: usize, key: &str, name: &str) -> Result<(), RecordingError> {
+    if name.is_empty() {
+        return Err(invalid(path, line, format!("`{key}` is empty")));
+    }
+    for component in Path::new(name).components() {
+        match component {
+            Component::Normal(_) | Component::CurDir => {}
+            Component::ParentDir => {
+                return Err(invalid(
+                    path,
+                    line,
+                    format!(
+                        "`{key}` {name:?} has a `..` component (paths stay inside the recording)"
+                    ),
+                ));
+            }
+            Component::RootDir | Component::Prefix(_) => {
+                return Err(invalid(
+                    path,
+                    line,
+                    format!("`{key}` {name:?} is absolute (paths are relative to the recording)"),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn parse_frame_line(
@@ -447,6 +568,8 @@ fn parse_frame_line(
             format!("subject {} does not fit an 8-bit label", frame.subject),
         ));
     }
+    relative_name(path, line, "depth", &frame.depth)?;
+    relative_name(path, line, "labels", &frame.labels)?;
     Ok(FrameEntry {
         index: frame.index,
         timestamp_us: frame.timestamp_us,
@@ -458,21 +581,56 @@ fn parse_frame_line(
     })
 }
 
-/// Opens a PNG and checks it is grayscale with `bit_depth` and the camera's size.
+/// A file that reads as ended after `limit` bytes, and seeks (the PNG decoder needs it).
+#[derive(Debug)]
+struct BoundedFile {
+    file: File,
+    position: u64,
+    limit: u64,
+}
+
+impl Read for BoundedFile {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let left = self.limit.saturating_sub(self.position);
+        let n = usize::try_from(left).unwrap_or(usize::MAX).min(buf.len());
+        if n == 0 {
+            return Ok(0);
+        }
+        let read = self.file.read(&mut buf[..n])?;
+        self.position += read as u64;
+        Ok(read)
+    }
+}
+
+impl Seek for BoundedFile {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        self.position = self.file.seek(to)?;
+        Ok(self.position)
+    }
+}
+
+/// Opens a PNG (a regular file of at most [`MAX_PNG_BYTES`]) and checks it is grayscale
+/// with `bit_depth` and the camera's size.
 fn open_png(
     path: &Path,
     frames: &Path,
     line: usize,
     bit_depth: png::BitDepth,
     k: &CameraIntrinsics,
-) -> Result<png::Reader<BufReader<File>>, RecordingError> {
+) -> Result<png::Reader<BufReader<BoundedFile>>, RecordingError> {
     let image_error = |reason: String| RecordingError::Image {
         path: path.to_owned(),
         frames: frames.to_owned(),
         line,
         reason,
     };
-    let file = File::open(path).map_err(|e| image_error(format!("cannot open PNG: {e}")))?;
+    let file = open_regular_file(path, MAX_PNG_BYTES)
+        .map_err(|e| image_error(format!("cannot open PNG: {}", e.problem())))?;
+    let file = BoundedFile {
+        file,
+        position: 0,
+        limit: MAX_PNG_BYTES,
+    };
     let mut decoder = png::Decoder::new(BufReader::new(file));
     decoder.set_transformations(png::Transformations::IDENTITY);
     let reader = decoder
@@ -494,20 +652,120 @@ fn open_png(
     Ok(reader)
 }
 
+/// Resolves an image of a frame inside the recording, checks its header, and returns
+/// the resolved path.
+fn check_image(
+    root: &Path,
+    path: &Path,
+    frames: &Path,
+    line: usize,
+    bit_depth: png::BitDepth,
+    k: &CameraIntrinsics,
+) -> Result<PathBuf, RecordingError> {
+    let target =
+        resolve_inside(root, path, MAX_PNG_BYTES).map_err(|reason| RecordingError::Image {
+            path: path.to_owned(),
+            frames: frames.to_owned(),
+            line,
+            reason,
+        })?;
+    open_png(&target, frames, line, bit_depth, k)?;
+    Ok(target)
+}
+
+/// Reads the next line of `frames.jsonl` into `buf` (without its line end), at most
+/// [`MAX_FRAME_LINE_BYTES`]; `Ok(false)` at the end of the file.
+fn next_line(
+    reader: &mut impl BufRead,
+    buf: &mut Vec<u8>,
+    path: &Path,
+    line: usize,
+) -> Result<bool, RecordingError> {
+    buf.clear();
+    let limit = MAX_FRAME_LINE_BYTES as u64 + 1;
+    let n = reader
+        .take(limit)
+        .read_until(b'\n', buf)
+        .map_err(io_error(path))?;
+    if n == 0 {
+        return Ok(false);
+    }
+    if buf.last() == Some(&b'\n') {
+        buf.pop();
+        if buf.last() == Some(&b'\r') {
+            buf.pop();
+        }
+    }
+    if buf.len() > MAX_FRAME_LINE_BYTES {
+        return Err(invalid(
+            path,
+            line,
+            format!("line longer than {MAX_FRAME_LINE_BYTES} bytes"),
+        ));
+    }
+    Ok(true)
+}
+
+/// Decodes one PNG of a frame into `out` (its bytes as stored: 16-bit samples big-endian).
+fn decode_png(
+    path: &Path,
+    frames: &Path,
+    line: usize,
+    bit_depth: png::BitDepth,
+    k: &CameraIntrinsics,
+    out: &mut [u8],
+) -> Result<(), RecordingError> {
+    let mut reader = open_png(path, frames, line, bit_depth, k)?;
+    reader
+        .next_frame(out)
+        .map_err(|e| RecordingError::Image {
+            path: path.to_owned(),
+            frames: frames.to_owned(),
+            line,
+            reason: format!("cannot decode PNG: {e}"),
+        })
+        .map(|_| ())
+}
+
 impl RecordingReader {
     /// Opens the recording in `dir` and validates it completely (see the module docs).
     pub fn open(dir: &Path) -> Result<Self, RecordingError> {
-        let camera = parse_camera(&dir.join("camera.json"))?;
+        let root = std::fs::canonicalize(dir).map_err(io_error(dir))?;
+        if !root.is_dir() {
+            return Err(RecordingError::Refused {
+                path: dir.to_owned(),
+                reason: "not a directory".to_owned(),
+            });
+        }
+        let camera = parse_camera(&root, &dir.join("camera.json"))?;
         let frames_path = dir.join("frames.jsonl");
-        let file = File::open(&frames_path).map_err(io_error(&frames_path))?;
+        let target = own_file(&root, &frames_path, MAX_FRAMES_JSONL_BYTES)?;
+        let file =
+            open_regular_file(&target, MAX_FRAMES_JSONL_BYTES).map_err(refused(&frames_path))?;
+        let mut reader = BufReader::new(file.take(MAX_FRAMES_JSONL_BYTES + 1));
         let mut frames: Vec<FrameEntry> = Vec::new();
-        for (i, text) in BufReader::new(file).lines().enumerate() {
-            let line = i + 1;
-            let text = text.map_err(io_error(&frames_path))?;
+        let mut buf = Vec::new();
+        let mut line = 0;
+        let mut bytes = 0_u64;
+        loop {
+            line += 1;
+            if !next_line(&mut reader, &mut buf, &frames_path, line)? {
+                break;
+            }
+            bytes += buf.len() as u64 + 1;
+            if bytes > MAX_FRAMES_JSONL_BYTES {
+                return Err(RecordingError::Refused {
+                    path: frames_path,
+                    reason: format!("more than the {MAX_FRAMES_JSONL_BYTES} bytes accepted"),
+                });
+            }
+            let Ok(text) = std::str::from_utf8(&buf) else {
+                return Err(invalid(&frames_path, line, "not UTF-8 text"));
+            };
             if text.trim().is_empty() {
                 continue;
             }
-            let entry = parse_frame_line(dir, &frames_path, line, &text)?;
+            let mut entry = parse_frame_line(dir, &frames_path, line, text)?;
             if let Some(previous) = frames.last() {
                 if entry.index <= previous.index {
                     return Err(invalid(
@@ -524,14 +782,16 @@ impl RecordingReader {
                     ));
                 }
             }
-            open_png(
+            entry.depth_path = check_image(
+                &root,
                 &entry.depth_path,
                 &frames_path,
                 line,
                 png::BitDepth::Sixteen,
                 &camera.intrinsics,
             )?;
-            open_png(
+            entry.labels_path = check_image(
+                &root,
                 &entry.labels_path,
                 &frames_path,
                 line,
@@ -539,6 +799,9 @@ impl RecordingReader {
                 &camera.intrinsics,
             )?;
             frames.push(entry);
+        }
+        if frames.is_empty() {
+            return Err(RecordingError::NoFrames { path: frames_path });
         }
         Ok(Self {
             dir: dir.to_owned(),
@@ -565,7 +828,8 @@ impl RecordingReader {
         self.frames.is_empty()
     }
 
-    /// The `frames.jsonl` entry of frame `i` (0-based position in the file).
+    /// The `frames.jsonl` entry of frame `i` (0-based position in the file). Its image
+    /// paths are resolved (canonical, inside the recording).
     #[must_use]
     pub fn frame(&self, i: usize) -> Option<&FrameEntry> {
         self.frames.get(i)
@@ -574,10 +838,14 @@ impl RecordingReader {
     /// `truth.json`, if the recording has one.
     pub fn truth(&self) -> Result<Option<Truth>, RecordingError> {
         let path = self.dir.join("truth.json");
-        if !path.exists() {
-            return Ok(None);
+        match std::fs::symlink_metadata(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(io_error(&path)(e)),
+            Ok(_) => {}
         }
-        let text = std::fs::read_to_string(&path).map_err(io_error(&path))?;
+        let root = std::fs::canonicalize(&self.dir).map_err(io_error(&self.dir))?;
+        let target = own_file(&root, &path, MAX_TRUTH_JSON_BYTES)?;
+        let text = read_regular_text(&target, MAX_TRUTH_JSON_BYTES).map_err(refused(&path))?;
         serde_json::from_str(&text)
             .map(Some)
             .map_err(|e| invalid(&path, e.line(), format!("malformed truth.json: {e}")))
@@ -607,37 +875,69 @@ impl RecordingReader {
                 count: self.frames.len(),
             });
         };
-        let decode_error = |path: &Path, e: png::DecodingError| RecordingError::Image {
-            path: path.to_owned(),
-            frames: self.frames_path.clone(),
-            line: entry.line,
-            reason: format!("cannot decode PNG: {e}"),
-        };
-        let mut reader = open_png(
+        self.scratch.resize(2 * k.pixel_count(), 0);
+        decode_png(
             &entry.depth_path,
             &self.frames_path,
             entry.line,
             png::BitDepth::Sixteen,
             &k,
+            &mut self.scratch,
         )?;
-        self.scratch.resize(2 * k.pixel_count(), 0);
-        reader
-            .next_frame(&mut self.scratch)
-            .map_err(|e| decode_error(&entry.depth_path, e))?;
         for (d, be) in depth.iter_mut().zip(self.scratch.chunks_exact(2)) {
             *d = u16::from_be_bytes([be[0], be[1]]);
         }
-        let mut reader = open_png(
+        decode_png(
             &entry.labels_path,
             &self.frames_path,
             entry.line,
             png::BitDepth::Eight,
             &k,
+            labels,
         )?;
-        reader
-            .next_frame(labels)
-            .map_err(|e| decode_error(&entry.labels_path, e))?;
         Ok(entry)
+    }
+
+    /// Timestamps and subjects of the whole recording: what decides whether a replay
+    /// can produce parameters (the label images of frames with a subject are decoded).
+    pub fn survey(&mut self) -> Result<RecordingSurvey, RecordingError> {
+        let k = self.camera.intrinsics;
+        let mut labels = vec![0_u8; k.pixel_count()];
+        let mut survey = RecordingSurvey {
+            frames: self.frames.len(),
+            first_timestamp_us: self.frames.first().map_or(0, |f| f.timestamp_us),
+            last_timestamp_us: self.frames.last().map_or(0, |f| f.timestamp_us),
+            ..RecordingSurvey::default()
+        };
+        for (i, entry) in self.frames.iter().enumerate() {
+            if i > 0 {
+                let step = entry
+                    .timestamp_us
+                    .saturating_sub(self.frames[i - 1].timestamp_us);
+                survey.largest_step_us = survey.largest_step_us.max(step);
+                if step == 0 {
+                    survey.repeated_timestamps += 1;
+                }
+            }
+            if entry.subject == 0 {
+                continue;
+            }
+            survey.frames_with_subject += 1;
+            decode_png(
+                &entry.labels_path,
+                &self.frames_path,
+                entry.line,
+                png::BitDepth::Eight,
+                &k,
+                &mut labels,
+            )?;
+            // `subject` fits a label: the reader checked it.
+            let label = u8::try_from(entry.subject).unwrap_or(0);
+            if labels.contains(&label) {
+                survey.frames_with_subject_pixels += 1;
+            }
+        }
+        Ok(survey)
     }
 }
 

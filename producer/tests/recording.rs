@@ -358,3 +358,235 @@ fn a_png_corrupted_after_open_is_an_error_not_a_panic() {
         "{e}"
     );
 }
+
+// ---- bounded, confined reads ------------------------------------------------------
+
+fn mkfifo(path: &Path) {
+    let _ = std::fs::remove_file(path);
+    let status = std::process::Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .unwrap();
+    assert!(status.success(), "mkfifo {}", path.display());
+}
+
+fn replace_with_symlink(link: &Path, target: &Path) {
+    std::fs::remove_file(link).unwrap();
+    std::os::unix::fs::symlink(target, link).unwrap();
+}
+
+#[test]
+fn a_png_that_is_a_fifo_is_refused_without_opening_it() {
+    let (_tmp, dir) = fixture();
+    mkfifo(&dir.join("labels/000001.png"));
+    // Opening the FIFO for reading would block forever: the check comes first.
+    let e = open_err(&dir);
+    assert!(
+        e.contains("labels/000001.png")
+            && e.contains("frames.jsonl:2")
+            && e.contains("not a regular file (a FIFO)"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_fifo_swapped_in_after_open_is_refused_when_the_frame_is_read() {
+    let (_tmp, dir) = fixture();
+    let mut reader = RecordingReader::open(&dir).unwrap();
+    mkfifo(&dir.join("depth/000000.png"));
+    let (mut depth, mut labels) = (vec![0u16; 48], vec![0u8; 48]);
+    let e = reader
+        .read_frame(0, &mut depth, &mut labels)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a regular file (a FIFO)"), "{e}");
+}
+
+#[test]
+fn devices_in_place_of_the_recording_files_are_refused() {
+    for file in ["frames.jsonl", "camera.json"] {
+        let (_tmp, dir) = fixture();
+        replace_with_symlink(&dir.join(file), Path::new("/dev/zero"));
+        let e = open_err(&dir);
+        assert!(
+            e.contains(file) && e.contains("not a regular file (a character device)"),
+            "{e}"
+        );
+    }
+    let (_tmp, dir) = fixture();
+    std::os::unix::fs::symlink("/dev/zero", dir.join("truth.json")).unwrap();
+    let reader = RecordingReader::open(&dir).unwrap();
+    let e = reader.truth().unwrap_err().to_string();
+    assert!(
+        e.contains("truth.json") && e.contains("not a regular file"),
+        "{e}"
+    );
+}
+
+#[test]
+fn files_over_their_bound_are_refused_before_they_are_read() {
+    use fitroom_producer::recording::{MAX_FRAMES_JSONL_BYTES, MAX_PNG_BYTES};
+    // Sparse files: their size is what is checked, nothing is read.
+    let (_tmp, dir) = fixture();
+    let png = std::fs::OpenOptions::new()
+        .write(true)
+        .open(dir.join("depth/000001.png"))
+        .unwrap();
+    png.set_len(MAX_PNG_BYTES + 1).unwrap();
+    let e = open_err(&dir);
+    assert!(
+        e.contains("depth/000001.png") && e.contains("frames.jsonl:2") && e.contains("more than"),
+        "{e}"
+    );
+
+    let (_tmp, dir) = fixture();
+    let frames = std::fs::OpenOptions::new()
+        .write(true)
+        .open(dir.join("frames.jsonl"))
+        .unwrap();
+    frames.set_len(MAX_FRAMES_JSONL_BYTES + 1).unwrap();
+    let e = open_err(&dir);
+    assert!(e.contains("frames.jsonl") && e.contains("more than"), "{e}");
+
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 2, |l| {
+        l.replacen('{', &format!("{{\"pad\": \"{}\", ", "x".repeat(70_000)), 1)
+    });
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:2:") && e.contains("line longer than 65536 bytes"),
+        "{e}"
+    );
+}
+
+#[test]
+fn image_paths_that_leave_the_recording_are_refused_naming_the_line() {
+    // `..`, even when it would come back inside.
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 2, |l| {
+        l.replace("\"depth/000001.png\"", "\"../rec/depth/000001.png\"")
+    });
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:2:") && e.contains("`..`") && e.contains("`depth`"),
+        "{e}"
+    );
+
+    // An absolute path, even to an image of this recording.
+    let (_tmp, dir) = fixture();
+    let absolute = dir.join("labels/000000.png");
+    edit_line(&dir, 1, |l| {
+        l.replace(
+            "\"labels/000000.png\"",
+            &format!("\"{}\"", absolute.display()),
+        )
+    });
+    let e = open_err(&dir);
+    assert!(
+        e.contains("frames.jsonl:1:") && e.contains("absolute") && e.contains("`labels`"),
+        "{e}"
+    );
+
+    // A symbolic link out of the recording, to a valid image.
+    let (tmp, dir) = fixture();
+    let outside = tmp.path().join("outside.png");
+    std::fs::copy(dir.join("depth/000000.png"), &outside).unwrap();
+    replace_with_symlink(&dir.join("depth/000000.png"), &outside);
+    let e = open_err(&dir);
+    assert!(
+        e.contains("depth/000000.png")
+            && e.contains("frames.jsonl:1")
+            && e.contains("outside the recording"),
+        "{e}"
+    );
+
+    // A symbolic link inside the recording is fine.
+    let (_tmp, dir) = fixture();
+    replace_with_symlink(&dir.join("labels/000001.png"), Path::new("000000.png"));
+    assert_eq!(RecordingReader::open(&dir).unwrap().len(), 2);
+}
+
+#[test]
+fn implausible_camera_json_is_refused_before_anything_is_sized_from_it() {
+    let (_tmp, dir) = fixture();
+    edit(&dir.join("camera.json"), |t| {
+        t.replace("\"width\": 8", "\"width\": 65536")
+            .replace("\"height\": 6", "\"height\": 65536")
+    });
+    let e = open_err(&dir);
+    assert!(
+        e.contains("camera.json:1:") && e.contains("width") && e.contains("65536"),
+        "{e}"
+    );
+    for (from, to, field) in [
+        ("\"fx\": 10.0", "\"fx\": 0.0", "fx"),
+        ("\"fy\": 10.0", "\"fy\": 1e7", "fy"),
+        ("\"cx\": 3.5", "\"cx\": 100.0", "cx"),
+        (
+            "\"depth_unit_mm\": 1.0",
+            "\"depth_unit_mm\": 1000.0",
+            "depth_unit_mm",
+        ),
+        ("\"fps\": 30.0", "\"fps\": 1e9", "fps"),
+        ("\"fps\": 30.0", "\"fps\": 0.0", "fps"),
+    ] {
+        let (_tmp, dir) = fixture();
+        edit(&dir.join("camera.json"), |t| {
+            assert!(t.contains(from), "{t}");
+            t.replace(from, to)
+        });
+        let e = open_err(&dir);
+        assert!(e.contains("camera.json:1:") && e.contains(field), "{e}");
+    }
+}
+
+#[test]
+fn a_recording_without_frames_is_refused() {
+    let (_tmp, dir) = fixture();
+    std::fs::write(dir.join("frames.jsonl"), "\n\n").unwrap();
+    let e = open_err(&dir);
+    assert!(e.contains("frames.jsonl") && e.contains("no frames"), "{e}");
+}
+
+#[test]
+fn the_survey_counts_repeated_timestamps_and_frames_with_their_subject() {
+    let (_tmp, dir) = fixture();
+    let survey = RecordingReader::open(&dir).unwrap().survey().unwrap();
+    assert_eq!(survey.frames, 2);
+    assert_eq!(survey.repeated_timestamps, 0);
+    assert_eq!(survey.largest_step_us, 33_333);
+    assert_eq!(survey.frames_with_subject, 2);
+    assert_eq!(survey.frames_with_subject_pixels, 2);
+
+    // Same timestamp twice, and a subject that has no labelled pixel.
+    let (_tmp, dir) = fixture();
+    edit_line(&dir, 2, |l| {
+        l.replace("\"timestamp_us\":33333", "\"timestamp_us\":0")
+            .replace("\"subject\":1", "\"subject\":2")
+    });
+    let survey = RecordingReader::open(&dir).unwrap().survey().unwrap();
+    assert_eq!(survey.repeated_timestamps, 1);
+    assert_eq!(
+        (survey.first_timestamp_us, survey.last_timestamp_us),
+        (0, 0)
+    );
+    assert_eq!(survey.frames_with_subject, 2);
+    assert_eq!(survey.frames_with_subject_pixels, 1);
+}
+
+#[test]
+fn the_writer_refuses_what_the_reader_would_refuse() {
+    let tmp = tempfile::tempdir().unwrap();
+    let huge = CameraIntrinsics {
+        width: 65_536,
+        height: 65_536,
+        ..K
+    };
+    let e = RecordingWriter::create(&tmp.path().join("a"), huge, 1.0, 30).unwrap_err();
+    assert!(e.to_string().contains("width"), "{e}");
+    let e = RecordingWriter::create(&tmp.path().join("b"), K, 0.0, 30).unwrap_err();
+    assert!(e.to_string().contains("depth_unit_mm"), "{e}");
+    let e = RecordingWriter::create(&tmp.path().join("c"), K, 1.0, 0).unwrap_err();
+    assert!(e.to_string().contains("fps"), "{e}");
+    assert!(!tmp.path().join("a").exists());
+}

@@ -100,14 +100,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let node = NodeBuilder::new()
         .config(&config)
         .create::<ipc::Service>()?;
+    // Asks only for what the simulator needs (the kiosk's settings: history 1, a queue of
+    // 4, drop the oldest); the numbers of writers and readers are the kiosk's to fix.
     let parameters = node
         .service_builder(&ServiceName::new(&names.simulation_parameters())?)
         .publish_subscribe::<SimulationParameters>()
         .history_size(1)
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(4)
-        .max_subscribers(options.ipc.max_subscribers)
-        .max_publishers(2)
         .open_or_create()?;
     let subscriber = parameters
         .subscriber_builder()

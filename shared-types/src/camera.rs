@@ -78,6 +78,96 @@ impl CameraIntrinsics {
     }
 }
 
+/// Longest image side accepted, in pixels (a frame larger than this is not a depth
+/// sensor's).
+pub const MAX_IMAGE_SIDE: u32 = 4096;
+/// Most pixels of one image accepted (16 Mi): the frames hop's shared memory, the
+/// recording reader's buffers and the processor's images are sized from the intrinsics,
+/// so [`CameraIntrinsics::check`] bounds them before anything is allocated.
+pub const MAX_PIXELS: usize = 16 * 1024 * 1024;
+/// Focal lengths accepted, in pixels.
+pub const FOCAL_LENGTH_RANGE_PX: std::ops::RangeInclusive<f32> = 1.0..=100_000.0;
+/// Largest depth unit accepted (`depth_unit_mm`), in mm per depth-image unit.
+pub const MAX_DEPTH_UNIT_MM: f32 = 100.0;
+
+/// Intrinsics (or a depth unit) that no real depth sensor has; the message names the
+/// field.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field} {reason}")]
+pub struct IntrinsicsError {
+    /// The field, as camera.json names it (`width`, `fx`, `depth_unit_mm`, ...).
+    pub field: &'static str,
+    pub reason: String,
+}
+
+fn intrinsics_error(field: &'static str, reason: String) -> IntrinsicsError {
+    IntrinsicsError { field, reason }
+}
+
+impl CameraIntrinsics {
+    /// Checks the intrinsics for physical plausibility, before anything is sized from
+    /// them: `width` and `height` in 1..=[`MAX_IMAGE_SIDE`] and at most [`MAX_PIXELS`]
+    /// pixels; `fx`, `fy` finite and in [`FOCAL_LENGTH_RANGE_PX`]; `cx`, `cy` finite and
+    /// within the image ± 50 % of its size. Stricter than [`Self::is_valid`].
+    pub fn check(&self) -> Result<(), IntrinsicsError> {
+        for (field, side) in [("width", self.width), ("height", self.height)] {
+            if !(1..=MAX_IMAGE_SIDE).contains(&side) {
+                return Err(intrinsics_error(
+                    field,
+                    format!("must be in 1..={MAX_IMAGE_SIDE} px, not {side}"),
+                ));
+            }
+        }
+        if self.pixel_count() > MAX_PIXELS {
+            return Err(intrinsics_error(
+                "width",
+                format!(
+                    "{}×{} is {} pixels, more than the {MAX_PIXELS} accepted",
+                    self.width,
+                    self.height,
+                    self.pixel_count()
+                ),
+            ));
+        }
+        for (field, f) in [("fx", self.fx), ("fy", self.fy)] {
+            if !(f.is_finite() && FOCAL_LENGTH_RANGE_PX.contains(&f)) {
+                return Err(intrinsics_error(
+                    field,
+                    format!(
+                        "must be a focal length in {}..={} px, not {f}",
+                        FOCAL_LENGTH_RANGE_PX.start(),
+                        FOCAL_LENGTH_RANGE_PX.end()
+                    ),
+                ));
+            }
+        }
+        for (field, c, side) in [("cx", self.cx, self.width), ("cy", self.cy, self.height)] {
+            let side = side as f32;
+            let (low, high) = (-0.5 * side, 1.5 * side);
+            if !(c.is_finite() && (low..=high).contains(&c)) {
+                return Err(intrinsics_error(
+                    field,
+                    format!("must lie within the image ± 50 % ({low}..={high} px), not {c}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Checks a depth unit (mm per depth-image unit): positive, finite, at most
+/// [`MAX_DEPTH_UNIT_MM`].
+pub fn check_depth_unit_mm(depth_unit_mm: f32) -> Result<(), IntrinsicsError> {
+    if depth_unit_mm.is_finite() && depth_unit_mm > 0.0 && depth_unit_mm <= MAX_DEPTH_UNIT_MM {
+        Ok(())
+    } else {
+        Err(intrinsics_error(
+            "depth_unit_mm",
+            format!("must be positive and at most {MAX_DEPTH_UNIT_MM} mm, not {depth_unit_mm}"),
+        ))
+    }
+}
+
 /// The sensor presets of contract 1 (intrinsics are nominal; a recording carries its own).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -185,6 +275,58 @@ mod tests {
         assert!((uv[0] - 377.08).abs() < 1e-3 && (uv[1] - 181.92).abs() < 1e-3);
         assert_eq!(k.pixel_of([0.0, 0.0, 0.0]), None);
         assert_eq!(k.pixel_of([0.0, 0.0, f32::NAN]), None);
+    }
+
+    #[test]
+    fn every_preset_passes_the_plausibility_check() {
+        for p in SensorPreset::ALL {
+            assert_eq!(p.intrinsics().check(), Ok(()), "{p}");
+        }
+        check_depth_unit_mm(1.0).unwrap();
+        check_depth_unit_mm(0.125).unwrap();
+    }
+
+    #[test]
+    fn implausible_intrinsics_are_refused_naming_the_field() {
+        let k = SensorPreset::KinectV1.intrinsics();
+        let field_of = |bad: CameraIntrinsics| bad.check().unwrap_err().field;
+        let huge = CameraIntrinsics {
+            width: 65_536,
+            height: 65_536,
+            ..k
+        };
+        let e = huge.check().unwrap_err();
+        assert_eq!(e.field, "width");
+        assert!(e.to_string().contains("65536"), "{e}");
+        assert_eq!(field_of(CameraIntrinsics { width: 0, ..k }), "width");
+        assert_eq!(field_of(CameraIntrinsics { height: 4097, ..k }), "height");
+        assert_eq!(field_of(CameraIntrinsics { fx: 0.0, ..k }), "fx");
+        assert_eq!(field_of(CameraIntrinsics { fx: 0.5, ..k }), "fx");
+        assert_eq!(field_of(CameraIntrinsics { fy: f32::NAN, ..k }), "fy");
+        assert_eq!(field_of(CameraIntrinsics { fy: 1e6, ..k }), "fy");
+        assert_eq!(field_of(CameraIntrinsics { cx: 961.0, ..k }), "cx");
+        assert_eq!(field_of(CameraIntrinsics { cx: -321.0, ..k }), "cx");
+        assert_eq!(
+            field_of(CameraIntrinsics {
+                cy: f32::INFINITY,
+                ..k
+            }),
+            "cy"
+        );
+        // The edges of the ranges are accepted.
+        let edge = CameraIntrinsics {
+            width: MAX_IMAGE_SIDE,
+            height: MAX_IMAGE_SIDE,
+            fx: 1.0,
+            fy: 100_000.0,
+            cx: -2048.0,
+            cy: 6144.0,
+        };
+        assert_eq!(edge.check(), Ok(()));
+        assert_eq!(edge.pixel_count(), MAX_PIXELS);
+        for bad in [0.0, -1.0, 100.5, f32::NAN, f32::INFINITY] {
+            assert_eq!(check_depth_unit_mm(bad).unwrap_err().field, "depth_unit_mm");
+        }
     }
 
     #[test]

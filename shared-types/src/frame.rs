@@ -116,11 +116,12 @@ impl FrameHeader {
     }
 }
 
-/// Number of `u16` payload elements of a `width × height` frame.
+/// Number of `u16` payload elements of a `width × height` frame. Saturates at
+/// `usize::MAX` (which no payload has) instead of overflowing for an absurd header.
 #[must_use]
 pub const fn frame_payload_len(width: u32, height: u32) -> usize {
-    let pixels = width as usize * height as usize;
-    pixels + pixels.div_ceil(2)
+    let pixels = (width as usize).saturating_mul(height as usize);
+    pixels.saturating_add(pixels.div_ceil(2))
 }
 
 /// The payload length disagrees with the frame size in the header.
@@ -237,6 +238,14 @@ mod tests {
         let (depth, labels) = split_frame(&payload, w, h).unwrap();
         assert_eq!(depth[8], 1008);
         assert_eq!(labels, &[0, 1, 2, 3, 4, 5, 6, 7, 8]);
+    }
+
+    #[test]
+    fn an_absurd_size_needs_an_impossible_payload_instead_of_overflowing() {
+        assert_eq!(frame_payload_len(u32::MAX, u32::MAX), usize::MAX);
+        assert_eq!(frame_payload_len(65_536, 65_536), 6 << 30);
+        let err = split_frame(&[0u16; 16], u32::MAX, u32::MAX).unwrap_err();
+        assert_eq!((err.expected, err.actual), (usize::MAX, 16));
     }
 
     #[test]

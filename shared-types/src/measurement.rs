@@ -94,6 +94,31 @@ impl std::fmt::Display for Measure {
     }
 }
 
+/// The farthest anything fitroom measures may lie from the camera, and the largest
+/// radius or body measure it reports: 20 m, beyond the range of every depth sensor. A
+/// tracked joint beyond it rejects the frame ([`RejectReason::JointOutOfRange`]); no
+/// sphere centre, radius or measure beyond it leaves the processor as a valid value, and
+/// the consumer refuses a measurement that carries one.
+pub const MAX_RANGE_MM: f32 = 20_000.0;
+
+/// True when `value_mm` is finite and at most [`MAX_RANGE_MM`] in magnitude.
+#[must_use]
+pub fn value_in_range(value_mm: f32) -> bool {
+    value_mm.is_finite() && value_mm.abs() <= MAX_RANGE_MM
+}
+
+/// True when every coordinate of `point_mm` is finite and the point lies within
+/// [`MAX_RANGE_MM`] of the camera (computed in `f64`, so that no square overflows).
+#[must_use]
+pub fn point_in_range(point_mm: [f32; 3]) -> bool {
+    point_mm.iter().all(|c| c.is_finite())
+        && point_mm
+            .iter()
+            .map(|&c| f64::from(c) * f64::from(c))
+            .sum::<f64>()
+            <= f64::from(MAX_RANGE_MM) * f64::from(MAX_RANGE_MM)
+}
+
 /// Declares a `#[repr(u8)]`-coded reason enum with a stable code, a short
 /// machine-readable name and a human sentence.
 macro_rules! reason_enum {
@@ -149,14 +174,20 @@ reason_enum! {
         NoSubjectPixels = 2, "no_subject_pixels", "the subject has no pixels with a depth reading";
         /// The payload does not hold a frame of the header's size.
         PayloadSize = 3, "payload_size", "the payload size disagrees with the frame size";
-        /// Zero size, or non-finite or non-positive focal lengths.
+        /// Outside any depth sensor's range: a side of 0 or more than 4096 px, a focal
+        /// length that is not finite or outside 1..=100 000 px, a principal point that is
+        /// not finite or more than half the image outside it.
         InvalidIntrinsics = 4, "invalid_intrinsics", "the camera intrinsics are unusable";
         /// A tracked joint has a NaN or infinite coordinate.
         NonFiniteJoint = 5, "non_finite_joint", "a tracked joint has a non-finite coordinate";
-        /// `depth_unit_mm` is not finite and positive.
-        InvalidDepthUnit = 6, "invalid_depth_unit", "the depth unit is not finite and positive";
+        /// `depth_unit_mm` is not finite, positive and at most 100 mm.
+        InvalidDepthUnit = 6, "invalid_depth_unit", "the depth unit is not finite, positive and at most 100 mm";
         /// The frame is larger than the processor was configured for.
         FrameTooLarge = 7, "frame_too_large", "the frame is larger than the configured maximum";
+        /// A tracked joint lies farther than [`MAX_RANGE_MM`] (20 m) from the camera.
+        JointOutOfRange = 8, "joint_out_of_range", "a tracked joint lies farther than 20 m from the camera";
+        /// A joint's confidence is not a number in [0, 1].
+        InvalidJointConfidence = 9, "invalid_joint_confidence", "a joint's confidence is not in [0, 1]";
     }
 }
 
@@ -173,6 +204,8 @@ reason_enum! {
         JointInFrontOfSurface = 4, "joint_in_front_of_surface", "the joint lies in front of the visible surface";
         /// Every scan reached the image border.
         NoValidCandidate = 5, "no_valid_candidate", "every scan reached the image border";
+        /// The fitted centre or radius is not finite or lies beyond [`MAX_RANGE_MM`].
+        Implausible = 6, "implausible", "the fitted sphere is not finite or beyond 20 m";
     }
 }
 
@@ -446,6 +479,60 @@ mod tests {
             assert_eq!(NotMeasuredReason::from_code(r.code()), Some(*r));
         }
         assert_eq!(RejectReason::from_code(0), None);
+    }
+
+    #[test]
+    fn existing_reason_codes_and_labels_never_change() {
+        // Readers of FrameMeasurement key on these codes: new reasons only append.
+        let reject = [
+            (RejectReason::NoTrackedSubject, 1, "no_tracked_subject"),
+            (RejectReason::NoSubjectPixels, 2, "no_subject_pixels"),
+            (RejectReason::PayloadSize, 3, "payload_size"),
+            (RejectReason::InvalidIntrinsics, 4, "invalid_intrinsics"),
+            (RejectReason::NonFiniteJoint, 5, "non_finite_joint"),
+            (RejectReason::InvalidDepthUnit, 6, "invalid_depth_unit"),
+            (RejectReason::FrameTooLarge, 7, "frame_too_large"),
+            (RejectReason::JointOutOfRange, 8, "joint_out_of_range"),
+            (
+                RejectReason::InvalidJointConfidence,
+                9,
+                "invalid_joint_confidence",
+            ),
+        ];
+        assert_eq!(RejectReason::ALL.len(), reject.len());
+        for (r, code, label) in reject {
+            assert_eq!((r.code(), r.label()), (code, label));
+        }
+        let sphere = [
+            (NoSphereReason::JointLost, 1, "joint_lost"),
+            (NoSphereReason::JointOffImage, 2, "joint_off_image"),
+            (NoSphereReason::JointOffSubject, 3, "joint_off_subject"),
+            (
+                NoSphereReason::JointInFrontOfSurface,
+                4,
+                "joint_in_front_of_surface",
+            ),
+            (NoSphereReason::NoValidCandidate, 5, "no_valid_candidate"),
+            (NoSphereReason::Implausible, 6, "implausible"),
+        ];
+        assert_eq!(NoSphereReason::ALL.len(), sphere.len());
+        for (r, code, label) in sphere {
+            assert_eq!((r.code(), r.label()), (code, label));
+        }
+    }
+
+    #[test]
+    fn range_checks_accept_20_m_and_refuse_beyond_or_non_finite() {
+        assert!(value_in_range(0.0) && value_in_range(-20_000.0) && value_in_range(20_000.0));
+        assert!(!value_in_range(20_001.0) && !value_in_range(f32::NAN));
+        assert!(!value_in_range(f32::INFINITY) && !value_in_range(3e38));
+        assert!(point_in_range([0.0, 0.0, 20_000.0]));
+        assert!(point_in_range([12_000.0, -16_000.0, 0.0]));
+        assert!(!point_in_range([12_000.0, 16_000.0, 100.0]));
+        // Its square overflows f32; the check squares in f64.
+        assert!(!point_in_range([3e38, 0.0, 0.0]));
+        assert!(!point_in_range([0.0, f32::NAN, 100.0]));
+        assert!(!point_in_range([0.0, 0.0, f32::NEG_INFINITY]));
     }
 
     #[test]

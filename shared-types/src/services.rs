@@ -131,6 +131,13 @@ pub struct IpcConfig {
     pub stats_interval_ms: u64,
     /// Subscribers each data service admits (processor, consumer, simulators, viewers).
     pub max_subscribers: usize,
+    /// Writers each data service admits: the pipeline has one per hop, so a second
+    /// program that tries to publish frames or measurements into a running kiosk is
+    /// refused. Raise it only for a deliberate second writer.
+    pub max_publishers: usize,
+    /// The launcher's start-up deadline: every process must have opened its hops within
+    /// this long, or the launcher says what it waited for and exits non-zero.
+    pub startup_deadline_ms: u64,
 }
 
 impl Default for IpcConfig {
@@ -145,6 +152,8 @@ impl Default for IpcConfig {
             silence_warning_ms: 2000,
             stats_interval_ms: 1000,
             max_subscribers: 4,
+            max_publishers: 1,
+            startup_deadline_ms: 20_000,
         }
     }
 }
@@ -202,6 +211,12 @@ impl IpcConfig {
         }
         if !(2..=32).contains(&self.max_subscribers) {
             return invalid("max-subscribers", "must be in 2..=32");
+        }
+        if !(1..=8).contains(&self.max_publishers) {
+            return invalid("max-publishers", "must be in 1..=8");
+        }
+        if !(100..=600_000).contains(&self.startup_deadline_ms) {
+            return invalid("startup-deadline-ms", "must be in 100..=600000");
         }
         Ok(())
     }

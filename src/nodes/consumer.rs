@@ -2,14 +2,14 @@
 //! [`SessionTracker`] (Alg. 4 and the session rules are the library's), and for every
 //! completed window publishes the `#[repr(C)]` contract-3 sample on the
 //! simulation-parameters hop (history 1, so a simulator that joins late gets the latest)
-//! and then writes it as a JSON line (stdout or `--output FILE`, flushed per line).
+//! and then writes it as a JSON line (stdout or `--output FILE`; [`super::output`]: whole
+//! lines only, and a failing output is logged and counted, never fatal).
 //!
 //! Every measurement taken is acknowledged (the processor's lossless credit). With
 //! `--exit-on-end-of-stream` (replay) it exits after the end of stream, once the output
 //! is flushed. Once a second it logs measurements in/dropped/rejected, windows out and
 //! the p50/p99 latency from capture to arrival.
 
-use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -23,6 +23,8 @@ use fitroom_transport::{
     Flow, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole, SIMULATION_PARAMETERS,
     Transport, Wakers,
 };
+
+use super::output::ParametersOutput;
 
 /// Command-line arguments of `fitroom consumer`.
 #[derive(Clone, Debug, Default, clap::Args)]
@@ -43,15 +45,9 @@ pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
     let config: ConsumerConfig = args.common.section("consumer")?;
     let tracker = SessionTracker::new(config).context("in [consumer]")?;
     let ipc = args.common.ipc()?;
-    let output: Box<dyn Write> = match &args.output {
-        Some(path) => Box::new(
-            std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(path)
-                .with_context(|| format!("cannot open --output {}", path.display()))?,
-        ),
-        None => Box::new(std::io::stdout()),
+    let output = match &args.output {
+        Some(path) => ParametersOutput::file(path),
+        None => ParametersOutput::stdout(),
     };
     let transport = Transport::<Ipc>::open(&ipc, "fitroom-consumer")?;
     run(&transport, args.exit_on_end_of_stream, tracker, output)
@@ -62,7 +58,7 @@ pub fn run<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
     mut tracker: SessionTracker,
-    mut output: Box<dyn Write>,
+    mut output: ParametersOutput,
 ) -> anyhow::Result<()> {
     let ipc = transport.ipc();
     let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
@@ -138,7 +134,7 @@ pub fn run<S: NodeService>(
         }
         Ok(Flow::Continue)
     })?;
-    output.flush().context("cannot flush the output")?;
+    output.finish();
     log_stats(&mut stats, &tracker);
     let s = tracker.stats();
     tracing::info!(
@@ -166,7 +162,7 @@ fn log_stats(stats: &mut HopStats, tracker: &SessionTracker) {
 fn handle_event<S: NodeService>(
     event: &SessionEvent,
     parameters_hop: &HopWriter<S, SimulationParameters, ()>,
-    output: &mut Box<dyn Write>,
+    output: &mut ParametersOutput,
     stats: &mut HopStats,
 ) -> anyhow::Result<()> {
     match *event {
@@ -205,8 +201,7 @@ fn handle_event<S: NodeService>(
                 .write(parameters, |_| Ok(Publish::Send))
                 .context("cannot publish the parameters")?;
             let line = parameters.to_json_line();
-            writeln!(output, "{line}").context("cannot write a parameters line")?;
-            output.flush().context("cannot flush a parameters line")?;
+            output.write_line(&line);
             stats.on_written();
             tracing::info!(
                 session = parameters.session,

@@ -277,3 +277,38 @@ iceoryx2-prefix = "{}"
     std::fs::write(&path, text).unwrap();
     path
 }
+
+// ---- captured logs ----------------------------------------------------------------------
+
+impl Launcher {
+    /// Like [`Launcher::start`], with the launcher's stderr — and so its children's, which
+    /// inherit it — written to the file `stderr` (created or truncated), at log level
+    /// `info` whatever `RUST_LOG` says, so a test can look for its messages.
+    pub fn start_with_stderr(args: &[String], stdout: Stdio, stderr: &Path) -> Self {
+        let log = std::fs::File::create(stderr).unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_fitroom"))
+            .args(args)
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(log)
+            .process_group(0)
+            .spawn()
+            .unwrap();
+        Self { child }
+    }
+}
+
+/// Prints a captured log (a launcher's stderr) when the test fails, that is, when it is
+/// dropped while panicking: quiet when the test passes. Declare it before the
+/// [`Launcher`] so the launcher stops (and its last lines are in) first.
+pub struct ShowOnFailure(pub PathBuf);
+
+impl Drop for ShowOnFailure {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            let text = std::fs::read_to_string(&self.0).unwrap_or_default();
+            eprintln!("---- {} ----\n{text}---- end ----", self.0.display());
+        }
+    }
+}

@@ -15,6 +15,11 @@ pub enum TransportError {
         /// What to change, where the error has a known cause ("" otherwise).
         hint: String,
     },
+    /// iceoryx2's management file of the prefix cannot be used.
+    #[error(
+        "the iceoryx2 management file {path} {problem}; remove it once no fitroom process runs on this prefix"
+    )]
+    PrefixFile { path: String, problem: String },
     /// iceoryx2 refused an operation of the node or its WaitSet.
     #[error("{what}: {cause}")]
     Node { what: &'static str, cause: String },

@@ -58,8 +58,6 @@ pub struct HopDecl {
     pub history: usize,
     /// Samples a reader may hold at once.
     pub borrowed: usize,
-    /// Writers the service admits.
-    pub max_publishers: usize,
     /// A slice payload whose length is chosen by the writer (frames).
     pub dynamic_slice: bool,
 }
@@ -71,6 +69,7 @@ pub struct HopSettings {
     pub safe_overflow: bool,
     pub history: usize,
     pub borrowed: usize,
+    /// `ipc.max-publishers`: the pipeline's one writer per hop.
     pub max_publishers: usize,
     pub max_subscribers: usize,
     /// Lossless and acknowledged: the writer sends only on credit.
@@ -95,7 +94,7 @@ impl HopDecl {
             safe_overflow,
             history: self.history,
             borrowed: self.borrowed,
-            max_publishers: self.max_publishers,
+            max_publishers: ipc.max_publishers,
             max_subscribers: ipc.max_subscribers,
             acknowledged: ipc.lossless && self.consumed.is_some(),
         }
@@ -131,7 +130,6 @@ pub const FRAMES: Hop<[u16], FrameHeader> = Hop {
         overflow: Overflow::FollowsMode,
         history: 0,
         borrowed: 2,
-        max_publishers: 2,
         dynamic_slice: true,
     },
     types: PhantomData,
@@ -151,7 +149,6 @@ pub const MEASUREMENTS: Hop<FrameMeasurement, ()> = Hop {
         overflow: Overflow::FollowsMode,
         history: 0,
         borrowed: 2,
-        max_publishers: 2,
         dynamic_slice: false,
     },
     types: PhantomData,
@@ -169,7 +166,6 @@ pub const SIMULATION_PARAMETERS: Hop<SimulationParameters, ()> = Hop {
         overflow: Overflow::AlwaysSafe,
         history: 1,
         borrowed: 2,
-        max_publishers: 2,
         dynamic_slice: false,
     },
     types: PhantomData,

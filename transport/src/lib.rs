@@ -35,8 +35,8 @@ pub use error::TransportError;
 pub use event_loop::{Ended, Flow, Wake, WakeKey, Wakers};
 pub use hops::{FRAMES, Hop, HopDecl, MEASUREMENTS, SIMULATION_PARAMETERS};
 pub use node::{
-    DeadNodeCleanup, Transport, iceoryx2_config, remove_dead_nodes, remove_prefix_management_file,
-    validate_ipc,
+    DeadNodeCleanup, HopPorts, Transport, check_prefix_files, iceoryx2_config,
+    remove_broken_services, remove_dead_nodes, remove_prefix_management_file, validate_ipc,
 };
 pub use ports::{Attachable, HopHeader, HopPayload, HopReader, HopWriter, Publish, ReaderRole};
 

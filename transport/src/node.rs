@@ -119,6 +119,198 @@ pub unsafe fn remove_prefix_management_file(ipc: &IpcConfig) -> Result<(), Trans
     Ok(())
 }
 
+/// Removes the services of `ipc`'s pipeline that a process left half-created (killed
+/// while it created them): iceoryx2 reports those as `HangsInCreation` (or corrupted) to
+/// every later open, start after start, and dead-node cleanup does not remove them. Each
+/// of the pipeline's services is probed with iceoryx2's own open; a broken one is removed
+/// with iceoryx2's forced service removal. Returns the names removed.
+///
+/// Only the launcher calls this, while it holds the pipeline's single-instance lock and
+/// before it starts its processes, so no fitroom process is creating these services.
+pub fn remove_broken_services(ipc: &IpcConfig) -> Result<Vec<String>, TransportError> {
+    use iceoryx2::service::builder::event::EventOpenError;
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+    use iceoryx2::service::internal::ServiceInternal as _;
+    use iceoryx2::service::messaging_pattern::MessagingPattern;
+
+    let config = iceoryx2_config(ipc)?;
+    let names = ipc.service_names();
+    let node = NodeBuilder::new()
+        .name(
+            &NodeName::new("fitroom-launcher-check")
+                .map_err(|e| TransportError::node("invalid iceoryx2 node name", e))?,
+        )
+        .config(&config)
+        .create::<Ipc>()
+        .map_err(|e| TransportError::node("cannot create the iceoryx2 node", e))?;
+    let mut services = Vec::new();
+    for decl in [
+        crate::FRAMES.decl,
+        crate::MEASUREMENTS.decl,
+        crate::SIMULATION_PARAMETERS.decl,
+    ] {
+        services.push(((decl.service)(&names), MessagingPattern::PublishSubscribe));
+        services.push(((decl.ready)(&names), MessagingPattern::Event));
+        if let Some((data, ready)) = decl.consumed {
+            services.push((data(&names), MessagingPattern::PublishSubscribe));
+            services.push((ready(&names), MessagingPattern::Event));
+        }
+    }
+    let mut removed = Vec::new();
+    for (name, pattern) in services {
+        let service_name = ServiceName::new(&name)
+            .map_err(|e| TransportError::hop("invalid service name", &name, e))?;
+        // The hang is reported before any type or setting is compared, so a probe with
+        // any payload type tells a half-created service from a healthy one.
+        let probe = match pattern {
+            MessagingPattern::Event => match node.service_builder(&service_name).event().open() {
+                Ok(_) => Ok(()),
+                Err(e) => Err((
+                    matches!(
+                        e,
+                        EventOpenError::HangsInCreation | EventOpenError::ServiceInCorruptedState
+                    ),
+                    format!("{e:?}"),
+                )),
+            },
+            _ => match node
+                .service_builder(&service_name)
+                .publish_subscribe::<u64>()
+                .open()
+            {
+                Ok(_) => Ok(()),
+                Err(e) => Err((
+                    matches!(
+                        e,
+                        PublishSubscribeOpenError::HangsInCreation
+                            | PublishSubscribeOpenError::ServiceInCorruptedState
+                    ),
+                    format!("{e:?}"),
+                )),
+            },
+        };
+        tracing::debug!(service = name, ?probe, "probed");
+        let broken = matches!(probe, Err((true, _)));
+        if !broken {
+            continue;
+        }
+        finalize_static_config(&config, &service_name, pattern);
+        // SAFETY: no fitroom process of this pipeline runs (see the function's contract),
+        // and a half-created service has no port anyone could be using.
+        match unsafe { Ipc::__internal_force_remove_service(&service_name, &config, pattern) } {
+            Ok(_) => {
+                tracing::warn!(service = name, "removed a half-created service");
+                removed.push(name);
+            }
+            Err(e) => {
+                return Err(TransportError::hop(
+                    "cannot remove the half-created service",
+                    &name,
+                    e,
+                ));
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// A creation interrupted before iceoryx2 finalised the service's static config leaves
+/// that file with its initial permissions (owner read-write), and iceoryx2 then neither
+/// reads nor removes it (it counts as "still being created"). Giving it iceoryx2's final
+/// permissions (owner read) lets iceoryx2's own forced removal read it and remove the
+/// whole service: its dynamic segment, ports and static config.
+fn finalize_static_config(
+    config: &Iceoryx2Config,
+    name: &ServiceName,
+    pattern: iceoryx2::service::messaging_pattern::MessagingPattern,
+) {
+    use std::os::unix::fs::PermissionsExt as _;
+    let hash = iceoryx2::service::service_hash::ServiceHash::new::<
+        <Ipc as iceoryx2::service::Service>::ServiceNameHasher,
+    >(name, pattern);
+    let dir = config.global.service_dir().to_string();
+    let prefix = config.global.prefix.to_string();
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let file = file.to_string_lossy();
+        if !file.starts_with(&format!("{prefix}{}", hash.as_str())) {
+            continue;
+        }
+        let path = entry.path();
+        if let Ok(meta) = std::fs::symlink_metadata(&path)
+            && meta.is_file()
+            && meta.permissions().mode() & 0o777 == 0o600
+            && let Err(e) = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o400))
+        {
+            tracing::warn!("cannot finalise {}: {e}", path.display());
+        }
+    }
+}
+
+/// The size iceoryx2 0.10 gives its per-prefix management file in `/dev/shm`.
+const GLOBAL_MGMT_FILE_BYTES: u64 = 16;
+
+/// iceoryx2's per-prefix management files (`/dev/shm/<prefix>…node.<version>.global_mgmt`,
+/// mode 0666, left there by design): one truncated, or created by another user, makes
+/// every process on the prefix block at start-up without a word. Checked before the node
+/// is created, so the kiosk says which file is wrong instead of hanging.
+pub fn check_prefix_files(ipc: &IpcConfig) -> Result<(), TransportError> {
+    use std::os::unix::fs::MetadataExt as _;
+    let prefix = if ipc.iceoryx2_prefix.is_empty() {
+        "iox2_"
+    } else {
+        ipc.iceoryx2_prefix.as_str()
+    };
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return Ok(());
+    };
+    // SAFETY: geteuid(2) has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if !name.starts_with(prefix) || !name.ends_with(".global_mgmt") {
+            continue;
+        }
+        let path = entry.path();
+        let Ok(meta) = std::fs::symlink_metadata(&path) else {
+            continue;
+        };
+        let problem = if !meta.file_type().is_file() {
+            Some("is not a regular file".to_owned())
+        } else if meta.uid() != me {
+            Some(format!(
+                "belongs to user {} (this process runs as {me}): another user created it",
+                meta.uid()
+            ))
+        } else if meta.len() != GLOBAL_MGMT_FILE_BYTES {
+            Some(format!(
+                "is {} bytes instead of {GLOBAL_MGMT_FILE_BYTES} (truncated or not iceoryx2's)",
+                meta.len()
+            ))
+        } else {
+            None
+        };
+        if let Some(problem) = problem {
+            return Err(TransportError::PrefixFile {
+                path: path.display().to_string(),
+                problem,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A hop's writers and readers now: `None` while its service does not exist.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HopPorts {
+    pub writers: usize,
+    pub readers: usize,
+}
+
 /// A process's node and the service names of its pipeline.
 pub struct Transport<S: Service> {
     node: Node<S>,
@@ -140,6 +332,7 @@ impl<S: Service> Transport<S> {
     /// `node_name` (which should start with `fitroom`).
     pub fn open(ipc: &IpcConfig, node_name: &str) -> Result<Self, TransportError> {
         validate_ipc(ipc)?;
+        check_prefix_files(ipc)?;
         let config = iceoryx2_config(ipc)?;
         clean_up_dead_fitroom_nodes::<S>(ipc);
         let name = NodeName::new(node_name)
@@ -180,6 +373,16 @@ impl<S: Service> Transport<S> {
         initial_len: usize,
     ) -> Result<HopWriter<S, P, H>, TransportError> {
         HopWriter::open(&self.node, &self.names, &self.ipc, hop, initial_len)
+    }
+
+    /// How many writers and readers `hop` has now (`None`: nobody created it yet). Opens
+    /// the service without asking for any setting, so it never disturbs the pipeline; an
+    /// error says why the service cannot be opened (e.g. a half-created one).
+    pub fn ports_of<P: HopPayload + ?Sized, H: crate::ports::HopHeader>(
+        &self,
+        hop: Hop<P, H>,
+    ) -> Result<Option<HopPorts>, TransportError> {
+        crate::ports::ports_of(&self.node, &self.names, hop)
     }
 
     /// The reading end of `hop`: the pipeline's own reader (acknowledges in lossless

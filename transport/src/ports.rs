@@ -538,3 +538,28 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> Attachable<S> for HopRead
         Some(&self.listener)
     }
 }
+
+/// How many writers and readers `hop` has (see [`crate::Transport::ports_of`]).
+pub(crate) fn ports_of<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
+    node: &Node<S>,
+    names: &ServiceNames,
+    hop: Hop<P, H>,
+) -> Result<Option<crate::node::HopPorts>, TransportError> {
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
+    let name = (hop.decl.service)(names);
+    let builder = node
+        .service_builder(&service_name(&name)?)
+        .publish_subscribe::<P>()
+        .user_header::<H>();
+    match P::open_existing(builder) {
+        Ok(factory) => {
+            let dynamic = factory.dynamic_config();
+            Ok(Some(crate::node::HopPorts {
+                writers: dynamic.number_of_publishers(),
+                readers: dynamic.number_of_subscribers(),
+            }))
+        }
+        Err(E::DoesNotExist) => Ok(None),
+        Err(e) => Err(TransportError::hop("cannot open", &name, e)),
+    }
+}

@@ -1,11 +1,14 @@
 //! The `[source]` section of the configuration file: which source feeds the pipeline
-//! (the synthetic sensor or a contract-2 recording) and how fast, and
-//! [`open_source`], which opens it.
+//! (the synthetic sensor or a contract-2 recording) and how fast;
+//! [`SourceConfig::validate`], which checks it (the launcher, `fitroom config`), and
+//! [`open_source`], which opens it after the same checks (the producer).
 
 use std::path::PathBuf;
 
 use fitroom_producer::recording::{RecordingError, RecordingReader};
 use fitroom_producer::source::FrameSource;
+use fitroom_shared_types::CameraIntrinsics;
+use fitroom_shared_types::camera::IntrinsicsError;
 use serde::{Deserialize, Serialize};
 
 use crate::synthetic::{SyntheticConfig, SyntheticError, SyntheticSensor};
@@ -65,42 +68,119 @@ pub enum OpenSourceError {
     /// `source.kind = "recording"` without `source.recording`.
     #[error("source.recording is not set (source.kind = \"recording\" needs a directory)")]
     NoRecording,
+    /// A value of the section is unusable; `key` is its full name
+    /// (`source.synthetic.fps`, `source.recording`).
+    #[error("{key} {reason}")]
+    Invalid { key: String, reason: String },
     /// The recording failed validation (the reader's error names the file and line).
-    #[error("cannot replay {dir}: {source}")]
-    Recording {
-        dir: PathBuf,
-        #[source]
-        source: RecordingError,
-    },
+    #[error("cannot replay {dir}: {error}")]
+    Recording { dir: PathBuf, error: RecordingError },
     /// `[source.synthetic]` does not describe a usable synthetic sensor.
-    #[error("in [source.synthetic]: {source}")]
-    Synthetic {
-        #[source]
-        source: SyntheticError,
-    },
+    #[error("in [source.synthetic]: {error}")]
+    Synthetic { error: SyntheticError },
+    /// The opened source's frames would have implausible intrinsics.
+    #[error("the source's intrinsics are implausible: {error}")]
+    Intrinsics { error: IntrinsicsError },
 }
 
-/// Opens the configured source (a recording is validated up front).
-pub fn open_source(source: &SourceConfig) -> Result<Box<dyn FrameSource>, OpenSourceError> {
-    match source.kind {
-        SourceKind::Recording => {
-            let dir = source
-                .recording
-                .as_deref()
-                .ok_or(OpenSourceError::NoRecording)?;
-            let reader =
-                RecordingReader::open(dir).map_err(|source| OpenSourceError::Recording {
-                    dir: dir.to_owned(),
-                    source,
-                })?;
-            Ok(Box::new(reader))
-        }
-        SourceKind::Synthetic => {
-            let sensor = SyntheticSensor::new(source.synthetic.clone())
-                .map_err(|source| OpenSourceError::Synthetic { source })?;
-            Ok(Box::new(sensor))
+fn synthetic_error(source: SyntheticError) -> OpenSourceError {
+    match source.key() {
+        Some(key) => OpenSourceError::Invalid {
+            key: format!("source.synthetic.{key}"),
+            reason: source.reason(),
+        },
+        None => OpenSourceError::Synthetic { error: source },
+    }
+}
+
+/// What a valid `[source]` will produce (see [`SourceConfig::validate`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SourceFacts {
+    /// The intrinsics of every frame (their size sizes the frames hop).
+    pub intrinsics: CameraIntrinsics,
+    /// Nominal frames per second (the recording's `camera.json` or `source.synthetic.fps`).
+    pub fps: f64,
+    /// Frames of a recording (`None` for the synthetic sensor).
+    pub frames: Option<usize>,
+}
+
+/// A source that passed validation and is ready to be opened.
+enum Prepared {
+    Recording(RecordingReader),
+    Synthetic,
+}
+
+impl SourceConfig {
+    /// Checks everything the producer will need from this section, exactly as
+    /// [`open_source`] does (both go through the same steps), without starting the
+    /// source: the synthetic sensor's values and ANSUR II rows (always, so a bad value is
+    /// an error even while `kind = "recording"`); for `kind = "recording"`,
+    /// `source.recording` set, an existing directory, and a recording that opens
+    /// ([`RecordingReader::open`] validates all of it up front).
+    pub fn validate(&self) -> Result<SourceFacts, OpenSourceError> {
+        match self.prepare()? {
+            Prepared::Recording(reader) => Ok(SourceFacts {
+                intrinsics: reader.intrinsics(),
+                fps: reader.camera().fps,
+                frames: Some(reader.len()),
+            }),
+            Prepared::Synthetic => Ok(SourceFacts {
+                intrinsics: self.synthetic.preset.intrinsics(),
+                fps: f64::from(self.synthetic.fps),
+                frames: None,
+            }),
         }
     }
+
+    fn prepare(&self) -> Result<Prepared, OpenSourceError> {
+        self.synthetic.validate().map_err(synthetic_error)?;
+        self.synthetic.check_rows().map_err(synthetic_error)?;
+        match self.kind {
+            SourceKind::Synthetic => Ok(Prepared::Synthetic),
+            SourceKind::Recording => {
+                let dir = self
+                    .recording
+                    .as_deref()
+                    .ok_or(OpenSourceError::NoRecording)?;
+                let not_usable = |reason: String| OpenSourceError::Invalid {
+                    key: "source.recording".to_owned(),
+                    reason: format!("= {:?}: {reason}", dir.display().to_string()),
+                };
+                match std::fs::metadata(dir) {
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                        return Err(not_usable("does not exist".to_owned()));
+                    }
+                    Err(e) => return Err(not_usable(e.to_string())),
+                    Ok(m) if !m.is_dir() => {
+                        return Err(not_usable("is not a directory".to_owned()));
+                    }
+                    Ok(_) => {}
+                }
+                let reader =
+                    RecordingReader::open(dir).map_err(|error| OpenSourceError::Recording {
+                        dir: dir.to_owned(),
+                        error,
+                    })?;
+                Ok(Prepared::Recording(reader))
+            }
+        }
+    }
+}
+
+/// Opens the configured source after the checks of [`SourceConfig::validate`] (a
+/// recording is validated up front), and checks the intrinsics of its frames.
+pub fn open_source(source: &SourceConfig) -> Result<Box<dyn FrameSource>, OpenSourceError> {
+    let opened: Box<dyn FrameSource> = match source.prepare()? {
+        Prepared::Recording(reader) => Box::new(reader),
+        Prepared::Synthetic => {
+            Box::new(SyntheticSensor::new(source.synthetic.clone()).map_err(synthetic_error)?)
+        }
+    };
+    opened
+        .intrinsics()
+        .check()
+        .map_err(|error| OpenSourceError::Intrinsics { error })?;
+    Ok(opened)
 }
 
 #[cfg(test)]
@@ -127,16 +207,42 @@ mod tests {
         };
         let e = open_source(&no_dir).err().unwrap().to_string();
         assert!(e.contains("source.recording"), "{e}");
+        let e = no_dir.validate().unwrap_err().to_string();
+        assert!(e.contains("source.recording is not set"), "{e}");
 
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("nothing-here");
         let missing = SourceConfig {
             recording: Some(dir.clone()),
+            ..no_dir.clone()
+        };
+        for e in [
+            open_source(&missing).err().unwrap().to_string(),
+            missing.validate().unwrap_err().to_string(),
+        ] {
+            assert!(
+                e.contains("source.recording")
+                    && e.contains(&dir.display().to_string())
+                    && e.contains("does not exist"),
+                "{e}"
+            );
+        }
+        let file = tmp.path().join("a-file");
+        std::fs::write(&file, "").unwrap();
+        let not_a_dir = SourceConfig {
+            recording: Some(file),
+            ..no_dir.clone()
+        };
+        let e = not_a_dir.validate().unwrap_err().to_string();
+        assert!(e.contains("is not a directory"), "{e}");
+        let empty = SourceConfig {
+            recording: Some(tmp.path().to_owned()),
             ..no_dir
         };
-        let e = open_source(&missing).err().unwrap().to_string();
+        let e = empty.validate().unwrap_err().to_string();
         assert!(
-            e.contains(&format!("cannot replay {}", dir.display())) && e.contains("camera.json"),
+            e.contains(&format!("cannot replay {}", tmp.path().display()))
+                && e.contains("camera.json"),
             "{e}"
         );
 
@@ -148,6 +254,69 @@ mod tests {
             ..SourceConfig::default()
         };
         let e = open_source(&bad).err().unwrap().to_string();
-        assert!(e.contains("[source.synthetic]"), "{e}");
+        assert!(e.contains("source.synthetic.subject-distance-mm"), "{e}");
+    }
+
+    #[test]
+    fn validate_refuses_a_synthetic_fps_the_producer_could_not_run() {
+        for fps in [0, 1_000_000_000] {
+            let source = SourceConfig {
+                synthetic: SyntheticConfig {
+                    fps,
+                    ..SourceConfig::default().synthetic
+                },
+                ..SourceConfig::default()
+            };
+            let e = source.validate().unwrap_err().to_string();
+            assert!(
+                e.starts_with("source.synthetic.fps must be in 1..=240"),
+                "{e}"
+            );
+            // The producer's path refuses it the same way.
+            assert_eq!(open_source(&source).err().unwrap().to_string(), e);
+        }
+        let mut script = SourceConfig::default();
+        script.synthetic.shoppers[2].row = 10_000;
+        let e = script.validate().unwrap_err().to_string();
+        assert!(e.contains("source.synthetic.shoppers[2].row"), "{e}");
+        let facts = SourceConfig::default().validate().unwrap();
+        assert_eq!(facts.fps, 30.0);
+        assert_eq!(facts.intrinsics.width, 640);
+        assert_eq!(facts.frames, None);
+    }
+
+    #[test]
+    fn validate_opens_a_recording_and_reports_what_it_holds() {
+        use fitroom_producer::recording::RecordingWriter;
+        use fitroom_shared_types::{FrameHeader, SensorPreset};
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("rec");
+        let k = CameraIntrinsics {
+            width: 4,
+            height: 3,
+            ..SensorPreset::KinectV1.intrinsics()
+        };
+        let k = CameraIntrinsics {
+            cx: 1.5,
+            cy: 1.0,
+            ..k
+        };
+        let mut writer = RecordingWriter::create(&dir, k, 1.0, 15).unwrap();
+        let mut header = FrameHeader::default();
+        for t in 0..3 {
+            header.timestamp_us = t * 66_667;
+            writer.write_frame(&header, &[1000; 12], &[0; 12]).unwrap();
+        }
+        writer.finish().unwrap();
+        let source = SourceConfig {
+            kind: SourceKind::Recording,
+            recording: Some(dir),
+            ..SourceConfig::default()
+        };
+        let facts = source.validate().unwrap();
+        assert_eq!(facts.frames, Some(3));
+        assert_eq!(facts.fps, 15.0);
+        assert_eq!(facts.intrinsics, k);
+        assert_eq!(open_source(&source).unwrap().intrinsics(), k);
     }
 }

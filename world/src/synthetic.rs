@@ -17,7 +17,9 @@ use nalgebra::{Matrix3, Rotation3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::anthropometry::{AnsurSubject, AnthropometryError, Sex, embedded_subject};
+use crate::anthropometry::{
+    AnsurSubject, AnthropometryError, Sex, embedded_subject, load_embedded,
+};
 use crate::body::{Body, Pose};
 use crate::faults::{FastRng, FaultModel, SensorFaults, Silhouette};
 use crate::geometry::Vec3;
@@ -151,6 +153,15 @@ impl SyntheticConfig {
     }
 }
 
+/// Frame rates the synthetic sensor accepts (`fps`), in frames per second: a real depth
+/// sensor's range (Kinect 30, Azure Kinect 5–30, RealSense up to 90 at these sizes).
+pub const FPS_RANGE: std::ops::RangeInclusive<u32> = 1..=240;
+/// Longest motion cycle accepted (`cycle-frames`): 30 s at 30 fps.
+pub const MAX_CYCLE_FRAMES: u32 = 900;
+/// Most pixels the cycle cache of `mode = "cycle"` may hold (`cycle-frames` × the
+/// preset's pixels; ~3 bytes each): 256 Mi pixels, about 0.8 GB.
+pub const MAX_CYCLE_CACHE_PIXELS: u64 = 256 * 1024 * 1024;
+
 /// The synthetic sensor could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum SyntheticError {
@@ -158,6 +169,165 @@ pub enum SyntheticError {
     Anthropometry(#[from] AnthropometryError),
     #[error("synthetic sensor: `{field}` {reason}")]
     InvalidConfig { field: &'static str, reason: String },
+    /// A value of one shopper of the script (`shoppers[index]`).
+    #[error("synthetic sensor: `shoppers[{index}].{field}` {reason}")]
+    InvalidShopper {
+        index: usize,
+        field: &'static str,
+        reason: String,
+    },
+}
+
+impl SyntheticError {
+    /// The key of `[source.synthetic]` at fault (`fps`, `shoppers[1].label`), if one is.
+    #[must_use]
+    pub fn key(&self) -> Option<String> {
+        match self {
+            SyntheticError::Anthropometry(_) => None,
+            SyntheticError::InvalidConfig { field, .. } => Some((*field).to_owned()),
+            SyntheticError::InvalidShopper { index, field, .. } => {
+                Some(format!("shoppers[{index}].{field}"))
+            }
+        }
+    }
+
+    /// What is wrong, without the key.
+    #[must_use]
+    pub fn reason(&self) -> String {
+        match self {
+            SyntheticError::Anthropometry(e) => e.to_string(),
+            SyntheticError::InvalidConfig { reason, .. }
+            | SyntheticError::InvalidShopper { reason, .. } => reason.clone(),
+        }
+    }
+}
+
+fn invalid_shopper(index: usize, field: &'static str, reason: impl Into<String>) -> SyntheticError {
+    SyntheticError::InvalidShopper {
+        index,
+        field,
+        reason: reason.into(),
+    }
+}
+
+impl SyntheticConfig {
+    /// Checks every value the sensor will use, without building anything (cheap; the
+    /// ANSUR II rows are [`Self::check_rows`]). [`SyntheticSensor::new`] calls it, and so
+    /// does the configuration's validation, so they cannot disagree.
+    pub fn validate(&self) -> Result<(), SyntheticError> {
+        let positive = |field, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    field,
+                    format!("must be a positive number of mm, not {v}"),
+                ))
+            }
+        };
+        positive("subject-distance-mm", self.subject_distance_mm)?;
+        positive("camera-height-mm", self.camera_height_mm)?;
+        positive("wall-distance-mm", self.wall_distance_mm)?;
+        if self.wall_distance_mm <= self.subject_distance_mm + 500.0 {
+            return Err(invalid(
+                "wall-distance-mm",
+                "must be at least 500 mm behind the subject",
+            ));
+        }
+        if !FPS_RANGE.contains(&self.fps) {
+            return Err(invalid(
+                "fps",
+                format!(
+                    "must be in {}..={} frames per second, not {}",
+                    FPS_RANGE.start(),
+                    FPS_RANGE.end(),
+                    self.fps
+                ),
+            ));
+        }
+        if !(1..=MAX_CYCLE_FRAMES).contains(&self.cycle_frames) {
+            return Err(invalid(
+                "cycle-frames",
+                format!(
+                    "must be in 1..={MAX_CYCLE_FRAMES}, not {}",
+                    self.cycle_frames
+                ),
+            ));
+        }
+        let k = self.preset.intrinsics();
+        k.check().map_err(|e| {
+            invalid(
+                "preset",
+                format!("{} has implausible intrinsics: {e}", self.preset),
+            )
+        })?;
+        let cache = u64::from(self.cycle_frames) * k.pixel_count() as u64;
+        if self.mode == RenderMode::Cycle && cache > MAX_CYCLE_CACHE_PIXELS {
+            return Err(invalid(
+                "cycle-frames",
+                format!(
+                    "{} frames of {} pixels ({}) are {cache} pixels to cache in cycle mode, \
+                     more than {MAX_CYCLE_CACHE_PIXELS}",
+                    self.cycle_frames,
+                    k.pixel_count(),
+                    self.preset
+                ),
+            ));
+        }
+        if self.frame_limit == Some(0) {
+            return Err(invalid(
+                "frame-limit",
+                "must be at least 1 (leave it out for no limit)",
+            ));
+        }
+        if self.shoppers.is_empty() && self.subject_label == 0 {
+            return Err(invalid("subject-label", "0 is the background label"));
+        }
+        for (index, shopper) in self.shoppers.iter().enumerate() {
+            if shopper.label == 0 {
+                return Err(invalid_shopper(index, "label", "0 is the background label"));
+            }
+            if shopper.frames == 0 {
+                return Err(invalid_shopper(index, "frames", "must be at least 1"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that every subject's ANSUR II row exists (reads the embedded tables once
+    /// per sex).
+    pub fn check_rows(&self) -> Result<(), SyntheticError> {
+        let mut rows: [Option<usize>; 2] = [None, None];
+        let mut rows_of = |sex: Sex| -> Result<usize, SyntheticError> {
+            let slot = &mut rows[usize::from(sex == Sex::Male)];
+            if let Some(n) = *slot {
+                return Ok(n);
+            }
+            let n = load_embedded(sex)?.len();
+            *slot = Some(n);
+            Ok(n)
+        };
+        let missing = |sex: Sex, row: usize, rows: usize| {
+            AnthropometryError::NoSuchRow { sex, row, rows }.to_string()
+        };
+        if self.shoppers.is_empty() {
+            let n = rows_of(self.sex)?;
+            if self.row >= n {
+                return Err(invalid("row", missing(self.sex, self.row, n)));
+            }
+        }
+        for (index, shopper) in self.shoppers.iter().enumerate() {
+            let n = rows_of(shopper.sex)?;
+            if shopper.row >= n {
+                return Err(invalid_shopper(
+                    index,
+                    "row",
+                    missing(shopper.sex, shopper.row, n),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// One exact frame of the motion cycle.
@@ -209,31 +379,7 @@ fn invalid(field: &'static str, reason: impl Into<String>) -> SyntheticError {
 impl SyntheticSensor {
     /// Builds the bodies, their ground truth and (in cycle mode) the motion cycle.
     pub fn new(config: SyntheticConfig) -> Result<Self, SyntheticError> {
-        let positive = |field, v: f32| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(invalid(
-                    field,
-                    format!("must be a positive number of mm, not {v}"),
-                ))
-            }
-        };
-        positive("subject-distance-mm", config.subject_distance_mm)?;
-        positive("camera-height-mm", config.camera_height_mm)?;
-        positive("wall-distance-mm", config.wall_distance_mm)?;
-        if config.wall_distance_mm <= config.subject_distance_mm + 500.0 {
-            return Err(invalid(
-                "wall-distance-mm",
-                "must be at least 500 mm behind the subject",
-            ));
-        }
-        if config.fps == 0 {
-            return Err(invalid("fps", "must be positive"));
-        }
-        if config.cycle_frames == 0 {
-            return Err(invalid("cycle-frames", "must be positive"));
-        }
+        config.validate()?;
         let people: Vec<Shopper> = if config.shoppers.is_empty() {
             vec![Shopper {
                 sex: config.sex,
@@ -245,9 +391,6 @@ impl SyntheticSensor {
         } else {
             config.shoppers.clone()
         };
-        if people.iter().any(|p| p.label == 0) {
-            return Err(invalid("label", "0 is the background label"));
-        }
         let scene = Scene {
             intrinsics: config.preset.intrinsics(),
             camera_height_mm: config.camera_height_mm,
@@ -758,6 +901,91 @@ mod tests {
         })
         .unwrap_err();
         assert!(err.to_string().contains("99999"), "{err}");
+    }
+
+    #[test]
+    fn validate_refuses_what_the_sensor_cannot_run_naming_the_key() {
+        let key_of = |c: SyntheticConfig| c.validate().unwrap_err().key().unwrap();
+        for fps in [0, 241, 1_000_000_000] {
+            let c = SyntheticConfig {
+                fps,
+                ..SyntheticConfig::default()
+            };
+            let e = c.validate().unwrap_err();
+            assert_eq!(e.key().as_deref(), Some("fps"));
+            assert!(e.to_string().contains("1..=240"), "{e}");
+            // The sensor refuses it the same way.
+            assert_eq!(
+                SyntheticSensor::new(c).unwrap_err().key().as_deref(),
+                Some("fps")
+            );
+        }
+        for fps in [1, 30, 240] {
+            SyntheticConfig {
+                fps,
+                ..SyntheticConfig::default()
+            }
+            .validate()
+            .unwrap();
+        }
+        let cycle = |cycle_frames, preset| SyntheticConfig {
+            cycle_frames,
+            preset,
+            mode: RenderMode::Cycle,
+            ..SyntheticConfig::default()
+        };
+        assert_eq!(key_of(cycle(0, SensorPreset::KinectV1)), "cycle-frames");
+        assert_eq!(key_of(cycle(901, SensorPreset::KinectV1)), "cycle-frames");
+        assert_eq!(
+            key_of(cycle(900, SensorPreset::Stress1080p)),
+            "cycle-frames"
+        );
+        cycle(90, SensorPreset::Stress1080p).validate().unwrap();
+        assert_eq!(
+            key_of(SyntheticConfig {
+                frame_limit: Some(0),
+                ..SyntheticConfig::default()
+            }),
+            "frame-limit"
+        );
+        assert_eq!(
+            key_of(SyntheticConfig {
+                subject_label: 0,
+                ..SyntheticConfig::default()
+            }),
+            "subject-label"
+        );
+        let mut script = SyntheticConfig::three_shoppers();
+        script.shoppers[1].label = 0;
+        assert_eq!(key_of(script), "shoppers[1].label");
+        let mut script = SyntheticConfig::three_shoppers();
+        script.shoppers[2].frames = 0;
+        assert_eq!(key_of(script), "shoppers[2].frames");
+    }
+
+    #[test]
+    fn every_preset_passes_validation_and_rows_are_checked_per_shopper() {
+        for preset in SensorPreset::ALL {
+            SyntheticConfig {
+                preset,
+                ..SyntheticConfig::default()
+            }
+            .validate()
+            .unwrap();
+        }
+        SyntheticConfig::three_shoppers().check_rows().unwrap();
+        let mut script = SyntheticConfig::three_shoppers();
+        script.shoppers[1].row = 5000;
+        let e = script.check_rows().unwrap_err();
+        assert_eq!(e.key().as_deref(), Some("shoppers[1].row"));
+        assert!(e.to_string().contains("5000"), "{e}");
+        let e = SyntheticConfig {
+            row: 99_999,
+            ..SyntheticConfig::default()
+        }
+        .check_rows()
+        .unwrap_err();
+        assert_eq!(e.key().as_deref(), Some("row"));
     }
 
     #[test]

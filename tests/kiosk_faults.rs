@@ -1,0 +1,319 @@
+//! A kiosk left unattended: signals, a second start, a killed launcher, a foreign
+//! writer, a broken iceoryx2 prefix file, a half-created service, restart storms and a
+//! start-up that cannot complete. Each test runs real processes in its own service root
+//! and iceoryx2 prefix, and stops what it started.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+use std::process::Stdio;
+use std::time::Duration;
+
+use fitroom_shared_types::services::IpcConfig;
+use fitroom_transport::{FRAMES, Ipc, ReaderRole, SIMULATION_PARAMETERS, Transport};
+
+mod support;
+
+use support::*;
+
+fn run_args(config: &Path, output: &Path) -> Vec<String> {
+    vec![
+        "run".to_owned(),
+        "--config".to_owned(),
+        config.display().to_string(),
+        "--output".to_owned(),
+        output.display().to_string(),
+    ]
+}
+
+/// Sessions seen on the simulation-parameters hop within `window` (a tap's view).
+fn windows_during(isolation: &Isolation, window: Duration) -> usize {
+    let transport = Transport::<Ipc>::open(&isolation.ipc(), "fitroom-test-tap").unwrap();
+    let parameters = transport
+        .reader(SIMULATION_PARAMETERS, ReaderRole::Tap)
+        .unwrap();
+    let deadline = std::time::Instant::now() + window;
+    let mut seen = 0;
+    while std::time::Instant::now() < deadline {
+        while parameters.take(|(), p| p.session).unwrap().is_some() {
+            seen += 1;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    seen
+}
+
+#[test]
+fn sigstop_and_sigcont_end_no_process() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("sigcont");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let output = tmp.path().join("parameters.jsonl");
+    let log = tmp.path().join("launcher.log");
+    let _show = ShowOnFailure(log.clone());
+    let _launcher = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    eventually("parameters flowing", Duration::from_secs(40), || {
+        !read_lines(&output).is_empty()
+    });
+    let before: Vec<Vec<i32>> = ["producer", "processor", "consumer"]
+        .iter()
+        .map(|r| isolation.pids(r))
+        .collect();
+    for pids in &before {
+        assert_eq!(pids.len(), 1, "{before:?}");
+    }
+    // Stop and continue each process in turn (SIGCONT wakes its WaitSet with an
+    // interrupt, which the old loops took for a termination request).
+    for pids in &before {
+        signal(pids[0], libc::SIGSTOP);
+        std::thread::sleep(Duration::from_millis(200));
+        signal(pids[0], libc::SIGCONT);
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let after: Vec<Vec<i32>> = ["producer", "processor", "consumer"]
+        .iter()
+        .map(|r| isolation.pids(r))
+        .collect();
+    assert_eq!(before, after, "a process ended or was restarted");
+    assert!(
+        windows_during(&isolation, Duration::from_secs(3)) > 0,
+        "no window after SIGCONT"
+    );
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(!text.contains("a process died"), "{text}");
+}
+
+#[test]
+fn a_second_kiosk_on_the_same_pipeline_fails_at_once_naming_the_first() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("twice");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let first = Launcher::start(
+        &run_args(&config, &tmp.path().join("a.jsonl")),
+        Stdio::null(),
+    );
+    eventually(
+        "the first kiosk's processes",
+        Duration::from_secs(20),
+        || isolation.pids("consumer").len() == 1,
+    );
+    let log = tmp.path().join("second.log");
+    let mut second = Launcher::start_with_stderr(
+        &run_args(&config, &tmp.path().join("b.jsonl")),
+        Stdio::null(),
+        &log,
+    );
+    let status = second
+        .wait(Duration::from_secs(10))
+        .expect("the second kiosk kept running");
+    assert!(!status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.contains(&format!("pid {}", first.pid())),
+        "the error does not name the running launcher:\n{text}"
+    );
+    // The first one is untouched.
+    assert_eq!(isolation.pids("consumer").len(), 1);
+    assert_eq!(isolation.pids("producer").len(), 1);
+}
+
+#[test]
+fn sigkill_of_the_launcher_takes_its_children_along() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("orphan");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let mut launcher = Launcher::start(
+        &run_args(&config, &tmp.path().join("p.jsonl")),
+        Stdio::null(),
+    );
+    eventually("all three processes", Duration::from_secs(20), || {
+        isolation.all_pids().len() == 3
+    });
+    signal(launcher.pid(), libc::SIGKILL);
+    let _ = launcher.wait(Duration::from_secs(5));
+    eventually("the children gone", Duration::from_secs(10), || {
+        isolation.all_pids().is_empty()
+    });
+    // And the next start works (the lock went with the launcher).
+    let log = tmp.path().join("next.log");
+    let _show = ShowOnFailure(log.clone());
+    let output = tmp.path().join("next.jsonl");
+    let _next = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    eventually(
+        "parameters after the restart",
+        Duration::from_secs(40),
+        || !read_lines(&output).is_empty(),
+    );
+}
+
+#[test]
+fn a_second_writer_cannot_publish_frames_into_a_running_kiosk() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("inject");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let _launcher = Launcher::start(
+        &run_args(&config, &tmp.path().join("p.jsonl")),
+        Stdio::null(),
+    );
+    eventually("the kiosk's producer", Duration::from_secs(20), || {
+        let transport = Transport::<Ipc>::open(&isolation.ipc(), "fitroom-test-probe").unwrap();
+        transport
+            .ports_of(FRAMES)
+            .ok()
+            .flatten()
+            .is_some_and(|p| p.writers == 1)
+    });
+    // A producer started by hand on the kiosk's root: refused, with the reason.
+    let mut args = vec!["producer".to_owned()];
+    args.extend(isolation.args());
+    let log = tmp.path().join("intruder.log");
+    let mut intruder = Launcher::start_with_stderr(&args, Stdio::null(), &log);
+    let status = intruder
+        .wait(Duration::from_secs(20))
+        .expect("the second producer kept running");
+    assert!(!status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.contains("ExceedsMaxSupportedPublishers"), "{text}");
+    assert!(text.contains("another writer"), "{text}");
+}
+
+#[test]
+fn a_truncated_prefix_management_file_is_reported_by_path() {
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("mgmt");
+    // iceoryx2 0.10's per-prefix management file, truncated (as after a full disk).
+    let path = format!(
+        "/dev/shm/{}9204dd183d1c4d8e1ff592a30766ffa6765aa8b5_node.0_10_0.global_mgmt",
+        isolation.prefix
+    );
+    std::fs::write(&path, b"").unwrap();
+    let mut args = vec!["producer".to_owned()];
+    args.extend(isolation.args());
+    let log = tmp.path().join("producer.log");
+    let mut producer = Launcher::start_with_stderr(&args, Stdio::null(), &log);
+    let status = producer
+        .wait(Duration::from_secs(20))
+        .expect("the producer hung on the broken prefix file");
+    let _ = std::fs::remove_file(&path);
+    assert!(!status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.contains(&path) && text.contains("0 bytes"), "{text}");
+}
+
+#[test]
+fn a_service_left_half_created_by_an_interrupted_start_is_removed_at_the_next() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("halfmade");
+    let config = kiosk_config(tmp.path(), &isolation);
+    // A kiosk killed outright leaves its services; one of them is then made to look as
+    // if its creation was interrupted (iceoryx2 marks a static config that is still
+    // being written by its initial permissions, 0600).
+    let mut launcher = Launcher::start(
+        &run_args(&config, &tmp.path().join("a.jsonl")),
+        Stdio::null(),
+    );
+    eventually("all three processes", Duration::from_secs(20), || {
+        isolation.all_pids().len() == 3
+    });
+    for pid in isolation.all_pids() {
+        signal(pid, libc::SIGKILL);
+    }
+    signal(launcher.pid(), libc::SIGKILL);
+    let _ = launcher.wait(Duration::from_secs(5));
+    eventually("everything killed", Duration::from_secs(10), || {
+        isolation.all_pids().is_empty()
+    });
+    let mut services = Vec::new();
+    collect_files(
+        Path::new("/tmp/iceoryx2/services"),
+        &isolation.prefix,
+        &mut services,
+    );
+    assert!(!services.is_empty(), "the killed kiosk left no service");
+    for service in &services {
+        use std::os::unix::fs::PermissionsExt as _;
+        std::fs::set_permissions(service, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    let log = tmp.path().join("next.log");
+    let _show = ShowOnFailure(log.clone());
+    let output = tmp.path().join("b.jsonl");
+    let _next = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    eventually(
+        "parameters after the repair",
+        Duration::from_secs(60),
+        || !read_lines(&output).is_empty(),
+    );
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.contains("half-created"), "{text}");
+}
+
+#[test]
+fn run_with_max_restarts_gives_up_on_a_process_that_keeps_dying() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("storm");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let mut args = run_args(&config, &tmp.path().join("p.jsonl"));
+    args.extend(["--max-restarts".to_owned(), "2".to_owned()]);
+    let log = tmp.path().join("launcher.log");
+    let _show = ShowOnFailure(log.clone());
+    let mut launcher = Launcher::start_with_stderr(&args, Stdio::null(), &log);
+    for _ in 0..3 {
+        eventually("a processor", Duration::from_secs(20), || {
+            isolation.pids("processor").len() == 1
+        });
+        let pid = isolation.pids("processor")[0];
+        signal(pid, libc::SIGKILL);
+        eventually("the processor gone", Duration::from_secs(10), || {
+            !isolation.pids("processor").contains(&pid)
+        });
+    }
+    let status = launcher
+        .wait(Duration::from_secs(20))
+        .expect("the launcher did not give up");
+    assert!(!status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.contains("--max-restarts 2"), "{text}");
+    eventually("the children gone", Duration::from_secs(10), || {
+        isolation.all_pids().is_empty()
+    });
+}
+
+#[test]
+fn a_start_that_cannot_complete_ends_at_the_deadline_saying_what_it_waited_for() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("deadline");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let mut text = std::fs::read_to_string(&config).unwrap();
+    text.push_str("startup-deadline-ms = 3000\n");
+    std::fs::write(&config, text).unwrap();
+    // Another program created the frames hop first, lossless: the kiosk's producer and
+    // processor cannot open it (their live settings differ) and keep failing.
+    let squatter_ipc = IpcConfig {
+        lossless: true,
+        ..isolation.ipc()
+    };
+    let squatter = Transport::<Ipc>::open(&squatter_ipc, "fitroom-test-squatter").unwrap();
+    let _frames = squatter.reader(FRAMES, ReaderRole::Pipeline).unwrap();
+    let log = tmp.path().join("launcher.log");
+    let mut launcher = Launcher::start_with_stderr(
+        &run_args(&config, &tmp.path().join("p.jsonl")),
+        Stdio::null(),
+        &log,
+    );
+    let status = launcher
+        .wait(Duration::from_secs(30))
+        .expect("the launcher waited past its start-up deadline");
+    assert!(!status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.contains("ipc.startup-deadline-ms = 3000") && text.contains("the producer"),
+        "{text}"
+    );
+}
