@@ -16,16 +16,6 @@ mod support;
 
 use support::*;
 
-fn run_args(config: &Path, output: &Path) -> Vec<String> {
-    vec![
-        "run".to_owned(),
-        "--config".to_owned(),
-        config.display().to_string(),
-        "--output".to_owned(),
-        output.display().to_string(),
-    ]
-}
-
 /// Sessions seen on the simulation-parameters hop within `window` (a tap's view).
 fn windows_during(isolation: &Isolation, window: Duration) -> usize {
     let transport = Transport::<Ipc>::open(&isolation.ipc(), "fitroom-test-tap").unwrap();

@@ -18,16 +18,6 @@ mod support;
 
 use support::*;
 
-fn kiosk_args(config: &Path, output: &Path) -> Vec<String> {
-    vec![
-        "run".to_owned(),
-        "--config".to_owned(),
-        config.display().to_string(),
-        "--output".to_owned(),
-        output.display().to_string(),
-    ]
-}
-
 /// Stops the kiosk with SIGTERM; it must exit 0.
 fn stop(launcher: &mut Launcher) {
     signal(launcher.pid(), libc::SIGTERM);
@@ -67,7 +57,7 @@ fn a_full_disk_never_stops_the_consumer_and_is_logged_once() {
     let config = kiosk_config(tmp.path(), &isolation);
     let stderr = tmp.path().join("stderr.log");
     let _log = ShowOnFailure(stderr.clone());
-    let args = kiosk_args(&config, Path::new("/dev/full"));
+    let args = run_args(&config, Path::new("/dev/full"));
     let mut launcher = Launcher::start_with_stderr(&args, Stdio::null(), &stderr);
 
     // The consumer creates the hop; a tap only opens what exists.
@@ -123,7 +113,7 @@ fn a_torn_last_line_is_moved_aside_at_start_and_every_line_parses() {
     let stderr = tmp.path().join("stderr.log");
     let _log = ShowOnFailure(stderr.clone());
     let mut launcher =
-        Launcher::start_with_stderr(&kiosk_args(&config, &output), Stdio::null(), &stderr);
+        Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &stderr);
 
     eventually("two new lines", Duration::from_secs(25), || {
         complete_lines(&output).len() >= 3
@@ -154,7 +144,7 @@ fn a_deleted_output_file_is_created_again_with_complete_lines() {
     let stderr = tmp.path().join("stderr.log");
     let _log = ShowOnFailure(stderr.clone());
     let mut launcher =
-        Launcher::start_with_stderr(&kiosk_args(&config, &output), Stdio::null(), &stderr);
+        Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &stderr);
 
     eventually("a first line", Duration::from_secs(25), || {
         !complete_lines(&output).is_empty()

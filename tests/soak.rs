@@ -27,6 +27,26 @@ use support::*;
 /// A window's identity: session, window index and its frames' time span.
 type WindowKey = (u64, u32, u64, u64);
 
+/// Takes every window the tap holds into `published`.
+fn drain(
+    tap: &fitroom_transport::HopReader<Ipc, fitroom_shared_types::SimulationParameters, ()>,
+    published: &mut BTreeSet<WindowKey>,
+) {
+    while let Some(key) = tap
+        .take(|(), p| {
+            (
+                p.session,
+                p.window,
+                p.first_timestamp_us,
+                p.last_timestamp_us,
+            )
+        })
+        .unwrap()
+    {
+        published.insert(key);
+    }
+}
+
 #[test]
 #[ignore = "30-minute soak test; run it by hand (see the module docs)"]
 fn kiosk_survives_random_kills_and_stops_for_30_minutes() {
@@ -71,19 +91,7 @@ fn kiosk_survives_random_kills_and_stops_for_30_minutes() {
         roles[usize::try_from(rng % 3).unwrap()]
     };
     while start.elapsed() < soak {
-        while let Some(key) = tap
-            .take(|(), p| {
-                (
-                    p.session,
-                    p.window,
-                    p.first_timestamp_us,
-                    p.last_timestamp_us,
-                )
-            })
-            .unwrap()
-        {
-            published.insert(key);
-        }
+        drain(&tap, &mut published);
         let t = start.elapsed();
         if t >= next_kill {
             next_kill += Duration::from_secs(20);
@@ -105,19 +113,7 @@ fn kiosk_survives_random_kills_and_stops_for_30_minutes() {
     }
     // The last windows reach the file.
     std::thread::sleep(Duration::from_secs(2));
-    while let Some(key) = tap
-        .take(|(), p| {
-            (
-                p.session,
-                p.window,
-                p.first_timestamp_us,
-                p.last_timestamp_us,
-            )
-        })
-        .unwrap()
-    {
-        published.insert(key);
-    }
+    drain(&tap, &mut published);
     drop(tap);
     drop(transport);
     signal(launcher.pid(), libc::SIGTERM);

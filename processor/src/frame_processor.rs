@@ -6,9 +6,9 @@
 //!
 //! Any process may publish into the frames service, so a header is not trusted: before
 //! anything is computed from it, [`check_frame_header`] holds every field the method
-//! uses to the physical range of a depth sensor (a side of 1..=[`MAX_IMAGE_SIDE_PX`],
-//! focal lengths in [`FOCAL_LENGTH_RANGE_PX`], the principal point at most half the image
-//! outside it, a depth unit in (0, [`MAX_DEPTH_UNIT_MM`]], confidences in [0, 1],
+//! uses to the physical range of a depth sensor (`fitroom_shared_types::camera`'s bounds:
+//! a side of 1..=4096 px, focal lengths in 1..=100 000 px, the principal point at most half
+//! the image outside it, a depth unit in (0, 100] mm, confidences in [0, 1],
 //! tracked joints within [`MAX_RANGE_MM`] of the camera), and rejects the frame with a
 //! [`RejectReason`] otherwise. What leaves is held to the same range: a sphere centre,
 //! radius or body measure that is not finite or lies beyond [`MAX_RANGE_MM`] is marked
@@ -16,8 +16,6 @@
 //! and a centre beyond it is NaN, whatever the frame's fate.
 //!
 //! [`MAX_RANGE_MM`]: fitroom_shared_types::measurement::MAX_RANGE_MM
-
-use std::ops::RangeInclusive;
 
 use fitroom_shared_types::measurement::{point_in_range, value_in_range};
 use fitroom_shared_types::{
@@ -33,33 +31,11 @@ use crate::depth_optimization::{
 use crate::proportions::ProportionTable;
 use crate::sphere_fitting::fit_spheres;
 
-/// Widest and tallest image a frame may have, in pixels.
-pub const MAX_IMAGE_SIDE_PX: u32 = 4096;
-
-/// Most pixels a frame may have (also bounded by `max-pixels` in the configuration).
-pub const MAX_IMAGE_PIXELS: usize = 16 * 1024 * 1024;
-
-/// The focal lengths a frame's intrinsics may have, in pixels.
-pub const FOCAL_LENGTH_RANGE_PX: RangeInclusive<f32> = 1.0..=100_000.0;
-
-/// Largest `depth_unit_mm` a frame may have (depth units are > 0).
-pub const MAX_DEPTH_UNIT_MM: f32 = 100.0;
-
-/// Checks the intrinsics against a depth sensor's physical range: each side in
-/// 1..=[`MAX_IMAGE_SIDE_PX`] and at most [`MAX_IMAGE_PIXELS`] pixels, `fx` and `fy` finite
-/// and in [`FOCAL_LENGTH_RANGE_PX`], `cx` and `cy` finite and at most half the image's
-/// width (height) outside it. Otherwise [`RejectReason::InvalidIntrinsics`].
+/// Checks the intrinsics against a depth sensor's physical range
+/// ([`CameraIntrinsics::is_plausible`]: the bounds of `fitroom_shared_types::camera`),
+/// otherwise [`RejectReason::InvalidIntrinsics`].
 pub fn check_intrinsics(k: &CameraIntrinsics) -> Result<(), RejectReason> {
-    let sides = (1..=MAX_IMAGE_SIDE_PX).contains(&k.width)
-        && (1..=MAX_IMAGE_SIDE_PX).contains(&k.height)
-        && k.pixel_count() <= MAX_IMAGE_PIXELS;
-    // `contains` is false for NaN.
-    let focal = FOCAL_LENGTH_RANGE_PX.contains(&k.fx) && FOCAL_LENGTH_RANGE_PX.contains(&k.fy);
-    let within = |c: f32, side: u32| {
-        let side = side as f32;
-        (-0.5 * side..=1.5 * side).contains(&c)
-    };
-    if sides && focal && within(k.cx, k.width) && within(k.cy, k.height) {
+    if k.is_plausible() {
         Ok(())
     } else {
         Err(RejectReason::InvalidIntrinsics)
@@ -73,7 +49,7 @@ pub fn check_intrinsics(k: &CameraIntrinsics) -> Result<(), RejectReason> {
 ///    [`RejectReason::InvalidIntrinsics`];
 /// 2. at most `max_pixels` pixels, else [`RejectReason::FrameTooLarge`];
 /// 3. [`check_intrinsics`];
-/// 4. `depth_unit_mm` finite, > 0 and ≤ [`MAX_DEPTH_UNIT_MM`], else
+/// 4. `depth_unit_mm` finite, > 0 and ≤ 100 mm, else
 ///    [`RejectReason::InvalidDepthUnit`].
 ///
 /// The payload's size, the subject and the joints are checked next, by
@@ -88,7 +64,7 @@ pub fn check_frame_header(header: &FrameHeader, max_pixels: u32) -> Result<(), R
     }
     check_intrinsics(k)?;
     let unit = header.depth_unit_mm;
-    if !(unit.is_finite() && unit > 0.0 && unit <= MAX_DEPTH_UNIT_MM) {
+    if !fitroom_shared_types::camera::depth_unit_is_plausible(unit) {
         return Err(RejectReason::InvalidDepthUnit);
     }
     Ok(())

@@ -105,6 +105,23 @@ fn intrinsics_error(field: &'static str, reason: String) -> IntrinsicsError {
 }
 
 impl CameraIntrinsics {
+    /// [`Self::check`] without the message: true when the intrinsics are physically
+    /// plausible. Allocates nothing (the processor calls it on every frame).
+    #[must_use]
+    pub fn is_plausible(&self) -> bool {
+        let sides = (1..=MAX_IMAGE_SIDE).contains(&self.width)
+            && (1..=MAX_IMAGE_SIDE).contains(&self.height)
+            && self.pixel_count() <= MAX_PIXELS;
+        // `contains` is false for NaN.
+        let focal =
+            FOCAL_LENGTH_RANGE_PX.contains(&self.fx) && FOCAL_LENGTH_RANGE_PX.contains(&self.fy);
+        let within = |c: f32, side: u32| {
+            let side = side as f32;
+            (-0.5 * side..=1.5 * side).contains(&c)
+        };
+        sides && focal && within(self.cx, self.width) && within(self.cy, self.height)
+    }
+
     /// Checks the intrinsics for physical plausibility, before anything is sized from
     /// them: `width` and `height` in 1..=[`MAX_IMAGE_SIDE`] and at most [`MAX_PIXELS`]
     /// pixels; `fx`, `fy` finite and in [`FOCAL_LENGTH_RANGE_PX`]; `cx`, `cy` finite and
@@ -155,10 +172,17 @@ impl CameraIntrinsics {
     }
 }
 
+/// A depth unit (mm per depth-image unit) that is positive, finite and at most
+/// [`MAX_DEPTH_UNIT_MM`].
+#[must_use]
+pub fn depth_unit_is_plausible(depth_unit_mm: f32) -> bool {
+    depth_unit_mm.is_finite() && depth_unit_mm > 0.0 && depth_unit_mm <= MAX_DEPTH_UNIT_MM
+}
+
 /// Checks a depth unit (mm per depth-image unit): positive, finite, at most
 /// [`MAX_DEPTH_UNIT_MM`].
 pub fn check_depth_unit_mm(depth_unit_mm: f32) -> Result<(), IntrinsicsError> {
-    if depth_unit_mm.is_finite() && depth_unit_mm > 0.0 && depth_unit_mm <= MAX_DEPTH_UNIT_MM {
+    if depth_unit_is_plausible(depth_unit_mm) {
         Ok(())
     } else {
         Err(intrinsics_error(

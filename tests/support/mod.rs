@@ -312,3 +312,14 @@ impl Drop for ShowOnFailure {
         }
     }
 }
+
+/// `fitroom run --config CONFIG --output OUTPUT`.
+pub fn run_args(config: &Path, output: &Path) -> Vec<String> {
+    vec![
+        "run".to_owned(),
+        "--config".to_owned(),
+        config.display().to_string(),
+        "--output".to_owned(),
+        output.display().to_string(),
+    ]
+}

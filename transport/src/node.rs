@@ -156,62 +156,64 @@ pub fn remove_broken_services(ipc: &IpcConfig) -> Result<Vec<String>, TransportE
             services.push((ready(&names), MessagingPattern::Event));
         }
     }
-    let mut removed = Vec::new();
-    for (name, pattern) in services {
-        let service_name = ServiceName::new(&name)
-            .map_err(|e| TransportError::hop("invalid service name", &name, e))?;
-        // The hang is reported before any type or setting is compared, so a probe with
-        // any payload type tells a half-created service from a healthy one.
+    // The hang is reported before any type or setting is compared, so a probe with any
+    // payload type tells a half-created service from a healthy one.
+    let broken = |name: &ServiceName, pattern: MessagingPattern| -> bool {
         let probe = match pattern {
-            MessagingPattern::Event => match node.service_builder(&service_name).event().open() {
+            MessagingPattern::Event => match node.service_builder(name).event().open() {
                 Ok(_) => Ok(()),
-                Err(e) => Err((
-                    matches!(
-                        e,
-                        EventOpenError::HangsInCreation | EventOpenError::ServiceInCorruptedState
-                    ),
-                    format!("{e:?}"),
+                Err(e) => Err(matches!(
+                    e,
+                    EventOpenError::HangsInCreation | EventOpenError::ServiceInCorruptedState
                 )),
             },
-            _ => match node
-                .service_builder(&service_name)
-                .publish_subscribe::<u64>()
-                .open()
-            {
+            _ => match node.service_builder(name).publish_subscribe::<u64>().open() {
                 Ok(_) => Ok(()),
-                Err(e) => Err((
-                    matches!(
-                        e,
-                        PublishSubscribeOpenError::HangsInCreation
-                            | PublishSubscribeOpenError::ServiceInCorruptedState
-                    ),
-                    format!("{e:?}"),
+                Err(e) => Err(matches!(
+                    e,
+                    PublishSubscribeOpenError::HangsInCreation
+                        | PublishSubscribeOpenError::ServiceInCorruptedState
                 )),
             },
         };
-        tracing::debug!(service = name, ?probe, "probed");
-        let broken = matches!(probe, Err((true, _)));
-        if !broken {
-            continue;
-        }
-        finalize_static_config(&config, &service_name, pattern);
-        // SAFETY: no fitroom process of this pipeline runs (see the function's contract),
-        // and a half-created service has no port anyone could be using.
-        match unsafe { Ipc::__internal_force_remove_service(&service_name, &config, pattern) } {
-            Ok(_) => {
-                tracing::warn!(service = name, "removed a half-created service");
-                removed.push(name);
-            }
-            Err(e) => {
-                return Err(TransportError::hop(
-                    "cannot remove the half-created service",
-                    &name,
-                    e,
-                ));
-            }
+        matches!(probe, Err(true))
+    };
+    let mut repaired = Vec::new();
+    for (name, pattern) in services {
+        let service_name = ServiceName::new(&name)
+            .map_err(|e| TransportError::hop("invalid service name", &name, e))?;
+        if broken(&service_name, pattern) {
+            finalize_static_config(&config, &service_name, pattern);
+            repaired.push((name, service_name, pattern));
         }
     }
-    Ok(removed)
+    if repaired.is_empty() {
+        return Ok(Vec::new());
+    }
+    // With their static configs readable, iceoryx2's dead-node cleanup removes the dead
+    // nodes' ports of these services (and the services, once no node uses them).
+    clean_up_dead_fitroom_nodes::<Ipc>(ipc);
+    for (name, service_name, pattern) in &repaired {
+        if !broken(service_name, *pattern) {
+            continue;
+        }
+        // SAFETY: no fitroom process of this pipeline runs (see the function's contract),
+        // and a half-created service has no port anyone could be using.
+        if let Err(e) =
+            unsafe { Ipc::__internal_force_remove_service(service_name, &config, *pattern) }
+        {
+            return Err(TransportError::hop(
+                "cannot remove the half-created service",
+                name,
+                e,
+            ));
+        }
+    }
+    let names: Vec<String> = repaired.into_iter().map(|(name, _, _)| name).collect();
+    for name in &names {
+        tracing::warn!(service = name, "removed a half-created service");
+    }
+    Ok(names)
 }
 
 /// A creation interrupted before iceoryx2 finalised the service's static config leaves
