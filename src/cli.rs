@@ -86,6 +86,13 @@ enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     fitroom_transport::cli::init_logging();
+    // Each process logs its own failure under its own target.
+    let report: fn(&anyhow::Error) = match &cli.command {
+        Some(Command::Producer(_)) => crate::nodes::producer::report,
+        Some(Command::Processor(_)) => crate::nodes::processor::report,
+        Some(Command::Consumer(_)) => crate::nodes::consumer::report,
+        _ => report_launcher,
+    };
     let result = match cli.command {
         None => demo::run(&demo::DemoArgs::default()),
         Some(Command::Demo(args)) => demo::run(&args),
@@ -117,7 +124,12 @@ pub fn main() -> ExitCode {
         Some(Command::Processor(args)) => crate::nodes::processor::main(&args),
         Some(Command::Consumer(args)) => crate::nodes::consumer::main(&args),
     };
-    fitroom_transport::cli::exit_code(result)
+    fitroom_transport::cli::exit_code(result, report)
+}
+
+/// Logs a failure of the launcher's own commands, under the launcher's target.
+fn report_launcher(error: &anyhow::Error) {
+    tracing::error!("{error:#}");
 }
 
 /// The effective `[ipc]` of a configuration with the command line applied.

@@ -18,7 +18,6 @@ use anyhow::{Context, anyhow};
 use fitroom_shared_types::services::IpcConfig;
 
 use crate::instance_lock::InstanceLock;
-use fitroom_transport::remove_dead_nodes;
 use signal_hook::consts::{SIGCHLD, SIGINT, SIGKILL, SIGTERM};
 
 /// One of the three pipeline processes.
@@ -189,22 +188,7 @@ impl Supervisor {
     /// Removes the iceoryx2 resources of every dead fitroom node (iceoryx2's dead-node
     /// cleanup); returns how many were removed.
     pub fn cleanup_dead_nodes(&self) -> usize {
-        match remove_dead_nodes(&self.ipc, "fitroom") {
-            Ok(report) => {
-                if report.removed + report.failed > 0 {
-                    tracing::info!(
-                        removed = report.removed,
-                        failed = report.failed,
-                        "removed the stale resources of dead nodes"
-                    );
-                }
-                report.removed
-            }
-            Err(e) => {
-                tracing::warn!("{e}");
-                0
-            }
-        }
+        fitroom_transport::clean_up_dead_nodes(&self.ipc)
     }
 
     /// Starts a child and keeps it supervised.

@@ -169,6 +169,12 @@ fn a_second_writer_cannot_publish_frames_into_a_running_kiosk() {
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(text.contains("ExceedsMaxSupportedPublishers"), "{text}");
     assert!(text.contains("another writer"), "{text}");
+    // Said once, under the producer's own log target, without colour codes in a file.
+    assert!(text.contains("ERROR fitroom::nodes::producer:"), "{text}");
+    assert!(
+        !text.contains('\u{1b}'),
+        "colour codes in a log file:\n{text}"
+    );
 }
 
 #[test]
@@ -188,10 +194,26 @@ fn a_truncated_prefix_management_file_is_reported_by_path() {
     let status = producer
         .wait(Duration::from_secs(20))
         .expect("the producer hung on the broken prefix file");
-    let _ = std::fs::remove_file(&path);
     assert!(!status.success());
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(text.contains(&path) && text.contains("0 bytes"), "{text}");
+
+    // The same file of the right size, but another user's (it is mode 0666 and anyone
+    // on the machine can create it first).
+    std::fs::write(&path, [0u8; 16]).unwrap();
+    std::os::unix::fs::chown(&path, Some(65534), Some(65534)).unwrap();
+    let log = tmp.path().join("producer-2.log");
+    let mut producer = Launcher::start_with_stderr(&args, Stdio::null(), &log);
+    let status = producer
+        .wait(Duration::from_secs(20))
+        .expect("the producer hung on another user's prefix file");
+    let _ = std::fs::remove_file(&path);
+    assert!(!status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        text.contains(&path) && text.contains("belongs to user 65534"),
+        "{text}"
+    );
 }
 
 #[test]

@@ -79,7 +79,7 @@ pub fn run<S: NodeService>(
     let mut events: Vec<SessionEvent> = Vec::new();
     let mut silent_logged = false;
     let mut end_of_stream = false;
-    let mut simulators = 0;
+    let mut simulators = fitroom_transport::KnownReaders::default();
     wakers.run(|wake| {
         if input.is_some_and(|k| wake.missed(k)) && !silent_logged {
             tracing::warn!(
@@ -126,7 +126,7 @@ pub fn run<S: NodeService>(
         }
         if wake.fired(stats_key) {
             log_stats(&mut stats, &tracker);
-            simulators = parameters.welcome_late_readers(simulators);
+            parameters.welcome_late_readers(&mut simulators);
         }
         if end_of_stream && exit_on_end_of_stream {
             tracing::info!("end of stream: exiting");
@@ -217,4 +217,9 @@ fn handle_event<S: NodeService>(
         }
     }
     Ok(())
+}
+
+/// Logs a failure of the consumer once, under the consumer's own log target.
+pub fn report(error: &anyhow::Error) {
+    tracing::error!("{error:#}");
 }

@@ -236,3 +236,8 @@ impl<S: NodeService> ProcessorNode<'_, S> {
         tracing::info!("processor {fields} waiting_for_consumer={waiting_for_consumer}");
     }
 }
+
+/// Logs a failure of the processor once, under the processor's own log target.
+pub fn report(error: &anyhow::Error) {
+    tracing::error!("{error:#}");
+}

@@ -317,3 +317,8 @@ impl<S: NodeService> ProducerNode<'_, S> {
         }
     }
 }
+
+/// Logs a failure of the producer once, under the producer's own log target.
+pub fn report(error: &anyhow::Error) {
+    tracing::error!("{error:#}");
+}

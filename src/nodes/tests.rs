@@ -206,7 +206,9 @@ fn ids_until_end<P: HopPayload + ?Sized, H: HopHeader>(
 
 #[test]
 fn lossless_credit_runs_out_at_the_queue_depth_and_acknowledgements_restore_it() {
-    let ipc = lossless_ipc(2, 10_000);
+    // A bound far beyond the join guard: the writer, started after its reader, must not
+    // wait out its first deadline before it sees the reader (it did, once).
+    let ipc = lossless_ipc(2, 120_000);
     let transport = Transport::<Local>::open(&ipc, "fitroom-test").unwrap();
     let frames = transport.reader(FRAMES, ReaderRole::Pipeline).unwrap();
     let producer = spawn_producer(&ipc, TestSource::new(6));

@@ -78,12 +78,13 @@ pub fn init_logging() {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
 }
 
-/// Logs the error chain once and turns the result into the process exit code.
-pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
+/// Turns the result into the process exit code; a failure is logged once, by `report`
+/// (each process's own, so the log line carries that process's target).
+pub fn exit_code(result: anyhow::Result<()>, report: fn(&anyhow::Error)) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            tracing::error!("{e:#}");
+            report(&e);
             ExitCode::FAILURE
         }
     }
@@ -94,6 +95,7 @@ pub fn exit_code(result: anyhow::Result<()>) -> ExitCode {
 pub fn process_main<A: clap::Args + clap::FromArgMatches>(
     name: &'static str,
     run: impl FnOnce(&A) -> anyhow::Result<()>,
+    report: fn(&anyhow::Error),
 ) -> ExitCode {
     let role = name.trim_start_matches("fitroom-");
     let command = A::augment_args(clap::Command::new(name)).about(format!(
@@ -104,5 +106,5 @@ pub fn process_main<A: clap::Args + clap::FromArgMatches>(
         Err(e) => e.exit(),
     };
     init_logging();
-    exit_code(run(&args))
+    exit_code(run(&args), report)
 }

@@ -93,16 +93,35 @@ fn remove_dead_nodes_of<S: Service>(
 }
 
 /// Removes the dead fitroom nodes' remains and logs what it did.
-fn clean_up_dead_fitroom_nodes<S: Service>(ipc: &IpcConfig) {
+fn clean_up_dead_fitroom_nodes<S: Service>(ipc: &IpcConfig) -> usize {
     match remove_dead_nodes_of::<S>(ipc, NODE_NAME_PREFIX) {
-        Ok(r) if r.removed + r.failed > 0 => tracing::info!(
-            removed = r.removed,
-            failed = r.failed,
-            "removed the stale resources of dead nodes"
-        ),
-        Ok(_) => {}
-        Err(e) => tracing::warn!("{e}"),
+        Ok(r) if r.failed > 0 => {
+            tracing::warn!(
+                removed = r.removed,
+                failed = r.failed,
+                "could not remove the stale resources of every dead node"
+            );
+            r.removed
+        }
+        Ok(r) if r.removed > 0 => {
+            tracing::info!(
+                removed = r.removed,
+                "removed the stale resources of dead nodes"
+            );
+            r.removed
+        }
+        Ok(_) => 0,
+        Err(e) => {
+            tracing::warn!("{e}");
+            0
+        }
     }
+}
+
+/// Removes (and logs) the remains of the dead fitroom nodes under `ipc`'s prefix;
+/// returns how many were removed.
+pub fn clean_up_dead_nodes(ipc: &IpcConfig) -> usize {
+    clean_up_dead_fitroom_nodes::<Ipc>(ipc)
 }
 
 /// Removes the one management file iceoryx2 keeps per prefix in `/dev/shm` (left there
@@ -192,7 +211,7 @@ pub fn remove_broken_services(ipc: &IpcConfig) -> Result<Vec<String>, TransportE
     }
     // With their static configs readable, iceoryx2's dead-node cleanup removes the dead
     // nodes' ports of these services (and the services, once no node uses them).
-    clean_up_dead_fitroom_nodes::<Ipc>(ipc);
+    let _ = clean_up_dead_fitroom_nodes::<Ipc>(ipc);
     for (name, service_name, pattern) in &repaired {
         if !broken(service_name, *pattern) {
             continue;
@@ -336,7 +355,7 @@ impl<S: Service> Transport<S> {
         validate_ipc(ipc)?;
         check_prefix_files(ipc)?;
         let config = iceoryx2_config(ipc)?;
-        clean_up_dead_fitroom_nodes::<S>(ipc);
+        let _ = clean_up_dead_fitroom_nodes::<S>(ipc);
         let name = NodeName::new(node_name)
             .map_err(|e| TransportError::node("invalid iceoryx2 node name", e))?;
         let node = NodeBuilder::new()
@@ -364,7 +383,7 @@ impl<S: Service> Transport<S> {
     /// Removes the remains of dead fitroom nodes now (a reader that died while a writer
     /// waited for it).
     pub fn clean_up_dead_nodes(&self) {
-        clean_up_dead_fitroom_nodes::<S>(&self.ipc);
+        let _ = clean_up_dead_fitroom_nodes::<S>(&self.ipc);
     }
 
     /// The writing end of `hop`; `initial_len` is the slice length a dynamic-slice hop

@@ -228,6 +228,12 @@ pub(crate) fn drain_notifications<S: Service>(listener: &Listener<S>) {
     let _ = listener.try_wait(|_| {});
 }
 
+/// The readers a writer last saw (see [`HopWriter::welcome_late_readers`]).
+#[derive(Debug, Default)]
+pub struct KnownReaders {
+    ids: Vec<iceoryx2::identifiers::UniqueSubscriberId>,
+}
+
 /// Whether and how the writer sends a sample it filled.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Publish {
@@ -343,20 +349,28 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopWriter<S, P, H> {
     }
 
     /// A reader that subscribed since the last call gets the history (delivered when the
-    /// publisher updates its connections) and a wake-up to read it. `known` is the number
-    /// of readers at the last call; returns the number now.
-    pub fn welcome_late_readers(&self, known: usize) -> usize {
+    /// publisher updates its connections) and a wake-up to read it. `known` holds the
+    /// readers of the last call and is updated; returns whether a new one was welcomed.
+    /// Readers are told apart by their iceoryx2 ids, so one that joins in the same second
+    /// as another leaves is welcomed too (the count alone would not change).
+    pub fn welcome_late_readers(&self, known: &mut KnownReaders) -> bool {
         if let Err(e) = self.publisher.update_connections() {
             tracing::warn!(
                 "cannot update the connections of {}: {e:?}",
                 self.service_name
             );
         }
-        let now = self.readers();
-        if now > known {
+        let mut now = Vec::with_capacity(known.ids.len() + 1);
+        self.factory.dynamic_config().list_subscribers(|details| {
+            now.push(details.subscriber_id);
+            iceoryx2::prelude::CallbackProgression::Continue
+        });
+        let joined = now.iter().any(|id| !known.ids.contains(id));
+        known.ids = now;
+        if joined {
             self.notify();
         }
-        now
+        joined
     }
 }
 
@@ -561,5 +575,40 @@ pub(crate) fn ports_of<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
         }
         Err(E::DoesNotExist) => Ok(None),
         Err(e) => Err(TransportError::hop("cannot open", &name, e)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use fitroom_shared_types::services::IpcConfig;
+
+    use super::*;
+    use crate::{Local, SIMULATION_PARAMETERS, Transport};
+
+    #[test]
+    fn a_reader_that_replaces_another_between_two_checks_is_welcomed() {
+        let ipc = IpcConfig {
+            service_root: format!("fitroom-welcome-{}", std::process::id()),
+            iceoryx2_prefix: format!("fitroomwl{}_", std::process::id()),
+            ..IpcConfig::default()
+        };
+        let transport = Transport::<Local>::open(&ipc, "fitroom-test").unwrap();
+        let writer = transport.writer(SIMULATION_PARAMETERS, 0).unwrap();
+        let mut known = KnownReaders::default();
+        assert!(!writer.welcome_late_readers(&mut known), "nobody joined");
+        let first = transport
+            .reader(SIMULATION_PARAMETERS, ReaderRole::Tap)
+            .unwrap();
+        assert!(writer.welcome_late_readers(&mut known), "the first joined");
+        assert!(!writer.welcome_late_readers(&mut known), "nobody new");
+        // One leaves and another joins before the next check: the count stays 1.
+        drop(first);
+        let _second = transport
+            .reader(SIMULATION_PARAMETERS, ReaderRole::Tap)
+            .unwrap();
+        assert!(
+            writer.welcome_late_readers(&mut known),
+            "the replacement was not welcomed"
+        );
     }
 }
