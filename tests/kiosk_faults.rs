@@ -225,12 +225,11 @@ fn a_service_left_half_created_by_an_interrupted_start_is_removed_at_the_next() 
     // A kiosk killed outright leaves its services; one of them is then made to look as
     // if its creation was interrupted (iceoryx2 marks a static config that is still
     // being written by its initial permissions, 0600).
-    let mut launcher = Launcher::start(
-        &run_args(&config, &tmp.path().join("a.jsonl")),
-        Stdio::null(),
-    );
-    eventually("all three processes", Duration::from_secs(20), || {
-        isolation.all_pids().len() == 3
+    let first_output = tmp.path().join("a.jsonl");
+    let mut launcher = Launcher::start(&run_args(&config, &first_output), Stdio::null());
+    // Running, so every service exists.
+    eventually("parameters flowing", Duration::from_secs(40), || {
+        !read_lines(&first_output).is_empty()
     });
     for pid in isolation.all_pids() {
         signal(pid, libc::SIGKILL);
@@ -327,5 +326,38 @@ fn a_start_that_cannot_complete_ends_at_the_deadline_saying_what_it_waited_for()
     assert!(
         text.contains("ipc.startup-deadline-ms = 3000") && text.contains("the producer"),
         "{text}"
+    );
+}
+
+#[test]
+#[ignore = "issue 9 case 1, the real race: still bricks the next start in some interleavings \
+            (about 1 run in 3 here); run with --ignored while fixing it"]
+fn sigterm_early_in_the_start_never_bricks_the_next_start() {
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("early");
+    let config = kiosk_config(tmp.path(), &isolation);
+    // The reported case: SIGTERM 20–80 ms after start, while the children are still
+    // creating their services, left a half-created service in 2 of 7 tries.
+    for (attempt, delay_ms) in [20u64, 30, 40, 50, 60, 70, 80].into_iter().enumerate() {
+        let mut launcher = Launcher::start(
+            &run_args(&config, &tmp.path().join(format!("early-{attempt}.jsonl"))),
+            Stdio::null(),
+        );
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        signal(launcher.pid(), libc::SIGTERM);
+        let _ = launcher.wait(Duration::from_secs(10));
+        eventually("the children gone", Duration::from_secs(10), || {
+            isolation.all_pids().is_empty()
+        });
+    }
+    let log = tmp.path().join("after.log");
+    let _show = ShowOnFailure(log.clone());
+    let output = tmp.path().join("after.jsonl");
+    let _after = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    eventually(
+        "parameters after seven interrupted starts",
+        Duration::from_secs(60),
+        || !read_lines(&output).is_empty(),
     );
 }

@@ -53,7 +53,10 @@ fn run_launcher(
         .process_group(0)
         .spawn()
         .unwrap();
-    let mut launcher = Launcher { child };
+    let mut launcher = Launcher {
+        child,
+        captured: None,
+    };
     let status = launcher.wait(deadline);
     drop(launcher);
     (

@@ -145,11 +145,12 @@ fn kiosk_survives_random_kills_and_stops_for_30_minutes() {
     let left = isolation.resources();
     eprintln!(
         "soak: {:.0} s, {kills} SIGKILLs, {stops} SIGSTOP/SIGCONTs, {restarts} restarts, \
-         {} windows published, {} lines written, {} published windows missing from the file, \
-         {} files of the run left",
+         {} windows published (seen by the tap), {} lines written ({} distinct windows), \
+         {} published windows missing from the file, {} files of the run left",
         start.elapsed().as_secs_f64(),
         published.len(),
         text.lines().count(),
+        written.len(),
         missing.len(),
         left.len()
     );

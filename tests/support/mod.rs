@@ -180,19 +180,27 @@ pub fn signal(pid: i32, sig: i32) {
 /// The launcher, killed (with its children) when the guard drops.
 pub struct Launcher {
     pub child: Child,
+    /// The launcher's and its children's stderr, shown only when the test fails.
+    pub captured: Option<tempfile::NamedTempFile>,
 }
 
 impl Launcher {
+    /// Starts `fitroom ARGS`; its stderr (and its children's) is kept in a temporary file
+    /// and printed only if the test fails, so a passing test is quiet.
     pub fn start(args: &[String], stdout: Stdio) -> Self {
+        let captured = tempfile::NamedTempFile::new().unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_fitroom"))
             .args(args)
             .stdin(Stdio::null())
             .stdout(stdout)
-            .stderr(Stdio::inherit())
+            .stderr(captured.reopen().unwrap())
             .process_group(0)
             .spawn()
             .unwrap();
-        Self { child }
+        Self {
+            child,
+            captured: Some(captured),
+        }
     }
 
     pub fn pid(&self) -> i32 {
@@ -221,6 +229,12 @@ impl Drop for Launcher {
                 let _ = self.child.kill();
                 let _ = self.child.wait();
             }
+        }
+        if std::thread::panicking()
+            && let Some(captured) = &self.captured
+        {
+            let text = std::fs::read_to_string(captured.path()).unwrap_or_default();
+            eprintln!("---- the launcher's stderr ----\n{text}---- end ----");
         }
     }
 }
@@ -295,7 +309,10 @@ impl Launcher {
             .process_group(0)
             .spawn()
             .unwrap();
-        Self { child }
+        Self {
+            child,
+            captured: None,
+        }
     }
 }
 

@@ -197,42 +197,43 @@ pub fn remove_broken_services(ipc: &IpcConfig) -> Result<Vec<String>, TransportE
         };
         matches!(probe, Err(true))
     };
-    let mut repaired = Vec::new();
-    for (name, pattern) in services {
-        let service_name = ServiceName::new(&name)
-            .map_err(|e| TransportError::hop("invalid service name", &name, e))?;
-        if broken(&service_name, pattern) {
-            finalize_static_config(&config, &service_name, pattern);
-            repaired.push((name, service_name, pattern));
+    // A round finalises and force-removes every service that hangs; a removal can leave
+    // another service of the pipeline (or the same one, rebuilt from leftovers) hanging,
+    // so rounds repeat until a probe finds none, a few at most.
+    let mut removed: Vec<String> = Vec::new();
+    for _round in 0..4 {
+        let mut found = false;
+        for (name, pattern) in &services {
+            let service_name = ServiceName::new(name)
+                .map_err(|e| TransportError::hop("invalid service name", name, e))?;
+            if !broken(&service_name, *pattern) {
+                continue;
+            }
+            found = true;
+            finalize_static_config(&config, &service_name, *pattern);
+            // SAFETY: no fitroom process of this pipeline runs (see the function's
+            // contract), and a half-created service has no port anyone could be using.
+            if let Err(e) =
+                unsafe { Ipc::__internal_force_remove_service(&service_name, &config, *pattern) }
+            {
+                return Err(TransportError::hop(
+                    "cannot remove the half-created service",
+                    name,
+                    e,
+                ));
+            }
+            if !removed.contains(name) {
+                tracing::warn!(service = name.as_str(), "removed a half-created service");
+                removed.push(name.clone());
+            }
         }
-    }
-    if repaired.is_empty() {
-        return Ok(Vec::new());
-    }
-    // With their static configs readable, iceoryx2's dead-node cleanup removes the dead
-    // nodes' ports of these services (and the services, once no node uses them).
-    let _ = clean_up_dead_fitroom_nodes::<Ipc>(ipc);
-    for (name, service_name, pattern) in &repaired {
-        if !broken(service_name, *pattern) {
-            continue;
+        if !found {
+            break;
         }
-        // SAFETY: no fitroom process of this pipeline runs (see the function's contract),
-        // and a half-created service has no port anyone could be using.
-        if let Err(e) =
-            unsafe { Ipc::__internal_force_remove_service(service_name, &config, *pattern) }
-        {
-            return Err(TransportError::hop(
-                "cannot remove the half-created service",
-                name,
-                e,
-            ));
-        }
+        // The dead nodes' ports of the removed services go too.
+        let _ = clean_up_dead_fitroom_nodes::<Ipc>(ipc);
     }
-    let names: Vec<String> = repaired.into_iter().map(|(name, _, _)| name).collect();
-    for name in &names {
-        tracing::warn!(service = name, "removed a half-created service");
-    }
-    Ok(names)
+    Ok(removed)
 }
 
 /// A creation interrupted before iceoryx2 finalised the service's static config leaves
