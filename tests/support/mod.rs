@@ -153,6 +153,15 @@ impl Drop for Isolation {
         // SAFETY: every process of this unique prefix has been killed above; no other
         // process uses this iceoryx2 domain.
         let _ = unsafe { fitroom_transport::remove_prefix_management_file(&ipc) };
+        // What iceoryx2 could not remove (segments orphaned by a test that kills a kiosk
+        // outright and repairs it) goes too: the prefix is this test's alone, and nothing
+        // of it runs. Tests that check for leftovers do so before this.
+        let mut left = Vec::new();
+        collect_files(Path::new("/dev/shm"), &self.prefix, &mut left);
+        collect_files(Path::new("/tmp/iceoryx2"), &self.prefix, &mut left);
+        for path in left {
+            let _ = std::fs::remove_file(path);
+        }
     }
 }
 
