@@ -331,7 +331,7 @@ fn a_start_that_cannot_complete_ends_at_the_deadline_saying_what_it_waited_for()
 
 #[test]
 #[ignore = "issue 9 case 1, the real race: still bricks the next start in some interleavings \
-            (about 1 run in 3 here); run with --ignored while fixing it"]
+            (1 of 16 runs here); run with --ignored while fixing it"]
 fn sigterm_early_in_the_start_never_bricks_the_next_start() {
     let _slot = PipelineSlot::take();
     let tmp = tempfile::tempdir().unwrap();
