@@ -194,13 +194,7 @@ fn killed_processor_is_restarted_and_the_next_session_still_arrives() {
     let isolation = Isolation::new("kill9");
     let config = kiosk_config(tmp.path(), &isolation);
     let output = tmp.path().join("parameters.jsonl");
-    let args = vec![
-        "run".to_owned(),
-        "--config".to_owned(),
-        config.display().to_string(),
-        "--output".to_owned(),
-        output.display().to_string(),
-    ];
+    let args = run_args(&config, &output);
     let mut launcher = Launcher::start(&args, Stdio::null());
     eventually(
         "a first session's parameters",
@@ -244,13 +238,7 @@ fn sigterm_stops_every_process_within_a_second_and_leaves_no_resources() {
     let isolation = Isolation::new("sigterm");
     let config = kiosk_config(tmp.path(), &isolation);
     let output = tmp.path().join("parameters.jsonl");
-    let args = vec![
-        "run".to_owned(),
-        "--config".to_owned(),
-        config.display().to_string(),
-        "--output".to_owned(),
-        output.display().to_string(),
-    ];
+    let args = run_args(&config, &output);
     let mut launcher = Launcher::start(&args, Stdio::null());
     eventually("parameters flowing", Duration::from_secs(40), || {
         !read_lines(&output).is_empty()
@@ -298,13 +286,7 @@ fn stuck_or_killed_consumer_never_stalls_the_producer_in_live_mode() {
     let isolation = Isolation::new("stuck");
     let config = kiosk_config(tmp.path(), &isolation);
     let output = tmp.path().join("parameters.jsonl");
-    let args = vec![
-        "run".to_owned(),
-        "--config".to_owned(),
-        config.display().to_string(),
-        "--output".to_owned(),
-        output.display().to_string(),
-    ];
+    let args = run_args(&config, &output);
     let _launcher = Launcher::start(&args, Stdio::null());
     eventually("parameters flowing", Duration::from_secs(40), || {
         !read_lines(&output).is_empty()
@@ -335,13 +317,7 @@ fn late_joining_simulator_gets_the_latest_parameters() {
     let isolation = Isolation::new("late");
     let config = kiosk_config(tmp.path(), &isolation);
     let output = tmp.path().join("parameters.jsonl");
-    let args = vec![
-        "run".to_owned(),
-        "--config".to_owned(),
-        config.display().to_string(),
-        "--output".to_owned(),
-        output.display().to_string(),
-    ];
+    let args = run_args(&config, &output);
     let _launcher = Launcher::start(&args, Stdio::null());
     eventually("parameters flowing", Duration::from_secs(40), || {
         !read_lines(&output).is_empty()

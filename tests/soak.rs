@@ -62,13 +62,7 @@ fn kiosk_survives_random_kills_and_stops_for_30_minutes() {
     let output = tmp.path().join("parameters.jsonl");
     let log = tmp.path().join("launcher.log");
     let _show = ShowOnFailure(log.clone());
-    let args = vec![
-        "run".to_owned(),
-        "--config".to_owned(),
-        config.display().to_string(),
-        "--output".to_owned(),
-        output.display().to_string(),
-    ];
+    let args = run_args(&config, &output);
     let mut launcher = Launcher::start_with_stderr(&args, Stdio::null(), &log);
     eventually("parameters flowing", Duration::from_secs(60), || {
         !read_lines(&output).is_empty()
