@@ -7,7 +7,6 @@
 
 #![allow(clippy::unwrap_used)]
 
-use std::io::Read;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -173,17 +172,7 @@ fn demo_exits_0_with_three_sessions_of_parameters() {
         lines_path.display().to_string(),
     ];
     args.extend(isolation.args());
-    let mut launcher = Launcher::start(&args, Stdio::piped());
-    let mut stdout = launcher.child.stdout.take().unwrap();
-    let reader = std::thread::spawn(move || {
-        let mut text = String::new();
-        let _ = stdout.read_to_string(&mut text);
-        text
-    });
-    let status = launcher
-        .wait(Duration::from_secs(90))
-        .expect("the demo did not finish");
-    let text = reader.join().unwrap();
+    let (status, text) = Launcher::run_to_end(&args, Duration::from_secs(90));
     assert!(status.success(), "demo failed: {status}\n{text}");
     for label in 1..=3 {
         assert!(text.contains(&format!("Shopper {label} ")), "{text}");
@@ -472,17 +461,7 @@ fn replay_of_a_recording_with_truth_prints_the_comparison_the_demo_prints() {
         output.display().to_string(),
     ];
     args.extend(isolation.args());
-    let mut launcher = Launcher::start(&args, Stdio::piped());
-    let mut stdout = launcher.child.stdout.take().unwrap();
-    let reader = std::thread::spawn(move || {
-        let mut text = String::new();
-        let _ = stdout.read_to_string(&mut text);
-        text
-    });
-    let status = launcher
-        .wait(Duration::from_secs(120))
-        .expect("replay did not finish");
-    let text = reader.join().unwrap();
+    let (status, text) = Launcher::run_to_end(&args, Duration::from_secs(120));
     assert!(status.success(), "replay failed: {status}\n{text}");
     let windows = read_lines(&output);
     assert_eq!(windows.len(), 2, "{windows:?}");

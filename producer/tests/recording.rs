@@ -77,6 +77,17 @@ fn write_gray_png(path: &Path, width: u32, height: u32, depth: png::BitDepth) {
     w.finish().unwrap();
 }
 
+/// A fixture recording, edited by `edit`, must be rejected with an error naming each of
+/// `needles` (the file, line or field at fault).
+fn rejected_with(edit: impl FnOnce(&Path), needles: &[&str]) {
+    let (_tmp, dir) = fixture();
+    edit(&dir);
+    let e = open_err(&dir);
+    for needle in needles {
+        assert!(e.contains(needle), "expected {needle:?} in: {e}");
+    }
+}
+
 fn fixture() -> (tempfile::TempDir, PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("rec");
@@ -170,30 +181,28 @@ fn rejects_a_malformed_camera_json_with_its_line() {
 
 #[test]
 fn rejects_a_camera_json_missing_a_required_key() {
-    let (_tmp, dir) = fixture();
-    edit(&dir.join("camera.json"), |t| {
-        t.lines()
-            .filter(|l| !l.contains("depth_unit_mm"))
-            .collect::<Vec<_>>()
-            .join("\n")
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("camera.json") && e.contains("depth_unit_mm"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            edit(&dir.join("camera.json"), |t| {
+                t.lines()
+                    .filter(|l| !l.contains("depth_unit_mm"))
+                    .collect::<Vec<_>>()
+                    .join("\n")
+            });
+        },
+        &["camera.json", "depth_unit_mm"],
     );
 }
 
 #[test]
 fn rejects_an_unknown_version() {
-    let (_tmp, dir) = fixture();
-    edit(&dir.join("camera.json"), |t| {
-        t.replace("\"version\": 1", "\"version\": 2")
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("camera.json") && e.contains("unknown version 2"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            edit(&dir.join("camera.json"), |t| {
+                t.replace("\"version\": 1", "\"version\": 2")
+            });
+        },
+        &["camera.json", "unknown version 2"],
     );
 }
 
@@ -208,90 +217,68 @@ fn rejects_another_format() {
 
 #[test]
 fn rejects_a_malformed_frames_line_with_its_number() {
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 2, |l| l[..l.len() / 2].to_owned());
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:2:") && e.contains("malformed"),
-        "{e}"
+    rejected_with(
+        |dir| edit_line(dir, 2, |l| l[..l.len() / 2].to_owned()),
+        &["frames.jsonl:2:", "malformed"],
     );
 }
 
 #[test]
 fn rejects_a_frames_line_missing_a_required_key() {
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 1, |l| l.replace("\"subject\":1,", ""));
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:1:") && e.contains("subject"),
-        "{e}"
+    rejected_with(
+        |dir| edit_line(dir, 1, |l| l.replace("\"subject\":1,", "")),
+        &["frames.jsonl:1:", "subject"],
     );
 }
 
 #[test]
 fn rejects_a_missing_png_naming_it_and_the_line() {
-    let (_tmp, dir) = fixture();
-    std::fs::remove_file(dir.join("labels/000001.png")).unwrap();
-    let e = open_err(&dir);
-    assert!(
-        e.contains("labels/000001.png") && e.contains("frames.jsonl:2"),
-        "{e}"
+    rejected_with(
+        |dir| std::fs::remove_file(dir.join("labels/000001.png")).unwrap(),
+        &["labels/000001.png", "frames.jsonl:2"],
     );
 }
 
 #[test]
 fn rejects_a_depth_png_with_8_bit_samples() {
-    let (_tmp, dir) = fixture();
-    write_gray_png(&dir.join("depth/000000.png"), 8, 6, png::BitDepth::Eight);
-    let e = open_err(&dir);
-    assert!(
-        e.contains("depth/000000.png") && e.contains("expected grayscale with 16-bit"),
-        "{e}"
+    rejected_with(
+        |dir| write_gray_png(&dir.join("depth/000000.png"), 8, 6, png::BitDepth::Eight),
+        &["depth/000000.png", "expected grayscale with 16-bit"],
     );
 }
 
 #[test]
 fn rejects_a_label_png_with_16_bit_samples() {
-    let (_tmp, dir) = fixture();
-    write_gray_png(&dir.join("labels/000001.png"), 8, 6, png::BitDepth::Sixteen);
-    let e = open_err(&dir);
-    assert!(
-        e.contains("labels/000001.png") && e.contains("expected grayscale with 8-bit"),
-        "{e}"
+    rejected_with(
+        |dir| write_gray_png(&dir.join("labels/000001.png"), 8, 6, png::BitDepth::Sixteen),
+        &["labels/000001.png", "expected grayscale with 8-bit"],
     );
 }
 
 #[test]
 fn rejects_an_image_whose_size_disagrees_with_camera_json() {
-    let (_tmp, dir) = fixture();
-    write_gray_png(&dir.join("depth/000001.png"), 9, 6, png::BitDepth::Sixteen);
-    let e = open_err(&dir);
-    assert!(
-        e.contains("9×6") && e.contains("8×6") && e.contains("frames.jsonl:2"),
-        "{e}"
+    rejected_with(
+        |dir| write_gray_png(&dir.join("depth/000001.png"), 9, 6, png::BitDepth::Sixteen),
+        &["9×6", "8×6", "frames.jsonl:2"],
     );
 }
 
 #[test]
 fn rejects_a_joint_list_that_is_not_the_15_joints_in_order() {
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 1, |l| l.replacen("\"neck\"", "\"pelvis\"", 1));
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:1:") && e.contains("`pelvis`") && e.contains("`neck`"),
-        "{e}"
+    rejected_with(
+        |dir| edit_line(dir, 1, |l| l.replacen("\"neck\"", "\"pelvis\"", 1)),
+        &["frames.jsonl:1:", "`pelvis`", "`neck`"],
     );
 
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 2, |l| {
-        let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
-        v["joints"].as_array_mut().unwrap().pop();
-        v.to_string()
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:2:") && e.contains("14 joints"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            edit_line(dir, 2, |l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v["joints"].as_array_mut().unwrap().pop();
+                v.to_string()
+            });
+        },
+        &["frames.jsonl:2:", "14 joints"],
     );
 
     let (_tmp, dir) = fixture();
@@ -305,12 +292,9 @@ fn rejects_a_joint_list_that_is_not_the_15_joints_in_order() {
 
 #[test]
 fn rejects_nan_and_infinite_coordinates() {
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 2, |l| l.replacen("\"z\":3000.0", "\"z\":1e39", 1));
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:2:") && e.contains("joint `head` z is not a finite number"),
-        "{e}"
+    rejected_with(
+        |dir| edit_line(dir, 2, |l| l.replacen("\"z\":3000.0", "\"z\":1e39", 1)),
+        &["frames.jsonl:2:", "joint `head` z is not a finite number"],
     );
 
     let (_tmp, dir) = fixture();
@@ -427,16 +411,15 @@ fn devices_in_place_of_the_recording_files_are_refused() {
 fn files_over_their_bound_are_refused_before_they_are_read() {
     use fitroom_producer::recording::{MAX_FRAMES_JSONL_BYTES, MAX_PNG_BYTES};
     // Sparse files: their size is what is checked, nothing is read.
-    let (_tmp, dir) = fixture();
-    let png = std::fs::OpenOptions::new()
-        .write(true)
-        .open(dir.join("depth/000001.png"))
-        .unwrap();
-    png.set_len(MAX_PNG_BYTES + 1).unwrap();
-    let e = open_err(&dir);
-    assert!(
-        e.contains("depth/000001.png") && e.contains("frames.jsonl:2") && e.contains("more than"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            let png = std::fs::OpenOptions::new()
+                .write(true)
+                .open(dir.join("depth/000001.png"))
+                .unwrap();
+            png.set_len(MAX_PNG_BYTES + 1).unwrap();
+        },
+        &["depth/000001.png", "frames.jsonl:2", "more than"],
     );
 
     let (_tmp, dir) = fixture();
@@ -448,43 +431,40 @@ fn files_over_their_bound_are_refused_before_they_are_read() {
     let e = open_err(&dir);
     assert!(e.contains("frames.jsonl") && e.contains("more than"), "{e}");
 
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 2, |l| {
-        l.replacen('{', &format!("{{\"pad\": \"{}\", ", "x".repeat(70_000)), 1)
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:2:") && e.contains("line longer than 65536 bytes"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            edit_line(dir, 2, |l| {
+                l.replacen('{', &format!("{{\"pad\": \"{}\", ", "x".repeat(70_000)), 1)
+            });
+        },
+        &["frames.jsonl:2:", "line longer than 65536 bytes"],
     );
 }
 
 #[test]
 fn image_paths_that_leave_the_recording_are_refused_naming_the_line() {
     // `..`, even when it would come back inside.
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 2, |l| {
-        l.replace("\"depth/000001.png\"", "\"../rec/depth/000001.png\"")
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:2:") && e.contains("`..`") && e.contains("`depth`"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            edit_line(dir, 2, |l| {
+                l.replace("\"depth/000001.png\"", "\"../rec/depth/000001.png\"")
+            });
+        },
+        &["frames.jsonl:2:", "`..`", "`depth`"],
     );
 
     // An absolute path, even to an image of this recording.
-    let (_tmp, dir) = fixture();
-    let absolute = dir.join("labels/000000.png");
-    edit_line(&dir, 1, |l| {
-        l.replace(
-            "\"labels/000000.png\"",
-            &format!("\"{}\"", absolute.display()),
-        )
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:1:") && e.contains("absolute") && e.contains("`labels`"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            let absolute = dir.join("labels/000000.png");
+            edit_line(dir, 1, |l| {
+                l.replace(
+                    "\"labels/000000.png\"",
+                    &format!("\"{}\"", absolute.display()),
+                )
+            });
+        },
+        &["frames.jsonl:1:", "absolute", "`labels`"],
     );
 
     // A symbolic link out of the recording, to a valid image.
@@ -508,15 +488,14 @@ fn image_paths_that_leave_the_recording_are_refused_naming_the_line() {
 
 #[test]
 fn implausible_camera_json_is_refused_before_anything_is_sized_from_it() {
-    let (_tmp, dir) = fixture();
-    edit(&dir.join("camera.json"), |t| {
-        t.replace("\"width\": 8", "\"width\": 65536")
-            .replace("\"height\": 6", "\"height\": 65536")
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("camera.json:1:") && e.contains("width") && e.contains("65536"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            edit(&dir.join("camera.json"), |t| {
+                t.replace("\"width\": 8", "\"width\": 65536")
+                    .replace("\"height\": 6", "\"height\": 65536")
+            });
+        },
+        &["camera.json:1:", "width", "65536"],
     );
     for (from, to, field) in [
         ("\"fx\": 10.0", "\"fx\": 0.0", "fx"),
@@ -655,13 +634,12 @@ fn rejects_a_floor_that_is_not_a_plane_naming_the_line() {
     });
     let e = open_err(&dir);
     assert!(e.contains("frames.jsonl:2:") && e.contains("floor"), "{e}");
-    let (_tmp, dir) = fixture();
-    edit_line(&dir, 1, |l| {
-        l.replacen("{", r#"{"gravity": [0.0, 0.0, 0.0], "#, 1)
-    });
-    let e = open_err(&dir);
-    assert!(
-        e.contains("frames.jsonl:1:") && e.contains("gravity"),
-        "{e}"
+    rejected_with(
+        |dir| {
+            edit_line(dir, 1, |l| {
+                l.replacen("{", r#"{"gravity": [0.0, 0.0, 0.0], "#, 1)
+            });
+        },
+        &["frames.jsonl:1:", "gravity"],
     );
 }

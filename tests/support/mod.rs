@@ -228,6 +228,23 @@ impl Launcher {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+
+    /// Runs `fitroom ARGS` to its end and returns its exit status and stdout (read on a
+    /// thread, so a full pipe never stalls it); panics, showing the captured stderr, if it
+    /// has not ended within `timeout`.
+    pub fn run_to_end(args: &[String], timeout: Duration) -> (ExitStatus, String) {
+        let mut launcher = Self::start(args, Stdio::piped());
+        let mut stdout = launcher.child.stdout.take().unwrap();
+        let reader = std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = std::io::Read::read_to_string(&mut stdout, &mut text);
+            text
+        });
+        let status = launcher.wait(timeout).unwrap_or_else(|| {
+            panic!("`fitroom {}` did not finish in {timeout:?}", args.join(" "))
+        });
+        (status, reader.join().unwrap())
+    }
 }
 
 impl Drop for Launcher {
