@@ -9,7 +9,7 @@ use fitroom_producer::recording::RecordingWriter;
 use fitroom_producer::source::FrameSource;
 use fitroom_shared_types::{FrameHeader, SensorPreset};
 use fitroom_world::anthropometry::Sex;
-use fitroom_world::body::Pose;
+use fitroom_world::body::{Clothing, Pose};
 use fitroom_world::faults::SensorFaults;
 use fitroom_world::preview::{self, PreviewFrame};
 use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
@@ -57,6 +57,12 @@ pub struct RecordArgs {
     /// normal in camera coordinates), as a recorder of NiTE2's user tracker does.
     #[arg(long)]
     pub floor: bool,
+    /// What the subject wears: `none`; an offset surface of loose clothing N mm outside
+    /// the skin on the trunk, arms and legs (`20mm`; 0-60); a knee-length skirt flaring
+    /// from the hips (`skirt`); or both (`20mm,skirt`). The depth and the user label
+    /// cover the cloth; truth.json stays the body's.
+    #[arg(long, default_value_t = Clothing::BARE)]
+    pub clothing: Clothing,
     /// Number of frames to record (at 30 fps).
     #[arg(long, default_value_t = 30)]
     pub frames: u64,
@@ -86,6 +92,7 @@ impl RecordArgs {
             camera_tilt_deg: self.camera_tilt_deg,
             wall_distance_mm: self.distance_mm + 1500.0,
             report_floor: self.floor,
+            clothing: self.clothing,
             sex: self.sex,
             row: self.row,
             pose: self.pose,

@@ -76,6 +76,95 @@ pub struct Body {
     /// Left and right fingertip (middle finger).
     pub fingertips: [Vec3; 2],
     pub arm_abduction_deg: f32,
+    /// What the subject wears ([`Body::dressed`]): solids the sensor sees and labels as
+    /// the user, but no part of the body (the truth, [`Body::contains`] and the
+    /// collision radii ignore them). Empty for a bare body.
+    pub cloth: Vec<Primitive>,
+}
+
+/// Loose clothing over the body (the `clothing` table of `[source.synthetic]`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct Clothing {
+    /// How far the cloth stands outside the skin on the trunk, the arms (shoulder to
+    /// wrist) and the legs (hip to ankle): an offset surface, every primitive of those
+    /// parts grown by this much (0 = bare; the head, neck, hands and feet stay bare).
+    pub offset_mm: f32,
+    /// A knee-length skirt: an elliptic cone from the hips (at trochanterion height,
+    /// [`SKIRT_EASE_MM`] outside the hips' clothing) flaring [`SKIRT_FLARE_DEG`] outward
+    /// down to the knees, hiding the thighs and the gap between them.
+    pub skirt: bool,
+}
+
+/// Largest clothing offset accepted (`clothing.offset-mm`).
+pub const MAX_CLOTHING_OFFSET_MM: f32 = 60.0;
+/// How far a skirt's waistband stands outside the hips' clothing.
+pub const SKIRT_EASE_MM: f32 = 10.0;
+/// How far a skirt flares out from the vertical, degrees.
+pub const SKIRT_FLARE_DEG: f32 = 12.0;
+
+impl Clothing {
+    /// Nothing worn over the skin.
+    pub const BARE: Clothing = Clothing {
+        offset_mm: 0.0,
+        skirt: false,
+    };
+
+    /// True when nothing is worn.
+    #[must_use]
+    pub fn is_bare(&self) -> bool {
+        self.offset_mm == 0.0 && !self.skirt
+    }
+
+    /// Why the offset is unusable, if it is.
+    pub fn check(&self) -> Result<(), String> {
+        if self.offset_mm.is_finite() && (0.0..=MAX_CLOTHING_OFFSET_MM).contains(&self.offset_mm) {
+            Ok(())
+        } else {
+            Err(format!(
+                "must be in 0..={MAX_CLOTHING_OFFSET_MM} mm, not {}",
+                self.offset_mm
+            ))
+        }
+    }
+}
+
+impl std::fmt::Display for Clothing {
+    /// `none`, `20mm`, `skirt` or `20mm,skirt` (what [`Clothing::from_str`] reads).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.offset_mm != 0.0, self.skirt) {
+            (false, false) => write!(f, "none"),
+            (true, false) => write!(f, "{}mm", self.offset_mm),
+            (false, true) => write!(f, "skirt"),
+            (true, true) => write!(f, "{}mm,skirt", self.offset_mm),
+        }
+    }
+}
+
+impl std::str::FromStr for Clothing {
+    type Err = String;
+
+    /// Reads `none`, or a comma-separated list of an offset (`20mm`) and `skirt`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let mut clothing = Clothing::BARE;
+        if s.trim() == "none" {
+            return Ok(clothing);
+        }
+        for item in s.split(',').map(str::trim) {
+            if item == "skirt" {
+                clothing.skirt = true;
+            } else if let Some(mm) = item.strip_suffix("mm") {
+                clothing.offset_mm = mm.trim().parse().map_err(|_| {
+                    format!("`{item}` is not an offset like `20mm` (or `skirt`, `none`)")
+                })?;
+            } else {
+                return Err(format!(
+                    "`{item}` is neither an offset like `20mm` nor `skirt` (or `none`)"
+                ));
+            }
+        }
+        clothing.check().map(|()| clothing)
+    }
 }
 
 struct Builder {
@@ -372,7 +461,46 @@ impl Body {
             acromia,
             fingertips,
             arm_abduction_deg: abduction_deg,
+            cloth: Vec::new(),
         }
+    }
+
+    /// The body (as [`Body::build`] makes it, in body coordinates, before any motion)
+    /// wearing `clothing`: each primitive of the trunk, arms and legs grown by
+    /// `clothing.offset_mm` ([`Primitive::grown`]), and the skirt, in [`Body::cloth`].
+    /// The body itself is unchanged.
+    #[must_use]
+    pub fn dressed(mut self, subject: &AnsurSubject, clothing: &Clothing) -> Body {
+        let d = clothing.offset_mm;
+        if d > 0.0 {
+            self.cloth = self
+                .primitives
+                .iter()
+                .zip(&self.parts)
+                .filter(|(_, part)| matches!(part, Part::Trunk | Part::Arm | Part::Leg))
+                .map(|(p, _)| p.grown(d))
+                .collect();
+        }
+        if clothing.skirt {
+            let s = subject;
+            let top_y = s.trochanterion_height_mm;
+            let hem_y = s.lateral_femoral_epicondyle_height_mm.min(top_y - 50.0);
+            let ease = d + SKIRT_EASE_MM;
+            let flare = SKIRT_FLARE_DEG.to_radians().tan() * (top_y - hem_y);
+            let top = Section {
+                y: top_y,
+                half_breadth: 0.5 * s.hip_breadth_mm + ease,
+                half_depth: 0.5 * s.buttock_depth_mm + ease,
+            };
+            let hem = Section {
+                y: hem_y,
+                half_breadth: top.half_breadth + flare,
+                half_depth: top.half_depth + flare,
+            };
+            self.cloth
+                .push(Primitive::elliptic_frustum(0.0, 0.0, hem, top));
+        }
+        self
     }
 
     /// The body after the motion `p ↦ m * p + offset` (sway, placement in front of the
@@ -392,6 +520,11 @@ impl Body {
             acromia: self.acromia.map(|p| mv(&p)),
             fingertips: self.fingertips.map(|p| mv(&p)),
             arm_abduction_deg: self.arm_abduction_deg,
+            cloth: self
+                .cloth
+                .iter()
+                .map(|p| p.transformed(m, offset))
+                .collect(),
         }
     }
 

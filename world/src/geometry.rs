@@ -123,6 +123,51 @@ impl Primitive {
         }
     }
 
+    /// The primitive grown outward by `d_mm` (clothing's offset surface): a round cone's
+    /// two radii by `d_mm` (its exact offset surface); an ellipsoid's semi-axes and an
+    /// elliptic frustum's end semi-axes by `d_mm` (the offset surface exactly along the
+    /// axes, within a few per cent of `d_mm` between them, slightly less on a frustum's
+    /// slanted side; a frustum's flat caps do not move). Works on a primitive after any
+    /// rigid motion.
+    #[must_use]
+    pub fn grown(&self, d_mm: f32) -> Self {
+        let mut out = *self;
+        match self.shape {
+            LocalShape::UnitSphere => {
+                // Row i of `local_from_world` is axis i over its semi-axis a_i, so its
+                // norm is 1 / a_i: divide it by (a_i + d) / a_i = 1 + d · |row|.
+                for i in 0..3 {
+                    let row = self.local_from_world.row(i).into_owned();
+                    out.local_from_world
+                        .set_row(i, &(row / (1.0 + d_mm * row.norm())));
+                }
+            }
+            LocalShape::RoundCone { r1, r2, length } => {
+                out.shape = LocalShape::RoundCone {
+                    r1: r1 + d_mm,
+                    r2: r2 + d_mm,
+                    length,
+                };
+            }
+            LocalShape::Frustum { r1, r2, length } => {
+                // Local x is the breadth axis scaled by 1 / ratio (row 0's norm), local z
+                // the depth axis: semi-axes r·ratio across and r deep at each end.
+                let row = self.local_from_world.row(0).into_owned();
+                let ratio = 1.0 / row.norm();
+                let across = |r: f32| r * ratio + d_mm;
+                let new_ratio = 0.5 * (across(r1) / (r1 + d_mm) + across(r2) / (r2 + d_mm));
+                out.local_from_world
+                    .set_row(0, &(row * (ratio / new_ratio)));
+                out.shape = LocalShape::Frustum {
+                    r1: across(r1) / new_ratio,
+                    r2: across(r2) / new_ratio,
+                    length,
+                };
+            }
+        }
+        out
+    }
+
     /// Interval `(t_in, t_out)` of the ray `origin + t * direction` inside the
     /// primitive, if the line meets it. `t` may be negative (the ray starts inside or
     /// past the primitive).
@@ -443,6 +488,59 @@ mod tests {
             f.ray_interval(&Vec3::new(-1000.0, 1201.0, 0.0), &Vec3::x())
                 .is_none()
         );
+    }
+
+    #[test]
+    fn grown_primitives_move_their_surface_out_by_the_offset() {
+        let half_width = |p: &Primitive, from: Vec3, dir: Vec3| {
+            let (t0, t1) = p.ray_interval(&from, &dir).unwrap();
+            0.5 * (t1 - t0)
+        };
+        // An ellipsoid, turned 30° about z and moved: semi-axes + 20 along its axes.
+        let turn = nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 0.5236).into_inner();
+        let e = Primitive::aligned_ellipsoid(Vec3::zeros(), [50.0, 80.0, 30.0])
+            .transformed(&turn, Vec3::new(0.0, 0.0, 1000.0));
+        let g = e.grown(20.0);
+        let centre = Vec3::new(0.0, 0.0, 1000.0);
+        for (axis, a) in [(0, 50.0), (1, 80.0), (2, 30.0)] {
+            let dir = turn.column(axis).into_owned();
+            let from = centre - dir * 500.0;
+            assert!(approx(half_width(&e, from, dir), a, 0.05), "{axis}");
+            assert!(approx(half_width(&g, from, dir), a + 20.0, 0.05), "{axis}");
+        }
+        // A round cone: both radii + 10, everywhere along it.
+        let c = Primitive::round_cone(Vec3::zeros(), 50.0, Vec3::new(0.0, 300.0, 0.0), 20.0);
+        let gc = c.grown(10.0);
+        for y in [0.0, 150.0, 300.0] {
+            let from = Vec3::new(-500.0, y, 0.0);
+            let grew = half_width(&gc, from, Vec3::x()) - half_width(&c, from, Vec3::x());
+            assert!(approx(grew, 10.0, 0.3), "{y}: {grew}");
+        }
+        // An elliptic frustum: breadth and depth + 15 at both ends, same height.
+        let (lower, upper) = (
+            Section {
+                y: 1000.0,
+                half_breadth: 170.0,
+                half_depth: 120.0,
+            },
+            Section {
+                y: 1200.0,
+                half_breadth: 150.0,
+                half_depth: 100.0,
+            },
+        );
+        let bare = Primitive::elliptic_frustum(0.0, 0.0, lower, upper);
+        let f = bare.grown(15.0);
+        for y in [1000.5, 1199.5] {
+            for (from, dir) in [
+                (Vec3::new(-1000.0, y, 0.0), Vec3::x()),
+                (Vec3::new(0.0, y, -1000.0), Vec3::z()),
+            ] {
+                let grew = half_width(&f, from, dir) - half_width(&bare, from, dir);
+                assert!(approx(grew, 15.0, 0.5), "{y} {dir:?}: {grew}");
+            }
+        }
+        assert!(!f.contains(&Vec3::new(0.0, 1201.0, 0.0)));
     }
 
     #[test]

@@ -165,7 +165,9 @@ impl Renderer {
         self.render_over(body, label, depth_mm, labels)
     }
 
-    /// Renders `body` over whatever `depth_mm` holds (a z-buffer).
+    /// Renders `body` and what it wears ([`Body::cloth`], under the same label: the
+    /// middleware's user map covers the clothes) over whatever `depth_mm` holds (a
+    /// z-buffer).
     pub fn render_over(
         &self,
         body: &Body,
@@ -176,7 +178,7 @@ impl Renderer {
         let k = self.scene.intrinsics;
         let width = k.width as usize;
         let mut covered = PixelBox::default();
-        for primitive in &body.primitives {
+        for primitive in body.primitives.iter().chain(&body.cloth) {
             let Some(bbox) = self.screen_box(&primitive.bounding_corners()) else {
                 continue;
             };

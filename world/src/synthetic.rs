@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::anthropometry::{
     AnsurSubject, AnthropometryError, Sex, embedded_subject, load_embedded,
 };
-use crate::body::{Body, Pose};
+use crate::body::{Body, Clothing, Pose};
 use crate::faults::{FastRng, FaultModel, SensorFaults, Silhouette};
 use crate::geometry::Vec3;
 use crate::render::{Renderer, Scene};
@@ -83,6 +83,9 @@ pub struct SyntheticConfig {
     /// Report the floor plane with every frame, as NiTE2's user tracker does (the
     /// room's exact floor: point and upward normal in camera coordinates).
     pub report_floor: bool,
+    /// What every subject wears (`[source.synthetic.clothing]`): the sensor sees and
+    /// labels the cloth, the ground truth stays the body's.
+    pub clothing: Clothing,
     pub fps: u32,
     /// The subject when `shoppers` is empty.
     pub sex: Sex,
@@ -114,6 +117,7 @@ impl Default for SyntheticConfig {
             subject_distance_mm: 3000.0,
             wall_distance_mm: 4500.0,
             report_floor: false,
+            clothing: Clothing::BARE,
             fps: 30,
             sex: Sex::Male,
             row: 0,
@@ -259,6 +263,9 @@ impl SyntheticConfig {
                 "must be at least 500 mm behind the subject",
             ));
         }
+        self.clothing
+            .check()
+            .map_err(|reason| invalid("clothing.offset-mm", reason))?;
         if !FPS_RANGE.contains(&self.fps) {
             return Err(invalid(
                 "fps",
@@ -435,7 +442,8 @@ impl SyntheticSensor {
         for (i, person) in people.iter().enumerate() {
             let subject = embedded_subject(person.sex, person.row)?;
             let abduction_deg = person.pose.arm_abduction_deg(&subject);
-            let rest_body = Body::build_with_abduction(&subject, abduction_deg, 0.0);
+            let rest_body = Body::build_with_abduction(&subject, abduction_deg, 0.0)
+                .dressed(&subject, &sensor.config.clothing);
             let truth = truth_of(&subject, &rest_body);
             let bias_mm = sensor.faults.joint_bias(&mut FastRng::for_stream(
                 sensor.config.seed,
@@ -511,6 +519,7 @@ impl SyntheticSensor {
                 s.abduction_deg,
                 f.breathing.amplitude * phase.sin(),
             )
+            .dressed(&s.subject, &self.config.clothing)
         } else {
             s.rest_body.clone()
         };
@@ -1057,6 +1066,167 @@ mod tests {
         .check_rows()
         .unwrap_err();
         assert_eq!(e.key().as_deref(), Some("row"));
+    }
+
+    /// The exact sensor's first frame wearing `clothing`, with the sensor.
+    fn dressed_frame(clothing: Clothing) -> (SyntheticSensor, Vec<u16>, Vec<u8>) {
+        let mut s = SyntheticSensor::new(SyntheticConfig {
+            clothing,
+            ..exact()
+        })
+        .unwrap();
+        let (_, depth, labels) = frame_of(&mut s, 0);
+        (s, depth, labels)
+    }
+
+    /// Each user pixel of `depth`/`labels` as a point in the room (the level camera's
+    /// coordinates lifted by its height), by pixel.
+    fn user_points(s: &SyntheticSensor, depth: &[u16], labels: &[u8]) -> Vec<Option<Vec3>> {
+        let k = s.intrinsics();
+        let lift = Vec3::new(0.0, s.config().camera_height_mm, 0.0);
+        (0..k.pixel_count())
+            .map(|i| {
+                let (u, v) = ((i % k.width as usize) as f32, (i / k.width as usize) as f32);
+                (labels[i] == 1)
+                    .then(|| Vec3::from(k.point_in_camera(u, v, f32::from(depth[i]))) + lift)
+            })
+            .collect()
+    }
+
+    /// For every user pixel of `dressed` selected by `keep`, the distance in 3-D to the
+    /// nearest user pixel of `bare` (within ±12 pixels), sorted.
+    fn distances_to_bare(
+        s: &SyntheticSensor,
+        dressed: &[Option<Vec3>],
+        bare: &[Option<Vec3>],
+        keep: impl Fn(&Vec3) -> bool,
+    ) -> Vec<f32> {
+        let k = s.intrinsics();
+        let (w, h) = (k.width as i64, k.height as i64);
+        let mut out = Vec::new();
+        for (i, p) in dressed.iter().enumerate() {
+            let Some(p) = p.filter(|p| keep(p)) else {
+                continue;
+            };
+            let (u, v) = (i as i64 % w, i as i64 / w);
+            let mut nearest = f32::INFINITY;
+            for dv in -12..=12 {
+                for du in -12..=12 {
+                    let (uu, vv) = (u + du, v + dv);
+                    if (0..w).contains(&uu) && (0..h).contains(&vv) {
+                        if let Some(q) = bare[(vv * w + uu) as usize] {
+                            nearest = nearest.min((p - q).norm());
+                        }
+                    }
+                }
+            }
+            out.push(nearest);
+        }
+        out.sort_by(f32::total_cmp);
+        out
+    }
+
+    #[test]
+    fn clothes_are_rendered_the_offset_outside_the_body_and_the_truth_stays_the_body() {
+        let (bare_sensor, bare_depth, bare_labels) = dressed_frame(Clothing::BARE);
+        let subject = embedded_subject(Sex::Male, 0).unwrap();
+        let bare = user_points(&bare_sensor, &bare_depth, &bare_labels);
+        let trunk = |p: &Vec3| {
+            p.y > subject.trochanterion_height_mm + 30.0
+                && p.y < subject.axilla_height_mm - 30.0
+                && p.x.abs() < 0.3 * subject.chest_breadth_mm
+        };
+        let head = |p: &Vec3| p.y > subject.stature_mm - 0.5 * subject.head_height_mm();
+        let thigh = |p: &Vec3| {
+            p.y > subject.lateral_femoral_epicondyle_height_mm + 60.0
+                && p.y < subject.crotch_height_mm - 60.0
+        };
+        for offset_mm in [10.0f32, 30.0] {
+            let (s, depth, labels) = dressed_frame(Clothing {
+                offset_mm,
+                skirt: false,
+            });
+            // The ground truth is the body's, whatever it wears.
+            assert_eq!(s.truth(), bare_sensor.truth());
+            let dressed = user_points(&s, &depth, &labels);
+            let users = |l: &[u8]| l.iter().filter(|&&l| l == 1).count();
+            assert!(users(&labels) > users(&bare_labels));
+            for (part, keep) in [
+                ("trunk", &trunk as &dyn Fn(&Vec3) -> bool),
+                ("thigh", &thigh),
+            ] {
+                let d = distances_to_bare(&s, &dressed, &bare, keep);
+                assert!(d.len() > 500, "{part}: {} pixels", d.len());
+                let (p10, median) = (d[d.len() / 10], d[d.len() / 2]);
+                // A pixel is ~5 mm across at 3 m and depth whole mm: the nearest bare
+                // point lies within ~3 mm of the true surface.
+                assert!(
+                    (median - offset_mm).abs() < 3.0 && p10 > offset_mm - 4.0,
+                    "{offset_mm} mm, {part}: median {median}, 10th percentile {p10}"
+                );
+            }
+            // The head stays bare.
+            let d = distances_to_bare(&s, &dressed, &bare, head);
+            assert!(d[d.len() / 2] < 3.0, "head moved {}", d[d.len() / 2]);
+        }
+    }
+
+    #[test]
+    fn a_skirt_hides_the_gap_between_the_legs_and_is_labelled_as_the_user() {
+        let subject = embedded_subject(Sex::Male, 0).unwrap();
+        let (bare_sensor, bare_depth, bare_labels) = dressed_frame(Clothing::BARE);
+        let (s, depth, labels) = dressed_frame(Clothing {
+            offset_mm: 0.0,
+            skirt: true,
+        });
+        assert_eq!(s.truth(), bare_sensor.truth());
+        let k = s.intrinsics();
+        let w = k.width as usize;
+        // The image row at mid-thigh: room height y is camera Y + 1000 mm at 3 m.
+        let y_mm = 0.5 * (subject.crotch_height_mm + subject.lateral_femoral_epicondyle_height_mm);
+        let v = (k.cy - (y_mm - 1000.0) * k.fx / 3000.0).round() as usize;
+        let row = |l: &[u8]| -> Vec<usize> { (0..w).filter(|&u| l[v * w + u] == 1).collect() };
+        let (bare_row, skirt_row) = (row(&bare_labels), row(&labels));
+        let gaps = |r: &[usize]| r.windows(2).filter(|p| p[1] > p[0] + 1).count();
+        // Bare, the two thighs stand apart: one gap of background between them, there at
+        // the image's centre column.
+        assert_eq!(gaps(&bare_row), 1, "{bare_row:?}");
+        let centre = k.cx.round() as usize;
+        assert_eq!(bare_labels[v * w + centre], 0);
+        // In the skirt, one run, wider than the thighs, all nearer than the wall.
+        assert_eq!(gaps(&skirt_row), 0, "{skirt_row:?}");
+        assert!(skirt_row.len() > bare_row.len() + 2);
+        assert_eq!(labels[v * w + centre], 1);
+        for &u in &skirt_row {
+            assert!(depth[v * w + u] < bare_depth[v * w + centre], "{u}");
+        }
+    }
+
+    #[test]
+    fn clothing_reads_its_command_line_form_and_rejects_bad_offsets() {
+        let read = |s: &str| s.parse::<Clothing>();
+        assert_eq!(read("none").unwrap(), Clothing::BARE);
+        assert_eq!(
+            read("20mm,skirt").unwrap(),
+            Clothing {
+                offset_mm: 20.0,
+                skirt: true
+            }
+        );
+        assert_eq!(read("skirt").unwrap().to_string(), "skirt");
+        assert_eq!(read("12.5mm").unwrap().to_string(), "12.5mm");
+        assert!(read("20").unwrap_err().contains("`20`"));
+        assert!(read("-5mm").is_err() && read("500mm").is_err());
+        let e = SyntheticConfig {
+            clothing: Clothing {
+                offset_mm: f32::NAN,
+                skirt: false,
+            },
+            ..SyntheticConfig::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(e.key().as_deref(), Some("clothing.offset-mm"));
     }
 
     #[test]
