@@ -19,7 +19,7 @@ use fitroom_processor::{
 };
 use fitroom_shared_types::SensorPreset;
 use fitroom_world::anthropometry::Sex;
-use fitroom_world::body::Pose;
+use fitroom_world::body::{Clothing, Pose};
 use fitroom_world::faults::SensorFaults;
 use fitroom_world::synthetic::{RenderMode, SyntheticConfig};
 
@@ -78,6 +78,10 @@ pub struct SensorSetting {
     pub camera_tilt_deg: u32,
     /// The recording carries the floor plane with every frame (NiTE2-style).
     pub floor_reported: bool,
+    /// Loose clothing: the offset surface over trunk, arms and legs, whole mm (0 = bare).
+    pub clothing_offset_mm: u32,
+    /// A knee-length skirt over the thighs.
+    pub skirt: bool,
 }
 
 /// Height of the camera above the floor (the synthetic sensor's default).
@@ -95,6 +99,10 @@ impl SensorSetting {
             camera_height_mm: self.camera_height_mm as f32,
             camera_tilt_deg: self.camera_tilt_deg as f32,
             report_floor: self.floor_reported,
+            clothing: Clothing {
+                offset_mm: self.clothing_offset_mm as f32,
+                skirt: self.skirt,
+            },
             subject_distance_mm: distance_mm,
             wall_distance_mm: distance_mm + WALL_BEHIND_SUBJECT_MM,
             sex,
@@ -242,6 +250,8 @@ pub fn baseline() -> Condition {
             camera_height_mm: CAMERA_HEIGHT_MM,
             camera_tilt_deg: 0,
             floor_reported: false,
+            clothing_offset_mm: 0,
+            skirt: false,
         },
         processor: ProcessorSetting {
             proportions: Proportions::Ansur2Fitted,
@@ -298,12 +308,30 @@ pub fn all_conditions() -> Vec<Condition> {
         with_sensor("distance-3.5m", "distance", "3.5 m", &|s| {
             s.distance_mm = 3500;
         }),
+        with_sensor(
+            "camera-1.0m",
+            "camera pose",
+            "1.0 m up, level (the baseline's camera, named for the camera-height series)",
+            &|s| {
+                s.camera_height_mm = 1000;
+                s.camera_tilt_deg = 0;
+            },
+        ),
         with_sensor("camera-1.6m", "camera pose", "1.6 m up, level", &|s| {
             s.camera_height_mm = 1600;
         }),
         with_sensor("camera-1.9m", "camera pose", "1.9 m up, level", &|s| {
             s.camera_height_mm = 1900;
         }),
+        with_sensor(
+            "kiosk-1.0m-10deg",
+            "camera pose",
+            "1.0 m up, 10° down (a low kiosk; the head may leave the top of the view)",
+            &|s| {
+                s.camera_height_mm = 1000;
+                s.camera_tilt_deg = 10;
+            },
+        ),
         with_sensor(
             "kiosk-1.6m-10deg",
             "camera pose",
@@ -355,6 +383,26 @@ pub fn all_conditions() -> Vec<Condition> {
             "floor",
             "the recording carries the floor (NiTE2-style)",
             &|s| s.floor_reported = true,
+        ),
+        with_sensor(
+            "clothing-10mm",
+            "clothing",
+            "loose clothes: an offset surface 10 mm outside the skin on trunk, arms and legs \
+             (seen and labelled as the user; the truth stays the body)",
+            &|s| s.clothing_offset_mm = 10,
+        ),
+        with_sensor(
+            "clothing-30mm",
+            "clothing",
+            "loose clothes: an offset surface 30 mm outside the skin on trunk, arms and legs",
+            &|s| s.clothing_offset_mm = 30,
+        ),
+        with_sensor(
+            "skirt",
+            "clothing",
+            "a knee-length skirt flaring 12° from the hips, hiding the thighs and the gap \
+             between them",
+            &|s| s.skirt = true,
         ),
         with_sensor("azure-nfov", "sensor", "azure-nfov preset", &|s| {
             s.preset = SensorPreset::AzureNfov;
@@ -462,6 +510,7 @@ mod tests {
                 s.distance_mm != b.distance_mm,
                 (s.camera_height_mm, s.camera_tilt_deg) != (b.camera_height_mm, b.camera_tilt_deg),
                 s.floor_reported != b.floor_reported,
+                (s.clothing_offset_mm, s.skirt) != (b.clothing_offset_mm, b.skirt),
                 s.pose != b.pose,
                 s.faults != b.faults,
                 c.processor.proportions != base.processor.proportions,
@@ -476,6 +525,11 @@ mod tests {
                 assert_eq!(changed, 3, "{}", c.name);
             } else if c.name == "kiosk-1.9m-20deg-2.2m" || c.name == "level-floor-2.5m" {
                 assert_eq!(changed, 2, "{}", c.name);
+            } else if c.name == "camera-1.0m" {
+                // The baseline's own camera under its camera-pose name: the same sensor,
+                // so it shares the baseline's frames.
+                assert_eq!(changed, 0, "{}", c.name);
+                assert_eq!(c.sensor, base.sensor);
             } else {
                 assert_eq!(changed, 1, "{}", c.name);
             }

@@ -860,6 +860,48 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             parts.join("; ")
         );
     }
+    // Loose clothing: no target, what it costs against the bare baseline.
+    let clothed: Vec<&ConditionInfo> = s
+        .conditions
+        .iter()
+        .filter(|c| c.factor == "clothing")
+        .collect();
+    if !clothed.is_empty() {
+        let cost = |name: &str| -> Vec<String> {
+            let mut parts = Vec::new();
+            for (q, what) in [(height, "height"), (width, "shoulder width")] {
+                if let (Some(x), Some(b)) = (s.get(name, q), s.get(base, q)) {
+                    parts.push(format!(
+                        "{what} bias {} mm, MAE {} mm ({} mm bare)",
+                        mm(x.bias),
+                        mm_abs(x.mae),
+                        mm_abs(b.mae)
+                    ));
+                }
+            }
+            if let (Some(x), Some(b)) = (s.spheres_pooled(name), s.spheres_pooled(base)) {
+                parts.push(format!(
+                    "sphere radii MAE {} mm ({} mm bare), {} of spheres crossing the body's \
+                     true surface ({} bare)",
+                    mm_abs(x.mae),
+                    mm_abs(b.mae),
+                    pct(x.crossing_rate),
+                    pct(b.crossing_rate)
+                ));
+            }
+            parts
+        };
+        let lines: Vec<String> = clothed
+            .iter()
+            .map(|c| format!("`{}` ({}): {}", c.name, c.level, cost(c.name).join(", ")))
+            .collect();
+        let _ = writeln!(
+            md,
+            "- **Loose clothing** (no accuracy target; the sensor sees the cloth, the truth is \
+             the body under it, so every error below is what the clothes cost): {}.",
+            lines.join("; ")
+        );
+    }
     // Temporal averaging.
     let frames: Vec<(&str, u32)> = [("frames-1", 1), ("frames-10", 10), (base, 30)]
         .into_iter()
