@@ -497,7 +497,8 @@ mod tests {
             0.5 * (t1 - t0)
         };
         // An ellipsoid, turned 30° about z and moved: semi-axes + 20 along its axes.
-        let turn = nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 0.5236).into_inner();
+        let turn = nalgebra::Rotation3::from_euler_angles(0.0, 0.0, std::f32::consts::FRAC_PI_6)
+            .into_inner();
         let e = Primitive::aligned_ellipsoid(Vec3::zeros(), [50.0, 80.0, 30.0])
             .transformed(&turn, Vec3::new(0.0, 0.0, 1000.0));
         let g = e.grown(20.0);

@@ -1113,10 +1113,11 @@ mod tests {
             for dv in -12..=12 {
                 for du in -12..=12 {
                     let (uu, vv) = (u + du, v + dv);
-                    if (0..w).contains(&uu) && (0..h).contains(&vv) {
-                        if let Some(q) = bare[(vv * w + uu) as usize] {
-                            nearest = nearest.min((p - q).norm());
-                        }
+                    if (0..w).contains(&uu)
+                        && (0..h).contains(&vv)
+                        && let Some(q) = bare[(vv * w + uu) as usize]
+                    {
+                        nearest = nearest.min((p - q).norm());
                     }
                 }
             }
