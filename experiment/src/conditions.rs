@@ -116,6 +116,26 @@ impl SensorSetting {
     }
 }
 
+impl SensorSetting {
+    /// The setting whose rendered images this one's are: the same with the floor not
+    /// reported and the tracker's faults on (`JointsExact` → `All`).
+    /// The synthetic sensor draws the image's faults and the joints' from separate
+    /// streams, so only the frame header differs (its floor, its joints); the runner
+    /// renders each image setting once and gives each of its settings its header.
+    #[must_use]
+    pub fn image_setting(&self) -> SensorSetting {
+        let faults = match self.faults {
+            FaultSet::JointsExact => FaultSet::All,
+            other => other,
+        };
+        SensorSetting {
+            floor_reported: false,
+            faults,
+            ..*self
+        }
+    }
+}
+
 /// Which proportion table eq. 6 scales by.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Proportions {

@@ -5,12 +5,18 @@
 //! is set beside its truth.
 //!
 //! Conditions sharing a sensor setting share its frames; those also sharing a processor
-//! setting share its per-frame measurements (see [`crate::conditions`]).
+//! setting share its per-frame measurements (see [`crate::conditions`]). Sensor settings
+//! that differ only in what a frame's header carries — the reported floor, exact joints
+//! ([`SensorSetting::image_setting`]) — share one render too: each gets the rendered
+//! frame with its own header, the same frame its own sensor would have produced.
 
 use bytemuck::Zeroable;
 use fitroom_consumer::{ConsumerConfig, SessionTracker, WindowConfig};
 use fitroom_processor::{FrameProcessor, ProportionTable};
-use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, SimulationParameters};
+use fitroom_shared_types::{
+    FRAME_FLAG_FLOOR, FloorPlane, FrameHeader, FrameMeasurement, FrameView, JointSample,
+    SimulationParameters,
+};
 use fitroom_world::synthetic::SyntheticSensor;
 
 use crate::conditions::{Condition, ConsumerSetting, ProcessorSetting, SensorSetting};
@@ -113,6 +119,16 @@ pub fn references() -> Result<References, RunError> {
     })
 }
 
+/// The conditions of one sensor setting, fed the frames of its image setting.
+struct Variant {
+    setting: SensorSetting,
+    processors: Vec<FrameProcessor>,
+    tables: Vec<ProportionTable>,
+    lanes: Vec<Lane>,
+    /// Frames this variant's lanes were fed.
+    rendered: u64,
+}
+
 struct Lane {
     condition: usize,
     processor: usize,
@@ -132,19 +148,28 @@ pub fn run_subject(
     let seed = subject_seed(experiment_seed, subject);
     let quantities = Quantity::all();
     let mut records: Vec<Option<Vec<Record>>> = vec![None; conditions.len()];
-    let mut sensors: Vec<SensorSetting> = Vec::new();
+    // One render per image: settings that differ only in what the header carries (the
+    // reported floor, exact joints) share their frames, each variant getting its header.
+    let mut images: Vec<SensorSetting> = Vec::new();
     for c in conditions {
-        if !sensors.contains(&c.sensor) {
-            sensors.push(c.sensor);
+        let image = c.sensor.image_setting();
+        if !images.contains(&image) {
+            images.push(image);
         }
     }
-    for sensor_setting in sensors {
-        let group: Vec<usize> = (0..conditions.len())
-            .filter(|&i| conditions[i].sensor == sensor_setting)
-            .collect();
-        let first = conditions[group[0]].name;
+    for image_setting in images {
+        let mut variants: Vec<SensorSetting> = Vec::new();
+        for c in conditions {
+            if c.sensor.image_setting() == image_setting && !variants.contains(&c.sensor) {
+                variants.push(c.sensor);
+            }
+        }
+        let first = conditions
+            .iter()
+            .find(|c| c.sensor.image_setting() == image_setting)
+            .map_or("baseline", |c| c.name);
         let mut sensor =
-            SyntheticSensor::new(sensor_setting.sensor_config(subject.sex, subject.row, seed))
+            SyntheticSensor::new(image_setting.sensor_config(subject.sex, subject.row, seed))
                 .map_err(|source| RunError::Sensor {
                     subject,
                     condition: first,
@@ -154,63 +179,82 @@ pub fn run_subject(
             continue;
         };
         let subject_id = sensor.truths().first().map_or(0, |(_, s, _)| s.subject_id);
+        let (floor_point_mm, floor_normal) = sensor.floor_in_camera();
 
-        let mut processor_settings: Vec<ProcessorSetting> = Vec::new();
-        for &i in &group {
-            if !processor_settings.contains(&conditions[i].processor) {
-                processor_settings.push(conditions[i].processor);
-            }
-        }
-        let mut processors = Vec::with_capacity(processor_settings.len());
-        let mut tables: Vec<ProportionTable> = Vec::with_capacity(processor_settings.len());
-        for p in &processor_settings {
-            let condition = conditions[group[0]].name;
-            let processor = FrameProcessor::new(p.processor_config())
-                .map_err(|source| RunError::Processor { condition, source })?;
-            tables.push(processor.proportions().clone());
-            processors.push(processor);
-        }
-        let mut lanes = Vec::with_capacity(group.len());
-        for &i in &group {
-            let c = &conditions[i];
-            let tracker = SessionTracker::new(consumer_config(&c.consumer)).map_err(|source| {
-                RunError::Consumer {
-                    condition: c.name,
-                    source,
+        // Per variant: its processors (one per processor setting) and lanes.
+        let mut groups = Vec::with_capacity(variants.len());
+        for variant in variants {
+            let group: Vec<usize> = (0..conditions.len())
+                .filter(|&i| conditions[i].sensor == variant)
+                .collect();
+            let mut processor_settings: Vec<ProcessorSetting> = Vec::new();
+            for &i in &group {
+                if !processor_settings.contains(&conditions[i].processor) {
+                    processor_settings.push(conditions[i].processor);
                 }
-            })?;
-            lanes.push(Lane {
-                condition: i,
-                processor: processor_settings
-                    .iter()
-                    .position(|p| *p == c.processor)
-                    .unwrap_or(0),
-                tracker,
-                window: None,
-                frames: c.consumer.frames,
+            }
+            let mut processors = Vec::with_capacity(processor_settings.len());
+            let mut tables: Vec<ProportionTable> = Vec::with_capacity(processor_settings.len());
+            for p in &processor_settings {
+                let condition = conditions[group[0]].name;
+                let processor = FrameProcessor::new(p.processor_config())
+                    .map_err(|source| RunError::Processor { condition, source })?;
+                tables.push(processor.proportions().clone());
+                processors.push(processor);
+            }
+            let mut lanes = Vec::with_capacity(group.len());
+            for &i in &group {
+                let c = &conditions[i];
+                let tracker =
+                    SessionTracker::new(consumer_config(&c.consumer)).map_err(|source| {
+                        RunError::Consumer {
+                            condition: c.name,
+                            source,
+                        }
+                    })?;
+                lanes.push(Lane {
+                    condition: i,
+                    processor: processor_settings
+                        .iter()
+                        .position(|p| *p == c.processor)
+                        .unwrap_or(0),
+                    tracker,
+                    window: None,
+                    frames: c.consumer.frames,
+                });
+            }
+            groups.push(Variant {
+                setting: variant,
+                processors,
+                tables,
+                lanes,
+                rendered: 0,
             });
         }
 
         let budget = u64::from(
-            lanes
+            groups
                 .iter()
+                .flat_map(|g| &g.lanes)
                 .map(|l| l.frames)
                 .max()
                 .unwrap_or(1)
                 .saturating_mul(FRAME_BUDGET_FACTOR),
         );
         let k = sensor.config().preset.intrinsics();
-        let mut header = FrameHeader::zeroed();
+        let mut rendered_header = FrameHeader::zeroed();
         let mut depth = vec![0u16; k.pixel_count()];
         let mut labels = vec![0u8; k.pixel_count()];
         let mut measurement = FrameMeasurement::zeroed();
-        let mut rendered = 0u64;
         for frame in 0..budget {
-            if lanes.iter().all(|l| l.window.is_some()) {
+            if groups
+                .iter()
+                .all(|g| g.lanes.iter().all(|l| l.window.is_some()))
+            {
                 break;
             }
             let produced = sensor
-                .render_frame(frame, &mut header, &mut depth, &mut labels)
+                .render_frame(frame, &mut rendered_header, &mut depth, &mut labels)
                 .map_err(|source| RunError::Render {
                     subject,
                     condition: first,
@@ -220,53 +264,82 @@ pub fn run_subject(
             if !produced {
                 break;
             }
-            rendered += 1;
-            header.frame_id = frame;
-            let view = FrameView {
-                header: &header,
-                depth: &depth,
-                labels: &labels,
-            };
-            for (p, processor) in processors.iter_mut().enumerate() {
-                if lanes.iter().all(|l| l.processor != p || l.window.is_some()) {
+            rendered_header.frame_id = frame;
+            let true_joints_mm = sensor.last_true_joints_mm();
+            for g in &mut groups {
+                if g.lanes.iter().all(|l| l.window.is_some()) {
                     continue;
                 }
-                processor.process(view, &mut measurement);
-                for lane in lanes
-                    .iter_mut()
-                    .filter(|l| l.processor == p && l.window.is_none())
+                g.rendered += 1;
+                let mut header = rendered_header;
+                if g.setting.floor_reported {
+                    header.floor = FloorPlane {
+                        point_mm: floor_point_mm,
+                        normal: floor_normal,
+                    };
+                    header.flags |= FRAME_FLAG_FLOOR;
+                }
+                if g.setting.faults != image_setting.faults
+                    && let Some(joints_mm) = true_joints_mm
                 {
-                    lane.window = lane.tracker.push(&measurement).into_iter().next();
+                    // The tracker without its faults reports the true joints.
+                    header.joints = joints_mm.map(|position_mm| JointSample {
+                        position_mm,
+                        confidence: 1.0,
+                    });
+                }
+                let view = FrameView {
+                    header: &header,
+                    depth: &depth,
+                    labels: &labels,
+                };
+                for (p, processor) in g.processors.iter_mut().enumerate() {
+                    if g.lanes
+                        .iter()
+                        .all(|l| l.processor != p || l.window.is_some())
+                    {
+                        continue;
+                    }
+                    processor.process(view, &mut measurement);
+                    for lane in g
+                        .lanes
+                        .iter_mut()
+                        .filter(|l| l.processor == p && l.window.is_none())
+                    {
+                        lane.window = lane.tracker.push(&measurement).into_iter().next();
+                    }
                 }
             }
         }
 
-        for lane in &lanes {
-            let table = &tables[lane.processor];
-            let (frames_used, frames_rejected) = lane
-                .window
-                .map_or((0, lane.tracker.stats().frames_rejected as u32), |w| {
-                    (w.frames_used, w.frames_rejected)
-                });
-            records[lane.condition] = Some(
-                quantities
-                    .iter()
-                    .map(|&quantity| Record {
-                        subject,
-                        subject_id,
-                        condition: lane.condition,
-                        quantity,
-                        estimate: lane
-                            .window
-                            .as_ref()
-                            .and_then(|w| quantity.estimate(w, table, references)),
-                        truth: quantity.truth(&truth, references),
-                        frames_used,
-                        frames_rejected,
-                        frames_rendered: rendered,
-                    })
-                    .collect(),
-            );
+        for g in &groups {
+            for lane in &g.lanes {
+                let table = &g.tables[lane.processor];
+                let (frames_used, frames_rejected) = lane
+                    .window
+                    .map_or((0, lane.tracker.stats().frames_rejected as u32), |w| {
+                        (w.frames_used, w.frames_rejected)
+                    });
+                records[lane.condition] = Some(
+                    quantities
+                        .iter()
+                        .map(|&quantity| Record {
+                            subject,
+                            subject_id,
+                            condition: lane.condition,
+                            quantity,
+                            estimate: lane
+                                .window
+                                .as_ref()
+                                .and_then(|w| quantity.estimate(w, table, references)),
+                            truth: quantity.truth(&truth, references),
+                            frames_used,
+                            frames_rejected,
+                            frames_rendered: g.rendered,
+                        })
+                        .collect(),
+                );
+            }
         }
     }
     Ok(records.into_iter().flatten().flatten().collect())
@@ -304,6 +377,47 @@ mod tests {
             .find(|r| r.quantity == Quantity::Body(Measure::TorsoHeight))
             .unwrap();
         assert!(torso.truth.is_none() && torso.error().is_none());
+    }
+
+    #[test]
+    fn settings_sharing_an_image_render_exactly_what_their_own_sensor_would() {
+        let all = all_conditions();
+        let subject = SubjectRef {
+            sex: Sex::Male,
+            row: 7,
+        };
+        for name in ["joints-exact", "floor-reported"] {
+            let setting = all.iter().find(|c| c.name == name).unwrap().sensor;
+            let image = setting.image_setting();
+            assert_eq!(image, baseline().sensor, "{name}");
+            let open = |s: SensorSetting| {
+                SyntheticSensor::new(s.sensor_config(subject.sex, subject.row, 11)).unwrap()
+            };
+            let (mut own, mut shared) = (open(setting), open(image));
+            let n = own.config().preset.intrinsics().pixel_count();
+            for frame in [0, 1, 29] {
+                let mut frames = [
+                    (FrameHeader::zeroed(), vec![0u16; n], vec![0u8; n]),
+                    (FrameHeader::zeroed(), vec![0u16; n], vec![0u8; n]),
+                ];
+                let [(h0, d0, l0), (h1, d1, l1)] = &mut frames;
+                assert!(own.render_frame(frame, h0, d0, l0).unwrap());
+                assert!(shared.render_frame(frame, h1, d1, l1).unwrap());
+                assert!(d0 == d1 && l0 == l1, "{name} frame {frame}: images differ");
+                if setting.floor_reported {
+                    assert_ne!(h0.flags & FRAME_FLAG_FLOOR, 0);
+                    assert_eq!(h0.floor.point_mm, shared.floor_in_camera().0);
+                    assert_eq!(h0.floor.normal, shared.floor_in_camera().1);
+                    assert_eq!(h0.joints, h1.joints);
+                } else {
+                    let exact = shared.last_true_joints_mm().unwrap();
+                    for (j, sample) in h0.joints.iter().enumerate() {
+                        assert_eq!(sample.position_mm, exact[j], "{name} joint {j}");
+                        assert_eq!(sample.confidence, 1.0);
+                    }
+                }
+            }
+        }
     }
 
     #[test]
