@@ -12,7 +12,7 @@ use fitroom_producer::recording::RecordingReader;
 use fitroom_producer::source::FrameSource;
 use fitroom_shared_types::{FrameHeader, SensorPreset};
 use fitroom_world::anthropometry::{Sex, embedded_subject};
-use fitroom_world::body::Pose;
+use fitroom_world::body::{Clothing, Pose};
 
 /// Width, height, colour type and bit depth from a PNG's IHDR chunk.
 fn png_header(path: &Path) -> (u32, u32, u8, u8) {
@@ -39,6 +39,7 @@ fn args(out: &Path) -> RecordArgs {
         camera_height_mm: 1000.0,
         camera_tilt_deg: 0.0,
         floor: false,
+        clothing: Clothing::BARE,
         frames: 4,
         noise: Switch::On,
         seed: 7,
@@ -143,6 +144,38 @@ fn truth_agrees_with_the_ansur_row_and_the_rendered_silhouette() {
         "top of head at {stature_seen} mm, stature {} mm, pixel {footprint} mm",
         row.stature_mm
     );
+}
+
+#[test]
+fn record_clothing_dresses_the_image_and_keeps_the_bare_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recorded = |name: &str, clothing: &str| {
+        let dir = tmp.path().join(name);
+        run(&RecordArgs {
+            noise: Switch::Off,
+            frames: 1,
+            clothing: clothing.parse().unwrap(),
+            ..args(&dir)
+        })
+        .unwrap();
+        let mut reader = RecordingReader::open(&dir).unwrap();
+        let truth = reader.truth().unwrap().unwrap();
+        let n = reader.intrinsics().pixel_count();
+        let (mut depth, mut labels) = (vec![0u16; n], vec![0u8; n]);
+        reader.read_frame(0, &mut depth, &mut labels).unwrap();
+        (truth, depth, labels)
+    };
+    let (bare_truth, bare_depth, bare_labels) = recorded("bare", "none");
+    let (truth, depth, labels) = recorded("dressed", "20mm,skirt");
+    assert_eq!(truth, bare_truth);
+    let users = |l: &[u8]| l.iter().filter(|&&l| l == 1).count();
+    assert!(users(&labels) > users(&bare_labels));
+    // Wherever both see the subject, the cloth is never behind the skin.
+    let both: Vec<usize> = (0..labels.len())
+        .filter(|&i| labels[i] == 1 && bare_labels[i] == 1)
+        .collect();
+    assert!(both.iter().all(|&i| depth[i] <= bare_depth[i]));
+    assert!(both.iter().filter(|&&i| depth[i] < bare_depth[i]).count() > both.len() / 2);
 }
 
 #[test]
