@@ -13,7 +13,10 @@
 //!   the feet or the lowest subject pixel's lower edge, back-projected (a level camera);
 //! - elbow–fingertip and wrist–fingertip: the fingertip is the furthest subject pixel
 //!   along the forearm (elbow → hand) direction;
-//! - shoulder width: between the shoulder joints, or across the silhouette at their row;
+//! - shoulder width (biacromial): between the deltoids' centres, circles fitted to the
+//!   shoulders' outer contour in the silhouette with the shoulder joints only as seeds,
+//!   plus the acromion's 20 mm beyond each (`ShoulderWidthMethod::Contour`); or between
+//!   the shoulder joints, or across the silhouette at their row;
 //!   hip width across the silhouette at the hip joints' row; torso height neck → mid-hip.
 //!
 //! A measure that cannot be made this frame (joint lost, head or feet cut off by the
@@ -42,8 +45,15 @@ use crate::proportions::ProportionTable;
 #[serde(rename_all = "kebab-case")]
 pub enum ShoulderWidthMethod {
     /// The 3-D distance between the two shoulder joints (biacromial-like).
-    #[default]
     Joints,
+    /// From the body: each shoulder's deltoid, a round cap over the glenohumeral joint,
+    /// located by a circle fitted to the shoulder's outer contour in the silhouette (its
+    /// upper-lateral quarter, above where the arm leaves it), the shoulder joints only
+    /// seeding the search; the acromia lie `shoulder-joint-to-acromion-mm` lateral to the
+    /// two centres. A frame whose contour gives no credible circle (an arm raised over
+    /// the shoulder, a T-pose's arm continuing the contour) falls back to `joints`.
+    #[default]
+    Contour,
     /// The silhouette's width at the shoulder joints' row, back-projected at their depth
     /// (the deltoids are included: bideltoid-like).
     Silhouette,
@@ -113,7 +123,7 @@ pub enum Combine {
 pub const FITTED_HEIGHT_TERM_SIGMA_MM: [f32; 5] = [3.6, 255.0, 55.0, 332.4, 503.1];
 /// `combine = "fitted"`: the same for shoulder width's terms (direct, head width × its
 /// ratio).
-pub const FITTED_SHOULDER_TERM_SIGMA_MM: [f32; 2] = [22.8, 32.6];
+pub const FITTED_SHOULDER_TERM_SIGMA_MM: [f32; 2] = [18.8, 32.6];
 
 /// Table 1 measurement settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -122,9 +132,10 @@ pub struct BodyConfig {
     pub shoulder_width: ShoulderWidthMethod,
     pub direct_depth: DirectDepth,
     pub floor: FloorMethod,
-    /// `shoulder-width = "joints"`: how far each acromion (the end of biacromial breadth)
-    /// lies lateral to the shoulder joint, mm. The glenohumeral centre, where trackers put
-    /// the shoulder joint, sits ≈ 20 mm medial to the acromion's tip; 0 = the joints'
+    /// `shoulder-width = "joints"` or `"contour"`: how far each acromion (the end of
+    /// biacromial breadth) lies lateral to the glenohumeral centre (the shoulder joint,
+    /// or the deltoid's centre), mm. The glenohumeral centre, where trackers put the
+    /// shoulder joint, sits ≈ 20 mm medial to the acromion's tip; 0 = the centres'
     /// distance as is.
     pub shoulder_joint_to_acromion_mm: f32,
     /// Where the hand joint lies past the wrist crease, as a fraction of hand length:
@@ -150,7 +161,7 @@ pub struct BodyConfig {
 impl Default for BodyConfig {
     fn default() -> Self {
         Self {
-            shoulder_width: ShoulderWidthMethod::Joints,
+            shoulder_width: ShoulderWidthMethod::Contour,
             direct_depth: DirectDepth::Joints,
             floor: FloorMethod::Plane,
             shoulder_joint_to_acromion_mm: 20.0,
@@ -704,6 +715,273 @@ fn distance(a: [f32; 3], b: [f32; 3]) -> f32 {
     (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
 
+/// The deltoid's plausible radius, mm (ANSUR II's half bideltoid minus half biacromial
+/// breadth plus the 20 mm acromion offset spans ≈ 40–90 mm).
+const DELTOID_RADIUS_MM: (f32, f32) = (25.0, 130.0);
+/// How far the fitted deltoid centre may lie from the shoulder joint that seeded it, mm
+/// (four times the tracker's per-coordinate bias of ≈ 15 mm).
+const DELTOID_SEED_REACH_MM: f32 = 60.0;
+/// A row whose run from the seed column reaches farther than this is an arm held out
+/// sideways, not the shoulder's cap, mm.
+const DELTOID_MAX_REACH_MM: f32 = 160.0;
+/// How many times the arc is re-taken about the last fit's centre.
+const DELTOID_FIT_ROUNDS: usize = 6;
+/// At most this many contour points enter one circle fit (kept on the stack).
+const MAX_CONTOUR_POINTS: usize = 256;
+/// The circle must fit the contour within this RMS distance, pixels.
+const DELTOID_FIT_RMS_PX: f64 = 1.0;
+/// Contour points farther than this from the algebraic circle are outliers, pixels.
+const DELTOID_OUTLIER_PX: f64 = 2.0;
+
+/// Biacromial width from the body: the distance between the two deltoids' centres
+/// (`deltoid_centre_px`), back-projected at the shoulders' mean depth; `None` when either
+/// shoulder's contour gives no credible circle.
+fn contour_shoulder_width(input: &BodyInput<'_>, left: [f32; 3], right: [f32; 3]) -> Option<f32> {
+    let z = 0.5 * (left[2] + right[2]);
+    if !(z.is_finite() && z > 0.0) {
+        return None;
+    }
+    let [lu, _] = input.pixel(left).ok()?;
+    let [ru, _] = input.pixel(right).ok()?;
+    // Outward = away from the other shoulder in the image.
+    let outward = if lu >= ru { 1.0 } else { -1.0 };
+    let a = deltoid_centre_px(input, left, z, outward)?;
+    let b = deltoid_centre_px(input, right, z, -outward)?;
+    // The centres' depth from the surface, not the joints (whose bias would scale the
+    // width): the cap's front lies one radius before its centre.
+    let k = input.intrinsics;
+    let z = match (centre_depth_mm(input, a), centre_depth_mm(input, b)) {
+        (Some(za), Some(zb)) => 0.5 * (za + zb),
+        _ => z,
+    };
+    let pa = k.point_in_camera(a[0], a[1], z);
+    let pb = k.point_in_camera(b[0], b[1], z);
+    Some(distance(pa, pb))
+}
+
+/// The depth of a deltoid's centre `[u, v, radius]` (pixels): the mean optimised depth
+/// of the 3 × 3 pixels about it (the cap's front) plus the radius at that depth.
+fn centre_depth_mm(input: &BodyInput<'_>, c: [f32; 3]) -> Option<f32> {
+    let (u, v) = (c[0].round() as isize, c[1].round() as isize);
+    let (mut sum, mut n) = (0.0f32, 0u32);
+    for dv in -1..=1 {
+        for du in -1..=1 {
+            let d = input.depth.depth_mm_at(u + du, v + dv);
+            if d > 0.0 {
+                sum += d;
+                n += 1;
+            }
+        }
+    }
+    let front = (n >= 5).then(|| sum / n as f32)?;
+    let shrink = 1.0 - c[2] / input.intrinsics.fx;
+    (shrink > 0.5).then(|| front / shrink)
+}
+
+/// The centre and radius (pixels) of the circle fitted to one shoulder's outer contour, seeded by
+/// its shoulder joint `seed`; `outward` is +1 when the shoulder's lateral side lies to
+/// larger columns.
+///
+/// The cap's upper-lateral arc is sampled both ways — the top edge of each column from
+/// the centre outward (where the contour is flat) and the lateral edge of each row
+/// 40°–72° above the centre (where it is steep) — and an algebraic (Kåsa) circle fitted
+/// to it; the arc is then re-taken about the new centre (`DELTOID_FIT_ROUNDS`). Lower down an
+/// abducted arm's outer edge leaves the cap, and medially the clavicles' line meets it,
+/// so neither is used. A uniformly grown or shrunk silhouette (label bleed, eroded
+/// edges) moves the radius, not the centre.
+fn deltoid_centre_px(
+    input: &BodyInput<'_>,
+    seed: [f32; 3],
+    z_mm: f32,
+    outward: f32,
+) -> Option<[f32; 3]> {
+    let k = input.intrinsics;
+    let px_per_mm = k.fx / z_mm;
+    let [su, sv] = input.pixel(seed).ok()?;
+    let (w, h) = (
+        input.depth.image_width() as isize,
+        input.depth.image_height() as isize,
+    );
+    let max_reach = (DELTOID_MAX_REACH_MM * px_per_mm).ceil() as isize;
+    let step = if outward > 0.0 { 1isize } else { -1 };
+    let (mut cu, mut cv, mut r) = (su, sv, 60.0 * px_per_mm);
+    let mut points = [(0.0f64, 0.0f64); MAX_CONTOUR_POINTS];
+    let mut fit = None;
+    for _ in 0..DELTOID_FIT_ROUNDS {
+        let mut n = 0usize;
+        let mut push = |p: (f64, f64)| {
+            if let Some(slot) = points.get_mut(n) {
+                *slot = p;
+                n += 1;
+            }
+        };
+        let (cu_i, cv_i) = (cu.round() as isize, cv.round() as isize);
+        // Columns from just medial of the centre outward: the top edge, where the cap is
+        // flat (≈ 100° to 40° above the lateral horizontal).
+        let (du0, du1) = ((-0.1 * r).round() as isize, (0.75 * r).round() as isize);
+        let ceiling = cv_i - (2.0 * r).ceil() as isize - 2;
+        for du in du0..=du1 {
+            let u = cu_i + step * du;
+            if u < 0 || u >= w || !input.is_subject(u, cv_i) {
+                continue;
+            }
+            let mut v = cv_i;
+            while v > ceiling && v > 0 && input.is_subject(u, v - 1) {
+                v -= 1;
+            }
+            if v > ceiling && v > 0 {
+                push((u as f64, v as f64 - 0.5));
+            }
+        }
+        // Rows 40° to 72° above the centre: the lateral edge, where the cap is steep.
+        // Lower rows are left out: an abducted arm's outer edge leaves the cap there.
+        let (dv0, dv1) = ((0.65 * r).round() as isize, (0.95 * r).round() as isize);
+        for dv in dv0..=dv1 {
+            let v = cv_i - dv;
+            if v <= 0 || v >= h || !input.is_subject(cu_i, v) {
+                continue;
+            }
+            let mut u = cu_i;
+            let mut reach = 0;
+            while reach <= max_reach && input.is_subject(u + step, v) {
+                u += step;
+                reach += 1;
+            }
+            if reach <= max_reach && u + step >= 0 && u + step < w {
+                push((u as f64 + 0.5 * step as f64, v as f64));
+            }
+        }
+        let circle = kasa_circle(&points[..n], (f64::from(cu), f64::from(cv)))?;
+        // The algebraic fit's centre slides toward a short arc; the geometric one does
+        // not. Points off the circle by more than the RMS limit (a bled or eroded edge
+        // pixel) are left out of it.
+        let (a, b, radius, rms) = refine_circle(&mut points[..n], circle)?;
+        (cu, cv, r) = (a as f32, b as f32, radius as f32);
+        fit = Some(rms);
+    }
+    let r_mm = r / px_per_mm;
+    let off_mm = ((cu - su).powi(2) + (cv - sv).powi(2)).sqrt() / px_per_mm;
+    (fit? <= DELTOID_FIT_RMS_PX
+        && r_mm >= DELTOID_RADIUS_MM.0
+        && r_mm <= DELTOID_RADIUS_MM.1
+        && off_mm <= DELTOID_SEED_REACH_MM)
+        .then_some([cu, cv, r])
+}
+
+/// Least-squares circle `x² + y² + A·x + B·y + C = 0` through `points` (coordinates
+/// taken about `origin` for conditioning): `(centre x, centre y, radius, RMS distance
+/// of the points from the circle)`, or `None` for fewer than six points or a
+/// degenerate set.
+fn kasa_circle(points: &[(f64, f64)], origin: (f64, f64)) -> Option<(f64, f64, f64, f64)> {
+    if points.len() < 6 {
+        return None;
+    }
+    let mut m = [[0.0f64; 3]; 3];
+    let mut rhs = [0.0f64; 3];
+    for &(x, y) in points {
+        let (x, y) = (x - origin.0, y - origin.1);
+        let row = [x, y, 1.0];
+        let z = -(x * x + y * y);
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] += row[i] * row[j];
+            }
+            rhs[i] += row[i] * z;
+        }
+    }
+    let [a, b, c] = solve3(&m, &rhs)?;
+    let (x0, y0) = (-a / 2.0, -b / 2.0);
+    let r2 = x0 * x0 + y0 * y0 - c;
+    if !(r2.is_finite() && r2 > 0.0) {
+        return None;
+    }
+    let r = r2.sqrt();
+    let ss: f64 = points
+        .iter()
+        .map(|&(x, y)| {
+            let d = ((x - origin.0 - x0).powi(2) + (y - origin.1 - y0).powi(2)).sqrt() - r;
+            d * d
+        })
+        .sum();
+    Some((
+        x0 + origin.0,
+        y0 + origin.1,
+        r,
+        (ss / points.len() as f64).sqrt(),
+    ))
+}
+
+/// Gauss–Newton refinement of `circle` (centre x, centre y, radius) minimising the
+/// points' distances from it, after dropping (reordering `points`) those farther than
+/// `DELTOID_OUTLIER_PX` from the starting circle: `(centre x, centre y, radius, RMS
+/// distance)` over the kept points, or `None` when fewer than six or under three
+/// quarters of them remain.
+fn refine_circle(
+    points: &mut [(f64, f64)],
+    circle: (f64, f64, f64, f64),
+) -> Option<(f64, f64, f64, f64)> {
+    let (mut a, mut b, mut r, _) = circle;
+    let dist = |p: &(f64, f64), a: f64, b: f64| ((p.0 - a).powi(2) + (p.1 - b).powi(2)).sqrt();
+    let mut n = 0usize;
+    for i in 0..points.len() {
+        if (dist(&points[i], a, b) - r).abs() <= DELTOID_OUTLIER_PX {
+            points.swap(i, n);
+            n += 1;
+        }
+    }
+    if n < 6 || 4 * n < 3 * points.len() {
+        return None;
+    }
+    let kept = &points[..n];
+    if kept.is_empty() {
+        return None;
+    }
+    for _ in 0..8 {
+        let mut jtj = [[0.0f64; 3]; 3];
+        let mut jtr = [0.0f64; 3];
+        for p in kept {
+            let d = dist(p, a, b).max(1e-9);
+            let jac = [-(p.0 - a) / d, -(p.1 - b) / d, -1.0];
+            let res = d - r;
+            for i in 0..3 {
+                for j in 0..3 {
+                    jtj[i][j] += jac[i] * jac[j];
+                }
+                jtr[i] -= jac[i] * res;
+            }
+        }
+        let [da, db, dr] = solve3(&jtj, &jtr)?;
+        (a, b, r) = (a + da, b + db, r + dr);
+        if da.abs() + db.abs() + dr.abs() < 1e-4 {
+            break;
+        }
+    }
+    let ss: f64 = kept.iter().map(|p| (dist(p, a, b) - r).powi(2)).sum();
+    (r.is_finite() && r > 0.0).then(|| (a, b, r, (ss / kept.len() as f64).sqrt()))
+}
+
+/// Solves the 3 × 3 system `m · x = rhs` by Cramer's rule; `None` when singular.
+fn solve3(m: &[[f64; 3]; 3], rhs: &[f64; 3]) -> Option<[f64; 3]> {
+    let det3 = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let det = det3(m);
+    if !(det.is_finite() && det.abs() > 1e-9) {
+        return None;
+    }
+    let mut x = [0.0f64; 3];
+    for (j, c) in x.iter_mut().enumerate() {
+        let mut mj = *m;
+        for (row, r) in mj.iter_mut().zip(rhs) {
+            row[j] = *r;
+        }
+        *c = det3(&mj) / det;
+    }
+    Some(x)
+}
+
 /// Width of the silhouette run through the midpoint of two joints, at their row and
 /// depth.
 fn silhouette_width(input: &BodyInput<'_>, a: Joint, b: Joint) -> Result<f32, NotMeasuredReason> {
@@ -828,6 +1106,15 @@ pub fn measure_body(
         ShoulderWidthMethod::Silhouette => {
             silhouette_width(input, Joint::LeftShoulder, Joint::RightShoulder)
         }
+        ShoulderWidthMethod::Contour => (|| {
+            let left = input.joint(Joint::LeftShoulder)?;
+            let right = input.joint(Joint::RightShoulder)?;
+            let offset = 2.0 * config.shoulder_joint_to_acromion_mm;
+            Ok(
+                contour_shoulder_width(input, left, right).unwrap_or(distance(left, right))
+                    + offset,
+            )
+        })(),
     };
     m[Measure::HipWidth.index()] = silhouette_width(input, Joint::LeftHip, Joint::RightHip);
     m[Measure::TorsoHeight.index()] = (|| {
@@ -987,6 +1274,93 @@ mod tests {
             &m,
             Measure::ShoulderWidth,
             (20.0 * MM_PER_PX + 40.0 + 3.0 * 20.0 * MM_PER_PX) / 2.0,
+        );
+    }
+
+    /// A torso with a shoulder line and two round deltoid caps of radius 12 px centred
+    /// at columns 70 and 130 of row 60 (at 2000 mm), in a 200 × 200 image; shoulder
+    /// joints `bias_px` off the caps' centres.
+    fn shoulders(bias_px: [f32; 2]) -> (TestFrame, CameraIntrinsics, [JointSample; JOINT_COUNT]) {
+        let mut frame = TestFrame::new(200, 200);
+        frame.rect(85, 115, 40, 55, 2000); // neck
+        frame.rect(72, 128, 52, 70, 2000); // clavicles' line
+        frame.rect(78, 122, 60, 190, 2000); // torso
+        for cu in [70i32, 130] {
+            for v in 40..80i32 {
+                for u in cu - 14..=cu + 14 {
+                    if (u - cu).pow(2) + (v - 60).pow(2) <= 144 {
+                        frame.depth[v as usize * 200 + u as usize] = 2000;
+                        frame.labels[v as usize * 200 + u as usize] = 1;
+                    }
+                }
+            }
+        }
+        let k = CameraIntrinsics {
+            width: 200,
+            height: 200,
+            fx: 250.0,
+            fy: 250.0,
+            cx: 99.5,
+            cy: 99.5,
+        };
+        let mut joints = [JointSample::default(); JOINT_COUNT];
+        let mut put = |j: Joint, u: f32, v: f32| {
+            joints[j.index()] = JointSample {
+                position_mm: k.point_in_camera(u, v, Z),
+                confidence: 1.0,
+            };
+        };
+        put(Joint::LeftShoulder, 130.0 + bias_px[0], 60.0 + bias_px[1]);
+        put(Joint::RightShoulder, 70.0 - bias_px[0], 60.0 - bias_px[1]);
+        (frame, k, joints)
+    }
+
+    fn shoulder_width(
+        frame: &TestFrame,
+        k: &CameraIntrinsics,
+        joints: &[JointSample; JOINT_COUNT],
+    ) -> f32 {
+        let depth = frame.unfiltered();
+        let input = BodyInput {
+            depth: &depth,
+            intrinsics: k,
+            joints,
+            raw: None,
+            floor: None,
+        };
+        let config = BodyConfig {
+            shoulder_width: ShoulderWidthMethod::Contour,
+            ..config()
+        };
+        let m = measure_body(&input, &config, &ProportionTable::paper_canon().unwrap());
+        m[Measure::ShoulderWidthDirect.index()].unwrap()
+    }
+
+    #[test]
+    fn shoulder_width_comes_from_the_deltoids_not_the_joints() {
+        // The caps' centres are 60 px apart; each acromion 20 mm beyond.
+        let expected = 60.0 * MM_PER_PX + 40.0;
+        for bias in [[0.0, 0.0], [3.0, -2.5], [-3.0, 2.0]] {
+            let (frame, k, joints) = shoulders(bias);
+            let got = shoulder_width(&frame, &k, &joints);
+            // Half a pixel each side: the caps are drawn in whole pixels.
+            assert!(
+                (got - expected).abs() < MM_PER_PX,
+                "joints {bias:?} px off: {got} mm, expected {expected}"
+            );
+        }
+    }
+
+    #[test]
+    fn shoulders_with_no_round_cap_fall_back_to_the_joints() {
+        // Arms held out sideways along the shoulder line: the contour is no cap.
+        let (mut frame, k, joints) = shoulders([4.0, 0.0]);
+        frame.rect(5, 195, 46, 74, 2000);
+        let got = shoulder_width(&frame, &k, &joints);
+        let expected = 68.0 * MM_PER_PX + 40.0;
+        assert!(
+            (got - expected).abs() < 0.01,
+            "{got} mm, expected {expected}"
         );
     }
 

@@ -28,6 +28,17 @@ const PEOPLE: [(Sex, usize); 6] = [
 
 /// Per-frame (height, shoulder width) errors of `frames` frames, and the truth.
 fn errors(sex: Sex, row: usize, faults: SensorFaults, frames: u64) -> Vec<(f32, f32)> {
+    errors_of(sex, row, faults, frames, Measure::ShoulderWidth)
+}
+
+/// Per-frame (height, `shoulder`) errors of `frames` frames.
+fn errors_of(
+    sex: Sex,
+    row: usize,
+    faults: SensorFaults,
+    frames: u64,
+    shoulder: Measure,
+) -> Vec<(f32, f32)> {
     let config = SyntheticConfig {
         preset: SensorPreset::KinectV1,
         sex,
@@ -58,7 +69,7 @@ fn errors(sex: Sex, row: usize, faults: SensorFaults, frames: u64) -> Vec<(f32, 
         processor.process(FrameView::new(h, &payload).unwrap(), &mut out);
         assert_eq!(out.status(), Ok(()), "{sex:?} {row} frame {frame}");
         let height = out.measure(Measure::Height).unwrap();
-        let shoulder = out.measure(Measure::ShoulderWidth).unwrap();
+        let shoulder = out.measure(shoulder).unwrap();
         result.push((
             height - truth.stature_mm,
             shoulder - truth.shoulder_width_mm,
@@ -76,9 +87,8 @@ fn noise_free_frames_measure_height_and_shoulder_width_within_sane_bounds() {
         {
             println!("{sex:?} {row} frame {frame}: height {dh:+.1} mm, shoulder width {dw:+.1} mm");
             assert!(dh.abs() < 20.0, "{sex:?} {row}: height off by {dh}");
-            // 20 mm, not 15: the fitted combination (`combine = "fitted"`) leans on the
-            // direct, joint-based shoulder width, whose fixed joint-to-acromion offset
-            // overshoots narrow-shouldered women (female 1503: +16.6 mm without noise).
+            // 20 mm, not 15: the fitted combination (`combine = "fitted"`) also takes in
+            // the head-width term, whose one ratio for both sexes overshoots women.
             assert!(dw.abs() < 20.0, "{sex:?} {row}: shoulder width off by {dw}");
         }
     }
@@ -109,4 +119,34 @@ fn one_second_average_with_sensor_noise_stays_within_sane_bounds() {
         shoulder_mae <= 30.0,
         "shoulder width MAE {shoulder_mae:.1} mm"
     );
+}
+
+#[test]
+fn a_tracker_bias_on_the_shoulder_joints_does_not_move_the_direct_shoulder_width() {
+    // An exact image of a breathing, swaying body with exact joints, then the same with
+    // the tracker's per-subject joint bias (15 mm per coordinate: it moves the joints'
+    // distance by ≈ 17 mm on average). The direct width comes from the deltoids'
+    // contour; the joints only seed it, and the seed only picks which whole pixels the
+    // first fit takes in (a few mm on one still frame, averaged out over a moving one).
+    let mut exact = SensorFaults::none();
+    exact.sway.enabled = true;
+    exact.breathing.enabled = true;
+    let mut biased = exact;
+    biased.joint_bias.enabled = true;
+    let mean = |faults, sex, row| {
+        let e = errors_of(sex, row, faults, 10, Measure::ShoulderWidthDirect);
+        e.iter().map(|e| e.1).sum::<f32>() / e.len() as f32
+    };
+    let (mut moved, mut mae) = (0.0, 0.0);
+    for &(sex, row) in &PEOPLE {
+        let (dw0, dw1) = (mean(exact, sex, row), mean(biased, sex, row));
+        println!("{sex:?} {row}: direct shoulder width {dw0:+.1} mm, joints biased {dw1:+.1} mm");
+        moved += (dw1 - dw0).abs() / PEOPLE.len() as f32;
+        mae += dw1.abs() / PEOPLE.len() as f32;
+    }
+    assert!(
+        moved <= 3.0,
+        "the joints' bias moved the width by {moved:.1} mm on average"
+    );
+    assert!(mae <= 10.0, "direct shoulder width MAE {mae:.1} mm");
 }
