@@ -729,7 +729,7 @@ const DELTOID_FIT_ROUNDS: usize = 6;
 /// At most this many contour points enter one circle fit (kept on the stack).
 const MAX_CONTOUR_POINTS: usize = 256;
 /// The circle must fit the contour within this RMS distance, pixels.
-const DELTOID_FIT_RMS_PX: f64 = 1.0;
+const DELTOID_FIT_RMS_PX: f64 = 1.2;
 /// Contour points farther than this from the algebraic circle are outliers, pixels.
 const DELTOID_OUTLIER_PX: f64 = 2.0;
 
@@ -851,11 +851,14 @@ fn deltoid_centre_px(
                 push((u as f64 + 0.5 * step as f64, v as f64));
             }
         }
-        let circle = kasa_circle(&points[..n], (f64::from(cu), f64::from(cv)))?;
         // The algebraic fit's centre slides toward a short arc; the geometric one does
-        // not. Points off the circle by more than the RMS limit (a bled or eroded edge
-        // pixel) are left out of it.
-        let (a, b, radius, rms) = refine_circle(&mut points[..n], circle)?;
+        // not. Points off the circle by more than `DELTOID_OUTLIER_PX` (a bled or eroded
+        // edge pixel) are left out of it. A round that finds no circle keeps the last.
+        let Some((a, b, radius, rms)) = kasa_circle(&points[..n], (f64::from(cu), f64::from(cv)))
+            .and_then(|circle| refine_circle(&mut points[..n], circle))
+        else {
+            break;
+        };
         (cu, cv, r) = (a as f32, b as f32, radius as f32);
         fit = Some(rms);
     }
@@ -915,7 +918,7 @@ fn kasa_circle(points: &[(f64, f64)], origin: (f64, f64)) -> Option<(f64, f64, f
 /// points' distances from it, after dropping (reordering `points`) those farther than
 /// `DELTOID_OUTLIER_PX` from the starting circle: `(centre x, centre y, radius, RMS
 /// distance)` over the kept points, or `None` when fewer than six or under three
-/// quarters of them remain.
+/// fifths of them remain.
 fn refine_circle(
     points: &mut [(f64, f64)],
     circle: (f64, f64, f64, f64),
@@ -929,7 +932,7 @@ fn refine_circle(
             n += 1;
         }
     }
-    if n < 6 || 4 * n < 3 * points.len() {
+    if n < 6 || 5 * n < 3 * points.len() {
         return None;
     }
     let kept = &points[..n];
@@ -1277,8 +1280,8 @@ mod tests {
         );
     }
 
-    /// A torso with a shoulder line and two round deltoid caps of radius 12 px centred
-    /// at columns 70 and 130 of row 60 (at 2000 mm), in a 200 × 200 image; shoulder
+    /// A torso with a shoulder line and two round deltoid caps (spheres) of radius 12 px
+    /// centred at columns 70 and 130 of row 60 (at 2000 mm), in a 200 × 200 image; shoulder
     /// joints `bias_px` off the caps' centres.
     fn shoulders(bias_px: [f32; 2]) -> (TestFrame, CameraIntrinsics, [JointSample; JOINT_COUNT]) {
         let mut frame = TestFrame::new(200, 200);
@@ -1288,8 +1291,11 @@ mod tests {
         for cu in [70i32, 130] {
             for v in 40..80i32 {
                 for u in cu - 14..=cu + 14 {
-                    if (u - cu).pow(2) + (v - 60).pow(2) <= 144 {
-                        frame.depth[v as usize * 200 + u as usize] = 2000;
+                    let d2 = (u - cu).pow(2) + (v - 60).pow(2);
+                    if d2 <= 144 {
+                        // A sphere's front, its centre at Z.
+                        let front = Z - (144.0 - d2 as f32).sqrt() * MM_PER_PX;
+                        frame.depth[v as usize * 200 + u as usize] = front.round() as u16;
                         frame.labels[v as usize * 200 + u as usize] = 1;
                     }
                 }
