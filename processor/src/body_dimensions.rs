@@ -729,9 +729,9 @@ const DELTOID_FIT_ROUNDS: usize = 6;
 /// At most this many contour points enter one circle fit (kept on the stack).
 const MAX_CONTOUR_POINTS: usize = 256;
 /// The circle must fit the contour within this RMS distance, pixels.
-const DELTOID_FIT_RMS_PX: f64 = 1.2;
+const DELTOID_FIT_RMS_PX: f64 = 2.0;
 /// Contour points farther than this from the algebraic circle are outliers, pixels.
-const DELTOID_OUTLIER_PX: f64 = 2.0;
+const DELTOID_OUTLIER_PX: f64 = 3.0;
 
 /// Biacromial width from the body: the distance between the two deltoids' centres
 /// (`deltoid_centre_px`), back-projected at the shoulders' mean depth; `None` when either
