@@ -123,7 +123,7 @@ pub enum Combine {
 pub const FITTED_HEIGHT_TERM_SIGMA_MM: [f32; 5] = [3.6, 255.0, 55.0, 332.4, 503.1];
 /// `combine = "fitted"`: the same for shoulder width's terms (direct, head width × its
 /// ratio).
-pub const FITTED_SHOULDER_TERM_SIGMA_MM: [f32; 2] = [18.8, 32.6];
+pub const FITTED_SHOULDER_TERM_SIGMA_MM: [f32; 2] = [18.7, 32.6];
 
 /// Table 1 measurement settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
