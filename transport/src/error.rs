@@ -37,6 +37,13 @@ impl TransportError {
         }
     }
 
+    /// The service does not exist (yet, or any more): nobody created it, or everybody
+    /// who had it open is gone.
+    #[must_use]
+    pub fn is_missing_service(&self) -> bool {
+        matches!(self, Self::Hop { cause, .. } if cause == "DoesNotExist")
+    }
+
     pub(crate) fn node(what: &'static str, cause: impl std::fmt::Debug) -> Self {
         Self::Node {
             what,

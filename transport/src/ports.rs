@@ -584,6 +584,12 @@ pub enum ReaderRole {
     /// An observer (the load test): opens only what exists, never acknowledges, so the
     /// pipeline's own settings and credit stand.
     Tap,
+    /// A program that stands for a simulator (`fitroom bridge`): opens only what exists
+    /// and asks for nothing but the payload and header types, as docs/contracts.md tells
+    /// a simulator to ("What a simulator should ask for"). Its queue is the service's
+    /// subscriber buffer (bounded; the writer drops the oldest for it when it is full),
+    /// its history the service's. Never acknowledges.
+    Simulator,
 }
 
 /// The reading end of a hop.
@@ -617,16 +623,30 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopReader<S, P, H> {
         let settings = decl.settings(ipc);
         let create = role == ReaderRole::Pipeline;
         let service_name = (decl.service)(names);
-        let (factory, actual) =
-            data_service::<S, P, H>(node, &service_name, decl.label, &settings, create)?;
-        // A reader that joins late asks for the hop's history (the latest parameters), as
-        // much of it and as deep a queue as the service has.
-        let subscriber = factory
-            .subscriber_builder()
-            .buffer_size(actual.queue)
-            .history_request(actual.history)
-            .create()
-            .map_err(|e| TransportError::hop("cannot subscribe to", &service_name, e))?;
+        let subscriber = if role == ReaderRole::Simulator {
+            // Only the types: opening checks nothing else, so whatever the kiosk's `[ipc]`
+            // says this reader fits, and it never creates a service with settings of its
+            // own. No buffer size or history request: the service's maximum of both.
+            let builder = node
+                .service_builder(&self::service_name(&service_name)?)
+                .publish_subscribe::<P>()
+                .user_header::<H>();
+            P::open_existing(builder)
+                .map_err(|e| TransportError::hop("cannot open", &service_name, e))?
+                .subscriber_builder()
+                .create()
+        } else {
+            let (factory, actual) =
+                data_service::<S, P, H>(node, &service_name, decl.label, &settings, create)?;
+            // A reader that joins late asks for the hop's history (the latest parameters),
+            // as much of it and as deep a queue as the service has.
+            factory
+                .subscriber_builder()
+                .buffer_size(actual.queue)
+                .history_request(actual.history)
+                .create()
+        }
+        .map_err(|e| TransportError::hop("cannot subscribe to", &service_name, e))?;
         let listener = listener(node, &(decl.ready)(names), create)?;
         let acks = match decl.consumed {
             Some((data, ready)) if settings.acknowledged && create => {
