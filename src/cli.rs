@@ -6,6 +6,7 @@
 //! - `record ...`: a contract-2 recording of the synthetic sensor;
 //! - `experiment ...`: the accuracy experiments against ground truth;
 //! - `loadtest ...`: the whole pipeline under synthetic load;
+//! - `bridge`: contract 3 on Eclipse Zenoh, for other machines (feature `bridge`);
 //! - `producer` / `processor` / `consumer`: one process, as the launcher starts it (or by
 //!   hand in a terminal).
 
@@ -75,6 +76,11 @@ enum Command {
         /// Configuration file to validate and print.
         file: Option<PathBuf>,
     },
+    /// Publishes each contract-3 window of a kiosk on Eclipse Zenoh, on the key
+    /// `fitroom/<kiosk-id>/simulation-parameters`, for a simulator or analytics on
+    /// another machine; runs beside the kiosk until SIGTERM/SIGINT. Needs the cargo
+    /// feature `bridge` (`cargo install --path . --features bridge`).
+    Bridge(crate::bridge::BridgeArgs),
     /// One process of the pipeline by hand: the producer (the sensor, the synthetic
     /// sensor or a recording → frames).
     Producer(crate::nodes::producer::ProducerArgs),
@@ -91,7 +97,12 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     if matches!(
         cli.command,
-        Some(Command::Producer(_) | Command::Processor(_) | Command::Consumer(_))
+        Some(
+            Command::Producer(_)
+                | Command::Processor(_)
+                | Command::Consumer(_)
+                | Command::Bridge(_)
+        )
     ) {
         fitroom_transport::cli::defer_termination();
     }
@@ -145,6 +156,7 @@ pub fn main() -> ExitCode {
             print!("{text}");
             Ok(())
         }),
+        Some(Command::Bridge(args)) => crate::bridge::main(&args),
         Some(Command::Producer(args)) => crate::nodes::producer::main(&args),
         Some(Command::Processor(args)) => crate::nodes::processor::main(&args),
         Some(Command::Consumer(args)) => crate::nodes::consumer::main(&args),

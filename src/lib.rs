@@ -1,6 +1,7 @@
 //! `fitroom`: the launcher of the three-process pipeline (demo, kiosk, replay, record),
 //! and the tools around it. `main.rs` only calls [`main`].
 
+pub mod bridge;
 mod cli;
 pub mod config;
 pub mod demo;
