@@ -256,13 +256,13 @@ fn follow_the_kiosk(
 fn pause(period: Duration) -> anyhow::Result<Ended> {
     let mut wakers = Wakers::<Ipc>::new();
     let tick = wakers.every(period);
-    Ok(wakers.run(|wake| {
+    wakers.run(|wake| {
         Ok::<_, anyhow::Error>(if wake.fired(tick) {
             Flow::Stop
         } else {
             Flow::Continue
         })
-    })?)
+    })
 }
 
 /// Follows one opening of the service: every window received goes to the queue.
