@@ -19,6 +19,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use fitroom_shared_types::frame::monotonic_now_ns;
+use fitroom_shared_types::services::zenoh_parameters_key;
 use zenoh::Wait as _;
 
 mod support;
@@ -142,7 +143,7 @@ fn subscribe(
     let received = Arc::new(Mutex::new(Vec::new()));
     let sink = received.clone();
     let subscriber = session
-        .declare_subscriber(format!("fitroom/{KIOSK_ID}/simulation-parameters"))
+        .declare_subscriber(zenoh_parameters_key(KIOSK_ID).unwrap())
         .callback(move |sample| {
             let arrived_ns = monotonic_now_ns();
             let emitted_ns = sample
@@ -324,7 +325,7 @@ fn a_kiosk_id_that_cannot_be_part_of_the_key_is_refused_with_a_clear_error() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains(r#"--kiosk-id "store/7": '/' cannot be part of the Zenoh key"#),
+        stderr.contains(r#"--kiosk-id: kiosk id "store/7": '/' cannot be part of the Zenoh key"#),
         "{stderr}"
     );
 }

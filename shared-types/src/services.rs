@@ -158,6 +158,29 @@ impl Default for IpcConfig {
     }
 }
 
+/// The Eclipse Zenoh key on which `fitroom bridge` publishes a kiosk's contract-3 windows
+/// (docs/contracts.md, "Contract 3 over Zenoh"): `fitroom/<kiosk_id>/simulation-parameters`.
+/// A kiosk id is letters, digits, `-`, `_` and `.` (nothing Zenoh reads as a separator or
+/// a wildcard); anything else is refused with a sentence naming the character.
+pub fn zenoh_parameters_key(kiosk_id: &str) -> Result<String, String> {
+    if kiosk_id.is_empty() {
+        return Err("the kiosk id is empty".to_owned());
+    }
+    if let Some(c) = kiosk_id
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')))
+    {
+        return Err(format!(
+            "kiosk id {kiosk_id:?}: {c:?} cannot be part of the Zenoh key \
+             fitroom/<kiosk-id>/simulation-parameters (letters, digits, '-', '_' and '.' only)"
+        ));
+    }
+    Ok(format!("fitroom/{kiosk_id}/simulation-parameters"))
+}
+
+/// The Zenoh key expression of every kiosk's contract-3 windows.
+pub const ZENOH_ALL_PARAMETERS: &str = "fitroom/*/simulation-parameters";
+
 /// An `[ipc]` value that cannot work.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum IpcConfigError {
@@ -285,6 +308,20 @@ mod tests {
         let ok = toml_like_json("{\"frame-queue\": 2}").unwrap();
         assert_eq!(ok.frame_queue, 2);
         assert_eq!(ok.measurement_queue, IpcConfig::default().measurement_queue);
+    }
+
+    #[test]
+    fn the_zenoh_key_carries_the_kiosk_id_and_refuses_what_zenoh_would_misread() {
+        assert_eq!(
+            zenoh_parameters_key("kiosk-7.store_2").unwrap(),
+            "fitroom/kiosk-7.store_2/simulation-parameters"
+        );
+        for bad in ["", "a/b", "*", "k**", "a$b", "a?b", "a#b", "a b", "ü"] {
+            assert!(zenoh_parameters_key(bad).is_err(), "{bad:?} was accepted");
+        }
+        let said = zenoh_parameters_key("a/b").unwrap_err();
+        assert!(said.contains("'/'") && said.contains("kiosk id"), "{said}");
+        assert_eq!(ZENOH_ALL_PARAMETERS, "fitroom/*/simulation-parameters");
     }
 
     fn toml_like_json(s: &str) -> Result<IpcConfig, serde_json::Error> {

@@ -89,21 +89,10 @@ pub fn main(args: &BridgeArgs) -> anyhow::Result<()> {
     }
 }
 
-/// The Zenoh key of a kiosk's parameters.
+/// The Zenoh key of a kiosk's parameters (its form is a wire fact: shared-types').
 pub fn parameters_key(kiosk_id: &str) -> Result<String, String> {
-    if kiosk_id.is_empty() {
-        return Err("--kiosk-id is empty".to_owned());
-    }
-    if let Some(c) = kiosk_id
-        .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')))
-    {
-        return Err(format!(
-            "--kiosk-id {kiosk_id:?}: {c:?} cannot be part of the Zenoh key \
-             fitroom/<kiosk-id>/simulation-parameters (letters, digits, '-', '_' and '.' only)"
-        ));
-    }
-    Ok(format!("fitroom/{kiosk_id}/simulation-parameters"))
+    fitroom_shared_types::services::zenoh_parameters_key(kiosk_id)
+        .map_err(|e| format!("--kiosk-id: {e}"))
 }
 
 /// This machine's host name, the default kiosk id.
@@ -231,17 +220,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_key_carries_the_kiosk_id_and_refuses_what_zenoh_would_misread() {
+    fn a_bad_kiosk_id_is_named_as_the_option() {
         assert_eq!(
-            parameters_key("kiosk-7.store_2").unwrap(),
-            "fitroom/kiosk-7.store_2/simulation-parameters"
+            parameters_key("k1").unwrap(),
+            "fitroom/k1/simulation-parameters"
         );
-        for bad in ["", "a/b", "*", "k**", "a$b", "a?b", "a#b", "a b", "ü"] {
-            assert!(parameters_key(bad).is_err(), "{bad:?} was accepted");
-        }
         let said = parameters_key("a/b").unwrap_err();
         assert!(
-            said.contains("'/'") && said.contains("--kiosk-id"),
+            said.starts_with("--kiosk-id: kiosk id \"a/b\": '/'"),
             "{said}"
         );
     }
