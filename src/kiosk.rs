@@ -4,13 +4,15 @@
 //! restarted with back-off, a child that keeps dying is reported as a restart storm (and
 //! with `--max-restarts` the launcher gives up, so systemd can take over).
 
+use std::collections::HashMap;
 use std::ffi::OsString;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_transport::cli::IpcArgs;
+use fitroom_transport::status::{ChildState, StatusWriter, Supervision, unix_ms_now};
 use fitroom_transport::{FRAMES, Ipc, MEASUREMENTS, SIMULATION_PARAMETERS, Transport};
 
 use crate::cli::{SHUTDOWN_GRACE, effective_ipc};
@@ -32,6 +34,11 @@ pub struct RunArgs {
     /// keeps restarting and reports the restart storm loudly.
     #[arg(long)]
     pub max_restarts: Option<usize>,
+    /// Writes each process's counters to DIR/<role>.json (producer, processor,
+    /// consumer: `--stats-json` of each) and the launcher's supervision facts to
+    /// DIR/launcher.json, atomically, once a second and at exit.
+    #[arg(long, value_name = "DIR")]
+    pub stats_json: Option<PathBuf>,
     #[command(flatten)]
     pub ipc: IpcArgs,
 }
@@ -111,6 +118,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     if !external {
         roles.push((Role::Producer, Vec::new()));
     }
+    if let Some(dir) = &args.stats_json {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create --stats-json {}", dir.display()))?;
+        for (role, args) in &mut roles {
+            args.push("--stats-json".into());
+            args.push(dir.join(format!("{role}.json")).into());
+        }
+    }
     for (role, args) in roles {
         supervisor.spawn(ChildSpec {
             role,
@@ -124,7 +139,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             "source.kind = \"external\": waiting for another program to publish frames"
         );
     }
-    let outcome = supervise(&mut supervisor, &ipc, args.max_restarts, external);
+    let launcher_json = args.stats_json.as_ref().map(|d| d.join("launcher.json"));
+    let outcome = supervise(
+        &mut supervisor,
+        &ipc,
+        args.max_restarts,
+        external,
+        launcher_json,
+    );
     tracing::info!("shutting down");
     crate::sd_notify::stopping();
     supervisor.shutdown(SHUTDOWN_GRACE);
@@ -139,8 +161,10 @@ fn supervise(
     ipc: &IpcConfig,
     max_restarts: Option<usize>,
     external: bool,
+    launcher_json: Option<PathBuf>,
 ) -> anyhow::Result<()> {
     let transport = Transport::<Ipc>::open(ipc, "fitroom-launcher")?;
+    let mut facts = SupervisionFacts::open(&transport, launcher_json);
     let deadline = Duration::from_millis(ipc.startup_deadline_ms);
     let started = Instant::now();
     let mut ready = false;
@@ -152,9 +176,11 @@ fn supervise(
         } else {
             Some(Instant::now() + READY_PROBE)
         };
-        match supervisor.next_event(wake) {
+        let wake = wake.map_or(facts.next, |w| w.min(facts.next));
+        match supervisor.next_event(Some(wake)) {
             Event::Terminate => return Ok(()),
             Event::Exited { role, status } => {
+                facts.exited(role, describe(status));
                 tracing::warn!(%role, status = describe(status), "a process died");
                 let recent = supervisor.schedule_restart(role);
                 if let Some(max) = max_restarts
@@ -168,6 +194,7 @@ fn supervise(
             }
             Event::Line { .. } | Event::Timeout => {}
         }
+        facts.publish_when_due(supervisor);
         if ready && watchdog.is_some() && supervisor.all_running() {
             crate::sd_notify::watchdog();
         }
@@ -189,5 +216,61 @@ fn supervise(
                 );
             }
         }
+    }
+}
+
+/// How often the launcher publishes its supervision facts.
+const FACTS_PERIOD: Duration = Duration::from_secs(1);
+
+/// The launcher's supervision facts on `<root>/status/launcher` (and `--stats-json`):
+/// each child's pid, whether it runs, its restarts and how it last ended.
+struct SupervisionFacts {
+    out: StatusWriter<Ipc>,
+    doc: Supervision,
+    last_exit: HashMap<Role, (String, u64)>,
+    /// When they are published next.
+    next: Instant,
+}
+
+impl SupervisionFacts {
+    fn open(transport: &Transport<Ipc>, json: Option<PathBuf>) -> Self {
+        Self {
+            out: StatusWriter::open(transport, "launcher", json),
+            doc: Supervision::new(),
+            last_exit: HashMap::new(),
+            next: Instant::now(),
+        }
+    }
+
+    /// A child ended: said at once.
+    fn exited(&mut self, role: Role, how: String) {
+        self.last_exit.insert(role, (how, unix_ms_now()));
+        self.next = Instant::now();
+    }
+
+    fn publish_when_due(&mut self, supervisor: &Supervisor) {
+        let now = Instant::now();
+        if now < self.next {
+            return;
+        }
+        self.next = now + FACTS_PERIOD;
+        let restarts: HashMap<Role, u32> = supervisor.restart_counts().into_iter().collect();
+        self.doc.children = supervisor
+            .pids()
+            .into_iter()
+            .map(|(role, pid)| {
+                let exit = self.last_exit.get(&role);
+                ChildState {
+                    role: role.to_string(),
+                    pid,
+                    up: pid.is_some(),
+                    restarts: restarts.get(&role).copied().unwrap_or(0),
+                    last_exit: exit.map(|(how, _)| how.clone()),
+                    last_exit_unix_ms: exit.map(|(_, at)| *at),
+                }
+            })
+            .collect();
+        self.doc.updated_unix_ms = unix_ms_now();
+        self.out.publish(&self.doc);
     }
 }

@@ -12,6 +12,7 @@ pub mod joints;
 pub mod measurement;
 pub mod parameters;
 pub mod services;
+pub mod status;
 pub mod versions;
 
 pub use camera::{CameraIntrinsics, SensorPreset};

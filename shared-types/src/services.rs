@@ -102,6 +102,60 @@ impl ServiceNames {
     pub fn measurements_consumed_event(&self) -> String {
         format!("{}/measurements/consumed/ready", self.root)
     }
+
+    /// The status service of `role` (`launcher`, `producer`, `processor`, `consumer`):
+    /// publish-subscribe [`crate::status::StatusSample`], one JSON document of the role's
+    /// counters a second, history 1 (docs/contracts.md, Status services).
+    #[must_use]
+    pub fn status(&self, role: &str) -> String {
+        format!("{}/status/{role}", self.root)
+    }
+
+    /// Event service that wakes the readers of `role`'s status service.
+    #[must_use]
+    pub fn status_event(&self, role: &str) -> String {
+        format!("{}/status/{role}/ready", self.root)
+    }
+
+    #[must_use]
+    pub fn status_launcher(&self) -> String {
+        self.status("launcher")
+    }
+
+    #[must_use]
+    pub fn status_launcher_event(&self) -> String {
+        self.status_event("launcher")
+    }
+
+    #[must_use]
+    pub fn status_producer(&self) -> String {
+        self.status("producer")
+    }
+
+    #[must_use]
+    pub fn status_producer_event(&self) -> String {
+        self.status_event("producer")
+    }
+
+    #[must_use]
+    pub fn status_processor(&self) -> String {
+        self.status("processor")
+    }
+
+    #[must_use]
+    pub fn status_processor_event(&self) -> String {
+        self.status_event("processor")
+    }
+
+    #[must_use]
+    pub fn status_consumer(&self) -> String {
+        self.status("consumer")
+    }
+
+    #[must_use]
+    pub fn status_consumer_event(&self) -> String {
+        self.status_event("consumer")
+    }
 }
 
 /// The `[ipc]` section of the configuration: how the three processes find each other and
@@ -241,6 +295,11 @@ mod tests {
             "fitroom/simulation-parameters"
         );
         assert_eq!(ServiceNames::new("test-42/").frames(), "test-42/frames");
+        assert_eq!(names.status_processor(), "fitroom/status/processor");
+        assert_eq!(
+            names.status_launcher_event(),
+            "fitroom/status/launcher/ready"
+        );
     }
 
     #[test]

@@ -10,15 +10,17 @@
 //! is flushed. Once a second it logs measurements in/dropped/rejected, windows out and
 //! the p50/p99 latency from capture to arrival.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use fitroom_consumer::{ConsumerConfig, SessionEvent, SessionTracker};
+use fitroom_consumer::{ConsumerConfig, Rejection, SessionEvent, SessionTracker};
 use fitroom_shared_types::frame::monotonic_now_ns;
-use fitroom_shared_types::{FrameMeasurement, SimulationParameters};
+use fitroom_shared_types::{FrameMeasurement, Measure, SimulationParameters};
 use fitroom_transport::cli::CommonArgs;
-use fitroom_transport::stats::{FieldNames, HopStats};
+use fitroom_transport::stats::{FieldNames, HopStats, Report};
+use fitroom_transport::status::{Counters, HopLatency, LastWindow, unix_ms_now};
 use fitroom_transport::{
     Flow, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole, SIMULATION_PARAMETERS,
     Transport, Wakers,
@@ -62,15 +64,32 @@ pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
         None => ParametersOutput::stdout(),
     };
     let transport = Transport::<Ipc>::open(&ipc, "fitroom-consumer")?;
-    run(&transport, args.exit_on_end_of_stream, tracker, output)
+    run_with_counters(
+        &transport,
+        args.exit_on_end_of_stream,
+        tracker,
+        output,
+        args.common.stats_json.clone(),
+    )
 }
 
 /// Runs the consumer loop, writing JSON lines to `output`.
 pub fn run<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
+    tracker: SessionTracker,
+    output: ParametersOutput,
+) -> anyhow::Result<()> {
+    run_with_counters(transport, exit_on_end_of_stream, tracker, output, None)
+}
+
+/// [`run`], with the counters also written to `stats_json` (`--stats-json`).
+pub fn run_with_counters<S: NodeService>(
+    transport: &Transport<S>,
+    exit_on_end_of_stream: bool,
     mut tracker: SessionTracker,
     mut output: ParametersOutput,
+    stats_json: Option<PathBuf>,
 ) -> anyhow::Result<()> {
     let ipc = transport.ipc();
     let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
@@ -92,6 +111,8 @@ pub fn run<S: NodeService>(
     let mut silent_logged = false;
     let mut end_of_stream = false;
     let mut simulators = fitroom_transport::KnownReaders::default();
+    let mut counters = Counters::open(transport, "consumer", stats_json);
+    let mut seen = SessionsSeen::default();
     wakers.run(|wake| {
         if input.is_some_and(|k| wake.missed(k)) && !silent_logged {
             tracing::warn!(
@@ -133,11 +154,13 @@ pub fn run<S: NodeService>(
                 stats.on_latency_us(arrived_ns.saturating_sub(capture_ns) / 1000);
             }
             for event in &events {
+                seen.observe(event);
                 handle_event(event, &parameters, &mut output, &mut stats)?;
             }
         }
         if wake.fired(stats_key) {
-            log_stats(&mut stats, &tracker);
+            let report = log_stats(&mut stats, &tracker);
+            publish_counters(&mut counters, &report, &stats, &tracker, &seen);
             parameters.welcome_late_readers(&mut simulators);
         }
         if end_of_stream && exit_on_end_of_stream {
@@ -147,7 +170,9 @@ pub fn run<S: NodeService>(
         Ok(Flow::Continue)
     })?;
     output.finish();
-    log_stats(&mut stats, &tracker);
+    let report = log_stats(&mut stats, &tracker);
+    counters.doc().exited = true;
+    publish_counters(&mut counters, &report, &stats, &tracker, &seen);
     let s = tracker.stats();
     tracing::info!(
         frames_in = s.frames_in,
@@ -160,16 +185,93 @@ pub fn run<S: NodeService>(
     Ok(())
 }
 
-fn log_stats(stats: &mut HopStats, tracker: &SessionTracker) {
+fn log_stats(stats: &mut HopStats, tracker: &SessionTracker) -> Report {
     const NAMES: FieldNames = FieldNames {
         taken: "measurements_in",
         written: "windows_out",
         total_written: Some("total_windows"),
     };
-    let fields = stats.take_report().fields(&NAMES);
+    let report = stats.take_report();
+    let fields = report.fields(&NAMES);
     let open_sessions = tracker.open_sessions();
     // p50_us / p99_us: capture of the frame → its measurement taken by the consumer.
     tracing::info!("consumer {fields} latency=capture_to_consumer open_sessions={open_sessions}");
+    report
+}
+
+/// The session the consumer is in and its last window, for the counters.
+#[derive(Debug, Default)]
+struct SessionsSeen {
+    current: Option<u64>,
+    last_window: Option<LastWindow>,
+}
+
+impl SessionsSeen {
+    fn observe(&mut self, event: &SessionEvent) {
+        match event {
+            SessionEvent::Started { session, .. } => self.current = Some(*session),
+            SessionEvent::Ended { session, .. } => {
+                if self.current == Some(*session) {
+                    self.current = None;
+                }
+            }
+            SessionEvent::Window { window, parameters } => {
+                let measure = |m: Measure| {
+                    let v = parameters.body_mm[m.index()];
+                    v.is_finite().then_some(v)
+                };
+                let text = |bytes: &[u8]| {
+                    let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
+                    String::from_utf8_lossy(&bytes[..end]).into_owned()
+                };
+                let margin = parameters.garment_size_margin;
+                self.last_window = Some(LastWindow {
+                    session: parameters.session,
+                    window: *window,
+                    subject: parameters.subject,
+                    emitted_unix_ms: unix_ms_now(),
+                    first_timestamp_us: parameters.first_timestamp_us,
+                    last_timestamp_us: parameters.last_timestamp_us,
+                    height_mm: measure(Measure::Height),
+                    shoulder_width_mm: measure(Measure::ShoulderWidth),
+                    garment_id: text(&parameters.garment_id),
+                    garment_size: text(&parameters.garment_size),
+                    garment_size_margin: margin.is_finite().then_some(margin),
+                });
+            }
+        }
+    }
+}
+
+/// The counters' document from the interval's `report`, published.
+fn publish_counters<S: NodeService>(
+    counters: &mut Counters<S>,
+    report: &Report,
+    stats: &HopStats,
+    tracker: &SessionTracker,
+    seen: &SessionsSeen,
+) {
+    let total = stats.total();
+    let t = tracker.stats();
+    let doc = counters.doc();
+    doc.frames_in = total.taken;
+    doc.frames_out = total.written;
+    doc.windows_emitted = t.windows_emitted;
+    doc.drops = BTreeMap::from([("frame_id_gap".to_owned(), total.dropped)]);
+    doc.rejects = t
+        .rejected
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| **n > 0)
+        .filter_map(|(i, n)| Some((Rejection::from_index(i)?.label().to_owned(), *n)))
+        .collect();
+    doc.session = seen.current;
+    doc.last_window.clone_from(&seen.last_window);
+    doc.latency = BTreeMap::from([(
+        "capture_to_consumer".to_owned(),
+        HopLatency::of(report, stats.run_latency()),
+    )]);
+    counters.publish();
 }
 
 fn handle_event<S: NodeService>(

@@ -9,6 +9,7 @@
 //! upstream. Once a second it logs frames in/out/dropped/rejected and the p50/p99 latency
 //! from capture to measurement.
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -19,7 +20,8 @@ use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{FrameHeader, FrameMeasurement};
 use fitroom_transport::cli::CommonArgs;
 use fitroom_transport::credit::{Admit, Credit};
-use fitroom_transport::stats::{FieldNames, HopStats};
+use fitroom_transport::stats::{FieldNames, HopStats, Report};
+use fitroom_transport::status::{Counters, HopLatency};
 use fitroom_transport::{
     FRAMES, Flow, HopReader, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole,
     Transport, Wake, WakeKey, Wakers,
@@ -47,14 +49,30 @@ pub fn main(args: &ProcessorArgs) -> anyhow::Result<()> {
     let config: ProcessorConfig = args.common.section("processor")?;
     let processor = FrameProcessor::new(config).context("in [processor]")?;
     let transport = Transport::<Ipc>::open(&args.common.ipc()?, "fitroom-processor")?;
-    run(&transport, args.exit_on_end_of_stream, processor).map(|_| ())
+    run_with_counters(
+        &transport,
+        args.exit_on_end_of_stream,
+        processor,
+        args.common.stats_json.clone(),
+    )
+    .map(|_| ())
 }
 
 /// Runs the processor loop; returns the run's totals.
 pub fn run<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
+    processor: FrameProcessor,
+) -> anyhow::Result<fitroom_transport::stats::Counts> {
+    run_with_counters(transport, exit_on_end_of_stream, processor, None)
+}
+
+/// [`run`], with the counters also written to `stats_json` (`--stats-json`).
+pub fn run_with_counters<S: NodeService>(
+    transport: &Transport<S>,
+    exit_on_end_of_stream: bool,
     mut processor: FrameProcessor,
+    stats_json: Option<std::path::PathBuf>,
 ) -> anyhow::Result<fitroom_transport::stats::Counts> {
     let ipc = transport.ipc();
     let frames = transport.reader(FRAMES, ReaderRole::Pipeline)?;
@@ -78,6 +96,9 @@ pub fn run<S: NodeService>(
         stats: HopStats::new().context("cannot create the latency histogram")?,
         end_of_stream: false,
         silent_logged: false,
+        counters: Counters::open(transport, "processor", stats_json),
+        dropped_no_room: 0,
+        rejects: BTreeMap::new(),
     };
     wakers.run(|wake| {
         node.step(wake, frames_key, stats_key)?;
@@ -90,6 +111,7 @@ pub fn run<S: NodeService>(
     if node.end_of_stream && exit_on_end_of_stream {
         node.wait_for_final_ack()?;
     }
+    node.counters.doc().exited = true;
     node.log_stats(false);
     tracing::info!("processor stopped");
     Ok(node.stats.total())
@@ -105,6 +127,11 @@ struct ProcessorNode<'a, S: NodeService> {
     stats: HopStats,
     end_of_stream: bool,
     silent_logged: bool,
+    /// The counters' document, published at the statistics point.
+    counters: Counters<S>,
+    /// Measurements not sent: the consumer made no room in time.
+    dropped_no_room: u64,
+    rejects: BTreeMap<&'static str, u64>,
 }
 
 impl<S: NodeService> ProcessorNode<'_, S> {
@@ -190,6 +217,7 @@ impl<S: NodeService> ProcessorNode<'_, S> {
         match publish {
             Publish::Discard => {
                 self.stats.on_dropped(1);
+                self.dropped_no_room += 1;
                 tracing::warn!(
                     frame_id = m.frame_id,
                     "the consumer made no room in time: measurement dropped"
@@ -203,6 +231,9 @@ impl<S: NodeService> ProcessorNode<'_, S> {
                     self.stats.on_written();
                     if m.rejected != 0 {
                         self.stats.on_rejected();
+                    }
+                    if let Err(reason) = m.status() {
+                        *self.rejects.entry(reason.label()).or_default() += 1;
                     }
                     self.stats.on_latency_us(
                         m.measured_monotonic_ns
@@ -238,12 +269,40 @@ impl<S: NodeService> ProcessorNode<'_, S> {
             written: "out",
             total_written: None,
         };
-        let fields = self.stats.take_report().fields(&NAMES);
+        let report = self.stats.take_report();
+        self.publish_counters(&report);
+        let fields = report.fields(&NAMES);
         // p50_us / p99_us: capture of the frame → its measurement published, per second.
         tracing::info!(
             "processor {fields} latency=capture_to_measurement \
              waiting_for_consumer={waiting_for_consumer}"
         );
+    }
+
+    /// The counters' document from the interval's `report`, published.
+    fn publish_counters(&mut self, report: &Report) {
+        let total = self.stats.total();
+        let run_latency = self.stats.run_latency();
+        let doc = self.counters.doc();
+        doc.frames_in = total.taken;
+        doc.frames_out = total.written;
+        doc.drops = BTreeMap::from([
+            (
+                "frame_id_gap".to_owned(),
+                total.dropped.saturating_sub(self.dropped_no_room),
+            ),
+            ("no_room".to_owned(), self.dropped_no_room),
+        ]);
+        doc.rejects = self
+            .rejects
+            .iter()
+            .map(|(k, v)| ((*k).to_owned(), *v))
+            .collect();
+        doc.latency = BTreeMap::from([(
+            "capture_to_measurement".to_owned(),
+            HopLatency::of(report, run_latency),
+        )]);
+        self.counters.publish();
     }
 }
 

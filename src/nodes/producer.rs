@@ -21,6 +21,7 @@ use fitroom_shared_types::{
 };
 use fitroom_transport::cli::CommonArgs;
 use fitroom_transport::credit::{Admit, Credit};
+use fitroom_transport::status::Counters;
 use fitroom_transport::{
     FRAMES, Flow, HopWriter, Ipc, NodeService, Publish, Transport, Wake, WakeKey, Wakers,
 };
@@ -90,7 +91,13 @@ pub fn main(args: &ProducerArgs) -> anyhow::Result<()> {
     let settings = ProducerSettings::from_args(args)?;
     let source = open_source(&settings.source).context("cannot open the [source]")?;
     let transport = Transport::<Ipc>::open(&settings.ipc, "fitroom-producer")?;
-    run(&transport, &settings, source).map(|_| ())
+    run_with_counters(
+        &transport,
+        &settings,
+        source,
+        args.common.stats_json.clone(),
+    )
+    .map(|_| ())
 }
 
 /// Counters of a producer run.
@@ -112,7 +119,17 @@ const FIRST_WAIT_FACTOR: u64 = 10;
 pub fn run<S: NodeService>(
     transport: &Transport<S>,
     settings: &ProducerSettings,
+    source: Box<dyn FrameSource>,
+) -> anyhow::Result<ProducerStats> {
+    run_with_counters(transport, settings, source, None)
+}
+
+/// [`run`], with the counters also written to `stats_json` (`--stats-json`).
+pub fn run_with_counters<S: NodeService>(
+    transport: &Transport<S>,
+    settings: &ProducerSettings,
     mut source: Box<dyn FrameSource>,
+    stats_json: Option<PathBuf>,
 ) -> anyhow::Result<ProducerStats> {
     let ipc = transport.ipc();
     let intrinsics = source.intrinsics();
@@ -145,6 +162,8 @@ pub fn run<S: NodeService>(
         ready: !writer.is_acknowledged(),
         due: tick.is_none(),
         last_log_ns: monotonic_now_ns(),
+        counters: Counters::open(transport, "producer", stats_json),
+        last_counters_ns: monotonic_now_ns(),
     };
     wakers.run(|wake| node.step(wake, tick, acks))?;
     if node.stats.ended && writer.is_acknowledged() {
@@ -155,6 +174,7 @@ pub fn run<S: NodeService>(
         dropped = node.stats.dropped_stalled,
         "producer stopped"
     );
+    node.publish_counters(true);
     Ok(node.stats)
 }
 
@@ -171,6 +191,9 @@ struct ProducerNode<'a, S: NodeService> {
     /// A frame is due (live: the interval fired and it was not sent yet).
     due: bool,
     last_log_ns: u64,
+    /// The counters' document, published once a second.
+    counters: Counters<S>,
+    last_counters_ns: u64,
 }
 
 impl<S: NodeService> ProducerNode<'_, S> {
@@ -222,6 +245,11 @@ impl<S: NodeService> ProducerNode<'_, S> {
             }
         }
         self.log_every_5_s();
+        let now = monotonic_now_ns();
+        if now.saturating_sub(self.last_counters_ns) >= 1_000_000_000 {
+            self.last_counters_ns = now;
+            self.publish_counters(false);
+        }
         Ok(Flow::Continue)
     }
 
@@ -308,6 +336,19 @@ impl<S: NodeService> ProducerNode<'_, S> {
             Ok::<_, anyhow::Error>(if done { Flow::Stop } else { Flow::Continue })
         })?;
         Ok(())
+    }
+
+    /// The counters' document, published (`exited`: the last one, at exit).
+    fn publish_counters(&mut self, exited: bool) {
+        let doc = self.counters.doc();
+        doc.frames_in = self.stats.sent + self.stats.dropped_stalled;
+        doc.frames_out = self.stats.sent;
+        doc.drops = std::collections::BTreeMap::from([(
+            "stalled_reader".to_owned(),
+            self.stats.dropped_stalled,
+        )]);
+        doc.exited = exited;
+        self.counters.publish();
     }
 
     fn log_every_5_s(&mut self) {

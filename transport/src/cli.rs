@@ -48,6 +48,11 @@ pub struct CommonArgs {
     /// or trace.
     #[arg(long, default_value = "info", value_parser = ["error", "warn", "info", "debug", "trace"])]
     pub log_level: String,
+    /// Writes this process's counters (frames, drops by cause, rejects by reason,
+    /// windows, latency percentiles) as one JSON document to PATH, atomically, once a
+    /// second and at exit (docs/contracts.md, Status services).
+    #[arg(long, value_name = "PATH")]
+    pub stats_json: Option<PathBuf>,
 }
 
 impl Default for CommonArgs {
@@ -57,6 +62,7 @@ impl Default for CommonArgs {
             ipc: IpcArgs::default(),
             lossless: false,
             log_level: "info".to_owned(),
+            stats_json: None,
         }
     }
 }

@@ -6,6 +6,7 @@
 //! | frames | `[u16]` + [`FrameHeader`] | `ipc.frame-queue` | safe (live) / lossless | 0 | in lossless mode |
 //! | measurements | [`FrameMeasurement`] | `ipc.measurement-queue` | safe (live) / lossless | 0 | in lossless mode |
 //! | simulation-parameters | [`SimulationParameters`] | 4 | always safe | 1 (late joiners) | never |
+//! | status/`<role>` | [`StatusSample`] (JSON) | 1 | always safe | 1 (late joiners) | never |
 //!
 //! Every hop is paired with an event service (`<name>/ready`) that wakes its readers; an
 //! acknowledged hop also has `<name>/consumed` (`u64`: the last id its reader took) and
@@ -14,6 +15,7 @@
 use std::marker::PhantomData;
 
 use fitroom_shared_types::services::{IpcConfig, ServiceNames};
+use fitroom_shared_types::status::StatusSample;
 use fitroom_shared_types::{FrameHeader, FrameMeasurement, SimulationParameters};
 
 /// How deep a hop's subscriber queue is.
@@ -170,6 +172,62 @@ pub const SIMULATION_PARAMETERS: Hop<SimulationParameters, ()> = Hop {
     },
     types: PhantomData,
 };
+
+/// A status hop: one role's counters as a JSON document, written once a second (see
+/// [`crate::status`]); the reader keeps only the latest and one that joins late gets it.
+const fn status_hop(label: &'static str, service: NameOf, ready: NameOf) -> Hop<StatusSample, ()> {
+    Hop {
+        decl: HopDecl {
+            label,
+            service,
+            ready,
+            consumed: None,
+            queue: QueueDepth::Fixed(1),
+            overflow: Overflow::AlwaysSafe,
+            history: 1,
+            borrowed: 1,
+            dynamic_slice: false,
+        },
+        types: PhantomData,
+    }
+}
+
+/// The launcher's supervision facts (`<root>/status/launcher`).
+pub const STATUS_LAUNCHER: Hop<StatusSample, ()> = status_hop(
+    "status/launcher",
+    ServiceNames::status_launcher,
+    ServiceNames::status_launcher_event,
+);
+/// The producer's counters (`<root>/status/producer`).
+pub const STATUS_PRODUCER: Hop<StatusSample, ()> = status_hop(
+    "status/producer",
+    ServiceNames::status_producer,
+    ServiceNames::status_producer_event,
+);
+/// The processor's counters (`<root>/status/processor`).
+pub const STATUS_PROCESSOR: Hop<StatusSample, ()> = status_hop(
+    "status/processor",
+    ServiceNames::status_processor,
+    ServiceNames::status_processor_event,
+);
+/// The consumer's counters (`<root>/status/consumer`).
+pub const STATUS_CONSUMER: Hop<StatusSample, ()> = status_hop(
+    "status/consumer",
+    ServiceNames::status_consumer,
+    ServiceNames::status_consumer_event,
+);
+
+/// The status hop of `role` (one of [`fitroom_shared_types::status::STATUS_ROLES`]).
+#[must_use]
+pub fn status_hop_of(role: &str) -> Option<Hop<StatusSample, ()>> {
+    match role {
+        "launcher" => Some(STATUS_LAUNCHER),
+        "producer" => Some(STATUS_PRODUCER),
+        "processor" => Some(STATUS_PROCESSOR),
+        "consumer" => Some(STATUS_CONSUMER),
+        _ => None,
+    }
+}
 
 /// The acknowledgement channel's own settings (one `u64`, the latest id, always safe).
 pub(crate) const ACK_QUEUE: usize = 1;

@@ -13,6 +13,8 @@
 //! - [`credit`]: lossless credit, bounded waits and the final acknowledgement, as pure
 //!   logic over a caller-supplied clock (unit-tested without processes).
 //! - [`stats`]: per-hop counters, frame-id gaps and the latency histogram.
+//! - [`status`]: a process's counters as one JSON document, published once a second on
+//!   its status service and written with `--stats-json`.
 //! - [`event_loop`]: the WaitSet loop every node runs: listeners, deadlines, intervals;
 //!   only SIGTERM/SIGINT end it, any other interrupting signal is waited through.
 //! - [`cli`]: the arguments every process shares, logging set-up and exit codes.
@@ -30,10 +32,14 @@ pub mod hops;
 mod node;
 mod ports;
 pub mod stats;
+pub mod status;
 
 pub use error::TransportError;
 pub use event_loop::{Ended, Flow, Wake, WakeKey, Wakers};
-pub use hops::{FRAMES, Hop, HopDecl, MEASUREMENTS, SIMULATION_PARAMETERS};
+pub use hops::{
+    FRAMES, Hop, HopDecl, MEASUREMENTS, SIMULATION_PARAMETERS, STATUS_CONSUMER, STATUS_LAUNCHER,
+    STATUS_PROCESSOR, STATUS_PRODUCER, status_hop_of,
+};
 pub use node::{
     DeadNodeCleanup, HopPorts, Transport, check_prefix_files, clean_up_dead_nodes, iceoryx2_config,
     remove_broken_services, remove_dead_nodes, remove_prefix_management_file,

@@ -20,6 +20,30 @@ pub struct Report {
     pub total: Counts,
     pub p50_us: u64,
     pub p99_us: u64,
+    /// The interval's largest latency (0 when it had none).
+    pub max_us: u64,
+}
+
+/// Latency percentiles of a run (µs; all 0 without samples).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct Percentiles {
+    pub samples: u64,
+    pub p50_us: u64,
+    pub p99_us: u64,
+    pub max_us: u64,
+}
+
+fn percentiles(h: &Histogram<u64>) -> Percentiles {
+    if h.is_empty() {
+        return Percentiles::default();
+    }
+    Percentiles {
+        samples: h.len(),
+        p50_us: h.value_at_quantile(0.5),
+        p99_us: h.value_at_quantile(0.99),
+        max_us: h.max(),
+    }
 }
 
 /// What a node calls its counters in its statistics line.
@@ -64,6 +88,8 @@ pub struct HopStats {
     total: Counts,
     expected_id: Option<u64>,
     latency_us: Histogram<u64>,
+    /// The whole run's latencies (the counters' document).
+    run_latency_us: Histogram<u64>,
 }
 
 impl HopStats {
@@ -77,6 +103,7 @@ impl HopStats {
             total: Counts::default(),
             expected_id: None,
             latency_us: Histogram::new_with_bounds(1, 60_000_000, 3)?,
+            run_latency_us: Histogram::new_with_bounds(1, 60_000_000, 3)?,
         })
     }
 
@@ -114,6 +141,13 @@ impl HopStats {
     /// Records one latency (µs; 0 counts as 1).
     pub fn on_latency_us(&mut self, us: u64) {
         let _ = self.latency_us.record(us.max(1));
+        let _ = self.run_latency_us.record(us.max(1));
+    }
+
+    /// The whole run's latency percentiles.
+    #[must_use]
+    pub fn run_latency(&self) -> Percentiles {
+        percentiles(&self.run_latency_us)
     }
 
     #[must_use]
@@ -123,19 +157,13 @@ impl HopStats {
 
     /// The interval's report; starts a new interval.
     pub fn take_report(&mut self) -> Report {
-        let (p50_us, p99_us) = if self.latency_us.is_empty() {
-            (0, 0)
-        } else {
-            (
-                self.latency_us.value_at_quantile(0.5),
-                self.latency_us.value_at_quantile(0.99),
-            )
-        };
+        let p = percentiles(&self.latency_us);
         let report = Report {
             interval: self.interval,
             total: self.total,
-            p50_us,
-            p99_us,
+            p50_us: p.p50_us,
+            p99_us: p.p99_us,
+            max_us: p.max_us,
         };
         self.interval = Counts::default();
         self.latency_us.reset();
@@ -161,6 +189,9 @@ mod tests {
         assert_eq!(r.interval.dropped, 2);
         assert_eq!(r.p50_us, 1);
         assert!(r.p99_us >= 100);
+        assert!(r.max_us >= 100 && r.max_us < 101);
+        let run = s.run_latency();
+        assert_eq!((run.samples, run.p50_us), (2, 1));
         assert_eq!(s.take_report().interval, Counts::default());
         assert_eq!(s.total().dropped, 2);
         let names = FieldNames {
