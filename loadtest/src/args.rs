@@ -65,8 +65,9 @@ pub struct LoadtestArgs {
     /// distribution.
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Keeps the three processes' logs, the generated configuration and the contract-3
-    /// lines in this directory (default: a temporary directory, removed).
+    /// Keeps the three processes' logs, their counters (`<role>.json`, each process's
+    /// `--stats-json`, which the report is made from), the generated configuration and
+    /// the contract-3 lines in this directory (default: a temporary directory, removed).
     #[arg(long)]
     pub keep_dir: Option<PathBuf>,
     /// Seed of the synthetic sensor's faults.

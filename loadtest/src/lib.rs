@@ -9,7 +9,8 @@
 //!   `CLOCK_MONOTONIC` stamps they carry ([`latency`]);
 //! - it samples each process's CPU time and RSS from `/proc` while they run, and the
 //!   `/dev/shm` footprint of the run's iceoryx2 prefix ([`procfs`]);
-//! - it reads the processes' own counters from their logs ([`logs`]) and accounts for
+//! - it reads the processes' own counters from the documents they write with
+//!   `--stats-json` ([`counters`]) and accounts for
 //!   every frame: offered = delivered + the drops of each stage ([`report`]).
 //!
 //! - with `--background-load N` it runs N threads that behave like a cloth simulator
@@ -21,8 +22,8 @@
 
 pub mod args;
 pub mod background;
+pub mod counters;
 pub mod latency;
-pub mod logs;
 pub mod plot;
 pub mod procfs;
 pub mod report;

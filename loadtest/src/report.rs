@@ -5,8 +5,8 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
+use crate::counters::{ConsumerCounts, ProcessorCounts, ProducerCounts};
 use crate::latency::{HarnessCounts, Hop, LatencySummary};
-use crate::logs::{ConsumerCounts, ProcessorCounts, ProducerCounts};
 use crate::procfs::{ProcResources, ShmFootprint};
 
 /// The run's settings.

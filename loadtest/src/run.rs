@@ -13,6 +13,7 @@ use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{
     FrameHeader, FrameMeasurement, SimulationParameters, frame_payload_len,
 };
+use fitroom_transport::status::ProcessCounters;
 use fitroom_transport::{
     Ended, FRAMES, Flow, HopReader, Ipc, MEASUREMENTS, ReaderRole, SIMULATION_PARAMETERS,
     Transport, Wakers, remove_dead_nodes, remove_prefix_management_file,
@@ -83,6 +84,8 @@ struct Proc {
     role: &'static str,
     child: Child,
     log: PathBuf,
+    /// Its `--stats-json` document.
+    stats_json: PathBuf,
     track: ProcTrack,
 }
 
@@ -116,6 +119,32 @@ impl Proc {
         tracing_free_warn(&format!("{} did not stop on SIGTERM: SIGKILL", self.role));
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+
+    /// Its counters document (`--stats-json`); `exited`: the one written at exit.
+    fn counters(&self, exited: bool) -> anyhow::Result<ProcessCounters> {
+        let text = std::fs::read_to_string(&self.stats_json).with_context(|| {
+            format!(
+                "the {} wrote no counters to {}",
+                self.role,
+                self.stats_json.display()
+            )
+        })?;
+        let doc = crate::counters::parse(&text, self.role).ok_or_else(|| {
+            anyhow!(
+                "{} is not the {}'s counters document",
+                self.stats_json.display(),
+                self.role
+            )
+        })?;
+        if exited && !doc.exited {
+            bail!(
+                "the {} did not write its counters at exit (only its last per-second ones); its log ends:\n{}",
+                self.role,
+                self.log_tail()
+            );
+        }
+        Ok(doc)
     }
 
     fn log_text(&self) -> String {
@@ -157,12 +186,15 @@ impl Procs {
         extra: &[String],
     ) -> anyhow::Result<()> {
         let log = dir.join(format!("{role}.log"));
+        let stats_json = dir.join(format!("{role}.json"));
         let stderr = std::fs::File::create(&log)
             .with_context(|| format!("cannot create {}", log.display()))?;
         let child = Command::new(exe)
             .arg(role)
             .args(common)
             .args(extra)
+            .arg("--stats-json")
+            .arg(&stats_json)
             .env("RUST_LOG", "info")
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
@@ -177,6 +209,7 @@ impl Procs {
             role,
             child,
             log,
+            stats_json,
             track: ProcTrack::default(),
         });
         Ok(())
@@ -469,10 +502,12 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     if let Some(p) = procs.get("producer") {
         p.stop();
     }
-    let producer_counts = procs
-        .get("producer")
-        .and_then(|p| crate::logs::producer_counts(&p.log_text()))
-        .ok_or_else(|| anyhow!("the producer did not log its counters at exit"))?;
+    let producer_counts = crate::counters::producer_counts(
+        &procs
+            .get("producer")
+            .ok_or_else(|| anyhow!("no producer ran"))?
+            .counters(true)?,
+    );
     let last_offered = (producer_counts.sent + producer_counts.dropped_stalled).checked_sub(1);
     let drain_deadline = Instant::now() + Duration::from_secs(2);
     while Instant::now() < drain_deadline && last_id < last_offered {
@@ -486,14 +521,15 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
             p.stop();
         }
     }
-    let processor_counts = procs
-        .get("processor")
-        .and_then(|p| crate::logs::processor_counts(&p.log_text()))
-        .ok_or_else(|| anyhow!("the processor did not log its counters"))?;
-    let consumer_counts = procs
-        .get("consumer")
-        .and_then(|p| crate::logs::consumer_counts(&p.log_text()))
-        .ok_or_else(|| anyhow!("the consumer did not log its counters"))?;
+    let counters_of = |procs: &mut Procs, role: &str| {
+        procs
+            .get(role)
+            .ok_or_else(|| anyhow!("no {role} ran"))
+            .and_then(|p| p.counters(true))
+    };
+    let processor_counts =
+        crate::counters::processor_counts(&counters_of(&mut procs, "processor")?);
+    let consumer_counts = crate::counters::consumer_counts(&counters_of(&mut procs, "consumer")?);
     drop(wakers);
     drop(taps);
     drop(node);
