@@ -6,6 +6,7 @@
 //! - `record ...`: a contract-2 recording of the synthetic sensor;
 //! - `experiment ...`: the accuracy experiments against ground truth;
 //! - `loadtest ...`: the whole pipeline under synthetic load;
+//! - `status`: a running kiosk's counters, read over its shared memory;
 //! - `producer` / `processor` / `consumer`: one process, as the launcher starts it (or by
 //!   hand in a terminal).
 
@@ -70,6 +71,11 @@ enum Command {
     /// Drives the three real processes with the synthetic sensor's fast mode for a set
     /// duration and rate, and reports throughput, per-hop latency, CPU, RSS and shared memory.
     Loadtest(fitroom_loadtest::LoadtestArgs),
+    /// A running kiosk at a glance, read over its shared memory: each process up or not,
+    /// its pid and restarts, frames in/out per second, drops and rejects, the session and
+    /// the last window (`--json` for scripts, `--watch`, `--prometheus ADDR`). Exits 1
+    /// when no kiosk runs under the service root.
+    Status(crate::status::StatusArgs),
     /// Prints the configuration as TOML: the defaults, or FILE's values once validated.
     Config {
         /// Configuration file to validate and print.
@@ -107,6 +113,8 @@ pub fn main() -> ExitCode {
         Some(Command::Producer(a)) => a.common.log_level.as_str(),
         Some(Command::Processor(a)) => a.common.log_level.as_str(),
         Some(Command::Consumer(a)) => a.common.log_level.as_str(),
+        // Its output is the view; the transport's own notices only when they matter.
+        Some(Command::Status(_)) if !cli.verbose => "warn",
         _ if cli.verbose => "debug",
         _ => "info",
     };
@@ -140,6 +148,8 @@ pub fn main() -> ExitCode {
         Some(Command::Loadtest(args)) => std::env::current_exe()
             .context("cannot find the fitroom executable to start the processes")
             .and_then(|exe| fitroom_loadtest::run(&args, &exe)),
+        // Prints its own one-line message and exit code (1: no kiosk).
+        Some(Command::Status(args)) => return crate::status::main(&args),
         Some(Command::Config { file }) => FitroomConfig::load(file.as_deref()).and_then(|c| {
             let text = toml::to_string_pretty(&c).context("cannot print the configuration")?;
             print!("{text}");

@@ -9,6 +9,7 @@ pub mod kiosk;
 pub mod nodes;
 pub mod record;
 pub mod sd_notify;
+pub mod status;
 pub mod supervisor;
 
 pub use cli::main;

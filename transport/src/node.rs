@@ -523,10 +523,22 @@ impl<S: Service> Transport<S> {
     /// Validates `ipc`, removes the remains of dead fitroom nodes and creates the node
     /// `node_name` (which should start with `fitroom`).
     pub fn open(ipc: &IpcConfig, node_name: &str) -> Result<Self, TransportError> {
+        Self::open_node(ipc, node_name, true)
+    }
+
+    /// Like [`Self::open`], but leaves dead nodes alone: an observer (`fitroom status`)
+    /// that must not race the launcher's own clean-up of a child that just died.
+    pub fn open_observer(ipc: &IpcConfig, node_name: &str) -> Result<Self, TransportError> {
+        Self::open_node(ipc, node_name, false)
+    }
+
+    fn open_node(ipc: &IpcConfig, node_name: &str, clean_up: bool) -> Result<Self, TransportError> {
         validate_ipc(ipc)?;
         check_prefix_files(ipc)?;
         let config = iceoryx2_config(ipc)?;
-        let _ = clean_up_dead_fitroom_nodes::<S>(ipc);
+        if clean_up {
+            let _ = clean_up_dead_fitroom_nodes::<S>(ipc);
+        }
         let name = NodeName::new(node_name)
             .map_err(|e| TransportError::node("invalid iceoryx2 node name", e))?;
         let node = NodeBuilder::new()
