@@ -303,3 +303,69 @@ fn a_reader_joining_late_gets_every_frame_of_a_lossless_writer() {
     let stats = join(producer, "producer");
     assert_eq!((stats.sent, stats.dropped_stalled), (5, 0));
 }
+
+/// `--stats-json`: the processor's last document is written at exit, says so, and holds
+/// the run's counters by cause and reason, and the status service carries the same.
+#[test]
+fn the_stats_json_document_holds_the_run_s_counters_at_exit() {
+    let ipc = lossless_ipc(2, 10_000);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("processor.json");
+    let transport = Transport::<Local>::open(&ipc, "fitroom-test").unwrap();
+    let measurements = transport
+        .reader(MEASUREMENTS, ReaderRole::Pipeline)
+        .unwrap();
+    let processor = {
+        let (ipc, path) = (ipc.clone(), path.clone());
+        std::thread::spawn(move || {
+            let transport = Transport::<Local>::open(&ipc, "fitroom-processor")?;
+            let processor = FrameProcessor::new(ProcessorConfig::default())?;
+            super::processor::run_with_counters(&transport, true, processor, Some(path))
+        })
+    };
+    let status = {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            match transport.reader(fitroom_transport::STATUS_PROCESSOR, ReaderRole::Tap) {
+                Ok(reader) => break reader,
+                Err(e) => assert!(Instant::now() < deadline, "no status service: {e}"),
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    let producer = spawn_producer(&ipc, TestSource::new(4));
+    assert_eq!(
+        ids_until_end(&measurements, measurement_id),
+        vec![0, 1, 2, 3]
+    );
+    join(processor, "processor");
+    join(producer, "producer");
+
+    let text = std::fs::read_to_string(&path).unwrap();
+    let doc: fitroom_transport::status::ProcessCounters = serde_json::from_str(&text).unwrap();
+    assert_eq!(
+        doc.format,
+        fitroom_transport::status::COUNTERS_FORMAT,
+        "{text}"
+    );
+    assert_eq!(
+        (doc.role.as_str(), doc.exited),
+        ("processor", true),
+        "{text}"
+    );
+    assert_eq!((doc.frames_in, doc.frames_out), (5, 4), "{text}");
+    assert_eq!(doc.drops.values().sum::<u64>(), 0, "{text}");
+    assert_eq!(doc.rejects.get("no_tracked_subject"), Some(&4), "{text}");
+    assert_eq!(
+        doc.latency["capture_to_measurement"].run.samples, 4,
+        "{text}"
+    );
+    // The status service's last document is the file's.
+    let mut last = None;
+    while let Some(t) = status.take(|(), s| s.text().map(str::to_owned)).unwrap() {
+        last = t;
+    }
+    let published: fitroom_transport::status::ProcessCounters =
+        serde_json::from_str(&last.unwrap()).unwrap();
+    assert_eq!(published, doc);
+}
