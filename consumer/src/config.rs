@@ -48,7 +48,8 @@ pub enum ConfigError {
     /// The TOML does not parse, or a key is unknown or of the wrong type (the message
     /// gives the line and the key).
     #[error("consumer config: {0}")]
-    Parse(#[from] toml::de::Error),
+    /// The cause is in the message only (not also `source()`: a chain would say it twice).
+    Parse(toml::de::Error),
     /// A value is out of range.
     #[error("consumer config: {key} {problem}")]
     Invalid { key: String, problem: String },
@@ -166,7 +167,7 @@ impl Default for SessionConfig {
 impl ConsumerConfig {
     /// Parses and validates a TOML configuration.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text)?;
+        let config: Self = toml::from_str(text).map_err(ConfigError::Parse)?;
         config.validate()?;
         Ok(config)
     }

@@ -24,32 +24,28 @@ pub const FRAME_BUDGET_FACTOR: u32 = 3;
 /// The experiment could not run a subject.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    #[error("subject {subject}, condition `{condition}`: synthetic sensor: {source}")]
+    #[error("subject {subject}, condition `{condition}`: synthetic sensor: {cause}")]
     Sensor {
         subject: SubjectRef,
         condition: &'static str,
-        #[source]
-        source: fitroom_world::synthetic::SyntheticError,
+        cause: fitroom_world::synthetic::SyntheticError,
     },
-    #[error("subject {subject}, condition `{condition}`, frame {frame}: {source}")]
+    #[error("subject {subject}, condition `{condition}`, frame {frame}: {cause}")]
     Render {
         subject: SubjectRef,
         condition: &'static str,
         frame: u64,
-        #[source]
-        source: fitroom_producer::source::SourceError,
+        cause: fitroom_producer::source::SourceError,
     },
-    #[error("condition `{condition}`: processor config: {source}")]
+    #[error("condition `{condition}`: processor config: {cause}")]
     Processor {
         condition: &'static str,
-        #[source]
-        source: fitroom_processor::ConfigError,
+        cause: fitroom_processor::ConfigError,
     },
-    #[error("condition `{condition}`: consumer config: {source}")]
+    #[error("condition `{condition}`: consumer config: {cause}")]
     Consumer {
         condition: &'static str,
-        #[source]
-        source: fitroom_consumer::ConfigError,
+        cause: fitroom_consumer::ConfigError,
     },
 }
 
@@ -102,7 +98,7 @@ pub fn references() -> Result<References, RunError> {
         .cloned()
         .ok_or_else(|| RunError::Consumer {
             condition: "baseline",
-            source: fitroom_consumer::ConfigError::Invalid {
+            cause: fitroom_consumer::ConfigError::Invalid {
                 key: "garment".to_owned(),
                 problem: format!("\"{}\" is not in the catalogue", config.garment),
             },
@@ -148,7 +144,7 @@ pub fn run_subject(
                 .map_err(|source| RunError::Sensor {
                     subject,
                     condition: first,
-                    source,
+                    cause: source,
                 })?;
         let Some(truth) = sensor.truth().copied() else {
             continue;
@@ -165,8 +161,12 @@ pub fn run_subject(
         let mut tables: Vec<ProportionTable> = Vec::with_capacity(processor_settings.len());
         for p in &processor_settings {
             let condition = conditions[group[0]].name;
-            let processor = FrameProcessor::new(p.processor_config())
-                .map_err(|source| RunError::Processor { condition, source })?;
+            let processor = FrameProcessor::new(p.processor_config()).map_err(|source| {
+                RunError::Processor {
+                    condition,
+                    cause: source,
+                }
+            })?;
             tables.push(processor.proportions().clone());
             processors.push(processor);
         }
@@ -176,7 +176,7 @@ pub fn run_subject(
             let tracker = SessionTracker::new(consumer_config(&c.consumer)).map_err(|source| {
                 RunError::Consumer {
                     condition: c.name,
-                    source,
+                    cause: source,
                 }
             })?;
             lanes.push(Lane {
@@ -215,7 +215,7 @@ pub fn run_subject(
                     subject,
                     condition: first,
                     frame,
-                    source,
+                    cause: source,
                 })?;
             if !produced {
                 break;

@@ -86,20 +86,17 @@ pub enum ConfigError {
     Invalid { key: &'static str, message: String },
     #[error(transparent)]
     Proportions(#[from] ProportionsError),
-    #[error("proportion table file `{path}`: {source}")]
-    ProportionsFile {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("proportion table file `{path}`: {cause}")]
+    ProportionsFile { path: String, cause: std::io::Error },
     #[error("processor config: {0}")]
-    Toml(#[from] toml::de::Error),
+    /// The cause is in the message only (not also `source()`: a chain would say it twice).
+    Toml(toml::de::Error),
 }
 
 impl ProcessorConfig {
     /// Parses a TOML configuration (unknown keys are an error).
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text)?;
+        let config: Self = toml::from_str(text).map_err(ConfigError::Toml)?;
         config.validate()?;
         Ok(config)
     }
@@ -205,7 +202,7 @@ impl ProcessorConfig {
         let text = std::fs::read_to_string(&self.proportions).map_err(|source| {
             ConfigError::ProportionsFile {
                 path: self.proportions.clone(),
-                source,
+                cause: source,
             }
         })?;
         Ok(ProportionTable::from_toml_str(&text, &self.proportions)?)
@@ -215,6 +212,37 @@ impl ProcessorConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The error and its `source()` chain as anyhow's `{:#}` prints them.
+    fn chain(e: &dyn std::error::Error) -> String {
+        let mut text = e.to_string();
+        let mut next = e.source();
+        while let Some(cause) = next {
+            text.push_str(&format!(": {cause}"));
+            next = cause.source();
+        }
+        text
+    }
+
+    #[test]
+    fn a_missing_proportion_table_file_says_its_cause_once() {
+        use std::error::Error as _;
+        let config = ProcessorConfig {
+            proportions: "/nonexistent/fitroom-table.toml".to_owned(),
+            ..ProcessorConfig::default()
+        };
+        let e = config.proportion_table().unwrap_err();
+        let text = chain(&e);
+        assert!(text.contains("/nonexistent/fitroom-table.toml"), "{text}");
+        assert_eq!(text.matches("os error 2").count(), 1, "{text}");
+        let e = ProcessorConfig::from_toml_str("window = [").unwrap_err();
+        let text = chain(&e);
+        assert!(text.starts_with("processor config: "), "{text}");
+        assert!(
+            e.source().is_none(),
+            "the cause would be said twice: {text}"
+        );
+    }
 
     #[test]
     fn default_config_is_valid_and_round_trips_through_toml() {

@@ -53,18 +53,10 @@ impl std::fmt::Display for Sex {
 /// An ANSUR II table could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum AnthropometryError {
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}: malformed CSV: {source}")]
-    Csv {
-        file: String,
-        #[source]
-        source: csv::Error,
-    },
+    #[error("{file}: cannot read: {cause}")]
+    Io { file: String, cause: std::io::Error },
+    #[error("{file}: malformed CSV: {cause}")]
+    Csv { file: String, cause: csv::Error },
     #[error("{file}: no column `{column}` in the header")]
     MissingColumn { file: String, column: &'static str },
     #[error("{file}:{line}: column `{column}` holds `{value}`, not a positive number")]
@@ -289,7 +281,7 @@ pub fn parse_csv(
 ) -> Result<Vec<AnsurSubject>, AnthropometryError> {
     let csv_error = |source| AnthropometryError::Csv {
         file: file.to_owned(),
-        source,
+        cause: source,
     };
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
@@ -338,7 +330,7 @@ pub fn load_csv(sex: Sex, path: &Path) -> Result<Vec<AnsurSubject>, Anthropometr
     let file = path.display().to_string();
     let text = std::fs::read(path).map_err(|source| AnthropometryError::Io {
         file: file.clone(),
-        source,
+        cause: source,
     })?;
     parse_csv(sex, &file, &text)
 }

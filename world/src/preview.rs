@@ -28,11 +28,10 @@ pub const BONES: [(Joint, Joint); 14] = [
 /// A preview could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum PreviewError {
-    #[error("{path}: cannot write preview: {source}")]
+    #[error("{path}: cannot write preview: {cause}")]
     Write {
         path: String,
-        #[source]
-        source: image::ImageError,
+        cause: image::ImageError,
     },
     #[error("preview of a {width}×{height} frame given {depth} depth and {labels} label pixels")]
     BufferSize {
@@ -243,7 +242,7 @@ pub fn write(path: &Path, frame: &PreviewFrame<'_>) -> Result<(), PreviewError> 
         .save(path)
         .map_err(|source| PreviewError::Write {
             path: path.display().to_string(),
-            source,
+            cause: source,
         })
 }
 
