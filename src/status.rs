@@ -305,7 +305,14 @@ pub fn prometheus_text(s: &KioskStatus) -> String {
         .iter()
         .filter_map(|p| Some((p.role.as_str(), p.counters.as_ref()?)))
         .collect();
-    let simple: [(&str, &str, &str, fn(&ProcessCounters) -> f64); 5] = [
+    /// A metric family of one value per process: name, type, help, the value.
+    type Simple = (
+        &'static str,
+        &'static str,
+        &'static str,
+        fn(&ProcessCounters) -> f64,
+    );
+    let simple: [Simple; 5] = [
         (
             "fitroom_frames_in_total",
             "counter",

@@ -77,6 +77,15 @@ impl StatusSample {
 mod tests {
     use super::*;
 
+    /// The layout docs/contracts.md ("Status services") gives.
+    #[test]
+    fn the_sample_is_laid_out_as_the_contracts_say() {
+        assert_eq!(std::mem::size_of::<StatusSample>(), 8200);
+        assert_eq!(std::mem::align_of::<StatusSample>(), 4);
+        assert_eq!(std::mem::offset_of!(StatusSample, _pad), 4);
+        assert_eq!(std::mem::offset_of!(StatusSample, json), 8);
+    }
+
     #[test]
     fn a_document_round_trips_and_one_too_long_is_refused() {
         let mut s = StatusSample::default();

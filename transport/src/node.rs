@@ -252,6 +252,12 @@ fn pipeline_services(
         crate::FRAMES.decl,
         crate::MEASUREMENTS.decl,
         crate::SIMULATION_PARAMETERS.decl,
+        // A child killed while it created its status service would leave that one
+        // half-created or unsized just the same.
+        crate::STATUS_LAUNCHER.decl,
+        crate::STATUS_PRODUCER.decl,
+        crate::STATUS_PROCESSOR.decl,
+        crate::STATUS_CONSUMER.decl,
     ] {
         services.push(((decl.service)(names), MessagingPattern::PublishSubscribe));
         services.push(((decl.ready)(names), MessagingPattern::Event));
