@@ -66,11 +66,12 @@ fn status_until(isolation: &Isolation, what: &str, f: impl Fn(&Value) -> bool) -
     found.unwrap()
 }
 
-/// A started kiosk with its log shown only on failure.
+/// A started kiosk with its log shown only on failure. Fields drop in order: the
+/// launcher stops first, then its log is shown (on failure), then the directory goes.
 struct Kiosk {
-    _tmp: tempfile::TempDir,
-    _show: ShowOnFailure,
     launcher: Launcher,
+    _show: ShowOnFailure,
+    _tmp: tempfile::TempDir,
 }
 
 fn start_kiosk(isolation: &Isolation) -> Kiosk {
@@ -81,9 +82,9 @@ fn start_kiosk(isolation: &Isolation) -> Kiosk {
     let show = ShowOnFailure(log.clone());
     let launcher = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
     Kiosk {
-        _tmp: tmp,
-        _show: show,
         launcher,
+        _show: show,
+        _tmp: tmp,
     }
 }
 
@@ -224,7 +225,10 @@ fn the_prometheus_endpoint_serves_the_same_counters() {
         || match get(&addr, "/metrics") {
             Some((status, body)) if status.contains("200") => {
                 metrics = body;
-                sample(&metrics, "fitroom_frames_in_total{role=\"consumer\"}").is_some()
+                ["producer", "processor", "consumer"].iter().all(|role| {
+                    let name = format!("fitroom_frames_in_total{{role=\"{role}\"}}");
+                    sample(&metrics, &name).is_some()
+                })
             }
             _ => false,
         },

@@ -338,7 +338,7 @@ mod tests {
     }
 
     #[test]
-    fn the_stats_json_file_is_replaced_whole_and_rates_follow_the_counts() {
+    fn the_stats_json_file_is_replaced_whole_and_no_temporary_file_is_left() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("processor.json");
         write_atomically(&path, "{\"old\":1}\n").unwrap();
