@@ -43,7 +43,7 @@ pub struct BridgeArgs {
     #[command(flatten)]
     pub ipc: IpcArgs,
     /// The kiosk's id in the Zenoh key `fitroom/<KIOSK_ID>/simulation-parameters`:
-    /// letters, digits, `-`, `_` and `.` only (default: this machine's host name).
+    /// letters, digits, `-`, `_` and `.` only (default: this machine's host name, any other character as `-`).
     #[arg(long, value_name = "KIOSK_ID")]
     pub kiosk_id: Option<String>,
     /// Zenoh's own configuration file (JSON5, Zenoh's format: mode, endpoints,
@@ -95,11 +95,30 @@ pub fn parameters_key(kiosk_id: &str) -> Result<String, String> {
         .map_err(|e| format!("--kiosk-id: {e}"))
 }
 
-/// This machine's host name, the default kiosk id.
+/// The default kiosk id: this machine's host name, made a valid key chunk.
 pub fn host_name() -> Result<String, String> {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .map(|s| s.trim().to_owned())
+        .map(|s| kiosk_id_of_host(s.trim()))
         .map_err(|e| format!("cannot read the host name ({e}): give --kiosk-id"))
+}
+
+/// A host name as a kiosk id: Linux allows any byte in a host name, a Zenoh key chunk of
+/// contract 3 only letters, digits, '-', '_' and '.', so every other character becomes
+/// '-' (an empty name becomes `kiosk`).
+#[must_use]
+pub fn kiosk_id_of_host(host: &str) -> String {
+    if host.is_empty() {
+        return "kiosk".to_owned();
+    }
+    host.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect()
 }
 
 /// One window on its way to the network: the JSON line and the consumer's emission stamp.
@@ -233,9 +252,18 @@ mod tests {
     }
 
     #[test]
-    fn the_host_name_is_a_valid_kiosk_id_here() {
-        let host = host_name().unwrap();
-        assert!(parameters_key(&host).is_ok(), "{host:?}");
+    fn any_host_name_gives_a_valid_kiosk_id() {
+        for (host, id) in [
+            ("kiosk-7.shop", "kiosk-7.shop"),
+            ("Kasse 3/Süd", "Kasse-3-S-d"),
+            ("a*b>c", "a-b-c"),
+            ("", "kiosk"),
+        ] {
+            assert_eq!(kiosk_id_of_host(host), id);
+            assert!(parameters_key(id).is_ok(), "{id:?}");
+        }
+        let here = host_name().unwrap();
+        assert!(parameters_key(&here).is_ok(), "{here:?}");
     }
 
     #[test]
