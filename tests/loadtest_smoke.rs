@@ -55,6 +55,22 @@ fn short_load_test_moves_frames_whose_counts_add_up_and_reports_json() {
         .map(|h| h["hop"].as_str().unwrap())
         .collect();
     assert!(hops.contains(&"capture_to_measured"), "{hops:?}");
+    // The sensor's own write (before capture) is its own hop, from the producer's timer;
+    // the processor's stages come from its own timers too.
+    assert_eq!(hops.first(), Some(&"sensor_write_into_loan"), "{hops:?}");
+    let stages: Vec<String> = report["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            format!(
+                "{} {}",
+                s["process"].as_str().unwrap(),
+                s["stage"].as_str().unwrap()
+            )
+        })
+        .collect();
+    assert!(stages.contains(&"producer write".to_owned()), "{stages:?}");
     assert!(std::fs::metadata(&plot).unwrap().len() > 0);
 
     let prefix = report["settings"]["iceoryx2_prefix"].as_str().unwrap();

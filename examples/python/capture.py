@@ -132,13 +132,14 @@ def main() -> int:
 
             time.sleep(max(0.0, next_at - time.monotonic()))
             next_at += period_s
-            header.capture_monotonic_ns = monotonic_ns()
             sample = publisher.loan_slice_uninit(length)
             base = sample.payload_ptr
             ctypes.memmove(base, depth, 2 * n)
             ctypes.memmove(base + 2 * n, labels, n)
             if n % 2:
                 ctypes.memset(base + 3 * n, 0, 1)  # the last label element's second byte
+            # Capture: the frame is complete in shared memory (contract 1).
+            header.capture_monotonic_ns = monotonic_ns()
             header.publish_monotonic_ns = monotonic_ns()
             ctypes.memmove(sample.user_header_ptr, ctypes.byref(header), ctypes.sizeof(header))
             sample.assume_init().send()

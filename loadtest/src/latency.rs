@@ -14,8 +14,9 @@ use serde::Serialize;
 pub enum Hop {
     /// Producer publish → processor received: the zero-copy hand-off itself.
     Handoff,
-    /// Capture (the producer's loan, before the sensor writes the frame) → processor
-    /// received: the frame's production plus the hand-off.
+    /// Capture (the frame complete in the producer's loan, as a driver hands it over)
+    /// → processor received: the publish plus the hand-off. The sensor's own write of
+    /// the frame before capture is the producer's `write` stage, reported apart.
     CaptureToReceived,
     /// Processor received → measured: Alg. 1–3 on one frame.
     Processing,

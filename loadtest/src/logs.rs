@@ -1,6 +1,7 @@
 //! The processes' own counters, read from the `tracing` lines they write to stderr
 //! (`producer stopped sent=.. dropped=..`, the processor's and consumer's once-a-second
-//! `processor ...` / `consumer ...` lines and their final ones at exit). The harness
+//! `processor ...` / `consumer ...` lines and their final ones at exit), and the stage
+//! durations the producer and processor log at exit (`<stage>_p50_ns=..`). The harness
 //! starts the processes with `RUST_LOG=info` and `NO_COLOR=1` so these lines are there
 //! and plain; ANSI escapes are stripped anyway.
 
@@ -142,6 +143,60 @@ pub fn consumer_counts(log: &str) -> Option<ConsumerCounts> {
     Some(counts)
 }
 
+/// The durations of one stage of a process, over its whole run (warm-up included), as it
+/// logged them at exit.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StageLatency {
+    /// `producer` or `processor`.
+    pub process: &'static str,
+    /// The stage's name in the process's line (`write`, `filter`, ...).
+    pub stage: String,
+    #[serde(flatten)]
+    pub summary: crate::latency::LatencySummary,
+}
+
+/// Every stage (`<stage>_count=.. <stage>_p50_ns=.. _p99_ns _p999_ns _max_ns _mean_ns`) of
+/// the last line whose message is `message`, in the order logged.
+fn stages(log: &str, process: &'static str, message: &str) -> Vec<StageLatency> {
+    let Some(last) = numeric_fields(log, message).pop() else {
+        return Vec::new();
+    };
+    let us = |stage: &str, key: &str| {
+        field(&last, &format!("{stage}_{key}_ns")).map(|ns| ns as f64 / 1e3)
+    };
+    last.iter()
+        .filter_map(|(key, count)| {
+            let stage = key.strip_suffix("_count")?;
+            Some(StageLatency {
+                process,
+                stage: stage.to_owned(),
+                summary: crate::latency::LatencySummary {
+                    count: *count,
+                    p50_us: us(stage, "p50")?,
+                    p99_us: us(stage, "p99")?,
+                    p999_us: us(stage, "p999")?,
+                    max_us: us(stage, "max")?,
+                    mean_us: us(stage, "mean")?,
+                },
+            })
+        })
+        .collect()
+}
+
+/// The producer's stages (`loan`, `write`: its source's write of each frame into the
+/// loan) from `producer stopped ...`.
+#[must_use]
+pub fn producer_stages(log: &str) -> Vec<StageLatency> {
+    stages(log, "producer", "producer stopped")
+}
+
+/// The processor's stages (receive, filter, fit, measure, publish) from its
+/// `processor stages ...` line at exit.
+#[must_use]
+pub fn processor_stages(log: &str) -> Vec<StageLatency> {
+    stages(log, "processor", "processor stages")
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -206,5 +261,22 @@ t  INFO fitroom::nodes::consumer: consumer stopped frames_in=35 frames_used=35
                 windows_emitted: 1
             }
         );
+    }
+
+    #[test]
+    fn stage_durations_come_from_the_exit_line_in_us() {
+        let log = "\
+t  INFO fitroom::nodes::producer: producer stopped sent=270 dropped=0 loan_count=270 loan_p50_ns=20000 loan_p99_ns=40000 loan_p999_ns=50000 loan_max_ns=60000 loan_mean_ns=21000 write_count=270 write_p50_ns=500000 write_p99_ns=900000 write_p999_ns=950000 write_max_ns=1000000 write_mean_ns=510000
+";
+        let s = producer_stages(log);
+        assert_eq!(s.len(), 2);
+        assert_eq!((s[0].process, s[0].stage.as_str()), ("producer", "loan"));
+        assert_eq!(s[1].stage, "write");
+        assert_eq!(s[1].summary.count, 270);
+        assert_eq!(s[1].summary.p50_us, 500.0);
+        assert_eq!(s[1].summary.max_us, 1000.0);
+        assert_eq!(producer_counts(log).unwrap().sent, 270);
+        assert!(processor_stages(log).is_empty());
+        assert!(producer_stages("t  INFO x: producer stopped sent=1 dropped=0\n").is_empty());
     }
 }

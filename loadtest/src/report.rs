@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use serde::Serialize;
 
 use crate::latency::{HarnessCounts, Hop, LatencySummary};
-use crate::logs::{ConsumerCounts, ProcessorCounts, ProducerCounts};
+use crate::logs::{ConsumerCounts, ProcessorCounts, ProducerCounts, StageLatency};
 use crate::procfs::{ProcResources, ShmFootprint};
 
 /// The run's settings.
@@ -139,6 +139,11 @@ pub struct Report {
     /// Measurements the consumer received per second of the whole run.
     pub delivered_fps: f64,
     pub latency: Vec<HopLatency>,
+    /// The stages the producer and the processor timed themselves over their whole run
+    /// (warm-up included), from their lines at exit: the producer's loan and its source's
+    /// write of each frame into the loan (the sensor's own write time, before capture),
+    /// the processor's receive, filter, fit, measure and publish.
+    pub stages: Vec<StageLatency>,
     /// The span of each emitted window (first → last frame's sensor timestamp).
     pub window_span: Option<LatencySummary>,
     pub resources: Resources,
@@ -159,6 +164,25 @@ pub fn hop_latencies(summary: impl Fn(Hop) -> Option<LatencySummary>) -> Vec<Hop
             })
         })
         .collect()
+}
+
+/// The key of the sensor's write in the latency list.
+pub const SENSOR_WRITE_HOP: &str = "sensor_write_into_loan";
+
+/// `latency` with the sensor's own write of each frame (the producer's `write` stage:
+/// loan → frame complete, the time before capture) as its first hop, when the producer
+/// logged it.
+#[must_use]
+pub fn with_sensor_write(latency: Vec<HopLatency>, stages: &[StageLatency]) -> Vec<HopLatency> {
+    let write = stages
+        .iter()
+        .find(|s| s.process == "producer" && s.stage == "write")
+        .map(|s| HopLatency {
+            hop: SENSOR_WRITE_HOP,
+            description: "sensor write (before capture)*",
+            summary: s.summary,
+        });
+    write.into_iter().chain(latency).collect()
 }
 
 fn ms(us: f64) -> String {
@@ -268,6 +292,30 @@ impl Report {
                 ms(w.p999_us),
                 ms(w.max_us)
             );
+        }
+        if !self.stages.is_empty() {
+            let _ = writeln!(
+                t,
+                "  * the producer's own timer over the whole run (warm-up included)"
+            );
+            let _ = writeln!(t);
+            let _ = writeln!(
+                t,
+                "stages (whole run, own timers)        count        p50        p99      p99.9        max"
+            );
+            for st in &self.stages {
+                let l = &st.summary;
+                let _ = writeln!(
+                    t,
+                    "  {:<34} {:>8} {:>10} {:>10} {:>10} {:>10}",
+                    format!("{} {}", st.process, st.stage),
+                    l.count,
+                    ms(l.p50_us),
+                    ms(l.p99_us),
+                    ms(l.p999_us),
+                    ms(l.max_us)
+                );
+            }
         }
         let _ = writeln!(t);
         let _ = writeln!(

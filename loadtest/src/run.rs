@@ -469,10 +469,13 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     if let Some(p) = procs.get("producer") {
         p.stop();
     }
-    let producer_counts = procs
+    let producer_log = procs
         .get("producer")
-        .and_then(|p| crate::logs::producer_counts(&p.log_text()))
+        .map(|p| p.log_text())
+        .unwrap_or_default();
+    let producer_counts = crate::logs::producer_counts(&producer_log)
         .ok_or_else(|| anyhow!("the producer did not log its counters at exit"))?;
+    let mut stages = crate::logs::producer_stages(&producer_log);
     let last_offered = (producer_counts.sent + producer_counts.dropped_stalled).checked_sub(1);
     let drain_deadline = Instant::now() + Duration::from_secs(2);
     while Instant::now() < drain_deadline && last_id < last_offered {
@@ -486,10 +489,13 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
             p.stop();
         }
     }
-    let processor_counts = procs
+    let processor_log = procs
         .get("processor")
-        .and_then(|p| crate::logs::processor_counts(&p.log_text()))
+        .map(|p| p.log_text())
+        .unwrap_or_default();
+    let processor_counts = crate::logs::processor_counts(&processor_log)
         .ok_or_else(|| anyhow!("the processor did not log its counters"))?;
+    stages.extend(crate::logs::processor_stages(&processor_log));
     let consumer_counts = procs
         .get("consumer")
         .and_then(|p| crate::logs::consumer_counts(&p.log_text()))
@@ -570,7 +576,11 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
         } else {
             0.0
         },
-        latency: crate::report::hop_latencies(|hop| collector.summary(hop)),
+        latency: crate::report::with_sensor_write(
+            crate::report::hop_latencies(|hop| collector.summary(hop)),
+            &stages,
+        ),
+        stages,
         window_span: collector.window_span(),
         resources,
     };

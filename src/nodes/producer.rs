@@ -21,6 +21,7 @@ use fitroom_shared_types::{
 };
 use fitroom_transport::cli::CommonArgs;
 use fitroom_transport::credit::{Admit, Credit};
+use fitroom_transport::stats::StageTimes;
 use fitroom_transport::{
     FRAMES, Flow, HopWriter, Ipc, NodeService, Publish, Transport, Wake, WakeKey, Wakers,
 };
@@ -108,6 +109,11 @@ pub struct ProducerStats {
 /// `ipc.lossless-timeout-ms` (it may itself still wait for the consumer to start).
 const FIRST_WAIT_FACTOR: u64 = 10;
 
+/// The stages the producer times, logged at exit as `loan_*` and `write_*`: the loan of
+/// a sample (iceoryx2 hands it over default-initialised), and the source's write of the
+/// frame into it (render, copy or read into shared memory) until the frame is complete.
+const STAGES: [&str; 2] = ["loan", "write"];
+
 /// Runs the producer loop over `source` on `transport`'s node.
 pub fn run<S: NodeService>(
     transport: &Transport<S>,
@@ -145,15 +151,18 @@ pub fn run<S: NodeService>(
         ready: !writer.is_acknowledged(),
         due: tick.is_none(),
         last_log_ns: monotonic_now_ns(),
+        write_times: StageTimes::new(&STAGES).context("cannot create the write-time histograms")?,
     };
     wakers.run(|wake| node.step(wake, tick, acks))?;
     if node.stats.ended && writer.is_acknowledged() {
         node.wait_for_final_ack(timeout)?;
     }
+    // loan_* / write_*: the loan and the source's write of each frame (whole run, ns).
     tracing::info!(
         sent = node.stats.sent,
         dropped = node.stats.dropped_stalled,
-        "producer stopped"
+        "producer stopped {}",
+        node.write_times.fields()
     );
     Ok(node.stats)
 }
@@ -171,6 +180,8 @@ struct ProducerNode<'a, S: NodeService> {
     /// A frame is due (live: the interval fired and it was not sent yet).
     due: bool,
     last_log_ns: u64,
+    /// The loan of each frame's sample and the source's write into it ([`STAGES`]).
+    write_times: StageTimes,
 }
 
 impl<S: NodeService> ProducerNode<'_, S> {
@@ -237,17 +248,24 @@ impl<S: NodeService> ProducerNode<'_, S> {
         let source_id = self.settings.source_id;
         let source = &mut *self.source;
         let mut produced = true;
+        let loan_ns = monotonic_now_ns();
+        let mut loaned_ns = 0;
+        let mut capture_ns = 0;
         let outcome = self.writer.write_slice(
             self.payload_len,
             FrameHeader::zeroed(),
             |header, payload| {
-                let capture_ns = monotonic_now_ns();
+                loaned_ns = monotonic_now_ns();
                 let (depth, labels) =
                     split_frame_mut(payload, intrinsics.width, intrinsics.height)?;
                 if !source.next_frame(header, depth, labels)? {
                     produced = false;
                     return Ok(Publish::Discard);
                 }
+                // Capture is when the frame is complete in shared memory, as a sensor
+                // driver hands over a finished frame (contract 1): the source's own
+                // write into the loan is timed apart (`write_*`).
+                capture_ns = monotonic_now_ns();
                 header.frame_id = frame_id;
                 header.capture_monotonic_ns = capture_ns;
                 header.source_id = source_id;
@@ -263,6 +281,8 @@ impl<S: NodeService> ProducerNode<'_, S> {
             return self.send_end_of_stream();
         }
         self.next_frame_id += 1;
+        self.write_times.record(0, loan_ns, loaned_ns);
+        self.write_times.record(1, loaned_ns, capture_ns);
         match outcome {
             Publish::Send => {
                 self.stats.sent += 1;

@@ -143,6 +143,60 @@ impl HopStats {
     }
 }
 
+/// Whole-run durations of a node's stages (e.g. the sensor's write of a frame into its
+/// loan, or the processor's filter, fit and measure), one histogram per stage in ns, for
+/// the node's line at exit: `<stage>_count=.. <stage>_p50_ns=.. <stage>_p99_ns=..
+/// <stage>_p999_ns=.. <stage>_max_ns=.. <stage>_mean_ns=..` per stage.
+#[derive(Debug)]
+pub struct StageTimes {
+    stages: Vec<(&'static str, Histogram<u64>)>,
+}
+
+impl StageTimes {
+    /// Durations from 1 ns to 60 s, 3 significant digits, for each of `names`.
+    ///
+    /// # Errors
+    /// Only if hdrhistogram rejects these bounds.
+    pub fn new(names: &[&'static str]) -> Result<Self, hdrhistogram::CreationError> {
+        let stages = names
+            .iter()
+            .map(|&name| Ok((name, Histogram::new_with_bounds(1, 60_000_000_000, 3)?)))
+            .collect::<Result<_, hdrhistogram::CreationError>>()?;
+        Ok(Self { stages })
+    }
+
+    /// Records stage `index` (of the names given to [`new`](Self::new)) as lasting from
+    /// `from_ns` to `to_ns` (clock stamps); an unknown index or a stamp that runs
+    /// backwards is ignored, 0 ns counts as 1.
+    pub fn record(&mut self, index: usize, from_ns: u64, to_ns: u64) {
+        if let (Some((_, h)), Some(ns)) = (self.stages.get_mut(index), to_ns.checked_sub(from_ns)) {
+            let _ = h.record(ns.max(1));
+        }
+    }
+
+    /// The `key=value` fields of every stage that has samples (see the type's docs).
+    #[must_use]
+    pub fn fields(&self) -> String {
+        let mut line = String::new();
+        for (name, h) in self.stages.iter().filter(|(_, h)| !h.is_empty()) {
+            if !line.is_empty() {
+                line.push(' ');
+            }
+            line.push_str(&format!(
+                "{name}_count={} {name}_p50_ns={} {name}_p99_ns={} {name}_p999_ns={} \
+                 {name}_max_ns={} {name}_mean_ns={}",
+                h.len(),
+                h.value_at_quantile(0.5),
+                h.value_at_quantile(0.99),
+                h.value_at_quantile(0.999),
+                h.max(),
+                h.mean().round() as u64
+            ));
+        }
+        line
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -173,5 +227,22 @@ mod tests {
             "frames_in=4 out=0 dropped=2 rejected=0 p50_us=1 p99_us=100 total_in=4 \
              total_dropped=2 total_out=0"
         );
+    }
+
+    #[test]
+    fn stage_times_report_each_stage_with_samples_by_name() {
+        let mut t = StageTimes::new(&["write", "filter"]).unwrap();
+        assert_eq!(t.fields(), "");
+        t.record(0, 1_000, 1_500);
+        t.record(0, 2_000, 2_000);
+        t.record(0, 5_000, 4_000); // backwards: ignored
+        t.record(7, 0, 10); // no such stage: ignored
+        assert_eq!(
+            t.fields(),
+            "write_count=2 write_p50_ns=1 write_p99_ns=500 write_p999_ns=500 write_max_ns=500 \
+             write_mean_ns=251"
+        );
+        t.record(1, 0, 2_000_000);
+        assert!(t.fields().contains(" filter_count=1 "), "{}", t.fields());
     }
 }
