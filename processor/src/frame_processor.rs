@@ -134,6 +134,18 @@ fn hold_to_range(out: &mut FrameMeasurement) {
     }
 }
 
+/// A stage of [`FrameProcessor::process_frame_observed`] that has just finished. The
+/// library reads no clock: a caller that times the stages reads its own at each call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Alg. 1: the subject's depth optimised (filtered).
+    Filtered,
+    /// Alg. 2: the collision spheres fitted.
+    Fitted,
+    /// The floor and Table 1's measures (eq. 6–7) written.
+    Measured,
+}
+
 /// The paper's per-frame method with its reused scratch buffers.
 #[derive(Debug)]
 pub struct FrameProcessor {
@@ -207,6 +219,19 @@ impl FrameProcessor {
         payload: &[u16],
         out: &mut FrameMeasurement,
     ) {
+        self.process_frame_observed(header, payload, out, &mut |_| {});
+    }
+
+    /// [`process_frame`](Self::process_frame), calling `on_stage` as each [`Stage`]
+    /// finishes (a rejected frame ends before some of them), e.g. for a shell's
+    /// per-stage timers. Writes the same bytes.
+    pub fn process_frame_observed(
+        &mut self,
+        header: &FrameHeader,
+        payload: &[u16],
+        out: &mut FrameMeasurement,
+        on_stage: &mut dyn FnMut(Stage),
+    ) {
         if Self::begin(header, out) {
             return;
         }
@@ -223,6 +248,7 @@ impl FrameProcessor {
                     labels,
                 },
                 out,
+                on_stage,
             )
         });
         Self::finish(result, out);
@@ -236,7 +262,7 @@ impl FrameProcessor {
             return;
         }
         let result = check_frame_header(frame.header, self.config.max_pixels)
-            .and_then(|()| self.measure(frame, out));
+            .and_then(|()| self.measure(frame, out, &mut |_| {}));
         Self::finish(result, out);
     }
 
@@ -273,6 +299,7 @@ impl FrameProcessor {
         &mut self,
         frame: FrameView<'_>,
         out: &mut FrameMeasurement,
+        on_stage: &mut dyn FnMut(Stage),
     ) -> Result<(), RejectReason> {
         let header = frame.header;
         let k = &header.intrinsics;
@@ -301,6 +328,7 @@ impl FrameProcessor {
             Err(OptimizeError::Size { .. }) => return Err(RejectReason::PayloadSize),
         }
         out.subject_pixels = self.depth.subject_pixels();
+        on_stage(Stage::Filtered);
 
         fit_spheres(
             &self.depth,
@@ -309,6 +337,7 @@ impl FrameProcessor {
             self.config.spheres,
             &mut out.spheres,
         );
+        on_stage(Stage::Fitted);
         let floor = if self.config.body.floor == FloorMethod::Plane {
             self.floor.update(&FloorInput {
                 intrinsics: k,
@@ -342,6 +371,7 @@ impl FrameProcessor {
         for (measure, value) in Measure::ALL.iter().zip(measures) {
             out.set_measure(*measure, value);
         }
+        on_stage(Stage::Measured);
         Ok(())
     }
 }
@@ -454,6 +484,26 @@ mod tests {
         let mut fresh = FrameMeasurement::zeroed();
         p.process_frame(&header, &payload, &mut fresh);
         assert_eq!(bytemuck::bytes_of(&a), bytemuck::bytes_of(&fresh));
+    }
+
+    #[test]
+    fn observed_processing_reports_the_stages_in_order_and_writes_the_same_bytes() {
+        let (header, payload) = frame();
+        let mut p = FrameProcessor::new(ProcessorConfig::default()).unwrap();
+        let mut plain = FrameMeasurement::zeroed();
+        p.process_frame(&header, &payload, &mut plain);
+        let mut observed = FrameMeasurement::zeroed();
+        let mut seen = Vec::new();
+        p.process_frame_observed(&header, &payload, &mut observed, &mut |s| seen.push(s));
+        assert_eq!(seen, [Stage::Filtered, Stage::Fitted, Stage::Measured]);
+        assert_eq!(bytemuck::bytes_of(&plain), bytemuck::bytes_of(&observed));
+        // A rejected frame ends before the filter.
+        let mut nobody = header;
+        nobody.subject = 0;
+        seen.clear();
+        p.process_frame_observed(&nobody, &payload, &mut observed, &mut |s| seen.push(s));
+        assert_eq!(observed.status(), Err(RejectReason::NoTrackedSubject));
+        assert!(seen.is_empty(), "{seen:?}");
     }
 
     #[test]

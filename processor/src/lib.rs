@@ -27,6 +27,6 @@ pub mod sphere_fitting;
 pub use body_dimensions::{BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod};
 pub use config::{ConfigError, ProcessorConfig};
 pub use depth_optimization::{FilterConfig, FilterMode};
-pub use frame_processor::FrameProcessor;
+pub use frame_processor::{FrameProcessor, Stage};
 pub use proportions::{ProportionTable, ProportionsError};
 pub use sphere_fitting::SphereMethod;

@@ -13,13 +13,13 @@ use std::time::Duration;
 
 use anyhow::Context;
 use bytemuck::Zeroable as _;
-use fitroom_processor::{FrameProcessor, ProcessorConfig};
+use fitroom_processor::{FrameProcessor, ProcessorConfig, Stage};
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{FrameHeader, FrameMeasurement};
 use fitroom_transport::cli::CommonArgs;
 use fitroom_transport::credit::{Admit, Credit};
-use fitroom_transport::stats::{FieldNames, HopStats};
+use fitroom_transport::stats::{FieldNames, HopStats, StageTimes};
 use fitroom_transport::{
     FRAMES, Flow, HopReader, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole,
     Transport, Wake, WakeKey, Wakers,
@@ -76,6 +76,7 @@ pub fn run<S: NodeService>(
         processor: &mut processor,
         credit: Credit::new(ipc.measurement_queue, timeout_ns, 1),
         stats: HopStats::new().context("cannot create the latency histogram")?,
+        stage_times: StageTimes::new(&STAGES).context("cannot create the stage histograms")?,
         end_of_stream: false,
         silent_logged: false,
     };
@@ -91,8 +92,46 @@ pub fn run<S: NodeService>(
         node.wait_for_final_ack()?;
     }
     node.log_stats(false);
+    tracing::info!("processor stages {}", node.stage_times.fields());
     tracing::info!("processor stopped");
     Ok(node.stats.total())
+}
+
+/// The stages the processor times per measured frame, logged at exit as `processor
+/// stages <stage>_p50_ns=..`: received → the measurement's sample loaned (the frame's
+/// acknowledgement and the loan), Alg. 1, Alg. 2, the floor and Table 1, and the
+/// measurement's send and wake-up.
+const STAGES: [&str; 5] = ["receive", "filter", "fit", "measure", "publish"];
+
+/// The clock at each end of [`STAGES`] of one frame (0: not reached).
+#[derive(Clone, Copy, Debug, Default)]
+struct StageStamps {
+    received_ns: u64,
+    loaned_ns: u64,
+    filtered_ns: u64,
+    fitted_ns: u64,
+    measured_ns: u64,
+    sent_ns: u64,
+}
+
+impl StageStamps {
+    /// Records a frame that went through every stage (a rejected one does not).
+    fn record(&self, times: &mut StageTimes) {
+        if self.measured_ns == 0 || self.sent_ns == 0 {
+            return;
+        }
+        let ends = [
+            self.received_ns,
+            self.loaned_ns,
+            self.filtered_ns,
+            self.fitted_ns,
+            self.measured_ns,
+            self.sent_ns,
+        ];
+        for (index, pair) in ends.windows(2).enumerate() {
+            times.record(index, pair[0], pair[1]);
+        }
+    }
 }
 
 struct ProcessorNode<'a, S: NodeService> {
@@ -103,6 +142,7 @@ struct ProcessorNode<'a, S: NodeService> {
     /// Lossless: the consumer's room for measurements.
     credit: Credit,
     stats: HopStats,
+    stage_times: StageTimes,
     end_of_stream: bool,
     silent_logged: bool,
 }
@@ -151,13 +191,22 @@ impl<S: NodeService> ProcessorNode<'_, S> {
             let frames = self.frames;
             let measurements = self.measurements;
             let processor = &mut *self.processor;
+            let mut t = StageStamps::default();
             let taken = frames.take(|header, payload| {
-                let received_ns = monotonic_now_ns();
+                t.received_ns = monotonic_now_ns();
                 frames.acknowledge(header.frame_id);
                 let mut measured = FrameMeasurement::zeroed();
                 let publish = measurements.write(FrameMeasurement::zeroed(), |m| {
-                    m.received_monotonic_ns = received_ns;
-                    processor.process_frame(header, payload, m);
+                    t.loaned_ns = monotonic_now_ns();
+                    m.received_monotonic_ns = t.received_ns;
+                    processor.process_frame_observed(header, payload, m, &mut |stage| {
+                        let now = monotonic_now_ns();
+                        match stage {
+                            Stage::Filtered => t.filtered_ns = now,
+                            Stage::Fitted => t.fitted_ns = now,
+                            Stage::Measured => t.measured_ns = now,
+                        }
+                    });
                     m.measured_monotonic_ns = monotonic_now_ns();
                     measured = *m;
                     Ok(if deliver || m.is_end_of_stream() {
@@ -166,8 +215,12 @@ impl<S: NodeService> ProcessorNode<'_, S> {
                         Publish::Discard
                     })
                 });
+                if matches!(publish, Ok(Publish::Send)) {
+                    t.sent_ns = monotonic_now_ns();
+                }
                 publish.map(|p| (p, measured))
             });
+            t.record(&mut self.stage_times);
             let (publish, m) = match taken {
                 Ok(Some(result)) => result?,
                 Ok(None) => return Ok(()),
