@@ -21,6 +21,9 @@ pub struct FitroomConfig {
     pub processor: ProcessorConfig,
     pub consumer: ConsumerConfig,
     pub ipc: IpcConfig,
+    /// What `fitroom run` asks of the OS for the three processes (see
+    /// `fitroom_transport::sched`).
+    pub scheduling: fitroom_transport::sched::SchedulingConfig,
 }
 
 impl FitroomConfig {
@@ -76,6 +79,7 @@ impl FitroomConfig {
     /// the rate.
     pub fn validate_pipeline(&self) -> anyhow::Result<()> {
         fitroom_transport::validate_ipc(&self.ipc)?;
+        self.scheduling.validate()?;
         self.processor.validate().context("in [processor]")?;
         self.consumer.validate().context("in [consumer]")?;
         fitroom_consumer::SessionTracker::new(self.consumer.clone()).context("in [consumer]")?;
@@ -128,6 +132,7 @@ mod tests {
         assert_eq!(config.ipc, defaults.ipc);
         assert_eq!(config.processor, defaults.processor);
         assert_eq!(config.consumer, defaults.consumer);
+        assert_eq!(config.scheduling, defaults.scheduling);
     }
 
     #[test]

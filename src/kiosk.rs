@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::bail;
 use fitroom_shared_types::services::IpcConfig;
-use fitroom_transport::cli::IpcArgs;
+use fitroom_transport::cli::{IpcArgs, SchedArgs};
 use fitroom_transport::{FRAMES, Ipc, MEASUREMENTS, SIMULATION_PARAMETERS, Transport};
 
 use crate::cli::{SHUTDOWN_GRACE, effective_ipc};
@@ -34,6 +34,10 @@ pub struct RunArgs {
     pub max_restarts: Option<usize>,
     #[command(flatten)]
     pub ipc: IpcArgs,
+    /// `[scheduling]` for the three processes: on unless `--scheduling off`, with these
+    /// overrides.
+    #[command(flatten)]
+    pub sched: SchedArgs,
 }
 
 /// What a started pipeline still lacks: one sentence per process that has not opened
@@ -96,7 +100,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     if ipc.lossless {
         bail!("ipc.lossless = true is for replay; the kiosk runs live");
     }
-    let mut supervisor = Supervisor::new(child_args(args.config.as_deref(), &ipc), ipc.clone())?;
+    // Checked here, so a bad override fails before any process runs.
+    let scheduling = args.sched.resolve(config.scheduling.clone(), true)?;
+    let mut common = child_args(args.config.as_deref(), &ipc);
+    common.extend(args.sched.to_args(scheduling.is_some()));
+    let mut supervisor = Supervisor::new(common, ipc.clone())?;
     let mut consumer_args: Vec<OsString> = Vec::new();
     if let Some(path) = &args.output {
         consumer_args.push("--output".into());

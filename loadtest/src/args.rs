@@ -87,6 +87,11 @@ pub struct LoadtestArgs {
     /// pre-rendering of large presets takes seconds).
     #[arg(long, default_value = "120s", value_parser = parse_duration)]
     pub startup_timeout: Duration,
+    /// The three processes' `[scheduling]` (off unless `--scheduling on`; the other
+    /// `--sched-*` options override single keys of its defaults, one at a time for a
+    /// comparison).
+    #[command(flatten)]
+    pub sched: fitroom_transport::cli::SchedArgs,
 }
 
 /// Parses `10s`, `1.5s`, `500ms`, `2m`, `1h` or a bare number of seconds.

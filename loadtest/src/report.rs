@@ -29,6 +29,9 @@ pub struct RunSettings {
     pub load_average_end: String,
     /// The neighbour the harness ran beside the pipeline (`--background-load`).
     pub background: crate::background::BackgroundReport,
+    /// The processes' `[scheduling]` (`--scheduling on` and the `--sched-*` options), or
+    /// `off`.
+    pub scheduling: String,
     /// The run's own iceoryx2 service root and file prefix (removed at the end).
     pub service_root: String,
     pub iceoryx2_prefix: String,
@@ -228,6 +231,7 @@ impl Report {
             s.load_average_start,
             s.load_average_end
         );
+        let _ = writeln!(t, "scheduling of the three processes: {}", s.scheduling);
         let _ = writeln!(t);
         let _ = writeln!(t, "frames");
         let rows = [

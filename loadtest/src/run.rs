@@ -293,6 +293,27 @@ fn config_text(args: &LoadtestArgs, ipc: &IpcConfig) -> anyhow::Result<String> {
     ))
 }
 
+/// `[scheduling]` as the report names it: `SCHED_FIFO 10, cpus 1, mlockall, prefault`.
+fn describe_scheduling(s: &fitroom_transport::sched::SchedulingConfig) -> String {
+    use fitroom_transport::sched::Policy;
+    let mut parts = vec![match s.policy {
+        Policy::Fifo | Policy::Rr => format!("{} {}", s.policy.name(), s.priority),
+        Policy::Nice => format!("nice {}", s.nice),
+        Policy::Off => "policy off".to_owned(),
+    }];
+    if !s.cpus.is_empty() {
+        let cpus: Vec<String> = s.cpus.iter().map(usize::to_string).collect();
+        parts.push(format!("cpus {}", cpus.join(",")));
+    }
+    if s.mlockall {
+        parts.push("mlockall".to_owned());
+    }
+    if s.prefault {
+        parts.push("prefault".to_owned());
+    }
+    parts.join(", ")
+}
+
 fn machine_description() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -362,6 +383,15 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     if ipc.lossless {
         common.push("--lossless".to_owned());
     }
+    let scheduling = args
+        .sched
+        .resolve(fitroom_transport::sched::SchedulingConfig::default(), false)?;
+    common.extend(
+        args.sched
+            .to_args(scheduling.is_some())
+            .into_iter()
+            .map(|a| a.to_string_lossy().into_owned()),
+    );
     let output = dir.join("parameters.jsonl");
 
     let mut procs = Procs::default();
@@ -562,6 +592,7 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
             load_average_start,
             load_average_end,
             background,
+            scheduling: scheduling.map_or_else(|| "off".to_owned(), |s| describe_scheduling(&s)),
             service_root: ipc.service_root.clone(),
             iceoryx2_prefix: ipc.iceoryx2_prefix.clone(),
         },

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 
 /// The sections of a fitroom configuration file.
-pub const CONFIG_SECTIONS: [&str; 4] = ["source", "processor", "consumer", "ipc"];
+pub const CONFIG_SECTIONS: [&str; 5] = ["source", "processor", "consumer", "ipc", "scheduling"];
 
 /// Largest configuration file read, in bytes (1 MiB; the documented example is ~10 KiB).
 pub const MAX_CONFIG_BYTES: u64 = 1 << 20;

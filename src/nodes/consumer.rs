@@ -48,6 +48,7 @@ impl fitroom_transport::cli::LogLevel for ConsumerArgs {
 /// `fitroom consumer`: runs until SIGTERM/SIGINT (or the end of stream with
 /// `--exit-on-end-of-stream`).
 pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
+    args.common.apply_scheduling("consumer")?;
     let config: ConsumerConfig = args.common.section("consumer")?;
     let mut tracker = SessionTracker::new(config).context("in [consumer]")?;
     let ipc = args.common.ipc()?;
@@ -75,6 +76,7 @@ pub fn run<S: NodeService>(
     let ipc = transport.ipc();
     let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
     let parameters = transport.writer(SIMULATION_PARAMETERS, 0)?;
+    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let mut wakers = Wakers::new();
     let input = wakers.listen(
         &measurements,
@@ -124,6 +126,10 @@ pub fn run<S: NodeService>(
             };
             silent_logged = false;
             stats.on_taken(frame_id);
+            if stats.total().taken == 1 {
+                // The processor's segment is mapped now that its first measurement came.
+                fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
+            }
             if eos {
                 end_of_stream = true;
             } else {

@@ -44,6 +44,7 @@ impl fitroom_transport::cli::LogLevel for ProcessorArgs {
 /// `fitroom processor`: runs until SIGTERM/SIGINT (or the end of stream with
 /// `--exit-on-end-of-stream`).
 pub fn main(args: &ProcessorArgs) -> anyhow::Result<()> {
+    args.common.apply_scheduling("processor")?;
     let config: ProcessorConfig = args.common.section("processor")?;
     let processor = FrameProcessor::new(config).context("in [processor]")?;
     let transport = Transport::<Ipc>::open(&args.common.ipc()?, "fitroom-processor")?;
@@ -59,6 +60,7 @@ pub fn run<S: NodeService>(
     let ipc = transport.ipc();
     let frames = transport.reader(FRAMES, ReaderRole::Pipeline)?;
     let measurements = transport.writer(MEASUREMENTS, 0)?;
+    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let mut wakers = Wakers::new();
     let frames_key = wakers.listen(&frames, Some(Duration::from_millis(ipc.silence_warning_ms)));
     let stats_key = wakers.every(Duration::from_millis(ipc.stats_interval_ms));
@@ -236,6 +238,10 @@ impl<S: NodeService> ProcessorNode<'_, S> {
     fn account(&mut self, publish: Publish, m: &FrameMeasurement) {
         self.silent_logged = false;
         self.stats.on_taken(m.frame_id);
+        if self.stats.total().taken == 1 {
+            // The producer's segment is mapped now that its first frame came.
+            fitroom_transport::sched::prefault(&self.ipc.iceoryx2_prefix);
+        }
         if m.is_end_of_stream() {
             self.end_of_stream = true;
             tracing::info!(frame_id = m.frame_id, "end of stream");

@@ -88,6 +88,7 @@ impl ProducerSettings {
 /// `fitroom producer`: runs until the source ends, `--max-frames` were sent, or
 /// SIGTERM/SIGINT.
 pub fn main(args: &ProducerArgs) -> anyhow::Result<()> {
+    args.common.apply_scheduling("producer")?;
     let settings = ProducerSettings::from_args(args)?;
     let source = open_source(&settings.source).context("cannot open the [source]")?;
     let transport = Transport::<Ipc>::open(&settings.ipc, "fitroom-producer")?;
@@ -124,6 +125,7 @@ pub fn run<S: NodeService>(
     let intrinsics = source.intrinsics();
     let payload_len = frame_payload_len(intrinsics.width, intrinsics.height);
     let writer = transport.writer(FRAMES, payload_len)?;
+    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let timeout = ipc.lossless_timeout();
     let period = Duration::from_micros(source.frame_period_us().max(1));
     let mut wakers = Wakers::new();

@@ -33,6 +33,119 @@ impl IpcArgs {
     }
 }
 
+/// On or off (`--scheduling`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Switch {
+    On,
+    Off,
+}
+
+/// `[scheduling]` (see [`crate::sched`]) and its command-line overrides. A pipeline
+/// process applies it only with `--scheduling on`, which `fitroom run` passes by
+/// default; `fitroom run --scheduling off` (or `scheduling.policy = "off"` and the other
+/// options off) runs without.
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct SchedArgs {
+    /// Applies `[scheduling]` to this process (processes: off unless given; `fitroom
+    /// run`: on unless `off`).
+    #[arg(long, value_enum)]
+    pub scheduling: Option<Switch>,
+    /// Overrides `scheduling.policy`.
+    #[arg(long, value_enum)]
+    pub sched_policy: Option<crate::sched::Policy>,
+    /// Overrides `scheduling.priority` (fifo/rr: 1..=49).
+    #[arg(long)]
+    pub sched_priority: Option<u32>,
+    /// Overrides `scheduling.nice` (-20..=19).
+    #[arg(long, allow_hyphen_values = true)]
+    pub sched_nice: Option<i32>,
+    /// Overrides `scheduling.cpus`: a comma-separated CPU list ("" for all).
+    #[arg(long)]
+    pub sched_cpus: Option<String>,
+    /// Overrides `scheduling.mlockall`.
+    #[arg(long)]
+    pub sched_mlockall: Option<bool>,
+    /// Overrides `scheduling.prefault`.
+    #[arg(long)]
+    pub sched_prefault: Option<bool>,
+}
+
+impl SchedArgs {
+    /// `config` with these overrides, validated; `None` when scheduling is off
+    /// (`--scheduling` absent counts as `default_on`).
+    pub fn resolve(
+        &self,
+        mut config: crate::sched::SchedulingConfig,
+        default_on: bool,
+    ) -> anyhow::Result<Option<crate::sched::SchedulingConfig>> {
+        if let Some(policy) = self.sched_policy {
+            config.policy = policy;
+        }
+        if let Some(priority) = self.sched_priority {
+            config.priority = priority;
+        }
+        if let Some(nice) = self.sched_nice {
+            config.nice = nice;
+        }
+        if let Some(list) = &self.sched_cpus {
+            config.cpus = list
+                .split(',')
+                .map(str::trim)
+                .filter(|c| !c.is_empty())
+                .map(|c| {
+                    c.parse::<usize>()
+                        .map_err(|_| anyhow::anyhow!("--sched-cpus: {c:?} is not a CPU number"))
+                })
+                .collect::<anyhow::Result<_>>()?;
+        }
+        if let Some(on) = self.sched_mlockall {
+            config.mlockall = on;
+        }
+        if let Some(on) = self.sched_prefault {
+            config.prefault = on;
+        }
+        config.validate()?;
+        let on = self.scheduling.map_or(default_on, |s| s == Switch::On);
+        Ok(on.then_some(config))
+    }
+
+    /// These arguments again, for a child process (with `--scheduling` as `on`).
+    #[must_use]
+    pub fn to_args(&self, on: bool) -> Vec<std::ffi::OsString> {
+        let mut args: Vec<std::ffi::OsString> =
+            vec!["--scheduling".into(), if on { "on" } else { "off" }.into()];
+        let mut push = |flag: &str, value: Option<String>| {
+            if let Some(value) = value {
+                args.push(flag.into());
+                args.push(value.into());
+            }
+        };
+        push(
+            "--sched-policy",
+            self.sched_policy.map(|p| {
+                clap::ValueEnum::to_possible_value(&p)
+                    .map(|v| v.get_name().to_owned())
+                    .unwrap_or_default()
+            }),
+        );
+        push(
+            "--sched-priority",
+            self.sched_priority.map(|p| p.to_string()),
+        );
+        push("--sched-nice", self.sched_nice.map(|n| n.to_string()));
+        push("--sched-cpus", self.sched_cpus.clone());
+        push(
+            "--sched-mlockall",
+            self.sched_mlockall.map(|b| b.to_string()),
+        );
+        push(
+            "--sched-prefault",
+            self.sched_prefault.map(|b| b.to_string()),
+        );
+        args
+    }
+}
+
 /// The arguments every process takes (flattened into each process's own).
 #[derive(Clone, Debug, clap::Args)]
 pub struct CommonArgs {
@@ -48,6 +161,8 @@ pub struct CommonArgs {
     /// or trace.
     #[arg(long, default_value = "info", value_parser = ["error", "warn", "info", "debug", "trace"])]
     pub log_level: String,
+    #[command(flatten)]
+    pub sched: SchedArgs,
 }
 
 impl Default for CommonArgs {
@@ -57,6 +172,7 @@ impl Default for CommonArgs {
             ipc: IpcArgs::default(),
             lossless: false,
             log_level: "info".to_owned(),
+            sched: SchedArgs::default(),
         }
     }
 }
@@ -68,6 +184,22 @@ impl CommonArgs {
         ipc.lossless |= self.lossless;
         let ipc = self.ipc.apply(ipc)?;
         Ok(ipc)
+    }
+
+    /// `[scheduling]` with the command line applied, validated; `None` unless
+    /// `--scheduling on`.
+    pub fn scheduling(&self) -> anyhow::Result<Option<crate::sched::SchedulingConfig>> {
+        let config = self.section("scheduling")?;
+        self.sched.resolve(config, false)
+    }
+
+    /// Applies [`scheduling`](Self::scheduling) to the calling thread of process `role`
+    /// (one line per option; a refused option is a notice, never an error).
+    pub fn apply_scheduling(&self, role: &str) -> anyhow::Result<()> {
+        if let Some(config) = self.scheduling()? {
+            crate::sched::apply(&config, role);
+        }
+        Ok(())
     }
 
     /// The configuration file's section `name` (defaults where it is absent).

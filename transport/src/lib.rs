@@ -12,6 +12,8 @@
 //!   in lossless mode, the acknowledgement channel (iceoryx2's `CustomPublisher` pattern).
 //! - [`credit`]: lossless credit, bounded waits and the final acknowledgement, as pure
 //!   logic over a caller-supplied clock (unit-tested without processes).
+//! - [`sched`]: scheduling for the sensor path (`[scheduling]`: real-time policy or
+//!   nice, CPU affinity, `mlockall`, pre-faulted shared memory), never fatal.
 //! - [`stats`]: per-hop counters, frame-id gaps and the latency histogram.
 //! - [`event_loop`]: the WaitSet loop every node runs: listeners, deadlines, intervals;
 //!   only SIGTERM/SIGINT end it, any other interrupting signal is waited through.
@@ -29,6 +31,7 @@ pub mod event_loop;
 pub mod hops;
 mod node;
 mod ports;
+pub mod sched;
 pub mod stats;
 
 pub use error::TransportError;
