@@ -92,8 +92,10 @@ def main() -> None:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize="small")
     first = runs[0][1]["settings"]
+    durations = " / ".join(sorted({f"{r['settings']['duration_s']:.0f}" for _, r, _ in runs},
+                                  key=float))
     fig.suptitle(f"fitroom loadtest, {first['preset']} {first['target_rate']} fps "
-                 f"{first['delivery']}, {first['duration_s']:.0f} s per run, shared 2-core VM")
+                 f"{first['delivery']}, {durations} s per run, shared 2-core VM")
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
 
