@@ -36,6 +36,38 @@ pub struct ConsumerCounts {
     pub windows_emitted: u64,
 }
 
+/// The durations of one stage of a process, over its whole run (warm-up included), from
+/// its document's `stages`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StageLatency {
+    /// `producer` or `processor`.
+    pub process: &'static str,
+    /// The stage's name in the document (`write`, `filter`, ...).
+    pub stage: String,
+    #[serde(flatten)]
+    pub summary: crate::latency::LatencySummary,
+}
+
+/// The stages `doc` (the document of `process`) reports, in its order.
+#[must_use]
+pub fn stages(doc: &ProcessCounters, process: &'static str) -> Vec<StageLatency> {
+    doc.stages
+        .iter()
+        .map(|s| StageLatency {
+            process,
+            stage: s.stage.clone(),
+            summary: crate::latency::LatencySummary {
+                count: s.count,
+                p50_us: s.p50_us,
+                p99_us: s.p99_us,
+                p999_us: s.p999_us,
+                max_us: s.max_us,
+                mean_us: s.mean_us,
+            },
+        })
+        .collect()
+}
+
 fn drop_of(doc: &ProcessCounters, cause: &str) -> u64 {
     doc.drops.get(cause).copied().unwrap_or(0)
 }
@@ -82,6 +114,22 @@ pub fn consumer_counts(doc: &ProcessCounters) -> ConsumerCounts {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stage_durations_come_from_the_document_in_its_order() {
+        let producer = r#"{"format":"fitroom-process-counters","role":"producer","stages":[
+            {"stage":"loan","count":270,"p50_us":20.0,"p99_us":40.0,"p999_us":50.0,"max_us":60.0,"mean_us":21.0},
+            {"stage":"write","count":270,"p50_us":500.0,"p99_us":900.0,"p999_us":950.0,"max_us":1000.0,"mean_us":510.0}]}"#;
+        let s = stages(&parse(producer, "producer").unwrap(), "producer");
+        assert_eq!(s.len(), 2);
+        assert_eq!((s[0].process, s[0].stage.as_str()), ("producer", "loan"));
+        assert_eq!(s[1].stage, "write");
+        assert_eq!(s[1].summary.count, 270);
+        assert_eq!(s[1].summary.p50_us, 500.0);
+        assert_eq!(s[1].summary.max_us, 1000.0);
+        let none = r#"{"format":"fitroom-process-counters","role":"processor"}"#;
+        assert!(stages(&parse(none, "processor").unwrap(), "processor").is_empty());
+    }
 
     #[test]
     fn the_counts_come_from_the_documents_of_the_right_role() {

@@ -326,6 +326,27 @@ fn config_text(args: &LoadtestArgs, ipc: &IpcConfig) -> anyhow::Result<String> {
     ))
 }
 
+/// `[scheduling]` as the report names it: `SCHED_FIFO 10, cpus 1, mlockall, prefault`.
+fn describe_scheduling(s: &fitroom_transport::sched::SchedulingConfig) -> String {
+    use fitroom_transport::sched::Policy;
+    let mut parts = vec![match s.policy {
+        Policy::Fifo | Policy::Rr => format!("{} {}", s.policy.name(), s.priority),
+        Policy::Nice => format!("nice {}", s.nice),
+        Policy::Off => "policy off".to_owned(),
+    }];
+    if !s.cpus.is_empty() {
+        let cpus: Vec<String> = s.cpus.iter().map(usize::to_string).collect();
+        parts.push(format!("cpus {}", cpus.join(",")));
+    }
+    if s.mlockall {
+        parts.push("mlockall".to_owned());
+    }
+    if s.prefault {
+        parts.push("prefault".to_owned());
+    }
+    parts.join(", ")
+}
+
 fn machine_description() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -395,6 +416,15 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     if ipc.lossless {
         common.push("--lossless".to_owned());
     }
+    let scheduling = args
+        .sched
+        .resolve(fitroom_transport::sched::SchedulingConfig::default(), false)?;
+    common.extend(
+        args.sched
+            .to_args(scheduling.is_some())
+            .into_iter()
+            .map(|a| a.to_string_lossy().into_owned()),
+    );
     let output = dir.join("parameters.jsonl");
 
     let mut procs = Procs::default();
@@ -502,12 +532,12 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
     if let Some(p) = procs.get("producer") {
         p.stop();
     }
-    let producer_counts = crate::counters::producer_counts(
-        &procs
-            .get("producer")
-            .ok_or_else(|| anyhow!("no producer ran"))?
-            .counters(true)?,
-    );
+    let producer_doc = procs
+        .get("producer")
+        .ok_or_else(|| anyhow!("no producer ran"))?
+        .counters(true)?;
+    let producer_counts = crate::counters::producer_counts(&producer_doc);
+    let mut stages = crate::counters::stages(&producer_doc, "producer");
     let last_offered = (producer_counts.sent + producer_counts.dropped_stalled).checked_sub(1);
     let drain_deadline = Instant::now() + Duration::from_secs(2);
     while Instant::now() < drain_deadline && last_id < last_offered {
@@ -527,8 +557,9 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
             .ok_or_else(|| anyhow!("no {role} ran"))
             .and_then(|p| p.counters(true))
     };
-    let processor_counts =
-        crate::counters::processor_counts(&counters_of(&mut procs, "processor")?);
+    let processor_doc = counters_of(&mut procs, "processor")?;
+    let processor_counts = crate::counters::processor_counts(&processor_doc);
+    stages.extend(crate::counters::stages(&processor_doc, "processor"));
     let consumer_counts = crate::counters::consumer_counts(&counters_of(&mut procs, "consumer")?);
     drop(wakers);
     drop(taps);
@@ -592,6 +623,7 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
             load_average_start,
             load_average_end,
             background,
+            scheduling: scheduling.map_or_else(|| "off".to_owned(), |s| describe_scheduling(&s)),
             service_root: ipc.service_root.clone(),
             iceoryx2_prefix: ipc.iceoryx2_prefix.clone(),
         },
@@ -606,7 +638,11 @@ pub fn run_report(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<Rep
         } else {
             0.0
         },
-        latency: crate::report::hop_latencies(|hop| collector.summary(hop)),
+        latency: crate::report::with_sensor_write(
+            crate::report::hop_latencies(|hop| collector.summary(hop)),
+            &stages,
+        ),
+        stages,
         window_span: collector.window_span(),
         resources,
     };

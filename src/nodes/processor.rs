@@ -14,13 +14,13 @@ use std::time::Duration;
 
 use anyhow::Context;
 use bytemuck::Zeroable as _;
-use fitroom_processor::{FrameProcessor, ProcessorConfig};
+use fitroom_processor::{FrameProcessor, ProcessorConfig, Stage};
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{FrameHeader, FrameMeasurement};
 use fitroom_transport::cli::CommonArgs;
 use fitroom_transport::credit::{Admit, Credit};
-use fitroom_transport::stats::{FieldNames, HopStats, Report};
+use fitroom_transport::stats::{FieldNames, HopStats, Report, StageTimes};
 use fitroom_transport::status::{Counters, HopLatency};
 use fitroom_transport::{
     FRAMES, Flow, HopReader, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole,
@@ -46,6 +46,7 @@ impl fitroom_transport::cli::LogLevel for ProcessorArgs {
 /// `fitroom processor`: runs until SIGTERM/SIGINT (or the end of stream with
 /// `--exit-on-end-of-stream`).
 pub fn main(args: &ProcessorArgs) -> anyhow::Result<()> {
+    args.common.apply_scheduling("processor")?;
     let config: ProcessorConfig = args.common.section("processor")?;
     let processor = FrameProcessor::new(config).context("in [processor]")?;
     let transport = Transport::<Ipc>::open(&args.common.ipc()?, "fitroom-processor")?;
@@ -77,6 +78,7 @@ pub fn run_with_counters<S: NodeService>(
     let ipc = transport.ipc();
     let frames = transport.reader(FRAMES, ReaderRole::Pipeline)?;
     let measurements = transport.writer(MEASUREMENTS, 0)?;
+    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let mut wakers = Wakers::new();
     let frames_key = wakers.listen(&frames, Some(Duration::from_millis(ipc.silence_warning_ms)));
     let stats_key = wakers.every(Duration::from_millis(ipc.stats_interval_ms));
@@ -94,6 +96,7 @@ pub fn run_with_counters<S: NodeService>(
         processor: &mut processor,
         credit: Credit::new(ipc.measurement_queue, timeout_ns, 1),
         stats: HopStats::new().context("cannot create the latency histogram")?,
+        stage_times: StageTimes::new(&STAGES).context("cannot create the stage histograms")?,
         end_of_stream: false,
         silent_logged: false,
         counters: Counters::open(transport, "processor", stats_json),
@@ -113,8 +116,46 @@ pub fn run_with_counters<S: NodeService>(
     }
     node.counters.doc().exited = true;
     node.log_stats(false);
+    tracing::info!("processor stages {}", node.stage_times.fields());
     tracing::info!("processor stopped");
     Ok(node.stats.total())
+}
+
+/// The stages the processor times per measured frame, logged at exit as `processor
+/// stages <stage>_p50_ns=..`: received → the measurement's sample loaned (the frame's
+/// acknowledgement and the loan), Alg. 1, Alg. 2, the floor and Table 1, and the
+/// measurement's send and wake-up.
+const STAGES: [&str; 5] = ["receive", "filter", "fit", "measure", "publish"];
+
+/// The clock at each end of [`STAGES`] of one frame (0: not reached).
+#[derive(Clone, Copy, Debug, Default)]
+struct StageStamps {
+    received_ns: u64,
+    loaned_ns: u64,
+    filtered_ns: u64,
+    fitted_ns: u64,
+    measured_ns: u64,
+    sent_ns: u64,
+}
+
+impl StageStamps {
+    /// Records a frame that went through every stage (a rejected one does not).
+    fn record(&self, times: &mut StageTimes) {
+        if self.measured_ns == 0 || self.sent_ns == 0 {
+            return;
+        }
+        let ends = [
+            self.received_ns,
+            self.loaned_ns,
+            self.filtered_ns,
+            self.fitted_ns,
+            self.measured_ns,
+            self.sent_ns,
+        ];
+        for (index, pair) in ends.windows(2).enumerate() {
+            times.record(index, pair[0], pair[1]);
+        }
+    }
 }
 
 struct ProcessorNode<'a, S: NodeService> {
@@ -125,6 +166,7 @@ struct ProcessorNode<'a, S: NodeService> {
     /// Lossless: the consumer's room for measurements.
     credit: Credit,
     stats: HopStats,
+    stage_times: StageTimes,
     end_of_stream: bool,
     silent_logged: bool,
     /// The counters' document, published at the statistics point.
@@ -178,13 +220,22 @@ impl<S: NodeService> ProcessorNode<'_, S> {
             let frames = self.frames;
             let measurements = self.measurements;
             let processor = &mut *self.processor;
+            let mut t = StageStamps::default();
             let taken = frames.take(|header, payload| {
-                let received_ns = monotonic_now_ns();
+                t.received_ns = monotonic_now_ns();
                 frames.acknowledge(header.frame_id);
                 let mut measured = FrameMeasurement::zeroed();
                 let publish = measurements.write(FrameMeasurement::zeroed(), |m| {
-                    m.received_monotonic_ns = received_ns;
-                    processor.process_frame(header, payload, m);
+                    t.loaned_ns = monotonic_now_ns();
+                    m.received_monotonic_ns = t.received_ns;
+                    processor.process_frame_observed(header, payload, m, &mut |stage| {
+                        let now = monotonic_now_ns();
+                        match stage {
+                            Stage::Filtered => t.filtered_ns = now,
+                            Stage::Fitted => t.fitted_ns = now,
+                            Stage::Measured => t.measured_ns = now,
+                        }
+                    });
                     m.measured_monotonic_ns = monotonic_now_ns();
                     measured = *m;
                     Ok(if deliver || m.is_end_of_stream() {
@@ -193,8 +244,12 @@ impl<S: NodeService> ProcessorNode<'_, S> {
                         Publish::Discard
                     })
                 });
+                if matches!(publish, Ok(Publish::Send)) {
+                    t.sent_ns = monotonic_now_ns();
+                }
                 publish.map(|p| (p, measured))
             });
+            t.record(&mut self.stage_times);
             let (publish, m) = match taken {
                 Ok(Some(result)) => result?,
                 Ok(None) => return Ok(()),
@@ -210,6 +265,10 @@ impl<S: NodeService> ProcessorNode<'_, S> {
     fn account(&mut self, publish: Publish, m: &FrameMeasurement) {
         self.silent_logged = false;
         self.stats.on_taken(m.frame_id);
+        if self.stats.total().taken == 1 {
+            // The producer's segment is mapped now that its first frame came.
+            fitroom_transport::sched::prefault(&self.ipc.iceoryx2_prefix);
+        }
         if m.is_end_of_stream() {
             self.end_of_stream = true;
             tracing::info!(frame_id = m.frame_id, "end of stream");
@@ -283,7 +342,9 @@ impl<S: NodeService> ProcessorNode<'_, S> {
     fn publish_counters(&mut self, report: &Report) {
         let total = self.stats.total();
         let run_latency = self.stats.run_latency();
+        let stages = self.stage_times.summaries();
         let doc = self.counters.doc();
+        doc.stages = stages;
         doc.frames_in = total.taken;
         doc.frames_out = total.written;
         doc.drops = BTreeMap::from([

@@ -21,6 +21,7 @@ use fitroom_shared_types::{
 };
 use fitroom_transport::cli::CommonArgs;
 use fitroom_transport::credit::{Admit, Credit};
+use fitroom_transport::stats::StageTimes;
 use fitroom_transport::status::Counters;
 use fitroom_transport::{
     FRAMES, Flow, HopWriter, Ipc, NodeService, Publish, Transport, Wake, WakeKey, Wakers,
@@ -88,6 +89,7 @@ impl ProducerSettings {
 /// `fitroom producer`: runs until the source ends, `--max-frames` were sent, or
 /// SIGTERM/SIGINT.
 pub fn main(args: &ProducerArgs) -> anyhow::Result<()> {
+    args.common.apply_scheduling("producer")?;
     let settings = ProducerSettings::from_args(args)?;
     let source = open_source(&settings.source).context("cannot open the [source]")?;
     let transport = Transport::<Ipc>::open(&settings.ipc, "fitroom-producer")?;
@@ -115,6 +117,11 @@ pub struct ProducerStats {
 /// `ipc.lossless-timeout-ms` (it may itself still wait for the consumer to start).
 const FIRST_WAIT_FACTOR: u64 = 10;
 
+/// The stages the producer times, logged at exit as `loan_*` and `write_*`: the loan of
+/// a sample (iceoryx2 hands it over default-initialised), and the source's write of the
+/// frame into it (render, copy or read into shared memory) until the frame is complete.
+const STAGES: [&str; 2] = ["loan", "write"];
+
 /// Runs the producer loop over `source` on `transport`'s node.
 pub fn run<S: NodeService>(
     transport: &Transport<S>,
@@ -135,6 +142,7 @@ pub fn run_with_counters<S: NodeService>(
     let intrinsics = source.intrinsics();
     let payload_len = frame_payload_len(intrinsics.width, intrinsics.height);
     let writer = transport.writer(FRAMES, payload_len)?;
+    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let timeout = ipc.lossless_timeout();
     let period = Duration::from_micros(source.frame_period_us().max(1));
     let mut wakers = Wakers::new();
@@ -164,15 +172,18 @@ pub fn run_with_counters<S: NodeService>(
         last_log_ns: monotonic_now_ns(),
         counters: Counters::open(transport, "producer", stats_json),
         last_counters_ns: monotonic_now_ns(),
+        write_times: StageTimes::new(&STAGES).context("cannot create the write-time histograms")?,
     };
     wakers.run(|wake| node.step(wake, tick, acks))?;
     if node.stats.ended && writer.is_acknowledged() {
         node.wait_for_final_ack(timeout)?;
     }
+    // loan_* / write_*: the loan and the source's write of each frame (whole run, ns).
     tracing::info!(
         sent = node.stats.sent,
         dropped = node.stats.dropped_stalled,
-        "producer stopped"
+        "producer stopped {}",
+        node.write_times.fields()
     );
     node.publish_counters(true);
     Ok(node.stats)
@@ -194,6 +205,8 @@ struct ProducerNode<'a, S: NodeService> {
     /// The counters' document, published once a second.
     counters: Counters<S>,
     last_counters_ns: u64,
+    /// The loan of each frame's sample and the source's write into it ([`STAGES`]).
+    write_times: StageTimes,
 }
 
 impl<S: NodeService> ProducerNode<'_, S> {
@@ -265,17 +278,24 @@ impl<S: NodeService> ProducerNode<'_, S> {
         let source_id = self.settings.source_id;
         let source = &mut *self.source;
         let mut produced = true;
+        let loan_ns = monotonic_now_ns();
+        let mut loaned_ns = 0;
+        let mut capture_ns = 0;
         let outcome = self.writer.write_slice(
             self.payload_len,
             FrameHeader::zeroed(),
             |header, payload| {
-                let capture_ns = monotonic_now_ns();
+                loaned_ns = monotonic_now_ns();
                 let (depth, labels) =
                     split_frame_mut(payload, intrinsics.width, intrinsics.height)?;
                 if !source.next_frame(header, depth, labels)? {
                     produced = false;
                     return Ok(Publish::Discard);
                 }
+                // Capture is when the frame is complete in shared memory, as a sensor
+                // driver hands over a finished frame (contract 1): the source's own
+                // write into the loan is timed apart (`write_*`).
+                capture_ns = monotonic_now_ns();
                 header.frame_id = frame_id;
                 header.capture_monotonic_ns = capture_ns;
                 header.source_id = source_id;
@@ -291,6 +311,8 @@ impl<S: NodeService> ProducerNode<'_, S> {
             return self.send_end_of_stream();
         }
         self.next_frame_id += 1;
+        self.write_times.record(0, loan_ns, loaned_ns);
+        self.write_times.record(1, loaned_ns, capture_ns);
         match outcome {
             Publish::Send => {
                 self.stats.sent += 1;
@@ -340,7 +362,9 @@ impl<S: NodeService> ProducerNode<'_, S> {
 
     /// The counters' document, published (`exited`: the last one, at exit).
     fn publish_counters(&mut self, exited: bool) {
+        let stages = self.write_times.summaries();
         let doc = self.counters.doc();
+        doc.stages = stages;
         doc.frames_in = self.stats.sent + self.stats.dropped_stalled;
         doc.frames_out = self.stats.sent;
         doc.drops = std::collections::BTreeMap::from([(

@@ -12,6 +12,8 @@
 //!   in lossless mode, the acknowledgement channel (iceoryx2's `CustomPublisher` pattern).
 //! - [`credit`]: lossless credit, bounded waits and the final acknowledgement, as pure
 //!   logic over a caller-supplied clock (unit-tested without processes).
+//! - [`sched`]: scheduling for the sensor path (`[scheduling]`: real-time policy or
+//!   nice, CPU affinity, `mlockall`, pre-faulted shared memory), never fatal.
 //! - [`stats`]: per-hop counters, frame-id gaps and the latency histogram.
 //! - [`status`]: a process's counters as one JSON document, published once a second on
 //!   its status service and written with `--stats-json`.
@@ -31,6 +33,7 @@ pub mod event_loop;
 pub mod hops;
 mod node;
 mod ports;
+pub mod sched;
 pub mod stats;
 pub mod status;
 

@@ -113,6 +113,10 @@ pub struct ProcessCounters {
     /// Restarts of this process (from the launcher's supervision; `None` in what the
     /// process writes itself).
     pub restarts: Option<u32>,
+    /// The process's own stage timers over its whole run, in the order it runs them:
+    /// producer `loan` (of each frame's sample) and `write` (the source's write into it);
+    /// processor `receive`, `filter`, `fit`, `measure`, `publish`.
+    pub stages: Vec<crate::stats::StageDurations>,
 }
 
 impl ProcessCounters {
