@@ -12,8 +12,10 @@
 //! in front of the surface, or has every scan discarded gets no sphere this frame, with
 //! the [`NoSphereReason`]. Each scan costs O(radius in pixels).
 //!
-//! [`SphereMethod::SurfaceDistance`] (default) also takes the 3-D distance to the visible
-//! surface points the scans cross and scans the four diagonals; [`SphereMethod::Paper`]
+//! [`SphereMethod::SurfaceDistance`] (default) also scans the four diagonals, then bounds
+//! the radius by every pixel of the sphere's image footprint: at most the 3-D distance
+//! to the nearest visible surface point (the user's pixels, back-projected) and the
+//! sideways distance to the nearest pixel outside the silhouette; [`SphereMethod::Paper`]
 //! is Alg. 2 as written.
 
 use fitroom_shared_types::{
@@ -30,8 +32,8 @@ use crate::depth_optimization::OptimizedDepth;
 pub enum SphereMethod {
     /// Alg. 2 as written: r_z and the silhouette edges along ±u, ±v at the joint's depth.
     Paper,
-    /// Also the 3-D distance from the joint to every visible surface point the scans
-    /// cross, and four diagonal scans: a joint off-centre in an elliptic cross-section
+    /// Also the 3-D distance from the joint to every visible surface point in the
+    /// sphere's image footprint, the nearest silhouette edge in it, and four diagonal scans: a joint off-centre in an elliptic cross-section
     /// (a hip) or inside a limb at 45° (a hand in A-pose) is nearer the surface than any
     /// axis edge, and the paper's sphere would reach outside the body.
     #[default]
@@ -116,6 +118,9 @@ pub fn fit_sphere(
     if !bounded {
         return Err(NoSphereReason::NoValidCandidate);
     }
+    if method == SphereMethod::SurfaceDistance {
+        best = scan.footprint(best);
+    }
     Ok(Sphere {
         center_mm: joint.position_mm,
         radius_mm: best.1,
@@ -172,6 +177,77 @@ impl Scan<'_> {
             }
             step += 1;
         }
+    }
+}
+
+impl Scan<'_> {
+    /// Bounds the sphere by every pixel of its image footprint, not only the scan lines:
+    /// the radius becomes at most the 3-D distance from the centre to the nearest visible
+    /// surface point (any of the user's pixels, back-projected) and the sideways distance,
+    /// at the joint's depth, to the nearest pixel outside the silhouette. The footprint is
+    /// the sphere's projection seen from its near side (depth `z − r`), so no pixel the
+    /// sphere covers is skipped; it shrinks as the radius does. The bound reported is the
+    /// direction of the point that bounded it (`Depth` when it lies mostly in front).
+    /// O(footprint) with no allocation.
+    fn footprint(&self, (mut bound, mut radius): (RadiusBound, f32)) -> (RadiusBound, f32) {
+        let k = self.intrinsics;
+        let (wi, hi) = (
+            self.depth.image_width() as isize,
+            self.depth.image_height() as isize,
+        );
+        let [jx, jy, jz] = self.joint_mm;
+        // Half a pixel at the joint's depth: an outside pixel's edge lies that much nearer.
+        let half_px_mm = 0.5 * jz / k.fx.max(k.fy);
+        let near_mm = (jz - radius).max(jz * 0.25);
+        let reach_u = (radius * k.fx / near_mm).ceil() as isize + 1;
+        let reach_v = (radius * k.fy / near_mm).ceil() as isize + 1;
+        let (u0, u1) = ((self.u - reach_u).max(0), (self.u + reach_u).min(wi - 1));
+        let (v0, v1) = ((self.v - reach_v).max(0), (self.v + reach_v).min(hi - 1));
+        for pv in v0..=v1 {
+            for pu in u0..=u1 {
+                // The pixel's ray at the joint's depth, relative to the centre.
+                let su = (pu as f32 - self.uf) * jz / k.fx;
+                let sv = (pv as f32 - self.vf) * jz / k.fy;
+                let d = self.depth.depth_mm_at(pu, pv);
+                let (candidate, du, dv, dz) = if d > 0.0 {
+                    let [x, y, z] = k.point_in_camera(pu as f32, pv as f32, d);
+                    let (dx, dy, dz) = (x - jx, y - jy, z - jz);
+                    ((dx * dx + dy * dy + dz * dz).sqrt(), dx, dy, dz)
+                } else {
+                    (
+                        ((su * su + sv * sv).sqrt() - half_px_mm).max(0.0),
+                        su,
+                        sv,
+                        0.0,
+                    )
+                };
+                if candidate < radius {
+                    radius = candidate;
+                    bound = direction_of(du, dv, dz);
+                }
+            }
+        }
+        (bound, radius)
+    }
+}
+
+/// The [`RadiusBound`] whose direction is nearest an offset `(du, dv, dz)` from the centre.
+fn direction_of(du: f32, dv: f32, dz: f32) -> RadiusBound {
+    let sideways = (du * du + dv * dv).sqrt();
+    if dz.abs() > sideways {
+        return RadiusBound::Depth;
+    }
+    // Octant of the image-plane direction, 0 = +u, counter-clockwise in (u, v).
+    let octant = ((dv.atan2(du) / std::f32::consts::FRAC_PI_4).round() as i32).rem_euclid(8);
+    match octant {
+        0 => RadiusBound::PlusU,
+        1 => RadiusBound::PlusUPlusV,
+        2 => RadiusBound::PlusV,
+        3 => RadiusBound::MinusUPlusV,
+        4 => RadiusBound::MinusU,
+        5 => RadiusBound::MinusUMinusV,
+        6 => RadiusBound::MinusV,
+        _ => RadiusBound::PlusUMinusV,
     }
 }
 
@@ -298,6 +374,65 @@ mod tests {
             fit_sphere_paper(&depth, &k, &behind_camera),
             Err(NoSphereReason::JointOffImage)
         );
+    }
+
+    #[test]
+    fn surface_points_off_the_scan_lines_bound_the_sphere() {
+        // A box at 1000 mm, the joint 200 mm behind it; one pixel 6 px right and 3 px
+        // down (on no axis or diagonal) lies 100 mm deeper, nearer the joint.
+        let mut frame = TestFrame::new(41, 41);
+        frame.rect(3, 37, 3, 37, 1000);
+        frame.depth[23 * 41 + 26] = 1100;
+        let depth = frame.unfiltered();
+        let k = CameraIntrinsics {
+            width: 41,
+            height: 41,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 20.0,
+            cy: 20.0,
+        };
+        let joint = joint_at(&k, 20.0, 20.0, 1200.0);
+        // The scan lines alone (the paper's) see only the 200 mm of r_z.
+        let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
+        assert!((paper.radius_mm - 200.0).abs() < 1e-3, "{paper:?}");
+        // The footprint finds the point (66, 33, −100) mm from the centre.
+        let expected = (66.0f32 * 66.0 + 33.0 * 33.0 + 100.0 * 100.0).sqrt();
+        let s = fit_sphere(&depth, &k, &joint, SphereMethod::SurfaceDistance).unwrap();
+        assert!((s.radius_mm - expected).abs() < 1e-2, "{s:?} {expected}");
+        assert_eq!(s.bound, RadiusBound::Depth);
+    }
+
+    #[test]
+    fn a_notch_in_the_silhouette_off_the_scan_lines_bounds_the_sphere() {
+        // A box with a notch cut from its right edge, 5..=7 px below the joint's row and
+        // reaching 4 px right of it: the +u+v diagonal meets it only farther out.
+        let mut frame = TestFrame::new(41, 41);
+        frame.rect(5, 35, 5, 35, 1000);
+        for v in 25..=27 {
+            for u in 24..=35 {
+                frame.depth[v * 41 + u] = 0;
+                frame.labels[v * 41 + u] = 0;
+            }
+        }
+        let depth = frame.unfiltered();
+        let k = CameraIntrinsics {
+            width: 41,
+            height: 41,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 20.0,
+            cy: 20.0,
+        };
+        let joint = joint_at(&k, 20.0, 20.0, 1200.0);
+        let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
+        // The nearest notch pixel is (24, 25): 4 px right, 5 px down; its edge half a
+        // pixel nearer, at the joint's depth (12 mm a pixel).
+        let expected = ((4.0f32 * 4.0 + 5.0 * 5.0).sqrt() - 0.5) * 12.0;
+        let s = fit_sphere(&depth, &k, &joint, SphereMethod::SurfaceDistance).unwrap();
+        assert!(paper.radius_mm > expected + 10.0, "{paper:?}");
+        assert!((s.radius_mm - expected).abs() < 1e-2, "{s:?} {expected}");
+        assert_eq!(s.bound, RadiusBound::PlusUPlusV);
     }
 
     #[test]
