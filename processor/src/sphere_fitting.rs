@@ -120,6 +120,7 @@ pub fn fit_sphere(
     }
     if method == SphereMethod::SurfaceDistance {
         best = scan.footprint(best);
+        best = scan.back(best);
     }
     Ok(Sphere {
         center_mm: joint.position_mm,
@@ -225,6 +226,95 @@ impl Scan<'_> {
                     radius = candidate;
                     bound = direction_of(du, dv, dz);
                 }
+            }
+        }
+        (bound, radius)
+    }
+}
+
+/// Points of the back's half-ellipse tried for the nearest back surface point.
+const BACK_SAMPLES: usize = 33;
+
+/// The part of the cross-section's half-width whose front depth the back is fitted to
+/// (nearer the silhouette edge, the depth is the edge's bleed and its steep slope).
+const BACK_FIT_SPAN: f32 = 0.8;
+
+impl Scan<'_> {
+    /// Bounds the sphere by the surface the sensor does not see: the body's cross-section
+    /// through the joint's image row is taken as an ellipse whose width is the
+    /// silhouette's and whose front is the visible depth profile of that row; its depth
+    /// semi-axis and centre are fitted to that profile by least squares
+    /// (z = z_c − b·√(1 − t²), t the offset across the row over the half-width), and the
+    /// radius becomes at most the distance from the centre to the fitted back half. A
+    /// tracker's joint reported deeper than it is would otherwise get a sphere through
+    /// the back (r_z grows, the unseen back comes nearer). Leaves the sphere as it is when
+    /// the row reaches the image border or the fit is not credible (fewer than five
+    /// points, a depth semi-axis not within (0, 2 × half-width]). O(row width).
+    fn back(&self, (bound, radius): (RadiusBound, f32)) -> (RadiusBound, f32) {
+        let k = self.intrinsics;
+        let wi = self.depth.image_width() as isize;
+        // The row is the joint's own (its pixel's), so the back is at the joint's height.
+        let [jx, _, jz] = self.joint_mm;
+        let edge = |du: isize| -> Option<isize> {
+            let mut pu = self.u;
+            loop {
+                let next = pu + du;
+                if next < 0 || next >= wi {
+                    return None;
+                }
+                if self.depth.depth_mm_at(next, self.v) <= 0.0 {
+                    return Some(pu);
+                }
+                pu = next;
+            }
+        };
+        let (Some(left), Some(right)) = (edge(-1), edge(1)) else {
+            return (bound, radius);
+        };
+        let v = self.v as f32;
+        let x_of = |pu: isize, side: f32| {
+            let d = self.depth.depth_mm_at(pu, self.v);
+            k.point_in_camera(pu as f32 + 0.5 * side, v, d)[0]
+        };
+        let (x_left, x_right) = (x_of(left, -1.0), x_of(right, 1.0));
+        let (xc, a) = (0.5 * (x_left + x_right), 0.5 * (x_right - x_left));
+        if !(a > 0.0) {
+            return (bound, radius);
+        }
+        // Least squares for (z_c, b) in z = z_c − b·s, s = √(1 − t²).
+        let (mut n, mut sum_s, mut sum_ss, mut sum_z, mut sum_sz) = (0.0f32, 0.0, 0.0, 0.0, 0.0);
+        for pu in left..=right {
+            let d = self.depth.depth_mm_at(pu, self.v);
+            let [x, _, z] = k.point_in_camera(pu as f32, v, d);
+            let t = (x - xc) / a;
+            if t.abs() > BACK_FIT_SPAN {
+                continue;
+            }
+            let s = (1.0 - t * t).sqrt();
+            n += 1.0;
+            sum_s += s;
+            sum_ss += s * s;
+            sum_z += z;
+            sum_sz += s * z;
+        }
+        let det = n * sum_ss - sum_s * sum_s;
+        if n < 5.0 || !(det.abs() > f32::EPSILON * n * sum_ss) {
+            return (bound, radius);
+        }
+        // Normal equations of [1, −s]·(z_c, b) = z.
+        let zc = (sum_ss * sum_z - sum_s * sum_sz) / det;
+        let b = (sum_s * sum_z - n * sum_sz) / det;
+        if !(b > 0.0 && b <= 2.0 * a && zc.is_finite()) {
+            return (bound, radius);
+        }
+        let (mut bound, mut radius) = (bound, radius);
+        for i in 0..BACK_SAMPLES {
+            let theta = std::f32::consts::PI * i as f32 / (BACK_SAMPLES - 1) as f32;
+            let (dx, dz) = (xc + a * theta.cos() - jx, zc + b * theta.sin() - jz);
+            let distance = (dx * dx + dz * dz).sqrt();
+            if distance < radius {
+                radius = distance;
+                bound = direction_of(dx, 0.0, dz);
             }
         }
         (bound, radius)
@@ -433,6 +523,54 @@ mod tests {
         assert!(paper.radius_mm > expected + 10.0, "{paper:?}");
         assert!((s.radius_mm - expected).abs() < 1e-2, "{s:?} {expected}");
         assert_eq!(s.bound, RadiusBound::PlusUPlusV);
+    }
+
+    #[test]
+    fn a_joint_reported_behind_the_middle_gets_a_sphere_inside_the_unseen_back() {
+        // A vertical elliptic cylinder seen from the front, ray-cast: semi-axes 200 mm
+        // across and 100 mm deep, centre 1100 mm deep, so its back is at 1200 mm. The
+        // joint is reported 50 mm behind the centre: r_z is 150 mm, the back 50 mm away.
+        let (w, h) = (61usize, 41usize);
+        let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
+        let mut frame = TestFrame::new(w, h);
+        for v in 5..=35 {
+            for u in 0..w {
+                // The ray x = m·z against (x / a)² + ((z − z_c) / b)² = 1, nearer root.
+                let m = (u as f64 - 30.0) / 100.0;
+                let (qa, qb, qc) = (
+                    m * m / (a * a) + 1.0 / (b * b),
+                    -2.0 * zc / (b * b),
+                    zc * zc / (b * b) - 1.0,
+                );
+                let disc = qb * qb - 4.0 * qa * qc;
+                if disc < 0.0 {
+                    continue;
+                }
+                let z = (-qb - disc.sqrt()) / (2.0 * qa);
+                frame.depth[v * w + u] = z.round() as u16;
+                frame.labels[v * w + u] = 1;
+            }
+        }
+        let depth = frame.unfiltered();
+        let k = CameraIntrinsics {
+            width: w as u32,
+            height: h as u32,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 30.0,
+            cy: 20.0,
+        };
+        let joint = joint_at(&k, 30.0, 20.0, 1150.0);
+        let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
+        assert!((paper.radius_mm - 150.0).abs() < 1.0, "{paper:?}");
+        let s = fit_sphere(&depth, &k, &joint, SphereMethod::SurfaceDistance).unwrap();
+        // The fitted back is an ellipse through projected pixels, not the exact one.
+        assert!((s.radius_mm - 50.0).abs() < 6.0, "{s:?}");
+        assert_eq!(s.bound, RadiusBound::Depth);
+        // A joint at the centre keeps the front as its bound: the back is as far.
+        let centred = joint_at(&k, 30.0, 20.0, 1100.0);
+        let s = fit_sphere(&depth, &k, &centred, SphereMethod::SurfaceDistance).unwrap();
+        assert!((s.radius_mm - 100.0).abs() < 6.0, "{s:?}");
     }
 
     #[test]
