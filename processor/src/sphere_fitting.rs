@@ -278,7 +278,7 @@ impl Scan<'_> {
         };
         let (x_left, x_right) = (x_of(left, -1.0), x_of(right, 1.0));
         let (xc, a) = (0.5 * (x_left + x_right), 0.5 * (x_right - x_left));
-        if !(a > 0.0) {
+        if a.is_nan() || a <= 0.0 {
             return (bound, radius);
         }
         // Least squares for (z_c, b) in z = z_c − b·s, s = √(1 − t²).
@@ -298,7 +298,7 @@ impl Scan<'_> {
             sum_sz += s * z;
         }
         let det = n * sum_ss - sum_s * sum_s;
-        if n < 5.0 || !(det.abs() > f32::EPSILON * n * sum_ss) {
+        if n < 5.0 || det.is_nan() || det.abs() <= f32::EPSILON * n * sum_ss {
             return (bound, radius);
         }
         // Normal equations of [1, −s]·(z_c, b) = z.
