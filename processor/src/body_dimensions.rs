@@ -1065,6 +1065,10 @@ pub fn measure_body(
                 .mean_joint(&[Joint::LeftHip, Joint::RightHip])
                 .map(|hips| floor.height_mm(hips));
         }
+        // No floor plane (none in view, or every candidate refused by `floor`): the
+        // level-camera floor, the background just below the feet; where that is not in
+        // view either, no direct height or hip height, and eq. 7 combines only the
+        // proportion terms of eq. 6 (head height, arms), which need no floor.
         _ => {
             m[Measure::HeightDirect.index()] = ex.and_then(|ex| Ok(ex.top_y_mm? - ex.floor_y_mm?));
             m[Measure::HipHeight.index()] = ex.and_then(|ex| {

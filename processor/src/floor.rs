@@ -33,6 +33,11 @@ pub const INLIER_FLOOR_MM: f32 = 10.0;
 /// A tracked foot or knee may lie this far below the plane (its own error) before the
 /// plane is refused as lying above the legs (a table top).
 const LEG_BELOW_PLANE_MM: f32 = 60.0;
+/// A tracked ankle (the foot joint of contract 1) lies at most this far above a floor
+/// the user stands on: the ankle joint is 60–90 mm above the sole, plus the joint's own
+/// error ([`LEG_BELOW_PLANE_MM`]). A plane farther below the feet (a level camera that
+/// sees no floor fits one to far background) is refused.
+const ANKLE_ABOVE_PLANE_MM: f32 = 90.0 + LEG_BELOW_PLANE_MM;
 /// Background points sampled per frame, at most (a regular grid).
 const MAX_POINTS: usize = 4096;
 /// RANSAC hypotheses per search.
@@ -320,21 +325,27 @@ impl FloorEstimator {
     }
 
     /// True when `plane` can be the floor: near-level for the camera, below it, below
-    /// the tracked legs.
+    /// the tracked legs, and no farther below the tracked ankles than an ankle stands.
     fn acceptable(&self, plane: &Plane, joints: &[JointSample; JOINT_COUNT]) -> bool {
         if plane.n[1] < MAX_TILT_DEG.to_radians().cos() || plane.d < MIN_CAMERA_HEIGHT_MM {
             return false;
         }
-        [
-            Joint::LeftFoot,
-            Joint::RightFoot,
-            Joint::LeftKnee,
-            Joint::RightKnee,
-        ]
-        .iter()
-        .map(|j| &joints[j.index()])
-        .filter(|j| j.is_tracked())
-        .all(|j| plane.height(j.position_mm) > -LEG_BELOW_PLANE_MM)
+        let feet_on_it = [Joint::LeftFoot, Joint::RightFoot]
+            .iter()
+            .map(|j| &joints[j.index()])
+            .filter(|j| j.is_tracked())
+            .all(|j| plane.height(j.position_mm) <= ANKLE_ABOVE_PLANE_MM);
+        feet_on_it
+            && [
+                Joint::LeftFoot,
+                Joint::RightFoot,
+                Joint::LeftKnee,
+                Joint::RightKnee,
+            ]
+            .iter()
+            .map(|j| &joints[j.index()])
+            .filter(|j| j.is_tracked())
+            .all(|j| plane.height(j.position_mm) > -LEG_BELOW_PLANE_MM)
     }
 
     /// Sums of this frame's inliers of `plane` (weighted by 1/σ² along the normal), and
@@ -641,6 +652,46 @@ mod tests {
             reported_up: None,
         };
         let (floor, _) = FloorEstimator::new().update(&input).unwrap();
+        assert!((floor.camera_height_mm() - 1600.0).abs() < 5.0, "{floor:?}");
+    }
+
+    #[test]
+    fn a_plane_far_below_the_tracked_ankles_is_not_the_floor() {
+        // The only plane in view lies 1600 mm below the camera, but the shopper's ankles
+        // are tracked 1200 − 80 mm below it: they stand 400 mm above that plane, on no
+        // floor this frame sees.
+        let (k, depth) = room(1600.0, 20.0, 4000.0);
+        let (s, c) = 20f32.to_radians().sin_cos();
+        let labels = vec![0u8; depth.len()];
+        let feet_at = |below_camera_mm: f32| {
+            let mut joints = [JointSample::default(); JOINT_COUNT];
+            for j in [Joint::LeftFoot, Joint::RightFoot] {
+                let room = [0.0f32, -below_camera_mm, 2500.0];
+                joints[j.index()] = JointSample {
+                    position_mm: [
+                        room[0],
+                        c * room[1] + s * room[2],
+                        -s * room[1] + c * room[2],
+                    ],
+                    confidence: 1.0,
+                };
+            }
+            joints
+        };
+        let update = |joints: &[JointSample; JOINT_COUNT]| {
+            FloorEstimator::new().update(&FloorInput {
+                intrinsics: &k,
+                depth: &depth,
+                labels: &labels,
+                depth_unit_mm: 1.0,
+                joints,
+                reported: None,
+                reported_up: None,
+            })
+        };
+        assert_eq!(update(&feet_at(1200.0 - 80.0)), None);
+        // Ankles 80 mm above it: that plane is the floor.
+        let (floor, _) = update(&feet_at(1600.0 - 80.0)).unwrap();
         assert!((floor.camera_height_mm() - 1600.0).abs() < 5.0, "{floor:?}");
     }
 }
