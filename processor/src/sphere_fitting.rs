@@ -12,8 +12,10 @@
 //! in front of the surface, or has every scan discarded gets no sphere this frame, with
 //! the [`NoSphereReason`]. Each scan costs O(radius in pixels).
 //!
-//! [`SphereMethod::SurfaceDistance`] (default) also takes the 3-D distance to the visible
-//! surface points the scans cross and scans the four diagonals; [`SphereMethod::Paper`]
+//! [`SphereMethod::SurfaceDistance`] (default) also scans the four diagonals, then bounds
+//! the radius by every pixel of the sphere's image footprint: at most the 3-D distance
+//! to the nearest visible surface point (the user's pixels, back-projected) and the
+//! sideways distance to the nearest pixel outside the silhouette; [`SphereMethod::Paper`]
 //! is Alg. 2 as written.
 
 use fitroom_shared_types::{
@@ -30,8 +32,8 @@ use crate::depth_optimization::OptimizedDepth;
 pub enum SphereMethod {
     /// Alg. 2 as written: r_z and the silhouette edges along ±u, ±v at the joint's depth.
     Paper,
-    /// Also the 3-D distance from the joint to every visible surface point the scans
-    /// cross, and four diagonal scans: a joint off-centre in an elliptic cross-section
+    /// Also the 3-D distance from the joint to every visible surface point in the
+    /// sphere's image footprint, the nearest silhouette edge in it, and four diagonal scans: a joint off-centre in an elliptic cross-section
     /// (a hip) or inside a limb at 45° (a hand in A-pose) is nearer the surface than any
     /// axis edge, and the paper's sphere would reach outside the body.
     #[default]
@@ -116,6 +118,10 @@ pub fn fit_sphere(
     if !bounded {
         return Err(NoSphereReason::NoValidCandidate);
     }
+    if method == SphereMethod::SurfaceDistance {
+        best = scan.footprint(best);
+        best = scan.back(best);
+    }
     Ok(Sphere {
         center_mm: joint.position_mm,
         radius_mm: best.1,
@@ -172,6 +178,166 @@ impl Scan<'_> {
             }
             step += 1;
         }
+    }
+}
+
+impl Scan<'_> {
+    /// Bounds the sphere by every pixel of its image footprint, not only the scan lines:
+    /// the radius becomes at most the 3-D distance from the centre to the nearest visible
+    /// surface point (any of the user's pixels, back-projected) and the sideways distance,
+    /// at the joint's depth, to the nearest pixel outside the silhouette. The footprint is
+    /// the sphere's projection seen from its near side (depth `z − r`), so no pixel the
+    /// sphere covers is skipped; it shrinks as the radius does. The bound reported is the
+    /// direction of the point that bounded it (`Depth` when it lies mostly in front).
+    /// O(footprint) with no allocation.
+    fn footprint(&self, (mut bound, mut radius): (RadiusBound, f32)) -> (RadiusBound, f32) {
+        let k = self.intrinsics;
+        let (wi, hi) = (
+            self.depth.image_width() as isize,
+            self.depth.image_height() as isize,
+        );
+        let [jx, jy, jz] = self.joint_mm;
+        // Half a pixel at the joint's depth: an outside pixel's edge lies that much nearer.
+        let half_px_mm = 0.5 * jz / k.fx.max(k.fy);
+        let near_mm = (jz - radius).max(jz * 0.25);
+        let reach_u = (radius * k.fx / near_mm).ceil() as isize + 1;
+        let reach_v = (radius * k.fy / near_mm).ceil() as isize + 1;
+        let (u0, u1) = ((self.u - reach_u).max(0), (self.u + reach_u).min(wi - 1));
+        let (v0, v1) = ((self.v - reach_v).max(0), (self.v + reach_v).min(hi - 1));
+        for pv in v0..=v1 {
+            for pu in u0..=u1 {
+                // The pixel's ray at the joint's depth, relative to the centre.
+                let su = (pu as f32 - self.uf) * jz / k.fx;
+                let sv = (pv as f32 - self.vf) * jz / k.fy;
+                let d = self.depth.depth_mm_at(pu, pv);
+                let (candidate, du, dv, dz) = if d > 0.0 {
+                    let [x, y, z] = k.point_in_camera(pu as f32, pv as f32, d);
+                    let (dx, dy, dz) = (x - jx, y - jy, z - jz);
+                    ((dx * dx + dy * dy + dz * dz).sqrt(), dx, dy, dz)
+                } else {
+                    (
+                        ((su * su + sv * sv).sqrt() - half_px_mm).max(0.0),
+                        su,
+                        sv,
+                        0.0,
+                    )
+                };
+                if candidate < radius {
+                    radius = candidate;
+                    bound = direction_of(du, dv, dz);
+                }
+            }
+        }
+        (bound, radius)
+    }
+}
+
+/// Points of the back's half-ellipse tried for the nearest back surface point.
+const BACK_SAMPLES: usize = 33;
+
+/// The part of the cross-section's half-width whose front depth the back is fitted to
+/// (nearer the silhouette edge, the depth is the edge's bleed and its steep slope).
+const BACK_FIT_SPAN: f32 = 0.8;
+
+impl Scan<'_> {
+    /// Bounds the sphere by the surface the sensor does not see: the body's cross-section
+    /// through the joint's image row is taken as an ellipse whose width is the
+    /// silhouette's and whose front is the visible depth profile of that row; its depth
+    /// semi-axis and centre are fitted to that profile by least squares
+    /// (z = z_c − b·√(1 − t²), t the offset across the row over the half-width), and the
+    /// radius becomes at most the distance from the centre to the fitted back half. A
+    /// tracker's joint reported deeper than it is would otherwise get a sphere through
+    /// the back (r_z grows, the unseen back comes nearer). Leaves the sphere as it is when
+    /// the row reaches the image border or the fit is not credible (fewer than five
+    /// points, a depth semi-axis not within (0, 2 × half-width]). O(row width).
+    fn back(&self, (bound, radius): (RadiusBound, f32)) -> (RadiusBound, f32) {
+        let k = self.intrinsics;
+        let wi = self.depth.image_width() as isize;
+        // The row is the joint's own (its pixel's), so the back is at the joint's height.
+        let [jx, _, jz] = self.joint_mm;
+        let edge = |du: isize| -> Option<isize> {
+            let mut pu = self.u;
+            loop {
+                let next = pu + du;
+                if next < 0 || next >= wi {
+                    return None;
+                }
+                if self.depth.depth_mm_at(next, self.v) <= 0.0 {
+                    return Some(pu);
+                }
+                pu = next;
+            }
+        };
+        let (Some(left), Some(right)) = (edge(-1), edge(1)) else {
+            return (bound, radius);
+        };
+        let v = self.v as f32;
+        let x_of = |pu: isize, side: f32| {
+            let d = self.depth.depth_mm_at(pu, self.v);
+            k.point_in_camera(pu as f32 + 0.5 * side, v, d)[0]
+        };
+        let (x_left, x_right) = (x_of(left, -1.0), x_of(right, 1.0));
+        let (xc, a) = (0.5 * (x_left + x_right), 0.5 * (x_right - x_left));
+        if a.is_nan() || a <= 0.0 {
+            return (bound, radius);
+        }
+        // Least squares for (z_c, b) in z = z_c − b·s, s = √(1 − t²).
+        let (mut n, mut sum_s, mut sum_ss, mut sum_z, mut sum_sz) = (0.0f32, 0.0, 0.0, 0.0, 0.0);
+        for pu in left..=right {
+            let d = self.depth.depth_mm_at(pu, self.v);
+            let [x, _, z] = k.point_in_camera(pu as f32, v, d);
+            let t = (x - xc) / a;
+            if t.abs() > BACK_FIT_SPAN {
+                continue;
+            }
+            let s = (1.0 - t * t).sqrt();
+            n += 1.0;
+            sum_s += s;
+            sum_ss += s * s;
+            sum_z += z;
+            sum_sz += s * z;
+        }
+        let det = n * sum_ss - sum_s * sum_s;
+        if n < 5.0 || det.is_nan() || det.abs() <= f32::EPSILON * n * sum_ss {
+            return (bound, radius);
+        }
+        // Normal equations of [1, −s]·(z_c, b) = z.
+        let zc = (sum_ss * sum_z - sum_s * sum_sz) / det;
+        let b = (sum_s * sum_z - n * sum_sz) / det;
+        if !(b > 0.0 && b <= 2.0 * a && zc.is_finite()) {
+            return (bound, radius);
+        }
+        let (mut bound, mut radius) = (bound, radius);
+        for i in 0..BACK_SAMPLES {
+            let theta = std::f32::consts::PI * i as f32 / (BACK_SAMPLES - 1) as f32;
+            let (dx, dz) = (xc + a * theta.cos() - jx, zc + b * theta.sin() - jz);
+            let distance = (dx * dx + dz * dz).sqrt();
+            if distance < radius {
+                radius = distance;
+                bound = direction_of(dx, 0.0, dz);
+            }
+        }
+        (bound, radius)
+    }
+}
+
+/// The [`RadiusBound`] whose direction is nearest an offset `(du, dv, dz)` from the centre.
+fn direction_of(du: f32, dv: f32, dz: f32) -> RadiusBound {
+    let sideways = (du * du + dv * dv).sqrt();
+    if dz.abs() > sideways {
+        return RadiusBound::Depth;
+    }
+    // Octant of the image-plane direction, 0 = +u, counter-clockwise in (u, v).
+    let octant = ((dv.atan2(du) / std::f32::consts::FRAC_PI_4).round() as i32).rem_euclid(8);
+    match octant {
+        0 => RadiusBound::PlusU,
+        1 => RadiusBound::PlusUPlusV,
+        2 => RadiusBound::PlusV,
+        3 => RadiusBound::MinusUPlusV,
+        4 => RadiusBound::MinusU,
+        5 => RadiusBound::MinusUMinusV,
+        6 => RadiusBound::MinusV,
+        _ => RadiusBound::PlusUMinusV,
     }
 }
 
@@ -298,6 +464,113 @@ mod tests {
             fit_sphere_paper(&depth, &k, &behind_camera),
             Err(NoSphereReason::JointOffImage)
         );
+    }
+
+    #[test]
+    fn surface_points_off_the_scan_lines_bound_the_sphere() {
+        // A box at 1000 mm, the joint 200 mm behind it; one pixel 6 px right and 3 px
+        // down (on no axis or diagonal) lies 100 mm deeper, nearer the joint.
+        let mut frame = TestFrame::new(41, 41);
+        frame.rect(3, 37, 3, 37, 1000);
+        frame.depth[23 * 41 + 26] = 1100;
+        let depth = frame.unfiltered();
+        let k = CameraIntrinsics {
+            width: 41,
+            height: 41,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 20.0,
+            cy: 20.0,
+        };
+        let joint = joint_at(&k, 20.0, 20.0, 1200.0);
+        // The scan lines alone (the paper's) see only the 200 mm of r_z.
+        let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
+        assert!((paper.radius_mm - 200.0).abs() < 1e-3, "{paper:?}");
+        // The footprint finds the point (66, 33, −100) mm from the centre.
+        let expected = (66.0f32 * 66.0 + 33.0 * 33.0 + 100.0 * 100.0).sqrt();
+        let s = fit_sphere(&depth, &k, &joint, SphereMethod::SurfaceDistance).unwrap();
+        assert!((s.radius_mm - expected).abs() < 1e-2, "{s:?} {expected}");
+        assert_eq!(s.bound, RadiusBound::Depth);
+    }
+
+    #[test]
+    fn a_notch_in_the_silhouette_off_the_scan_lines_bounds_the_sphere() {
+        // A box with a notch cut from its right edge, 5..=7 px below the joint's row and
+        // reaching 4 px right of it: the +u+v diagonal meets it only farther out.
+        let mut frame = TestFrame::new(41, 41);
+        frame.rect(5, 35, 5, 35, 1000);
+        for v in 25..=27 {
+            for u in 24..=35 {
+                frame.depth[v * 41 + u] = 0;
+                frame.labels[v * 41 + u] = 0;
+            }
+        }
+        let depth = frame.unfiltered();
+        let k = CameraIntrinsics {
+            width: 41,
+            height: 41,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 20.0,
+            cy: 20.0,
+        };
+        let joint = joint_at(&k, 20.0, 20.0, 1200.0);
+        let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
+        // The nearest notch pixel is (24, 25): 4 px right, 5 px down; its edge half a
+        // pixel nearer, at the joint's depth (12 mm a pixel).
+        let expected = ((4.0f32 * 4.0 + 5.0 * 5.0).sqrt() - 0.5) * 12.0;
+        let s = fit_sphere(&depth, &k, &joint, SphereMethod::SurfaceDistance).unwrap();
+        assert!(paper.radius_mm > expected + 10.0, "{paper:?}");
+        assert!((s.radius_mm - expected).abs() < 1e-2, "{s:?} {expected}");
+        assert_eq!(s.bound, RadiusBound::PlusUPlusV);
+    }
+
+    #[test]
+    fn a_joint_reported_behind_the_middle_gets_a_sphere_inside_the_unseen_back() {
+        // A vertical elliptic cylinder seen from the front, ray-cast: semi-axes 200 mm
+        // across and 100 mm deep, centre 1100 mm deep, so its back is at 1200 mm. The
+        // joint is reported 50 mm behind the centre: r_z is 150 mm, the back 50 mm away.
+        let (w, h) = (61usize, 41usize);
+        let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
+        let mut frame = TestFrame::new(w, h);
+        for v in 5..=35 {
+            for u in 0..w {
+                // The ray x = m·z against (x / a)² + ((z − z_c) / b)² = 1, nearer root.
+                let m = (u as f64 - 30.0) / 100.0;
+                let (qa, qb, qc) = (
+                    m * m / (a * a) + 1.0 / (b * b),
+                    -2.0 * zc / (b * b),
+                    zc * zc / (b * b) - 1.0,
+                );
+                let disc = qb * qb - 4.0 * qa * qc;
+                if disc < 0.0 {
+                    continue;
+                }
+                let z = (-qb - disc.sqrt()) / (2.0 * qa);
+                frame.depth[v * w + u] = z.round() as u16;
+                frame.labels[v * w + u] = 1;
+            }
+        }
+        let depth = frame.unfiltered();
+        let k = CameraIntrinsics {
+            width: w as u32,
+            height: h as u32,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 30.0,
+            cy: 20.0,
+        };
+        let joint = joint_at(&k, 30.0, 20.0, 1150.0);
+        let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
+        assert!((paper.radius_mm - 150.0).abs() < 1.0, "{paper:?}");
+        let s = fit_sphere(&depth, &k, &joint, SphereMethod::SurfaceDistance).unwrap();
+        // The fitted back is an ellipse through projected pixels, not the exact one.
+        assert!((s.radius_mm - 50.0).abs() < 6.0, "{s:?}");
+        assert_eq!(s.bound, RadiusBound::Depth);
+        // A joint at the centre keeps the front as its bound: the back is as far.
+        let centred = joint_at(&k, 30.0, 20.0, 1100.0);
+        let s = fit_sphere(&depth, &k, &centred, SphereMethod::SurfaceDistance).unwrap();
+        assert!((s.radius_mm - 100.0).abs() < 6.0, "{s:?}");
     }
 
     #[test]
