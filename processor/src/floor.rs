@@ -612,6 +612,25 @@ mod tests {
         assert!((floor.camera_height_mm() - 1600.0).abs() < 3.0, "{floor:?}");
     }
 
+    /// Tracked feet `below_camera_mm` under a camera tilted `tilt_deg` down, 2.5 m ahead,
+    /// in camera coordinates; every other joint lost.
+    fn feet_at(below_camera_mm: f32, tilt_deg: f32) -> [JointSample; JOINT_COUNT] {
+        let (s, c) = tilt_deg.to_radians().sin_cos();
+        let room = [0.0f32, -below_camera_mm, 2500.0];
+        let mut joints = [JointSample::default(); JOINT_COUNT];
+        for j in [Joint::LeftFoot, Joint::RightFoot] {
+            joints[j.index()] = JointSample {
+                position_mm: [
+                    room[0],
+                    c * room[1] + s * room[2],
+                    -s * room[1] + c * room[2],
+                ],
+                confidence: 1.0,
+            };
+        }
+        joints
+    }
+
     #[test]
     fn a_table_top_above_the_feet_is_not_the_floor() {
         let (k, mut depth) = room(1600.0, 20.0, 4000.0);
@@ -629,19 +648,8 @@ mod tests {
             }
         }
         let labels = vec![0u8; depth.len()];
-        let mut joints = [JointSample::default(); JOINT_COUNT];
         // The shopper's feet on the real floor, 2.5 m ahead.
-        for j in [Joint::LeftFoot, Joint::RightFoot] {
-            let room = [0.0f32, 80.0 - 1600.0, 2500.0];
-            joints[j.index()] = JointSample {
-                position_mm: [
-                    room[0],
-                    c * room[1] + s * room[2],
-                    -s * room[1] + c * room[2],
-                ],
-                confidence: 1.0,
-            };
-        }
+        let joints = feet_at(1600.0 - 80.0, 20.0);
         let input = FloorInput {
             intrinsics: &k,
             depth: &depth,
@@ -661,23 +669,7 @@ mod tests {
         // are tracked 1200 − 80 mm below it: they stand 400 mm above that plane, on no
         // floor this frame sees.
         let (k, depth) = room(1600.0, 20.0, 4000.0);
-        let (s, c) = 20f32.to_radians().sin_cos();
         let labels = vec![0u8; depth.len()];
-        let feet_at = |below_camera_mm: f32| {
-            let mut joints = [JointSample::default(); JOINT_COUNT];
-            for j in [Joint::LeftFoot, Joint::RightFoot] {
-                let room = [0.0f32, -below_camera_mm, 2500.0];
-                joints[j.index()] = JointSample {
-                    position_mm: [
-                        room[0],
-                        c * room[1] + s * room[2],
-                        -s * room[1] + c * room[2],
-                    ],
-                    confidence: 1.0,
-                };
-            }
-            joints
-        };
         let update = |joints: &[JointSample; JOINT_COUNT]| {
             FloorEstimator::new().update(&FloorInput {
                 intrinsics: &k,
@@ -689,9 +681,9 @@ mod tests {
                 reported_up: None,
             })
         };
-        assert_eq!(update(&feet_at(1200.0 - 80.0)), None);
+        assert_eq!(update(&feet_at(1200.0 - 80.0, 20.0)), None);
         // Ankles 80 mm above it: that plane is the floor.
-        let (floor, _) = update(&feet_at(1600.0 - 80.0)).unwrap();
+        let (floor, _) = update(&feet_at(1600.0 - 80.0, 20.0)).unwrap();
         assert!((floor.camera_height_mm() - 1600.0).abs() < 5.0, "{floor:?}");
     }
 }

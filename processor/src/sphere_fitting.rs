@@ -466,6 +466,18 @@ mod tests {
         );
     }
 
+    /// A 41×41 camera, 100 px focal length, centred: 10 mm a pixel at 1 m.
+    fn camera_41() -> CameraIntrinsics {
+        CameraIntrinsics {
+            width: 41,
+            height: 41,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 20.0,
+            cy: 20.0,
+        }
+    }
+
     #[test]
     fn surface_points_off_the_scan_lines_bound_the_sphere() {
         // A box at 1000 mm, the joint 200 mm behind it; one pixel 6 px right and 3 px
@@ -474,14 +486,7 @@ mod tests {
         frame.rect(3, 37, 3, 37, 1000);
         frame.depth[23 * 41 + 26] = 1100;
         let depth = frame.unfiltered();
-        let k = CameraIntrinsics {
-            width: 41,
-            height: 41,
-            fx: 100.0,
-            fy: 100.0,
-            cx: 20.0,
-            cy: 20.0,
-        };
+        let k = camera_41();
         let joint = joint_at(&k, 20.0, 20.0, 1200.0);
         // The scan lines alone (the paper's) see only the 200 mm of r_z.
         let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
@@ -506,14 +511,7 @@ mod tests {
             }
         }
         let depth = frame.unfiltered();
-        let k = CameraIntrinsics {
-            width: 41,
-            height: 41,
-            fx: 100.0,
-            fy: 100.0,
-            cx: 20.0,
-            cy: 20.0,
-        };
+        let k = camera_41();
         let joint = joint_at(&k, 20.0, 20.0, 1200.0);
         let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
         // The nearest notch pixel is (24, 25): 4 px right, 5 px down; its edge half a
