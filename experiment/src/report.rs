@@ -246,6 +246,7 @@ impl Summary {
         let mut n = 0usize;
         let (mut abs, mut sq, mut cross, mut cross_mm, mut missing) = (0.0, 0.0, 0.0, 0.0, 0);
         let mut worst: f64 = 0.0;
+        let mut far_outside = 0;
         for (q, quantity) in self.quantities.iter().enumerate() {
             if quantity.kind() != Kind::SphereMm {
                 continue;
@@ -261,6 +262,7 @@ impl Summary {
             sq += s.rmse * s.rmse * k;
             cross += s.positive_rate * k;
             cross_mm += s.positive_mean * s.positive_rate * k;
+            far_outside += s.far_outside;
             if s.max > worst {
                 worst = s.max;
             }
@@ -275,6 +277,7 @@ impl Summary {
                 crossing_rate: cross / k,
                 crossing_mean_mm: if cross > 0.0 { cross_mm / cross } else { 0.0 },
                 worst_crossing_mm: worst.max(0.0),
+                far_outside,
             }
         })
     }
@@ -291,6 +294,8 @@ pub struct PooledSpheres {
     /// Mean excess of the crossing spheres, mm.
     pub crossing_mean_mm: f64,
     pub worst_crossing_mm: f64,
+    /// Spheres reaching more than [`crate::stats::FAR_OUTSIDE_MM`] outside.
+    pub far_outside: usize,
 }
 
 /// Half the smallest step between neighbouring sizes of one cut of one garment (the
@@ -462,6 +467,15 @@ fn mm(v: f64) -> String {
 fn mm_abs(v: f64) -> String {
     if v.is_finite() {
         format!("{v:.1}")
+    } else {
+        "–".to_owned()
+    }
+}
+
+/// A rate as a percentage with one decimal (small rates against a 1 % target).
+fn pct1(v: f64) -> String {
+    if v.is_finite() {
+        format!("{:.1} %", 100.0 * v)
     } else {
         "–".to_owned()
     }
@@ -796,11 +810,14 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             md,
             "- **Collision spheres** (baseline, all 15 joints pooled): radius MAE {} mm; {} of \
              the spheres reach outside the true body surface, by {} mm on average and {} mm at \
-             worst.",
+             worst; {} of {} by more than {} mm.",
             mm_abs(sp.mae),
-            pct(sp.crossing_rate),
+            pct1(sp.crossing_rate),
             mm_abs(sp.crossing_mean_mm),
-            mm_abs(sp.worst_crossing_mm)
+            mm_abs(sp.worst_crossing_mm),
+            sp.far_outside,
+            sp.n,
+            crate::stats::FAR_OUTSIDE_MM
         );
         if let Some(bi) = bi {
             let mut joints: Vec<(Joint, f64)> = Joint::ALL
@@ -1041,20 +1058,21 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
     );
     let _ = writeln!(
         md,
-        "| condition | radius MAE | RMSE | crossing | mean crossing | worst crossing | spheres | no sphere |"
+        "| condition | radius MAE | RMSE | crossing | mean crossing | worst crossing | beyond 10 mm | spheres | no sphere |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
     for info in &s.conditions {
         if let Some(p) = s.spheres_pooled(info.name) {
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 info.name,
                 mm_abs(p.mae),
                 mm_abs(p.rmse),
-                pct(p.crossing_rate),
+                pct1(p.crossing_rate),
                 mm_abs(p.crossing_mean_mm),
                 mm_abs(p.worst_crossing_mm),
+                p.far_outside,
                 p.n,
                 p.missing
             );

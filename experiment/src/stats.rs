@@ -25,7 +25,14 @@ pub struct ErrorStats {
     pub positive_rate: f64,
     /// Mean of the positive errors (how far a crossing sphere reaches out), 0 if none.
     pub positive_mean: f64,
+    /// Errors above [`FAR_OUTSIDE_MM`] (for a sphere: it reaches that far outside the
+    /// body; issue 10 allows none).
+    pub far_outside: usize,
 }
+
+/// How far outside the true surface a sphere may reach before it counts in
+/// [`ErrorStats::far_outside`], mm.
+pub const FAR_OUTSIDE_MM: f64 = 10.0;
 
 impl ErrorStats {
     /// Statistics of `errors` (non-finite values are ignored and counted as missing).
@@ -47,6 +54,7 @@ impl ErrorStats {
                 max: f64::NAN,
                 positive_rate: f64::NAN,
                 positive_mean: f64::NAN,
+                far_outside: 0,
             };
         }
         let count = n as f64;
@@ -82,6 +90,7 @@ impl ErrorStats {
             max,
             positive_rate,
             positive_mean,
+            far_outside: finite.iter().filter(|&&e| e > FAR_OUTSIDE_MM).count(),
         }
     }
 
@@ -136,6 +145,8 @@ mod tests {
         assert_eq!(s.p95_abs, 6.0);
         assert_eq!(s.positive_rate, 0.5);
         assert_eq!(s.positive_mean, 2.0);
+        assert_eq!(s.far_outside, 0);
+        assert_eq!(ErrorStats::of(&[10.0, 10.5, -30.0, 12.0], 0).far_outside, 2);
         assert!((s.coverage() - 0.8).abs() < 1e-12);
         // sd² = rmse² − bias²
         assert!((s.sd * s.sd - (s.rmse * s.rmse - 1.0)).abs() < 1e-9);
