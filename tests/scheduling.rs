@@ -86,8 +86,11 @@ fn the_kiosk_processes_run_with_the_requested_policy_affinity_and_locked_memory(
     let stderr = tmp.path().join("stderr.log");
     let _log = ShowOnFailure(stderr.clone());
     let output = tmp.path().join("parameters.jsonl");
-    let mut launcher =
-        Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &stderr);
+    let mut launcher = Launcher::start_with_stderr(
+        &scheduled_run_args(&config, &output),
+        Stdio::null(),
+        &stderr,
+    );
     let pids = running(&isolation, &stderr, 3);
     let text = std::fs::read_to_string(&stderr).unwrap();
     if !is_root() {
@@ -150,8 +153,11 @@ fn a_refused_option_is_one_notice_per_process_and_the_kiosk_runs_on() {
     let stderr = tmp.path().join("stderr.log");
     let _log = ShowOnFailure(stderr.clone());
     let output = tmp.path().join("parameters.jsonl");
-    let mut launcher =
-        Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &stderr);
+    let mut launcher = Launcher::start_with_stderr(
+        &scheduled_run_args(&config, &output),
+        Stdio::null(),
+        &stderr,
+    );
     let pids = running(&isolation, &stderr, 1);
     eventually("a first window", Duration::from_secs(20), || {
         !read_lines(&output).is_empty()
@@ -191,7 +197,7 @@ fn an_invalid_value_is_an_error_naming_the_field_before_any_process_runs() {
             "scheduling.nice = -30",
         ),
     ] {
-        let mut args = run_args(&config, &output);
+        let mut args = scheduled_run_args(&config, &output);
         args.extend(extra.iter().map(|a| (*a).to_owned()));
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_fitroom"))
             .args(&args)

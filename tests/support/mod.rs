@@ -358,6 +358,18 @@ impl Drop for ShowOnFailure {
 
 /// `fitroom run --config CONFIG --output OUTPUT`.
 pub fn run_args(config: &Path, output: &Path) -> Vec<String> {
+    let mut args = scheduled_run_args(config, output);
+    // Real-time scheduling is `fitroom run`'s default, but every test here runs its
+    // kiosks beside other tests' kiosks on the same cores: with it on, the storm test of
+    // kiosk_faults.rs failed 2 of 5 fresh-clone runs (a processor that never finished
+    // opening `frames`, the producer's open ending in HangsInCreation), 0 of 11 with it
+    // off. tests/scheduling.rs tests the scheduling itself.
+    args.extend(["--scheduling".to_owned(), "off".to_owned()]);
+    args
+}
+
+/// `fitroom run` with the configuration's `[scheduling]` (on by default).
+pub fn scheduled_run_args(config: &Path, output: &Path) -> Vec<String> {
     vec![
         "run".to_owned(),
         "--config".to_owned(),
