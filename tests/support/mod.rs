@@ -5,7 +5,6 @@
 
 #![allow(dead_code, clippy::unwrap_used)]
 
-use std::io::BufRead;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -278,14 +277,17 @@ pub fn eventually(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
 }
 
 pub fn read_lines(path: &Path) -> Vec<SimulationParametersJson> {
-    let Ok(file) = std::fs::File::open(path) else {
+    let Ok(text) = std::fs::read_to_string(path) else {
         return Vec::new();
     };
-    std::io::BufReader::new(file)
+    // Only complete lines: the consumer may be appending the next one while this reads
+    // (a reader of a regular file can see part of a write), and the piece after the last
+    // newline is that line's beginning.
+    let complete = text.rfind('\n').map_or("", |end| &text[..end]);
+    complete
         .lines()
-        .map_while(Result::ok)
         .filter(|l| !l.trim().is_empty())
-        .map(|l| serde_json::from_str(&l).unwrap())
+        .map(|l| serde_json::from_str(l).unwrap())
         .collect()
 }
 
