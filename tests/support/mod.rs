@@ -365,7 +365,8 @@ pub fn run_args(config: &Path, output: &Path) -> Vec<String> {
     // kiosks beside other tests' kiosks on the same cores: with it on, the storm test of
     // kiosk_faults.rs failed 2 of 5 fresh-clone runs (a processor that never finished
     // opening `frames`, the producer's open ending in HangsInCreation), 0 of 11 with it
-    // off. tests/scheduling.rs tests the scheduling itself.
+    // off (later runs with it on passed 16 of 16: rare, and the link is not shown).
+    // tests/scheduling.rs tests the scheduling itself.
     args.extend(["--scheduling".to_owned(), "off".to_owned()]);
     args
 }
