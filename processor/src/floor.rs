@@ -506,19 +506,29 @@ mod tests {
         (k, depth)
     }
 
+    /// What the estimator gets from a frame of `depth` (mm) with no reported floor.
+    fn in_view<'a>(
+        k: &'a CameraIntrinsics,
+        depth: &'a [u16],
+        labels: &'a [u8],
+        joints: &'a [JointSample; JOINT_COUNT],
+    ) -> FloorInput<'a> {
+        FloorInput {
+            intrinsics: k,
+            depth,
+            labels,
+            depth_unit_mm: 1.0,
+            joints,
+            reported: None,
+            reported_up: None,
+        }
+    }
+
     fn estimate(depth: &[u16], k: &CameraIntrinsics) -> FloorPlane {
         let labels = vec![0u8; depth.len()];
         let joints = [JointSample::default(); JOINT_COUNT];
         let mut e = FloorEstimator::new();
-        let input = FloorInput {
-            intrinsics: k,
-            depth,
-            labels: &labels,
-            depth_unit_mm: 1.0,
-            joints: &joints,
-            reported: None,
-            reported_up: None,
-        };
+        let input = in_view(k, depth, &labels, &joints);
         let (floor, source) = e.update(&input).unwrap();
         assert_eq!(source, FloorSource::Estimated);
         let (floor2, _) = e.update(&input).unwrap();
@@ -574,15 +584,7 @@ mod tests {
         let (k, depth) = room(1900.0, 0.0, 3000.0);
         let labels = vec![0u8; depth.len()];
         let joints = [JointSample::default(); JOINT_COUNT];
-        let mut input = FloorInput {
-            intrinsics: &k,
-            depth: &depth,
-            labels: &labels,
-            depth_unit_mm: 1.0,
-            joints: &joints,
-            reported: None,
-            reported_up: None,
-        };
+        let mut input = in_view(&k, &depth, &labels, &joints);
         let mut e = FloorEstimator::new();
         assert_eq!(e.update(&input), None);
         let given = FloorPlane::new([0.0, -1900.0, 0.0], [0.0, 1.0, 0.0]).unwrap();
@@ -597,13 +599,8 @@ mod tests {
         let joints = [JointSample::default(); JOINT_COUNT];
         let (s, c) = 15f32.to_radians().sin_cos();
         let input = FloorInput {
-            intrinsics: &k,
-            depth: &depth,
-            labels: &labels,
-            depth_unit_mm: 1.0,
-            joints: &joints,
-            reported: None,
             reported_up: Some([0.0, c, -s]),
+            ..in_view(&k, &depth, &labels, &joints)
         };
         let mut e = FloorEstimator::new();
         let (floor, source) = e.update(&input).unwrap();
@@ -650,15 +647,7 @@ mod tests {
         let labels = vec![0u8; depth.len()];
         // The shopper's feet on the real floor, 2.5 m ahead.
         let joints = feet_at(1600.0 - 80.0, 20.0);
-        let input = FloorInput {
-            intrinsics: &k,
-            depth: &depth,
-            labels: &labels,
-            depth_unit_mm: 1.0,
-            joints: &joints,
-            reported: None,
-            reported_up: None,
-        };
+        let input = in_view(&k, &depth, &labels, &joints);
         let (floor, _) = FloorEstimator::new().update(&input).unwrap();
         assert!((floor.camera_height_mm() - 1600.0).abs() < 5.0, "{floor:?}");
     }
@@ -671,15 +660,7 @@ mod tests {
         let (k, depth) = room(1600.0, 20.0, 4000.0);
         let labels = vec![0u8; depth.len()];
         let update = |joints: &[JointSample; JOINT_COUNT]| {
-            FloorEstimator::new().update(&FloorInput {
-                intrinsics: &k,
-                depth: &depth,
-                labels: &labels,
-                depth_unit_mm: 1.0,
-                joints,
-                reported: None,
-                reported_up: None,
-            })
+            FloorEstimator::new().update(&in_view(&k, &depth, &labels, joints))
         };
         assert_eq!(update(&feet_at(1200.0 - 80.0, 20.0)), None);
         // Ankles 80 mm above it: that plane is the floor.
