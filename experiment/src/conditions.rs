@@ -15,7 +15,7 @@
 use fitroom_consumer::Averaging;
 use fitroom_processor::proportions::{ANSUR2_FITTED, PAPER_CANON};
 use fitroom_processor::{
-    Combine, DirectDepth, FilterMode, FloorMethod, ProcessorConfig, SphereMethod,
+    Combine, DirectDepth, FilterMode, FloorMethod, ProcessorConfig, SphereMethod, TermUse,
 };
 use fitroom_shared_types::SensorPreset;
 use fitroom_world::anthropometry::Sex;
@@ -201,6 +201,8 @@ impl ProcessorSetting {
             config.body.shoulder_joint_to_acromion_mm = 0.0;
             config.body.hand_joint_past_wrist = 0.0;
             config.body.elbow_back_of_joint = false;
+            // Eq. 7 as the paper writes it: every term joins the width.
+            config.body.shoulder_head_width_term = TermUse::Combine;
         }
         config
     }

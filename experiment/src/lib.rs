@@ -293,6 +293,7 @@ fn combination_fit(records: &[Record], conditions: &[Condition]) -> String {
         rms(Quantity::Body(Measure::ShoulderWidthDirect)),
         rms(Quantity::ShoulderWidthFrom(Measure::HeadWidth)),
     ];
+    let head_width_term = head_width_term_fit(records, baseline, shoulder);
     let list = |v: &[f64]| {
         v.iter()
             .map(|x| format!("{x:.1}"))
@@ -306,10 +307,54 @@ fn combination_fit(records: &[Record], conditions: &[Condition]) -> String {
          shoulder: direct, head width.\n\
          [processor.body]\n\
          height-term-sigma-mm = [{}]\n\
-         shoulder-term-sigma-mm = [{}]\n",
+         shoulder-term-sigma-mm = [{}]\n\
+         {head_width_term}",
         list(&height),
         list(&shoulder)
     )
+}
+
+/// The `shoulder-head-width-term` line of `combination-fit.toml`, with its evidence:
+/// `"combine"` when adding the head-width term to the direct shoulder width at the
+/// fitted weights (`sigma`: direct, head width) lowers the MAE for women and for men
+/// alike, `"fallback"` (the term only where the direct measure is missing) otherwise.
+/// Per person, on the window's averaged terms.
+fn head_width_term_fit(records: &[Record], baseline: usize, sigma: [f64; 2]) -> String {
+    use fitroom_shared_types::Measure;
+    let [wd, wh] = sigma.map(|s| 1.0 / (s * s));
+    let mut lines = Vec::new();
+    let mut combine = true;
+    for sex in [Sex::Female, Sex::Male] {
+        let (mut direct, mut both, mut n) = (0.0, 0.0, 0usize);
+        for r in records.iter().filter(|r| {
+            r.condition == baseline
+                && r.subject.sex == sex
+                && r.quantity == Quantity::Body(Measure::ShoulderWidthDirect)
+        }) {
+            let head = records.iter().find(|h| {
+                h.condition == baseline
+                    && h.subject == r.subject
+                    && h.quantity == Quantity::ShoulderWidthFrom(Measure::HeadWidth)
+            });
+            let (Some(d), Some(t), Some(h)) = (r.estimate, r.truth, head.and_then(|h| h.estimate))
+            else {
+                continue;
+            };
+            direct += (d - t).abs();
+            both += ((wd * d + wh * h) / (wd + wh) - t).abs();
+            n += 1;
+        }
+        if n == 0 {
+            continue;
+        }
+        let (direct, both) = (direct / n as f64, both / n as f64);
+        combine &= both < direct;
+        lines.push(format!(
+            "# {sex:?}: shoulder width MAE {direct:.1} mm direct alone, {both:.1} mm with the head-width term ({n} people)\n"
+        ));
+    }
+    let rule = if combine { "combine" } else { "fallback" };
+    format!("{}shoulder-head-width-term = \"{rule}\"\n", lines.concat())
 }
 
 /// The `fitroom experiment` command line that regenerates this report.

@@ -123,7 +123,25 @@ pub enum Combine {
 pub const FITTED_HEIGHT_TERM_SIGMA_MM: [f32; 5] = [3.6, 255.0, 55.0, 332.4, 503.1];
 /// `combine = "fitted"`: the same for shoulder width's terms (direct, head width × its
 /// ratio).
-pub const FITTED_SHOULDER_TERM_SIGMA_MM: [f32; 2] = [18.7, 32.6];
+pub const FITTED_SHOULDER_TERM_SIGMA_MM: [f32; 2] = [7.1, 32.6];
+
+/// When eq. 7 (`combine = "fitted"`) adds a proportion-scaled term to its measure.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TermUse {
+    /// In every frame, weighted by its fitted sigma.
+    Combine,
+    /// Only in a frame whose direct measure was not made: where the term's error depends
+    /// on who is measured (head width × one ratio is +36 mm for women and +5 mm for men
+    /// on the fitting half), any weight biases one group.
+    #[default]
+    Fallback,
+}
+
+/// `combine = "fitted"`: how shoulder width uses its head-width term, from
+/// `fitroom experiment --fitting-half` (`combination-fit.toml`): adding it to the direct
+/// measure at its fitted weight made women's MAE worse than the direct measure's alone.
+pub const FITTED_SHOULDER_HEAD_WIDTH_TERM: TermUse = TermUse::Fallback;
 
 /// Table 1 measurement settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -153,6 +171,9 @@ pub struct BodyConfig {
     pub height_term_sigma_mm: [f32; 5],
     /// `combine = "fitted"`: each shoulder-width term's error (direct, head width), mm.
     pub shoulder_term_sigma_mm: [f32; 2],
+    /// `combine = "fitted"`: whether the head-width term joins a direct shoulder width
+    /// that was made (`combine`) or only stands in for one that was not (`fallback`).
+    pub shoulder_head_width_term: TermUse,
     /// Add the arm's half-width at the elbow to elbow–fingertip, as Table 1's measure
     /// runs from the back of the elbow, one elbow radius behind the joint.
     pub elbow_back_of_joint: bool,
@@ -172,6 +193,7 @@ impl Default for BodyConfig {
             shoulder_width_direct_sigma_mm: 15.0,
             height_term_sigma_mm: FITTED_HEIGHT_TERM_SIGMA_MM,
             shoulder_term_sigma_mm: FITTED_SHOULDER_TERM_SIGMA_MM,
+            shoulder_head_width_term: FITTED_SHOULDER_HEAD_WIDTH_TERM,
         }
     }
 }
@@ -724,6 +746,11 @@ const DELTOID_SEED_REACH_MM: f32 = 60.0;
 /// A row whose run from the seed column reaches farther than this is an arm held out
 /// sideways, not the shoulder's cap, mm.
 const DELTOID_MAX_REACH_MM: f32 = 160.0;
+/// The seeds of `deltoid_centre_robust` lie this far from the shoulder joint along the
+/// camera's X and Y, mm (about the tracker's per-coordinate joint bias).
+const DELTOID_SEED_STEP_MM: f32 = 16.0;
+/// At least this many of the 9 seeds must give a credible circle.
+const DELTOID_MIN_FITS: usize = 3;
 /// How many times the arc is re-taken about the last fit's centre.
 const DELTOID_FIT_ROUNDS: usize = 6;
 /// At most this many contour points enter one circle fit (kept on the stack).
@@ -745,8 +772,8 @@ fn contour_shoulder_width(input: &BodyInput<'_>, left: [f32; 3], right: [f32; 3]
     let [ru, _] = input.pixel(right).ok()?;
     // Outward = away from the other shoulder in the image.
     let outward = if lu >= ru { 1.0 } else { -1.0 };
-    let a = deltoid_centre_px(input, left, z, outward)?;
-    let b = deltoid_centre_px(input, right, z, -outward)?;
+    let a = deltoid_centre_robust(input, left, z, outward)?;
+    let b = deltoid_centre_robust(input, right, z, -outward)?;
     // The centres' depth from the surface, not the joints (whose bias would scale the
     // width): the cap's front lies one radius before its centre.
     let k = input.intrinsics;
@@ -757,6 +784,96 @@ fn contour_shoulder_width(input: &BodyInput<'_>, left: [f32; 3], right: [f32; 3]
     let pa = k.point_in_camera(a[0], a[1], z);
     let pb = k.point_in_camera(b[0], b[1], z);
     Some(distance(pa, pb))
+}
+
+/// The deltoid's centre and radius (pixels) that the fits from several seeds agree on:
+/// the per-coordinate median of the credible fits started from the shoulder joint and
+/// the points `DELTOID_SEED_STEP_MM` about it (a 3 × 3 grid in the camera's X–Y plane),
+/// or `None` when fewer than `DELTOID_MIN_FITS` of them give a credible circle.
+///
+/// At kiosk distances a deltoid is ~10 px across, so one fit's result depends on which
+/// pixels its first arc takes — that is, on the seed — and a tracker's ~15 mm joint bias
+/// moves it by tens of mm. Fits from seeds spread over that bias that converge on the
+/// same cap outvote those that slide onto the neck or the arm.
+fn deltoid_centre_robust(
+    input: &BodyInput<'_>,
+    seed: [f32; 3],
+    z_mm: f32,
+    outward: f32,
+) -> Option<[f32; 3]> {
+    let steps = [-DELTOID_SEED_STEP_MM, 0.0, DELTOID_SEED_STEP_MM];
+    let mut fits = [[0.0f32; 3]; 9];
+    let mut n = 0usize;
+    let mut memo = ArcMemo::new();
+    for dx in steps {
+        for dy in steps {
+            let start = [seed[0] + dx, seed[1] + dy, seed[2]];
+            if let Some(c) = deltoid_centre_px(input, start, seed, z_mm, outward, &mut memo)
+                && let Some(slot) = fits.get_mut(n)
+            {
+                *slot = c;
+                n += 1;
+            }
+        }
+    }
+    if n < DELTOID_MIN_FITS {
+        return None;
+    }
+    let mut centre = [0.0f32; 3];
+    for (i, out) in centre.iter_mut().enumerate() {
+        let mut values = [0.0f32; 9];
+        for (v, fit) in values.iter_mut().zip(&fits[..n]) {
+            *v = fit[i];
+        }
+        let values = &mut values[..n];
+        values.sort_unstable_by(f32::total_cmp);
+        *out = if n % 2 == 1 {
+            values[n / 2]
+        } else {
+            0.5 * (values[n / 2 - 1] + values[n / 2])
+        };
+    }
+    Some(centre)
+}
+
+/// The pixels one round of `deltoid_centre_px` samples are fixed by the rounded centre
+/// and the radius's rounded ranges; rounds (of any seed) that sample the same pixels
+/// give the same circle, so it is fitted once per frame and shoulder.
+type ArcKey = [isize; 6];
+
+/// A round's circle (centre x, centre y, radius, RMS), or `None` when it found none.
+type ArcFit = Option<(f64, f64, f64, f64)>;
+
+/// The circles fitted so far to one shoulder in one frame, by the pixels sampled.
+struct ArcMemo {
+    entries: [(ArcKey, ArcFit); ARC_MEMO_SIZE],
+    len: usize,
+}
+
+/// How many distinct arcs one shoulder's fits remember (9 seeds × 6 rounds at most).
+const ARC_MEMO_SIZE: usize = 54;
+
+impl ArcMemo {
+    fn new() -> Self {
+        Self {
+            entries: [([0; 6], None); ARC_MEMO_SIZE],
+            len: 0,
+        }
+    }
+
+    fn get(&self, key: &ArcKey) -> Option<ArcFit> {
+        self.entries[..self.len]
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, fit)| *fit)
+    }
+
+    fn insert(&mut self, key: ArcKey, fit: ArcFit) {
+        if let Some(slot) = self.entries.get_mut(self.len) {
+            *slot = (key, fit);
+            self.len += 1;
+        }
+    }
 }
 
 /// The depth of a deltoid's centre `[u, v, radius]` (pixels): the mean optimised depth
@@ -778,33 +895,37 @@ fn centre_depth_mm(input: &BodyInput<'_>, c: [f32; 3]) -> Option<f32> {
     (shrink > 0.5).then(|| front / shrink)
 }
 
-/// The centre and radius (pixels) of the circle fitted to one shoulder's outer contour, seeded by
-/// its shoulder joint `seed`; `outward` is +1 when the shoulder's lateral side lies to
-/// larger columns.
+/// The centre and radius (pixels) of the circle fitted to one shoulder's outer contour,
+/// started at `start` and credible only within `DELTOID_SEED_REACH_MM` of its shoulder
+/// joint `seed`; `outward` is +1 when the shoulder's lateral side lies to larger
+/// columns. `memo` holds the arcs already fitted in this frame for this shoulder.
 ///
 /// The cap's upper-lateral arc is sampled both ways — the top edge of each column from
 /// the centre outward (where the contour is flat) and the lateral edge of each row
-/// 40°–72° above the centre (where it is steep) — and an algebraic (Kåsa) circle fitted
+/// 6°–72° above the centre (where it is steep) — and an algebraic (Kåsa) circle fitted
 /// to it; the arc is then re-taken about the new centre (`DELTOID_FIT_ROUNDS`). Lower down an
 /// abducted arm's outer edge leaves the cap, and medially the clavicles' line meets it,
 /// so neither is used. A uniformly grown or shrunk silhouette (label bleed, eroded
 /// edges) moves the radius, not the centre.
 fn deltoid_centre_px(
     input: &BodyInput<'_>,
+    start: [f32; 3],
     seed: [f32; 3],
     z_mm: f32,
     outward: f32,
+    memo: &mut ArcMemo,
 ) -> Option<[f32; 3]> {
     let k = input.intrinsics;
     let px_per_mm = k.fx / z_mm;
     let [su, sv] = input.pixel(seed).ok()?;
+    let [start_u, start_v] = input.pixel(start).ok()?;
     let (w, h) = (
         input.depth.image_width() as isize,
         input.depth.image_height() as isize,
     );
     let max_reach = (DELTOID_MAX_REACH_MM * px_per_mm).ceil() as isize;
     let step = if outward > 0.0 { 1isize } else { -1 };
-    let (mut cu, mut cv, mut r) = (su, sv, 60.0 * px_per_mm);
+    let (mut cu, mut cv, mut r) = (start_u, start_v, 60.0 * px_per_mm);
     let mut points = [(0.0f64, 0.0f64); MAX_CONTOUR_POINTS];
     let mut fit = None;
     for _ in 0..DELTOID_FIT_ROUNDS {
@@ -820,6 +941,23 @@ fn deltoid_centre_px(
         // flat (≈ 100° to 40° above the lateral horizontal).
         let (du0, du1) = ((-0.1 * r).round() as isize, (0.75 * r).round() as isize);
         let ceiling = cv_i - (2.0 * r).ceil() as isize - 2;
+        // Rows 6° to 72° above the centre: the lateral edge, where the cap is steep.
+        let (dv0, dv1) = ((0.1 * r).round() as isize, (0.95 * r).round() as isize);
+        let key = [cu_i, cv_i, du0, du1, dv0, dv1];
+        if let Some(known) = memo.get(&key) {
+            // Another seed (or this one, a round ago) sampled these very pixels: the
+            // circle is known, and if it leads back here the fit has converged.
+            let Some((a, b, radius, rms)) = known else {
+                break;
+            };
+            let same = (a as f32, b as f32, radius as f32) == (cu, cv, r);
+            (cu, cv, r) = (a as f32, b as f32, radius as f32);
+            fit = Some(rms);
+            if same {
+                break;
+            }
+            continue;
+        }
         for du in du0..=du1 {
             let u = cu_i + step * du;
             if u < 0 || u >= w || !input.is_subject(u, cv_i) {
@@ -833,9 +971,10 @@ fn deltoid_centre_px(
                 push((u as f64, v as f64 - 0.5));
             }
         }
-        // Rows 40° to 72° above the centre: the lateral edge, where the cap is steep.
-        // Lower rows are left out: an abducted arm's outer edge leaves the cap there.
-        let (dv0, dv1) = ((0.65 * r).round() as isize, (0.95 * r).round() as isize);
+        // Lower rows are left out: an abducted arm's outer edge leaves the cap there
+        // (≈ 20° below the horizontal in an A-pose). A T-pose's arm leaves it ≈ 45° above;
+        // the rows below that run on along the arm past `DELTOID_MAX_REACH_MM` and are
+        // dropped.
         for dv in dv0..=dv1 {
             let v = cv_i - dv;
             if v <= 0 || v >= h || !input.is_subject(cu_i, v) {
@@ -854,9 +993,10 @@ fn deltoid_centre_px(
         // The algebraic fit's centre slides toward a short arc; the geometric one does
         // not. Points off the circle by more than `DELTOID_OUTLIER_PX` (a bled or eroded
         // edge pixel) are left out of it. A round that finds no circle keeps the last.
-        let Some((a, b, radius, rms)) = kasa_circle(&points[..n], (f64::from(cu), f64::from(cv)))
-            .and_then(|circle| refine_circle(&mut points[..n], circle))
-        else {
+        let circle = kasa_circle(&points[..n], (f64::from(cu), f64::from(cv)))
+            .and_then(|circle| refine_circle(&mut points[..n], circle));
+        memo.insert(key, circle);
+        let Some((a, b, radius, rms)) = circle else {
             break;
         };
         (cu, cv, r) = (a as f32, b as f32, radius as f32);
@@ -1161,9 +1301,15 @@ pub fn measure_body(
         m[Measure::ShoulderWidthDirect.index()],
         sigma(Some(ws), ws, wt[0]),
     );
+    let direct_width_made = widths[0].0.is_ok();
+    let head_width_fallback =
+        config.combine == Combine::Fitted && config.shoulder_head_width_term == TermUse::Fallback;
     for (slot, (measure, ratio, residual)) in
         widths[1..].iter_mut().zip(proportions.width_estimates())
     {
+        if head_width_fallback && direct_width_made {
+            continue;
+        }
         *slot = (
             m[measure.index()].map(|v| v * ratio),
             sigma(residual, ws, wt[1]),

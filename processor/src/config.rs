@@ -32,6 +32,7 @@
 //! shoulder-width-direct-sigma-mm = 15.0
 //! height-term-sigma-mm = [...]        # fitted on ANSUR II's fitting half
 //! shoulder-term-sigma-mm = [...]
+//! shoulder-head-width-term = "fallback"  # or "combine"
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -41,7 +42,7 @@ use crate::proportions::{ProportionTable, ProportionsError};
 
 // Re-exported so that `config::FilterMode` and the like keep working.
 pub use crate::body_dimensions::{
-    BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod,
+    BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod, TermUse,
 };
 pub use crate::depth_optimization::{FilterConfig, FilterMode};
 pub use crate::sphere_fitting::SphereMethod;

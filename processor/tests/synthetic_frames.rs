@@ -67,11 +67,9 @@ fn noise_free_a_pose_measures_are_close_to_the_truth() {
             (Measure::HeadHeight, t.head_height_mm, 12.0),
             (Measure::HeadWidth, t.head_breadth_mm, 12.0),
             (Measure::HipHeight, t.hip_height_mm, 12.0),
-            // From the deltoids' contour on one still frame: not yet better than 25 mm.
-            // Female 10 is +19.7 mm (Male 0 +5.0): on some narrow-shouldered women the
-            // cap's circle is fitted off the true centre (cause not yet isolated; a
-            // swaying body averages part of it out, the rest is a known open error).
-            (Measure::ShoulderWidthDirect, t.shoulder_width_mm, 25.0),
+            // From the deltoids' contour on one still frame, the caps ~10 px across:
+            // Female 10 is +9.1 mm, the others within 6 mm.
+            (Measure::ShoulderWidthDirect, t.shoulder_width_mm, 12.0),
             (Measure::HipWidth, t.hip_breadth_mm, 15.0),
             (Measure::ElbowFingertip, t.forearm_hand_length_mm, 20.0),
             (Measure::WristFingertip, t.hand_length_mm, 25.0),
@@ -90,6 +88,45 @@ fn noise_free_a_pose_measures_are_close_to_the_truth() {
             assert!(
                 (got - truth).abs() <= tolerance,
                 "{sex:?} {row} {measure}: {got:.1} vs truth {truth:.1}"
+            );
+        }
+    }
+}
+
+/// Issue 10: "a 15 mm joint bias no longer moves the width". The tracker's shoulder
+/// joints only seed the deltoids' circles: moved by a tracker's bias (15 mm along X and
+/// Y, each shoulder its own way), the width of a still frame stays within 12 mm of the
+/// truth and within 10 mm of the exact joints' width. (One seed's fit used to slide onto
+/// the neck or the arm: Female 10 moved by up to 60 mm.)
+#[test]
+fn a_tracker_s_shoulder_bias_does_not_move_the_contour_width() {
+    const BIAS_MM: f32 = 15.0;
+    let biases = [
+        ([BIAS_MM, BIAS_MM], [-BIAS_MM, BIAS_MM]),
+        ([-BIAS_MM, -BIAS_MM], [BIAS_MM, -BIAS_MM]),
+        ([BIAS_MM, -BIAS_MM], [BIAS_MM, BIAS_MM]),
+        ([-BIAS_MM, BIAS_MM], [-BIAS_MM, -BIAS_MM]),
+    ];
+    for (sex, row) in SUBJECTS {
+        let frame = support::render(sex, row, Pose::APose, SensorPreset::KinectV1, 3000.0);
+        let truth = frame.subject.truth().shoulder_width_mm;
+        let exact = measure(&frame, ProcessorConfig::default())
+            .measure(Measure::ShoulderWidthDirect)
+            .unwrap();
+        for (left, right) in biases {
+            let mut biased = support::render(sex, row, Pose::APose, SensorPreset::KinectV1, 3000.0);
+            for (joint, [dx, dy]) in [(Joint::LeftShoulder, left), (Joint::RightShoulder, right)] {
+                let p = &mut biased.header.joints[joint.index()].position_mm;
+                p[0] += dx;
+                p[1] += dy;
+            }
+            let got = measure(&biased, ProcessorConfig::default())
+                .measure(Measure::ShoulderWidthDirect)
+                .unwrap();
+            assert!(
+                (got - truth).abs() <= 12.0 && (got - exact).abs() <= 10.0,
+                "{sex:?} {row}, shoulders moved {left:?} / {right:?} mm: {got:.1} mm, \
+                 exact joints {exact:.1}, truth {truth:.1}"
             );
         }
     }
