@@ -15,7 +15,7 @@
 use fitroom_consumer::Averaging;
 use fitroom_processor::proportions::{ANSUR2_FITTED, PAPER_CANON};
 use fitroom_processor::{
-    Combine, DirectDepth, FilterMode, FloorMethod, ProcessorConfig, SphereMethod,
+    Combine, DirectDepth, FilterMode, FloorMethod, HeightFrom, ProcessorConfig, SphereMethod,
 };
 use fitroom_shared_types::SensorPreset;
 use fitroom_world::anthropometry::Sex;
@@ -170,6 +170,12 @@ pub enum Method {
     /// fitroom's defaults but issue 6's combination of eq. 7: the proportion terms
     /// weighted by their table's population residual, not by their fitted error.
     TableWeights,
+    /// fitroom's defaults but the height is the crown-cut head-joint term alone (head
+    /// joint + half head), for every frame: what it measures, and its fitted sigma.
+    HeadJointTerm,
+    /// fitroom's defaults but the height is the crown-cut shoulder term alone (shoulder
+    /// joints → acromial height × ratio), for every frame.
+    ShouldersTerm,
 }
 
 /// The processor side of a condition.
@@ -192,6 +198,12 @@ impl ProcessorSetting {
         }
         if self.method == Method::TableWeights {
             config.body.combine = Combine::InverseVariance;
+        }
+        if self.method == Method::HeadJointTerm {
+            config.body.height_from = HeightFrom::HeadJoint;
+        }
+        if self.method == Method::ShouldersTerm {
+            config.body.height_from = HeightFrom::Shoulders;
         }
         if self.method == Method::Paper {
             config.filter.mode = FilterMode::Paper;
@@ -451,6 +463,27 @@ pub fn all_conditions() -> Vec<Condition> {
     table.level = "issue 6's eq. 7 weights: the table's population residuals";
     table.processor.method = Method::TableWeights;
     out.push(table);
+    for (name, level, method) in [
+        (
+            "term-head-joint",
+            "height from the head joint + half a head alone (the term that stands in for the \
+             direct measure when the crown is cut), in every frame",
+            Method::HeadJointTerm,
+        ),
+        (
+            "term-shoulders",
+            "height from the shoulder joints' height × stature / acromial height alone (the \
+             term for a head out of view), in every frame",
+            Method::ShouldersTerm,
+        ),
+    ] {
+        let mut c = base.clone();
+        c.name = name;
+        c.factor = "combination";
+        c.level = level;
+        c.processor.method = method;
+        out.push(c);
+    }
     let mut canon = base.clone();
     canon.name = "paper-canon";
     canon.factor = "proportions";

@@ -83,7 +83,8 @@ pub struct ExperimentArgs {
     pub no_plots: bool,
     /// Sample the fitting half of ANSUR II (even rows) instead of the held-out half, and
     /// write `combination-fit.toml`: each eq. 6 term's RMS error under the baseline,
-    /// the `combine = "fitted"` weights.
+    /// the `combine = "fitted"` weights (with the conditions `term-head-joint` and
+    /// `term-shoulders` also the crown-cut terms').
     #[arg(long)]
     pub fitting_half: bool,
 }
@@ -259,7 +260,8 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// RMS of the errors of `quantity` under the baseline, over the people who have one.
+/// RMS of the errors of `quantity` under condition `baseline` (an index), over the people
+/// who have one.
 fn baseline_rms(records: &[Record], baseline: usize, quantity: Quantity) -> Option<f64> {
     let (sum, n) = records
         .iter()
@@ -299,6 +301,22 @@ fn combination_fit(records: &[Record], conditions: &[Condition]) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     };
+    // The crown-cut terms, each reported alone by its own condition (when it was run).
+    let term_rms = |name: &str| {
+        conditions
+            .iter()
+            .position(|c| c.name == name)
+            .map(|i| baseline_rms(records, i, Quantity::Body(Measure::Height)).unwrap_or(1000.0))
+    };
+    let crown_cut = match (term_rms("term-head-joint"), term_rms("term-shoulders")) {
+        (Some(head), Some(shoulders)) => format!(
+            "# crown cut: head joint + half head, shoulders × stature / acromial height \
+             (conditions term-head-joint, term-shoulders).\n\
+             crown-cut-sigma-mm = [{}]\n",
+            list(&[head, shoulders])
+        ),
+        _ => String::new(),
+    };
     format!(
         "# combine = \"fitted\": RMS error of each eq. 6 term under the baseline, {people} people \
          of ANSUR II's fitting half.\n\
@@ -306,7 +324,8 @@ fn combination_fit(records: &[Record], conditions: &[Condition]) -> String {
          shoulder: direct, head width.\n\
          [processor.body]\n\
          height-term-sigma-mm = [{}]\n\
-         shoulder-term-sigma-mm = [{}]\n",
+         shoulder-term-sigma-mm = [{}]\n\
+         {crown_cut}",
         list(&height),
         list(&shoulder)
     )

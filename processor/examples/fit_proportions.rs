@@ -22,6 +22,8 @@ fn dimensions(s: &AnsurSubject) -> BodyDimensions {
         wrist_fingertip_mm: f64::from(t.hand_length_mm),
         shoulder_width_mm: f64::from(t.shoulder_width_mm),
         head_width_mm: f64::from(t.head_breadth_mm),
+        acromial_height_mm: f64::from(s.acromial_height_mm),
+        axilla_height_mm: f64::from(s.axilla_height_mm),
     }
 }
 

@@ -125,6 +125,40 @@ pub const FITTED_HEIGHT_TERM_SIGMA_MM: [f32; 5] = [3.6, 255.0, 55.0, 332.4, 503.
 /// ratio).
 pub const FITTED_SHOULDER_TERM_SIGMA_MM: [f32; 2] = [18.7, 32.6];
 
+/// Which estimate `height_mm` reports.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HeightFrom {
+    /// Eq. 7's combination of the direct measure and the proportion terms, the crown-cut
+    /// terms standing in for the direct measure when the image's top cuts the crown off.
+    #[default]
+    Combined,
+    /// The head-joint term alone, whether or not the crown is cut (to fit its sigma on
+    /// the fitting half: `fitroom experiment --fitting-half`).
+    HeadJoint,
+    /// The shoulder term alone, whether or not the crown is cut (to fit its sigma).
+    Shoulders,
+}
+
+/// Crown cut: the vertex lies this far above the head joint along the floor's normal —
+/// the mean half head height (vertex to chin / 2, the head joint being the head's centre)
+/// of ANSUR II's fitting half (even rows; RMS spread 5.3 mm), from
+/// `cargo run -p fitroom-processor --release --example fit_proportions`.
+pub const FITTED_HEAD_JOINT_TO_VERTEX_MM: f32 = 114.4;
+/// Crown cut: stature / acromial height, least squares through the origin on ANSUR II's
+/// fitting half (RMS residual 19.8 mm; hip height's is 51.6 mm), from the same example.
+pub const FITTED_STATURE_PER_ACROMIAL_HEIGHT: f32 = 1.2188;
+/// Crown cut: how far the shoulder joint (the glenohumeral centre) lies below the
+/// acromion's top, taken half way down to the armpit: the mean of
+/// (acromial height − axilla height) / 2 on ANSUR II's fitting half, from the same example.
+pub const FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM: f32 = 53.4;
+/// `combine = "fitted"`: the RMS error of the two crown-cut terms (head joint + half
+/// head; shoulders' height → acromial height × ratio) against stature on the fitting
+/// half, each reported alone (`height-from`), from `fitroom experiment --fitting-half
+/// --conditions baseline,term-head-joint,term-shoulders --no-plots --out DIR` (200
+/// people, seed 2026), which writes them to `DIR/combination-fit.toml`.
+pub const FITTED_CROWN_CUT_SIGMA_MM: [f32; 2] = [17.1, 22.3];
+
 /// Table 1 measurement settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
@@ -156,6 +190,16 @@ pub struct BodyConfig {
     /// Add the arm's half-width at the elbow to elbow–fingertip, as Table 1's measure
     /// runs from the back of the elbow, one elbow radius behind the joint.
     pub elbow_back_of_joint: bool,
+    /// Crown cut (`floor = "plane"`): the vertex lies this far above the head joint, mm.
+    pub head_joint_to_vertex_mm: f32,
+    /// Crown cut: stature = this × acromial height.
+    pub stature_per_acromial_height: f32,
+    /// Crown cut: the acromion's top lies this far above the shoulder joints, mm.
+    pub shoulder_joint_below_acromion_mm: f32,
+    /// `combine = "fitted"`: the crown-cut terms' errors (head joint, shoulders), mm.
+    pub crown_cut_sigma_mm: [f32; 2],
+    /// Which estimate `height_mm` reports.
+    pub height_from: HeightFrom,
 }
 
 impl Default for BodyConfig {
@@ -172,6 +216,11 @@ impl Default for BodyConfig {
             shoulder_width_direct_sigma_mm: 15.0,
             height_term_sigma_mm: FITTED_HEIGHT_TERM_SIGMA_MM,
             shoulder_term_sigma_mm: FITTED_SHOULDER_TERM_SIGMA_MM,
+            head_joint_to_vertex_mm: FITTED_HEAD_JOINT_TO_VERTEX_MM,
+            stature_per_acromial_height: FITTED_STATURE_PER_ACROMIAL_HEIGHT,
+            shoulder_joint_below_acromion_mm: FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM,
+            crown_cut_sigma_mm: FITTED_CROWN_CUT_SIGMA_MM,
+            height_from: HeightFrom::Combined,
         }
     }
 }
@@ -499,6 +548,93 @@ fn crown_over_floor(
     }
     let half_height = (off[0] * off[0] + off[1] * off[1] + off[2] * off[2]).sqrt();
     Ok((floor.height_mm(head) + half_height, half_height))
+}
+
+/// The two height terms that stand in for the direct one when the image's top cuts the
+/// crown off (eq. 6's proportion terms being far poorer), each `Err` when its joints are
+/// lost or not in view (a tracker's guess at a joint outside the image is not used):
+/// - head joint: its height above the floor plus `head-joint-to-vertex-mm` along the
+///   floor's normal (the head joint being the head's centre);
+/// - shoulders: `stature-per-acromial-height` × (the in-view shoulder joints' mean height
+///   above the floor + `shoulder-joint-below-acromion-mm`).
+fn crown_cut_terms(
+    input: &BodyInput<'_>,
+    floor: &FloorPlane,
+    config: &BodyConfig,
+) -> [Result<f32, NotMeasuredReason>; 2] {
+    let in_view = |p: [f32; 3], out: NotMeasuredReason| {
+        let [u, v] = input.pixel(p)?;
+        if input.is_subject(u.round() as isize, v.round() as isize) {
+            Ok(p)
+        } else {
+            Err(out)
+        }
+    };
+    let head = input
+        .joint(Joint::Head)
+        .and_then(|head| in_view(head, NotMeasuredReason::HeadCutOff))
+        .map(|head| floor.height_mm(head) + config.head_joint_to_vertex_mm);
+    let shoulders = (|| {
+        let (mut sum, mut n, mut reason) = (0.0f32, 0.0f32, NotMeasuredReason::JointLost);
+        for joint in [Joint::LeftShoulder, Joint::RightShoulder] {
+            match input
+                .joint(joint)
+                .and_then(|p| in_view(p, NotMeasuredReason::NoSilhouette))
+            {
+                Ok(p) => {
+                    sum += floor.height_mm(p);
+                    n += 1.0;
+                }
+                Err(e) => reason = e,
+            }
+        }
+        if n == 0.0 {
+            return Err(reason);
+        }
+        Ok(config.stature_per_acromial_height
+            * (sum / n + config.shoulder_joint_below_acromion_mm))
+    })();
+    [
+        plausible(Measure::Height, head),
+        plausible(Measure::Height, shoulders),
+    ]
+}
+
+/// Half the head's breadth, about: the columns either side of the body's midline whose
+/// top-row pixels may be the head's, mm.
+const TOP_ROW_HALF_SPAN_MM: f32 = 60.0;
+
+/// Where the image's top row cuts the body: the median height above the floor of the
+/// subject pixels of row 0 within `TOP_ROW_HALF_SPAN_MM` of the head's (or, out of
+/// view, the body's midline) column, at their optimised depth. Every one is a point of
+/// the body, so the vertex lies at least this high. `None` when there are none.
+fn top_row_height_mm(input: &BodyInput<'_>, floor: &FloorPlane) -> Option<f32> {
+    let k = input.intrinsics;
+    let centre = input
+        .joint(Joint::Head)
+        .and_then(|head| input.pixel(head))
+        .map(|uv| uv[0])
+        .or_else(|_| body_midline_u(input))
+        .ok()?;
+    let (first, last) = input.depth.row_extent(0)?;
+    let mut heights = [0.0f32; 64];
+    let mut n = 0usize;
+    for u in first..=last {
+        let d = input.depth.depth_mm_at(u as isize, 0);
+        if d <= 0.0 || (u as f32 - centre).abs() * d / k.fx > TOP_ROW_HALF_SPAN_MM {
+            continue;
+        }
+        if let Some(slot) = heights.get_mut(n) {
+            *slot = floor.height_mm(k.point_in_camera(u as f32, 0.0, d));
+            n += 1;
+        }
+    }
+    let heights = &mut heights[..n];
+    if heights.is_empty() {
+        return None;
+    }
+    heights.sort_unstable_by(f32::total_cmp);
+    Some(heights[heights.len() / 2])
 }
 
 fn head_measures(
@@ -1052,6 +1188,10 @@ pub fn measure_body(
     m[Measure::HeadHeight.index()] = head_height;
     m[Measure::HeadWidth.index()] = head_width;
 
+    // The crown-cut terms and the image top's lower bound on the vertex (floor plane only).
+    let mut crown_cut = false;
+    let mut cut_terms = [Err(NotMeasuredReason::NoEstimate); 2];
+    let mut top_bound_mm = None;
     match (config.floor, input.floor, input.raw) {
         (FloorMethod::Plane, Some(floor), Some(raw)) => {
             let crown = input
@@ -1064,6 +1204,13 @@ pub fn measure_body(
             m[Measure::HipHeight.index()] = input
                 .mean_joint(&[Joint::LeftHip, Joint::RightHip])
                 .map(|hips| floor.height_mm(hips));
+            let top_cut = ex.as_ref().is_ok_and(|ex| ex.top_row == 0);
+            crown_cut = matches!(crown, Err(NotMeasuredReason::HeadCutOff))
+                || (crown.is_err() && top_cut);
+            cut_terms = crown_cut_terms(input, &floor, config);
+            if crown_cut && top_cut {
+                top_bound_mm = top_row_height_mm(input, &floor);
+            }
         }
         // No floor plane (none in view, or every candidate refused by `floor`): the
         // level-camera floor, the background just below the feet; where that is not in
@@ -1144,15 +1291,23 @@ pub fn measure_body(
     };
     let hs = config.height_direct_sigma_mm;
     let ht = &config.height_term_sigma_mm;
-    let mut heights = [(Err(NotMeasuredReason::NoEstimate), 1.0); 5];
+    let cs = &config.crown_cut_sigma_mm;
+    let mut heights = [(Err(NotMeasuredReason::NoEstimate), 1.0); 7];
     heights[0] = (m[Measure::HeightDirect.index()], sigma(Some(hs), hs, ht[0]));
     for (slot, (measure, ratio, residual)) in
-        heights[1..].iter_mut().zip(proportions.height_estimates())
+        heights[1..5].iter_mut().zip(proportions.height_estimates())
     {
         *slot = (
             m[measure.index()].map(|v| v * ratio),
             sigma(residual, hs, ht[height_term(measure)]),
         );
+    }
+    // The crown-cut terms stand in for the direct measure only where the crown is cut:
+    // where it is in view, the direct measure is far better (σ 3.6 mm against 20–30).
+    if crown_cut {
+        for (i, term) in cut_terms.iter().enumerate() {
+            heights[5 + i] = (*term, sigma(Some(cs[i]), hs, cs[i]));
+        }
     }
     let ws = config.shoulder_width_direct_sigma_mm;
     let wt = &config.shoulder_term_sigma_mm;
@@ -1169,7 +1324,17 @@ pub fn measure_body(
             sigma(residual, ws, wt[1]),
         );
     }
-    m[Measure::Height.index()] = plausible(Measure::Height, combine(&heights));
+    let height = match config.height_from {
+        HeightFrom::Combined => combine(&heights).map(|h| match top_bound_mm {
+            // The vertex is the body's highest point: above any body point the image's
+            // top row shows.
+            Some(bound) => h.max(bound),
+            None => h,
+        }),
+        HeightFrom::HeadJoint => cut_terms[0],
+        HeightFrom::Shoulders => cut_terms[1],
+    };
+    m[Measure::Height.index()] = plausible(Measure::Height, height);
     m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, combine(&widths));
     m
 }

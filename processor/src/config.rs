@@ -32,6 +32,11 @@
 //! shoulder-width-direct-sigma-mm = 15.0
 //! height-term-sigma-mm = [...]        # fitted on ANSUR II's fitting half
 //! shoulder-term-sigma-mm = [...]
+//! head-joint-to-vertex-mm = 114.4     # crown cut: fitted on ANSUR II's fitting half
+//! stature-per-acromial-height = 1.2188
+//! shoulder-joint-below-acromion-mm = 53.4
+//! crown-cut-sigma-mm = [...]          # fitted on ANSUR II's fitting half
+//! height-from = "combined"            # or "head-joint", "shoulders" (one term alone)
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -41,7 +46,7 @@ use crate::proportions::{ProportionTable, ProportionsError};
 
 // Re-exported so that `config::FilterMode` and the like keep working.
 pub use crate::body_dimensions::{
-    BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod,
+    BodyConfig, Combine, DirectDepth, FloorMethod, HeightFrom, ShoulderWidthMethod,
 };
 pub use crate::depth_optimization::{FilterConfig, FilterMode};
 pub use crate::sphere_fitting::SphereMethod;
@@ -130,10 +135,43 @@ impl ProcessorConfig {
                 message: format!("{} must be in [0, 0.9)", b.hand_joint_past_wrist),
             });
         }
+        for (key, value, range) in [
+            (
+                "body.head-joint-to-vertex-mm",
+                b.head_joint_to_vertex_mm,
+                0.0..=200.0,
+            ),
+            (
+                "body.stature-per-acromial-height",
+                b.stature_per_acromial_height,
+                1.0..=1.5,
+            ),
+            (
+                "body.shoulder-joint-below-acromion-mm",
+                b.shoulder_joint_below_acromion_mm,
+                0.0..=150.0,
+            ),
+        ] {
+            if !(value.is_finite() && range.contains(&value)) {
+                return Err(ConfigError::Invalid {
+                    key,
+                    message: format!(
+                        "{value} must be between {} and {}",
+                        range.start(),
+                        range.end()
+                    ),
+                });
+            }
+        }
         let terms = b
             .height_term_sigma_mm
             .iter()
             .map(|&s| ("body.height-term-sigma-mm", s))
+            .chain(
+                b.crown_cut_sigma_mm
+                    .iter()
+                    .map(|&s| ("body.crown-cut-sigma-mm", s)),
+            )
             .chain(
                 b.shoulder_term_sigma_mm
                     .iter()

@@ -24,7 +24,9 @@ pub mod sphere_fitting;
 
 // Each stage's settings from their home beside the algorithm; the composition from
 // `config`.
-pub use body_dimensions::{BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod};
+pub use body_dimensions::{
+    BodyConfig, Combine, DirectDepth, FloorMethod, HeightFrom, ShoulderWidthMethod,
+};
 pub use config::{ConfigError, ProcessorConfig};
 pub use depth_optimization::{FilterConfig, FilterMode};
 pub use frame_processor::{FrameProcessor, Stage};

@@ -190,6 +190,10 @@ pub struct BodyDimensions {
     pub wrist_fingertip_mm: f64,
     pub shoulder_width_mm: f64,
     pub head_width_mm: f64,
+    /// Floor to the acromion's top (`acromialheight`).
+    pub acromial_height_mm: f64,
+    /// Floor to the armpit (`axillaheight`).
+    pub axilla_height_mm: f64,
 }
 
 /// The ratio `R` minimising `Σ (primary − R · measure)²`: the least-squares estimator of
@@ -260,6 +264,52 @@ pub fn fit_table(people: &[BodyDimensions], name: &str, description: &str) -> Pr
     };
     table.set_residuals(people);
     table
+}
+
+/// The anatomical constants of the two height terms that stand in for the direct measure
+/// when the image's top cuts the crown off (`body_dimensions`), fitted to the same people
+/// as the table (true dimensions, not measurements).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CrownCutFit {
+    /// Mean half head height (vertex to chin / 2): how far the vertex lies above the head's
+    /// centre, where trackers put the head joint.
+    pub head_joint_to_vertex_mm: f64,
+    /// Its RMS spread about the mean, mm.
+    pub head_joint_to_vertex_residual_mm: f64,
+    /// Mean of half the acromion-to-armpit height: how far the glenohumeral centre (the
+    /// shoulder joint) lies below the acromion's top, taken half way down to the armpit.
+    pub shoulder_joint_below_acromion_mm: f64,
+    /// Stature / acromial height, least squares through the origin.
+    pub stature_per_acromial_height: f64,
+    /// RMS of stature − ratio × acromial height, mm.
+    pub stature_from_acromial_residual_mm: f64,
+}
+
+/// Fits [`CrownCutFit`] to `people`; `None` without data.
+#[must_use]
+pub fn fit_crown_cut(people: &[BodyDimensions]) -> Option<CrownCutFit> {
+    let mean = |f: Dim| {
+        let (sum, n) = people
+            .iter()
+            .map(f)
+            .filter(|v| v.is_finite())
+            .fold((0.0, 0.0), |(s, n), v| (s + v, n + 1.0));
+        (n > 0.0).then(|| sum / n)
+    };
+    let head_joint_to_vertex_mm = mean(|p| 0.5 * p.head_height_mm)?;
+    let acromial: Dim = |p| p.acromial_height_mm;
+    let stature: Dim = |p| p.stature_mm;
+    let ratio = fit_ratio(people.iter().map(|p| (p.stature_mm, p.acromial_height_mm)))?;
+    Some(CrownCutFit {
+        head_joint_to_vertex_mm,
+        head_joint_to_vertex_residual_mm: mean(|p| p.head_height_mm.powi(2))
+            .map(|sq| (sq - (2.0 * head_joint_to_vertex_mm).powi(2)).max(0.0).sqrt() / 2.0)?,
+        shoulder_joint_below_acromion_mm: mean(|p| {
+            0.5 * (p.acromial_height_mm - p.axilla_height_mm)
+        })?,
+        stature_per_acromial_height: ratio,
+        stature_from_acromial_residual_mm: residual_rms_mm(people, ratio, acromial, stature)?,
+    })
 }
 
 impl ProportionTable {
