@@ -574,26 +574,27 @@ fn crown_cut_terms(
         .joint(Joint::Head)
         .and_then(|head| in_view(head, NotMeasuredReason::HeadCutOff))
         .map(|head| floor.height_mm(head) + config.head_joint_to_vertex_mm);
-    let shoulders = (|| {
-        let (mut sum, mut n, mut reason) = (0.0f32, 0.0f32, NotMeasuredReason::JointLost);
-        for joint in [Joint::LeftShoulder, Joint::RightShoulder] {
-            match input
-                .joint(joint)
-                .and_then(|p| in_view(p, NotMeasuredReason::NoSilhouette))
-            {
-                Ok(p) => {
-                    sum += floor.height_mm(p);
-                    n += 1.0;
+    let shoulders =
+        (|| {
+            let (mut sum, mut n, mut reason) = (0.0f32, 0.0f32, NotMeasuredReason::JointLost);
+            for joint in [Joint::LeftShoulder, Joint::RightShoulder] {
+                match input
+                    .joint(joint)
+                    .and_then(|p| in_view(p, NotMeasuredReason::NoSilhouette))
+                {
+                    Ok(p) => {
+                        sum += floor.height_mm(p);
+                        n += 1.0;
+                    }
+                    Err(e) => reason = e,
                 }
-                Err(e) => reason = e,
             }
-        }
-        if n == 0.0 {
-            return Err(reason);
-        }
-        Ok(config.stature_per_acromial_height
-            * (sum / n + config.shoulder_joint_below_acromion_mm))
-    })();
+            if n == 0.0 {
+                return Err(reason);
+            }
+            Ok(config.stature_per_acromial_height
+                * (sum / n + config.shoulder_joint_below_acromion_mm))
+        })();
     [
         plausible(Measure::Height, head),
         plausible(Measure::Height, shoulders),
@@ -1205,8 +1206,8 @@ pub fn measure_body(
                 .mean_joint(&[Joint::LeftHip, Joint::RightHip])
                 .map(|hips| floor.height_mm(hips));
             let top_cut = ex.as_ref().is_ok_and(|ex| ex.top_row == 0);
-            crown_cut = matches!(crown, Err(NotMeasuredReason::HeadCutOff))
-                || (crown.is_err() && top_cut);
+            crown_cut =
+                matches!(crown, Err(NotMeasuredReason::HeadCutOff)) || (crown.is_err() && top_cut);
             cut_terms = crown_cut_terms(input, &floor, config);
             if crown_cut && top_cut {
                 top_bound_mm = top_row_height_mm(input, &floor);
@@ -1555,6 +1556,151 @@ mod tests {
         // Height is still estimated, from hip height and the arm alone.
         let expected = (1.75 * 59.5 + 3.5 * 52.0 + 7.0 * 10.5) * MM_PER_PX / 3.0;
         close(&m, Measure::Height, expected);
+    }
+
+    /// The floor 640 mm below the camera (level): the box figure's bottom edge (row
+    /// 179.5 at 2000 mm) stands on it.
+    const FLOOR: FloorPlane = FloorPlane {
+        point_mm: [0.0, -640.0, 0.0],
+        normal: [0.0, 1.0, 0.0],
+    };
+
+    /// Height above `FLOOR` of image row `v` at `Z`.
+    fn row_height_mm(v: f32) -> f32 {
+        (99.5 - v) * MM_PER_PX + 640.0
+    }
+
+    /// The box figure over `FLOOR`, its raw frame and the plane passed in, by `config`.
+    fn measure_over_floor(
+        frame: &TestFrame,
+        joints: &[JointSample; JOINT_COUNT],
+        config: &BodyConfig,
+    ) -> Measures {
+        let depth = frame.unfiltered();
+        let k = intrinsics();
+        let input = BodyInput {
+            depth: &depth,
+            intrinsics: &k,
+            joints,
+            raw: Some(RawFrame {
+                depth: &frame.depth,
+                labels: &frame.labels,
+                subject: 1,
+                depth_unit_mm: 1.0,
+            }),
+            floor: Some(FLOOR),
+        };
+        measure_body(&input, config, &ProportionTable::ansur2_fitted().unwrap())
+    }
+
+    fn put(joints: &mut [JointSample; JOINT_COUNT], joint: Joint, u: f32, v: f32) {
+        joints[joint.index()] = JointSample {
+            position_mm: intrinsics().point_in_camera(u, v, Z),
+            confidence: 1.0,
+        };
+    }
+
+    /// Only these joints tracked (the rest lost), so that one term is all eq. 7 has.
+    fn only(joints: &mut [JointSample; JOINT_COUNT], keep: &[Joint]) {
+        for j in Joint::ALL {
+            if !keep.contains(&j) {
+                joints[j.index()].confidence = 0.0;
+            }
+        }
+    }
+
+    #[test]
+    fn crown_cut_with_the_head_joint_in_view_is_the_head_joint_plus_half_a_head() {
+        let (mut frame, mut joints) = figure();
+        frame.rect(40, 59, 0, 19, 2000); // the crown runs off the image's top
+        let config = BodyConfig::default();
+        // The head joint 5 rows below the top: half a head above it is above the top row.
+        put(&mut joints, Joint::Head, 50.0, 5.0);
+        only(&mut joints, &[Joint::Head]);
+        let m = measure_over_floor(&frame, &joints, &config);
+        assert_eq!(
+            m[Measure::HeightDirect.index()],
+            Err(NotMeasuredReason::HeadCutOff)
+        );
+        close(
+            &m,
+            Measure::Height,
+            row_height_mm(5.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
+        );
+        // The head joint 30 rows down: head joint + half a head is below what the top row
+        // shows, and the vertex is at least that high.
+        put(&mut joints, Joint::Head, 50.0, 30.0);
+        let m = measure_over_floor(&frame, &joints, &config);
+        assert!(row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM < row_height_mm(0.0));
+        close(&m, Measure::Height, row_height_mm(0.0));
+        // Alone (`height-from`), the term is reported as it is.
+        let alone = BodyConfig {
+            height_from: HeightFrom::HeadJoint,
+            ..BodyConfig::default()
+        };
+        let m = measure_over_floor(&frame, &joints, &alone);
+        close(
+            &m,
+            Measure::Height,
+            row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
+        );
+    }
+
+    #[test]
+    fn head_out_of_view_gives_height_from_the_shoulders() {
+        let (mut frame, mut joints) = figure();
+        frame.rect(40, 59, 0, 19, 2000);
+        // The head joint above the image, the shoulders 30 rows down.
+        put(&mut joints, Joint::Head, 50.0, -10.0);
+        put(&mut joints, Joint::LeftShoulder, 58.0, 30.0);
+        put(&mut joints, Joint::RightShoulder, 42.0, 30.0);
+        only(
+            &mut joints,
+            &[Joint::Head, Joint::LeftShoulder, Joint::RightShoulder],
+        );
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        let expected = FITTED_STATURE_PER_ACROMIAL_HEIGHT
+            * (row_height_mm(30.0) + FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM);
+        assert!(expected > row_height_mm(0.0));
+        close(&m, Measure::Height, expected);
+        // A shoulder off the silhouette (a tracker's guess outside the body) is not used.
+        put(&mut joints, Joint::LeftShoulder, 80.0, 30.0);
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        close(&m, Measure::Height, expected);
+        put(&mut joints, Joint::RightShoulder, 20.0, 30.0);
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        assert_eq!(
+            m[Measure::Height.index()],
+            Err(NotMeasuredReason::NoEstimate)
+        );
+    }
+
+    #[test]
+    fn crown_in_view_leaves_the_crown_cut_terms_out() {
+        let (frame, joints) = figure();
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        // Were the crown-cut terms in eq. 7, near-zero sigmas would make them the height.
+        let heavy = BodyConfig {
+            crown_cut_sigma_mm: [0.01, 0.01],
+            ..BodyConfig::default()
+        };
+        let h = measure_over_floor(&frame, &joints, &heavy);
+        assert!(m[Measure::HeightDirect.index()].is_ok());
+        assert_eq!(m[Measure::Height.index()], h[Measure::Height.index()]);
+        // They are made all the same (for `height-from`).
+        let alone = BodyConfig {
+            height_from: HeightFrom::HeadJoint,
+            ..BodyConfig::default()
+        };
+        let a = measure_over_floor(&frame, &joints, &alone);
+        close(
+            &a,
+            Measure::Height,
+            row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
+        );
+        assert!(
+            (a[Measure::Height.index()].unwrap() - m[Measure::Height.index()].unwrap()).abs() > 1.0
+        );
     }
 
     #[test]

@@ -302,8 +302,12 @@ pub fn fit_crown_cut(people: &[BodyDimensions]) -> Option<CrownCutFit> {
     let ratio = fit_ratio(people.iter().map(|p| (p.stature_mm, p.acromial_height_mm)))?;
     Some(CrownCutFit {
         head_joint_to_vertex_mm,
-        head_joint_to_vertex_residual_mm: mean(|p| p.head_height_mm.powi(2))
-            .map(|sq| (sq - (2.0 * head_joint_to_vertex_mm).powi(2)).max(0.0).sqrt() / 2.0)?,
+        head_joint_to_vertex_residual_mm: mean(|p| p.head_height_mm.powi(2)).map(|sq| {
+            (sq - (2.0 * head_joint_to_vertex_mm).powi(2))
+                .max(0.0)
+                .sqrt()
+                / 2.0
+        })?,
         shoulder_joint_below_acromion_mm: mean(|p| {
             0.5 * (p.acromial_height_mm - p.axilla_height_mm)
         })?,

@@ -3,8 +3,9 @@
 
 #![allow(clippy::unwrap_used)]
 
+use fitroom_processor::BodyConfig;
 use fitroom_processor::ProportionTable;
-use fitroom_processor::proportions::{BodyDimensions, fit_table};
+use fitroom_processor::proportions::{BodyDimensions, fit_crown_cut, fit_table};
 use fitroom_world::anthropometry::{AnsurSubject, Sex, load_embedded};
 
 fn dimensions(s: &AnsurSubject) -> BodyDimensions {
@@ -53,6 +54,54 @@ fn fitted_table_file_is_what_the_fit_produces() {
         );
         assert!((e.unwrap() - e2.unwrap()).abs() < 1e-2, "{m}: residual");
     }
+}
+
+#[test]
+fn crown_cut_constants_are_what_the_fit_produces() {
+    let (even, odd) = halves();
+    let fit = fit_crown_cut(&even).unwrap();
+    let config = BodyConfig::default();
+    for (name, fitted, default, tolerance) in [
+        (
+            "head-joint-to-vertex-mm",
+            fit.head_joint_to_vertex_mm,
+            config.head_joint_to_vertex_mm,
+            0.05,
+        ),
+        (
+            "stature-per-acromial-height",
+            fit.stature_per_acromial_height,
+            config.stature_per_acromial_height,
+            0.00005,
+        ),
+        (
+            "shoulder-joint-below-acromion-mm",
+            fit.shoulder_joint_below_acromion_mm,
+            config.shoulder_joint_below_acromion_mm,
+            0.05,
+        ),
+    ] {
+        assert!(
+            (fitted - f64::from(default)).abs() <= tolerance,
+            "{name}: fit {fitted}, default {default}: rerun the fit_proportions example"
+        );
+    }
+    // On the held-out half, acromial height predicts stature far better than hip height
+    // (the proportion term the crown-cut terms are there to outweigh).
+    let acromial = fit_crown_cut(&odd).unwrap();
+    let hip = ProportionTable::ansur2_fitted().unwrap();
+    let hip_ratio = f64::from(hip.height.hip_height.unwrap());
+    let rms = |f: &dyn Fn(&BodyDimensions) -> f64| {
+        (odd.iter().map(|p| f(p).powi(2)).sum::<f64>() / odd.len() as f64).sqrt()
+    };
+    let from_acromial =
+        rms(&|p| p.stature_mm - fit.stature_per_acromial_height * p.acromial_height_mm);
+    let from_hip = rms(&|p| p.stature_mm - hip_ratio * p.hip_height_mm);
+    assert!(
+        from_acromial < 0.5 * from_hip,
+        "held out: from acromial height {from_acromial:.1} mm, from hip height {from_hip:.1} mm"
+    );
+    assert!(acromial.head_joint_to_vertex_residual_mm < 10.0);
 }
 
 #[test]
