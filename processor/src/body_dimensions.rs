@@ -601,9 +601,12 @@ fn crown_cut_terms(
     ]
 }
 
-/// Half the head's breadth, about: the columns either side of the body's midline whose
-/// top-row pixels may be the head's, mm.
+/// The top-row pixels within this of the head's column are the head's, mm (less than half
+/// a head's breadth: ANSUR II's head breadth is 140–165 mm).
 const TOP_ROW_HALF_SPAN_MM: f32 = 60.0;
+/// At most this many top-row pixels enter the median (kept on the stack; 120 mm at 1 m
+/// is 115 pixels for a 960-pixel focal length).
+const TOP_ROW_MAX_PIXELS: usize = 256;
 
 /// Where the image's top row cuts the body: the median height above the floor of the
 /// subject pixels of row 0 within `TOP_ROW_HALF_SPAN_MM` of the head's (or, out of
@@ -618,7 +621,7 @@ fn top_row_height_mm(input: &BodyInput<'_>, floor: &FloorPlane) -> Option<f32> {
         .or_else(|_| body_midline_u(input))
         .ok()?;
     let (first, last) = input.depth.row_extent(0)?;
-    let mut heights = [0.0f32; 64];
+    let mut heights = [0.0f32; TOP_ROW_MAX_PIXELS];
     let mut n = 0usize;
     for u in first..=last {
         let d = input.depth.depth_mm_at(u as isize, 0);
