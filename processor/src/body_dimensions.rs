@@ -143,6 +143,40 @@ pub enum TermUse {
 /// measure at its fitted weight made women's MAE worse than the direct measure's alone.
 pub const FITTED_SHOULDER_HEAD_WIDTH_TERM: TermUse = TermUse::Fallback;
 
+/// Which estimate `height_mm` reports.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HeightFrom {
+    /// Eq. 7's combination of the direct measure and the proportion terms, the crown-cut
+    /// terms standing in for the direct measure when the image's top cuts the crown off.
+    #[default]
+    Combined,
+    /// The head-joint term alone, whether or not the crown is cut (to fit its sigma on
+    /// the fitting half: `fitroom experiment --fitting-half`).
+    HeadJoint,
+    /// The shoulder term alone, whether or not the crown is cut (to fit its sigma).
+    Shoulders,
+}
+
+/// Crown cut: the vertex lies this far above the head joint along the floor's normal —
+/// the mean half head height (vertex to chin / 2, the head joint being the head's centre)
+/// of ANSUR II's fitting half (even rows; RMS spread 5.3 mm), from
+/// `cargo run -p fitroom-processor --release --example fit_proportions`.
+pub const FITTED_HEAD_JOINT_TO_VERTEX_MM: f32 = 114.4;
+/// Crown cut: stature / acromial height, least squares through the origin on ANSUR II's
+/// fitting half (RMS residual 19.8 mm; hip height's is 51.6 mm), from the same example.
+pub const FITTED_STATURE_PER_ACROMIAL_HEIGHT: f32 = 1.2188;
+/// Crown cut: how far the shoulder joint (the glenohumeral centre) lies below the
+/// acromion's top, taken half way down to the armpit: the mean of
+/// (acromial height − axilla height) / 2 on ANSUR II's fitting half, from the same example.
+pub const FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM: f32 = 53.4;
+/// `combine = "fitted"`: the RMS error of the two crown-cut terms (head joint + half
+/// head; shoulders' height → acromial height × ratio) against stature on the fitting
+/// half, each reported alone (`height-from`), from `fitroom experiment --fitting-half
+/// --conditions baseline,term-head-joint,term-shoulders --no-plots --out DIR` (200
+/// people, seed 2026), which writes them to `DIR/combination-fit.toml`.
+pub const FITTED_CROWN_CUT_SIGMA_MM: [f32; 2] = [17.1, 22.3];
+
 /// Table 1 measurement settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
@@ -177,6 +211,16 @@ pub struct BodyConfig {
     /// Add the arm's half-width at the elbow to elbow–fingertip, as Table 1's measure
     /// runs from the back of the elbow, one elbow radius behind the joint.
     pub elbow_back_of_joint: bool,
+    /// Crown cut (`floor = "plane"`): the vertex lies this far above the head joint, mm.
+    pub head_joint_to_vertex_mm: f32,
+    /// Crown cut: stature = this × acromial height.
+    pub stature_per_acromial_height: f32,
+    /// Crown cut: the acromion's top lies this far above the shoulder joints, mm.
+    pub shoulder_joint_below_acromion_mm: f32,
+    /// `combine = "fitted"`: the crown-cut terms' errors (head joint, shoulders), mm.
+    pub crown_cut_sigma_mm: [f32; 2],
+    /// Which estimate `height_mm` reports.
+    pub height_from: HeightFrom,
 }
 
 impl Default for BodyConfig {
@@ -194,6 +238,11 @@ impl Default for BodyConfig {
             height_term_sigma_mm: FITTED_HEIGHT_TERM_SIGMA_MM,
             shoulder_term_sigma_mm: FITTED_SHOULDER_TERM_SIGMA_MM,
             shoulder_head_width_term: FITTED_SHOULDER_HEAD_WIDTH_TERM,
+            head_joint_to_vertex_mm: FITTED_HEAD_JOINT_TO_VERTEX_MM,
+            stature_per_acromial_height: FITTED_STATURE_PER_ACROMIAL_HEIGHT,
+            shoulder_joint_below_acromion_mm: FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM,
+            crown_cut_sigma_mm: FITTED_CROWN_CUT_SIGMA_MM,
+            height_from: HeightFrom::Combined,
         }
     }
 }
@@ -521,6 +570,97 @@ fn crown_over_floor(
     }
     let half_height = (off[0] * off[0] + off[1] * off[1] + off[2] * off[2]).sqrt();
     Ok((floor.height_mm(head) + half_height, half_height))
+}
+
+/// The two height terms that stand in for the direct one when the image's top cuts the
+/// crown off (eq. 6's proportion terms being far poorer), each `Err` when its joints are
+/// lost or not in view (a tracker's guess at a joint outside the image is not used):
+/// - head joint: its height above the floor plus `head-joint-to-vertex-mm` along the
+///   floor's normal (the head joint being the head's centre);
+/// - shoulders: `stature-per-acromial-height` × (the in-view shoulder joints' mean height
+///   above the floor + `shoulder-joint-below-acromion-mm`).
+fn crown_cut_terms(
+    input: &BodyInput<'_>,
+    floor: &FloorPlane,
+    config: &BodyConfig,
+) -> [Result<f32, NotMeasuredReason>; 2] {
+    let in_view = |p: [f32; 3], out: NotMeasuredReason| {
+        let [u, v] = input.pixel(p)?;
+        if input.is_subject(u.round() as isize, v.round() as isize) {
+            Ok(p)
+        } else {
+            Err(out)
+        }
+    };
+    let head = input
+        .joint(Joint::Head)
+        .and_then(|head| in_view(head, NotMeasuredReason::HeadCutOff))
+        .map(|head| floor.height_mm(head) + config.head_joint_to_vertex_mm);
+    let shoulders =
+        (|| {
+            let (mut sum, mut n, mut reason) = (0.0f32, 0.0f32, NotMeasuredReason::JointLost);
+            for joint in [Joint::LeftShoulder, Joint::RightShoulder] {
+                match input
+                    .joint(joint)
+                    .and_then(|p| in_view(p, NotMeasuredReason::NoSilhouette))
+                {
+                    Ok(p) => {
+                        sum += floor.height_mm(p);
+                        n += 1.0;
+                    }
+                    Err(e) => reason = e,
+                }
+            }
+            if n == 0.0 {
+                return Err(reason);
+            }
+            Ok(config.stature_per_acromial_height
+                * (sum / n + config.shoulder_joint_below_acromion_mm))
+        })();
+    [
+        plausible(Measure::Height, head),
+        plausible(Measure::Height, shoulders),
+    ]
+}
+
+/// The top-row pixels within this of the head's column are the head's, mm (less than half
+/// a head's breadth: ANSUR II's head breadth is 140–165 mm).
+const TOP_ROW_HALF_SPAN_MM: f32 = 60.0;
+/// At most this many top-row pixels enter the median (kept on the stack; 120 mm at 1 m
+/// is 115 pixels for a 960-pixel focal length).
+const TOP_ROW_MAX_PIXELS: usize = 256;
+
+/// Where the image's top row cuts the body: the median height above the floor of the
+/// subject pixels of row 0 within `TOP_ROW_HALF_SPAN_MM` of the head's (or, out of
+/// view, the body's midline) column, at their optimised depth. Every one is a point of
+/// the body, so the vertex lies at least this high. `None` when there are none.
+fn top_row_height_mm(input: &BodyInput<'_>, floor: &FloorPlane) -> Option<f32> {
+    let k = input.intrinsics;
+    let centre = input
+        .joint(Joint::Head)
+        .and_then(|head| input.pixel(head))
+        .map(|uv| uv[0])
+        .or_else(|_| body_midline_u(input))
+        .ok()?;
+    let (first, last) = input.depth.row_extent(0)?;
+    let mut heights = [0.0f32; TOP_ROW_MAX_PIXELS];
+    let mut n = 0usize;
+    for u in first..=last {
+        let d = input.depth.depth_mm_at(u as isize, 0);
+        if d <= 0.0 || (u as f32 - centre).abs() * d / k.fx > TOP_ROW_HALF_SPAN_MM {
+            continue;
+        }
+        if let Some(slot) = heights.get_mut(n) {
+            *slot = floor.height_mm(k.point_in_camera(u as f32, 0.0, d));
+            n += 1;
+        }
+    }
+    let heights = &mut heights[..n];
+    if heights.is_empty() {
+        return None;
+    }
+    heights.sort_unstable_by(f32::total_cmp);
+    Some(heights[heights.len() / 2])
 }
 
 fn head_measures(
@@ -1192,6 +1332,10 @@ pub fn measure_body(
     m[Measure::HeadHeight.index()] = head_height;
     m[Measure::HeadWidth.index()] = head_width;
 
+    // The crown-cut terms and the image top's lower bound on the vertex (floor plane only).
+    let mut crown_cut = false;
+    let mut cut_terms = [Err(NotMeasuredReason::NoEstimate); 2];
+    let mut top_bound_mm = None;
     match (config.floor, input.floor, input.raw) {
         (FloorMethod::Plane, Some(floor), Some(raw)) => {
             let crown = input
@@ -1204,6 +1348,13 @@ pub fn measure_body(
             m[Measure::HipHeight.index()] = input
                 .mean_joint(&[Joint::LeftHip, Joint::RightHip])
                 .map(|hips| floor.height_mm(hips));
+            let top_cut = ex.as_ref().is_ok_and(|ex| ex.top_row == 0);
+            crown_cut =
+                matches!(crown, Err(NotMeasuredReason::HeadCutOff)) || (crown.is_err() && top_cut);
+            cut_terms = crown_cut_terms(input, &floor, config);
+            if crown_cut && top_cut {
+                top_bound_mm = top_row_height_mm(input, &floor);
+            }
         }
         // No floor plane (none in view, or every candidate refused by `floor`): the
         // level-camera floor, the background just below the feet; where that is not in
@@ -1284,15 +1435,23 @@ pub fn measure_body(
     };
     let hs = config.height_direct_sigma_mm;
     let ht = &config.height_term_sigma_mm;
-    let mut heights = [(Err(NotMeasuredReason::NoEstimate), 1.0); 5];
+    let cs = &config.crown_cut_sigma_mm;
+    let mut heights = [(Err(NotMeasuredReason::NoEstimate), 1.0); 7];
     heights[0] = (m[Measure::HeightDirect.index()], sigma(Some(hs), hs, ht[0]));
     for (slot, (measure, ratio, residual)) in
-        heights[1..].iter_mut().zip(proportions.height_estimates())
+        heights[1..5].iter_mut().zip(proportions.height_estimates())
     {
         *slot = (
             m[measure.index()].map(|v| v * ratio),
             sigma(residual, hs, ht[height_term(measure)]),
         );
+    }
+    // The crown-cut terms stand in for the direct measure only where the crown is cut:
+    // where it is in view, the direct measure is far better (σ 3.6 mm against 20–30).
+    if crown_cut {
+        for (i, term) in cut_terms.iter().enumerate() {
+            heights[5 + i] = (*term, sigma(Some(cs[i]), hs, cs[i]));
+        }
     }
     let ws = config.shoulder_width_direct_sigma_mm;
     let wt = &config.shoulder_term_sigma_mm;
@@ -1315,7 +1474,17 @@ pub fn measure_body(
             sigma(residual, ws, wt[1]),
         );
     }
-    m[Measure::Height.index()] = plausible(Measure::Height, combine(&heights));
+    let height = match config.height_from {
+        HeightFrom::Combined => combine(&heights).map(|h| match top_bound_mm {
+            // The vertex is the body's highest point: above any body point the image's
+            // top row shows.
+            Some(bound) => h.max(bound),
+            None => h,
+        }),
+        HeightFrom::HeadJoint => cut_terms[0],
+        HeightFrom::Shoulders => cut_terms[1],
+    };
+    m[Measure::Height.index()] = plausible(Measure::Height, height);
     m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, combine(&widths));
     m
 }
@@ -1536,6 +1705,151 @@ mod tests {
         // Height is still estimated, from hip height and the arm alone.
         let expected = (1.75 * 59.5 + 3.5 * 52.0 + 7.0 * 10.5) * MM_PER_PX / 3.0;
         close(&m, Measure::Height, expected);
+    }
+
+    /// The floor 640 mm below the camera (level): the box figure's bottom edge (row
+    /// 179.5 at 2000 mm) stands on it.
+    const FLOOR: FloorPlane = FloorPlane {
+        point_mm: [0.0, -640.0, 0.0],
+        normal: [0.0, 1.0, 0.0],
+    };
+
+    /// Height above `FLOOR` of image row `v` at `Z`.
+    fn row_height_mm(v: f32) -> f32 {
+        (99.5 - v) * MM_PER_PX + 640.0
+    }
+
+    /// The box figure over `FLOOR`, its raw frame and the plane passed in, by `config`.
+    fn measure_over_floor(
+        frame: &TestFrame,
+        joints: &[JointSample; JOINT_COUNT],
+        config: &BodyConfig,
+    ) -> Measures {
+        let depth = frame.unfiltered();
+        let k = intrinsics();
+        let input = BodyInput {
+            depth: &depth,
+            intrinsics: &k,
+            joints,
+            raw: Some(RawFrame {
+                depth: &frame.depth,
+                labels: &frame.labels,
+                subject: 1,
+                depth_unit_mm: 1.0,
+            }),
+            floor: Some(FLOOR),
+        };
+        measure_body(&input, config, &ProportionTable::ansur2_fitted().unwrap())
+    }
+
+    fn put(joints: &mut [JointSample; JOINT_COUNT], joint: Joint, u: f32, v: f32) {
+        joints[joint.index()] = JointSample {
+            position_mm: intrinsics().point_in_camera(u, v, Z),
+            confidence: 1.0,
+        };
+    }
+
+    /// Only these joints tracked (the rest lost), so that one term is all eq. 7 has.
+    fn only(joints: &mut [JointSample; JOINT_COUNT], keep: &[Joint]) {
+        for j in Joint::ALL {
+            if !keep.contains(&j) {
+                joints[j.index()].confidence = 0.0;
+            }
+        }
+    }
+
+    #[test]
+    fn crown_cut_with_the_head_joint_in_view_is_the_head_joint_plus_half_a_head() {
+        let (mut frame, mut joints) = figure();
+        frame.rect(40, 59, 0, 19, 2000); // the crown runs off the image's top
+        let config = BodyConfig::default();
+        // The head joint 5 rows below the top: half a head above it is above the top row.
+        put(&mut joints, Joint::Head, 50.0, 5.0);
+        only(&mut joints, &[Joint::Head]);
+        let m = measure_over_floor(&frame, &joints, &config);
+        assert_eq!(
+            m[Measure::HeightDirect.index()],
+            Err(NotMeasuredReason::HeadCutOff)
+        );
+        close(
+            &m,
+            Measure::Height,
+            row_height_mm(5.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
+        );
+        // The head joint 30 rows down: head joint + half a head is below what the top row
+        // shows, and the vertex is at least that high.
+        put(&mut joints, Joint::Head, 50.0, 30.0);
+        let m = measure_over_floor(&frame, &joints, &config);
+        assert!(row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM < row_height_mm(0.0));
+        close(&m, Measure::Height, row_height_mm(0.0));
+        // Alone (`height-from`), the term is reported as it is.
+        let alone = BodyConfig {
+            height_from: HeightFrom::HeadJoint,
+            ..BodyConfig::default()
+        };
+        let m = measure_over_floor(&frame, &joints, &alone);
+        close(
+            &m,
+            Measure::Height,
+            row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
+        );
+    }
+
+    #[test]
+    fn head_out_of_view_gives_height_from_the_shoulders() {
+        let (mut frame, mut joints) = figure();
+        frame.rect(40, 59, 0, 19, 2000);
+        // The head joint above the image, the shoulders 30 rows down.
+        put(&mut joints, Joint::Head, 50.0, -10.0);
+        put(&mut joints, Joint::LeftShoulder, 58.0, 30.0);
+        put(&mut joints, Joint::RightShoulder, 42.0, 30.0);
+        only(
+            &mut joints,
+            &[Joint::Head, Joint::LeftShoulder, Joint::RightShoulder],
+        );
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        let expected = FITTED_STATURE_PER_ACROMIAL_HEIGHT
+            * (row_height_mm(30.0) + FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM);
+        assert!(expected > row_height_mm(0.0));
+        close(&m, Measure::Height, expected);
+        // A shoulder off the silhouette (a tracker's guess outside the body) is not used.
+        put(&mut joints, Joint::LeftShoulder, 80.0, 30.0);
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        close(&m, Measure::Height, expected);
+        put(&mut joints, Joint::RightShoulder, 20.0, 30.0);
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        assert_eq!(
+            m[Measure::Height.index()],
+            Err(NotMeasuredReason::NoEstimate)
+        );
+    }
+
+    #[test]
+    fn crown_in_view_leaves_the_crown_cut_terms_out() {
+        let (frame, joints) = figure();
+        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
+        // Were the crown-cut terms in eq. 7, near-zero sigmas would make them the height.
+        let heavy = BodyConfig {
+            crown_cut_sigma_mm: [0.01, 0.01],
+            ..BodyConfig::default()
+        };
+        let h = measure_over_floor(&frame, &joints, &heavy);
+        assert!(m[Measure::HeightDirect.index()].is_ok());
+        assert_eq!(m[Measure::Height.index()], h[Measure::Height.index()]);
+        // They are made all the same (for `height-from`).
+        let alone = BodyConfig {
+            height_from: HeightFrom::HeadJoint,
+            ..BodyConfig::default()
+        };
+        let a = measure_over_floor(&frame, &joints, &alone);
+        close(
+            &a,
+            Measure::Height,
+            row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
+        );
+        assert!(
+            (a[Measure::Height.index()].unwrap() - m[Measure::Height.index()].unwrap()).abs() > 1.0
+        );
     }
 
     #[test]

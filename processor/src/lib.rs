@@ -25,7 +25,7 @@ pub mod sphere_fitting;
 // Each stage's settings from their home beside the algorithm; the composition from
 // `config`.
 pub use body_dimensions::{
-    BodyConfig, Combine, DirectDepth, FloorMethod, ShoulderWidthMethod, TermUse,
+    BodyConfig, Combine, DirectDepth, FloorMethod, HeightFrom, ShoulderWidthMethod, TermUse,
 };
 pub use config::{ConfigError, ProcessorConfig};
 pub use depth_optimization::{FilterConfig, FilterMode};
