@@ -134,7 +134,62 @@ fn the_kiosk_processes_run_with_the_requested_policy_affinity_and_locked_memory(
     eventually("a first window", Duration::from_secs(20), || {
         !read_lines(&output).is_empty()
     });
+    // Each process says in its counters what it applied (after its ports were open), and
+    // the processor polled for its frames (`spin-before-frame-us`, 500 µs by default).
+    let mut doc = serde_json::Value::Null;
+    eventually(
+        "the processes' counters with their scheduling and the processor's polls",
+        Duration::from_secs(20),
+        || {
+            let out = std::process::Command::new(env!("CARGO_BIN_EXE_fitroom"))
+                .arg("status")
+                .args(isolation.args())
+                .arg("--json")
+                .stdin(Stdio::null())
+                .output()
+                .unwrap();
+            doc = serde_json::from_slice(&out.stdout).unwrap_or_default();
+            let polls = counters_of(&doc, "processor")["stages"]
+                .as_array()
+                .is_some_and(|stages| {
+                    stages.iter().any(|s| {
+                        (s["stage"] == "poll" || s["stage"] == "poll_missed")
+                            && s["count"].as_u64().unwrap_or(0) > 0
+                    })
+                });
+            polls
+                && ROLES
+                    .iter()
+                    .all(|r| counters_of(&doc, r)["scheduling"].is_array())
+        },
+    );
+    for role in ROLES {
+        let applied: Vec<&str> = counters_of(&doc, role)["scheduling"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(serde_json::Value::as_str)
+            .collect();
+        assert_eq!(
+            applied,
+            [
+                "SCHED_RR priority 7",
+                "CPU affinity 0",
+                "mlockall (current and future mappings)"
+            ],
+            "{role}"
+        );
+    }
     stop(&mut launcher);
+}
+
+/// The counters document of `role` in a `fitroom status --json` document (`Null` when
+/// it is not there yet).
+fn counters_of<'a>(status: &'a serde_json::Value, role: &str) -> &'a serde_json::Value {
+    status["processes"]
+        .as_array()
+        .and_then(|ps| ps.iter().find(|p| p["role"] == role))
+        .map_or(&serde_json::Value::Null, |p| &p["counters"])
 }
 
 #[test]

@@ -18,7 +18,8 @@ use anyhow::Context;
 use fitroom_consumer::{ConsumerConfig, Rejection, SessionEvent, SessionTracker};
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::{FrameMeasurement, Measure, SimulationParameters};
-use fitroom_transport::cli::CommonArgs;
+use fitroom_transport::cli::{CommonArgs, RunOptions};
+use fitroom_transport::sched::open_then_apply;
 use fitroom_transport::stats::{FieldNames, HopStats, Report};
 use fitroom_transport::status::{Counters, HopLatency, LastWindow, unix_ms_now};
 use fitroom_transport::{
@@ -50,7 +51,7 @@ impl fitroom_transport::cli::LogLevel for ConsumerArgs {
 /// `fitroom consumer`: runs until SIGTERM/SIGINT (or the end of stream with
 /// `--exit-on-end-of-stream`).
 pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
-    args.common.apply_scheduling("consumer")?;
+    let options = args.common.run_options()?;
     let config: ConsumerConfig = args.common.section("consumer")?;
     let mut tracker = SessionTracker::new(config).context("in [consumer]")?;
     let ipc = args.common.ipc()?;
@@ -70,7 +71,7 @@ pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
         args.exit_on_end_of_stream,
         tracker,
         output,
-        args.common.stats_json.clone(),
+        &options,
     )
 }
 
@@ -81,20 +82,33 @@ pub fn run<S: NodeService>(
     tracker: SessionTracker,
     output: ParametersOutput,
 ) -> anyhow::Result<()> {
-    run_with_counters(transport, exit_on_end_of_stream, tracker, output, None)
+    run_with_counters(
+        transport,
+        exit_on_end_of_stream,
+        tracker,
+        output,
+        &RunOptions::default(),
+    )
 }
 
-/// [`run`], with the counters also written to `stats_json` (`--stats-json`).
+/// [`run`], with the counters also written to `--stats-json` and `[scheduling]` applied
+/// once the ports are open.
 pub fn run_with_counters<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
     mut tracker: SessionTracker,
     mut output: ParametersOutput,
-    stats_json: Option<PathBuf>,
+    options: &RunOptions,
 ) -> anyhow::Result<()> {
     let ipc = transport.ipc();
-    let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
-    let parameters = transport.writer(SIMULATION_PARAMETERS, 0)?;
+    let ((measurements, parameters, mut counters), scheduling) =
+        open_then_apply(options.scheduling.as_ref(), "consumer", || {
+            let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
+            let parameters = transport.writer(SIMULATION_PARAMETERS, 0)?;
+            let counters = Counters::open(transport, "consumer", options.stats_json.clone());
+            Ok::<_, anyhow::Error>((measurements, parameters, counters))
+        })?;
+    counters.doc().scheduling = scheduling;
     fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let mut wakers = Wakers::new();
     let input = wakers.listen(
@@ -113,7 +127,6 @@ pub fn run_with_counters<S: NodeService>(
     let mut silent_logged = false;
     let mut end_of_stream = false;
     let mut simulators = fitroom_transport::KnownReaders::default();
-    let mut counters = Counters::open(transport, "consumer", stats_json);
     let mut seen = SessionsSeen::default();
     wakers.run(|wake| {
         if input.is_some_and(|k| wake.missed(k)) && !silent_logged {

@@ -9,6 +9,7 @@
 //! upstream. Once a second it logs frames in/out/dropped/rejected and the p50/p99 latency
 //! from capture to measurement.
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -18,13 +19,15 @@ use fitroom_processor::{FrameProcessor, ProcessorConfig, Stage};
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{FrameHeader, FrameMeasurement};
-use fitroom_transport::cli::CommonArgs;
+use fitroom_transport::cli::{CommonArgs, RunOptions};
 use fitroom_transport::credit::{Admit, Credit};
+use fitroom_transport::pacing::FramePacer;
+use fitroom_transport::sched::open_then_apply;
 use fitroom_transport::stats::{FieldNames, HopStats, Report, StageTimes};
 use fitroom_transport::status::{Counters, HopLatency};
 use fitroom_transport::{
-    FRAMES, Flow, HopReader, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole,
-    Transport, Wake, WakeKey, Wakers,
+    FRAMES, Flow, HopReader, HopWriter, Ipc, MEASUREMENTS, NodeService, Pacing, Publish,
+    ReaderRole, Transport, Wake, WakeKey, Wakers,
 };
 
 /// Command-line arguments of `fitroom processor`.
@@ -46,17 +49,11 @@ impl fitroom_transport::cli::LogLevel for ProcessorArgs {
 /// `fitroom processor`: runs until SIGTERM/SIGINT (or the end of stream with
 /// `--exit-on-end-of-stream`).
 pub fn main(args: &ProcessorArgs) -> anyhow::Result<()> {
-    args.common.apply_scheduling("processor")?;
+    let options = args.common.run_options()?;
     let config: ProcessorConfig = args.common.section("processor")?;
     let processor = FrameProcessor::new(config).context("in [processor]")?;
     let transport = Transport::<Ipc>::open(&args.common.ipc()?, "fitroom-processor")?;
-    run_with_counters(
-        &transport,
-        args.exit_on_end_of_stream,
-        processor,
-        args.common.stats_json.clone(),
-    )
-    .map(|_| ())
+    run_with_counters(&transport, args.exit_on_end_of_stream, processor, &options).map(|_| ())
 }
 
 /// Runs the processor loop; returns the run's totals.
@@ -65,19 +62,31 @@ pub fn run<S: NodeService>(
     exit_on_end_of_stream: bool,
     processor: FrameProcessor,
 ) -> anyhow::Result<fitroom_transport::stats::Counts> {
-    run_with_counters(transport, exit_on_end_of_stream, processor, None)
+    run_with_counters(
+        transport,
+        exit_on_end_of_stream,
+        processor,
+        &RunOptions::default(),
+    )
 }
 
-/// [`run`], with the counters also written to `stats_json` (`--stats-json`).
+/// [`run`], with the counters also written to `--stats-json` and `[scheduling]` applied
+/// once the ports are open.
 pub fn run_with_counters<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
     mut processor: FrameProcessor,
-    stats_json: Option<std::path::PathBuf>,
+    options: &RunOptions,
 ) -> anyhow::Result<fitroom_transport::stats::Counts> {
     let ipc = transport.ipc();
-    let frames = transport.reader(FRAMES, ReaderRole::Pipeline)?;
-    let measurements = transport.writer(MEASUREMENTS, 0)?;
+    let ((frames, measurements, mut counters), scheduling) =
+        open_then_apply(options.scheduling.as_ref(), "processor", || {
+            let frames = transport.reader(FRAMES, ReaderRole::Pipeline)?;
+            let measurements = transport.writer(MEASUREMENTS, 0)?;
+            let counters = Counters::open(transport, "processor", options.stats_json.clone());
+            Ok::<_, anyhow::Error>((frames, measurements, counters))
+        })?;
+    counters.doc().scheduling = scheduling;
     fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let mut wakers = Wakers::new();
     let frames_key = wakers.listen(&frames, Some(Duration::from_millis(ipc.silence_warning_ms)));
@@ -99,12 +108,27 @@ pub fn run_with_counters<S: NodeService>(
         stage_times: StageTimes::new(&STAGES).context("cannot create the stage histograms")?,
         end_of_stream: false,
         silent_logged: false,
-        counters: Counters::open(transport, "processor", stats_json),
+        counters,
         dropped_no_room: 0,
         rejects: BTreeMap::new(),
+        woke_ns: 0,
     };
-    wakers.run(|wake| {
-        node.step(wake, frames_key, stats_key)?;
+    // `[scheduling] spin-before-frame-us`: poll for each expected frame, timed as the
+    // stage `poll` (each window's poll, whether the frame came or not).
+    let pacer = RefCell::new(FramePacer::new(options.spin_before_frame_us()));
+    let polls = RefCell::new(Vec::<(u64, u64, bool)>::new());
+    let ready = || frames.has_samples();
+    let on_poll = |start: u64, end: u64, came: bool| polls.borrow_mut().push((start, end, came));
+    let pacing = (options.spin_before_frame_us() > 0).then_some(Pacing {
+        pacer: &pacer,
+        ready: &ready,
+        on_poll: &on_poll,
+    });
+    wakers.run_paced(pacing, |wake| {
+        for (start, end, came) in polls.borrow_mut().drain(..) {
+            node.on_poll(start, end, came);
+        }
+        node.step(wake, frames_key, stats_key, &pacer)?;
         Ok::<_, anyhow::Error>(if node.end_of_stream && exit_on_end_of_stream {
             Flow::Stop
         } else {
@@ -121,15 +145,36 @@ pub fn run_with_counters<S: NodeService>(
     Ok(node.stats.total())
 }
 
-/// The stages the processor times per measured frame, logged at exit as `processor
-/// stages <stage>_p50_ns=..`: received → the measurement's sample loaned (the frame's
+/// The stages the processor times, logged at exit as `processor stages <stage>_p50_ns=..`:
+/// per measured frame that was queued when the wait ended, `wake` (the producer's
+/// publish stamp → the processor's wait ended: the send, the event and the wake-up of a
+/// sleeping process, or the poll that found the frame) and `dispatch` (→ received); per
+/// measured frame, received → the measurement's sample loaned (`receive`: the frame's
 /// acknowledgement and the loan), Alg. 1, Alg. 2, the floor and Table 1, and the
-/// measurement's send and wake-up.
-const STAGES: [&str; 5] = ["receive", "filter", "fit", "measure", "publish"];
+/// measurement's send and wake-up (`publish`); and with `spin-before-frame-us` each poll
+/// window's busy time, `poll` where the frame came in the window and `poll_missed` where
+/// it did not (the two counts × means are the CPU the polls cost).
+const STAGES: [&str; 9] = [
+    "wake",
+    "dispatch",
+    "receive",
+    "filter",
+    "fit",
+    "measure",
+    "publish",
+    "poll",
+    "poll_missed",
+];
+/// The index of `poll` in [`STAGES`] (`poll_missed` follows it).
+const POLL_STAGE: usize = 7;
 
 /// The clock at each end of [`STAGES`] of one frame (0: not reached).
 #[derive(Clone, Copy, Debug, Default)]
 struct StageStamps {
+    /// The frame's publish stamp and the end of the wait that found it (both 0 when the
+    /// frame came while the previous one was processed: no wake-up of its own).
+    published_ns: u64,
+    woke_ns: u64,
     received_ns: u64,
     loaned_ns: u64,
     filtered_ns: u64,
@@ -144,6 +189,10 @@ impl StageStamps {
         if self.measured_ns == 0 || self.sent_ns == 0 {
             return;
         }
+        if self.woke_ns != 0 && self.published_ns != 0 && self.published_ns <= self.woke_ns {
+            times.record(0, self.published_ns, self.woke_ns);
+            times.record(1, self.woke_ns, self.received_ns);
+        }
         let ends = [
             self.received_ns,
             self.loaned_ns,
@@ -153,7 +202,7 @@ impl StageStamps {
             self.sent_ns,
         ];
         for (index, pair) in ends.windows(2).enumerate() {
-            times.record(index, pair[0], pair[1]);
+            times.record(index + 2, pair[0], pair[1]);
         }
     }
 }
@@ -174,15 +223,25 @@ struct ProcessorNode<'a, S: NodeService> {
     /// Measurements not sent: the consumer made no room in time.
     dropped_no_room: u64,
     rejects: BTreeMap<&'static str, u64>,
+    /// The end of the last wait, until a frame that was queued then is taken.
+    woke_ns: u64,
 }
 
 impl<S: NodeService> ProcessorNode<'_, S> {
+    /// One poll window's poll ([`STAGES`]' `poll`).
+    fn on_poll(&mut self, start_ns: u64, end_ns: u64, came: bool) {
+        let stage = if came { POLL_STAGE } else { POLL_STAGE + 1 };
+        self.stage_times.record(stage, start_ns, end_ns);
+    }
+
     fn step(
         &mut self,
         wake: Wake,
         frames_key: Option<WakeKey>,
         stats_key: WakeKey,
+        pacer: &RefCell<FramePacer>,
     ) -> anyhow::Result<()> {
+        self.woke_ns = wake.woke_ns();
         self.measurements.drain_acks(|id| self.credit.on_ack(id));
         if frames_key.is_some_and(|k| wake.missed(k)) && !self.silent_logged {
             tracing::warn!(
@@ -191,7 +250,7 @@ impl<S: NodeService> ProcessorNode<'_, S> {
             );
             self.silent_logged = true;
         }
-        self.process_available()?;
+        self.process_available(pacer)?;
         if wake.fired(stats_key) {
             let waiting = self.measurements.is_acknowledged()
                 && (self.measurements.readers() == 0 || !self.credit.has_room());
@@ -201,7 +260,7 @@ impl<S: NodeService> ProcessorNode<'_, S> {
     }
 
     /// Takes every queued frame (lossless: while the consumer has room).
-    fn process_available(&mut self) -> anyhow::Result<()> {
+    fn process_available(&mut self, pacer: &RefCell<FramePacer>) -> anyhow::Result<()> {
         let lossless = self.measurements.is_acknowledged();
         loop {
             let mut deliver = true;
@@ -221,8 +280,16 @@ impl<S: NodeService> ProcessorNode<'_, S> {
             let measurements = self.measurements;
             let processor = &mut *self.processor;
             let mut t = StageStamps::default();
+            let woke_ns = std::mem::take(&mut self.woke_ns);
             let taken = frames.take(|header, payload| {
                 t.received_ns = monotonic_now_ns();
+                if !header.is_end_of_stream() {
+                    pacer.borrow_mut().on_frame(header.publish_monotonic_ns);
+                }
+                if header.publish_monotonic_ns <= woke_ns {
+                    t.published_ns = header.publish_monotonic_ns;
+                    t.woke_ns = woke_ns;
+                }
                 frames.acknowledge(header.frame_id);
                 let mut measured = FrameMeasurement::zeroed();
                 let publish = measurements.write(FrameMeasurement::zeroed(), |m| {

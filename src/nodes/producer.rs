@@ -19,8 +19,9 @@ use fitroom_shared_types::services::IpcConfig;
 use fitroom_shared_types::{
     FRAME_FLAG_END_OF_STREAM, FrameHeader, frame_payload_len, split_frame_mut,
 };
-use fitroom_transport::cli::CommonArgs;
+use fitroom_transport::cli::{CommonArgs, RunOptions};
 use fitroom_transport::credit::{Admit, Credit};
+use fitroom_transport::sched::open_then_apply;
 use fitroom_transport::stats::StageTimes;
 use fitroom_transport::status::Counters;
 use fitroom_transport::{
@@ -89,17 +90,11 @@ impl ProducerSettings {
 /// `fitroom producer`: runs until the source ends, `--max-frames` were sent, or
 /// SIGTERM/SIGINT.
 pub fn main(args: &ProducerArgs) -> anyhow::Result<()> {
-    args.common.apply_scheduling("producer")?;
+    let options = args.common.run_options()?;
     let settings = ProducerSettings::from_args(args)?;
     let source = open_source(&settings.source).context("cannot open the [source]")?;
     let transport = Transport::<Ipc>::open(&settings.ipc, "fitroom-producer")?;
-    run_with_counters(
-        &transport,
-        &settings,
-        source,
-        args.common.stats_json.clone(),
-    )
-    .map(|_| ())
+    run_with_counters(&transport, &settings, source, &options).map(|_| ())
 }
 
 /// Counters of a producer run.
@@ -117,10 +112,12 @@ pub struct ProducerStats {
 /// `ipc.lossless-timeout-ms` (it may itself still wait for the consumer to start).
 const FIRST_WAIT_FACTOR: u64 = 10;
 
-/// The stages the producer times, logged at exit as `loan_*` and `write_*`: the loan of
-/// a sample (iceoryx2 hands it over default-initialised), and the source's write of the
-/// frame into it (render, copy or read into shared memory) until the frame is complete.
-const STAGES: [&str; 2] = ["loan", "write"];
+/// The stages the producer times, logged at exit as `loan_*`, `write_*` and `send_*`:
+/// the loan of a sample (iceoryx2 hands it over default-initialised), the source's write
+/// of the frame into it (render, copy or read into shared memory) until the frame is
+/// complete, and the send from the frame's publish stamp until the send and the readers'
+/// wake-up event returned (the producer's part of the hand-off).
+const STAGES: [&str; 3] = ["loan", "write", "send"];
 
 /// Runs the producer loop over `source` on `transport`'s node.
 pub fn run<S: NodeService>(
@@ -128,20 +125,27 @@ pub fn run<S: NodeService>(
     settings: &ProducerSettings,
     source: Box<dyn FrameSource>,
 ) -> anyhow::Result<ProducerStats> {
-    run_with_counters(transport, settings, source, None)
+    run_with_counters(transport, settings, source, &RunOptions::default())
 }
 
-/// [`run`], with the counters also written to `stats_json` (`--stats-json`).
+/// [`run`], with the counters also written to `--stats-json` and `[scheduling]` applied
+/// once the ports are open.
 pub fn run_with_counters<S: NodeService>(
     transport: &Transport<S>,
     settings: &ProducerSettings,
     mut source: Box<dyn FrameSource>,
-    stats_json: Option<PathBuf>,
+    options: &RunOptions,
 ) -> anyhow::Result<ProducerStats> {
     let ipc = transport.ipc();
     let intrinsics = source.intrinsics();
     let payload_len = frame_payload_len(intrinsics.width, intrinsics.height);
-    let writer = transport.writer(FRAMES, payload_len)?;
+    let ((writer, mut counters), scheduling) =
+        open_then_apply(options.scheduling.as_ref(), "producer", || {
+            let writer = transport.writer(FRAMES, payload_len)?;
+            let counters = Counters::open(transport, "producer", options.stats_json.clone());
+            Ok::<_, anyhow::Error>((writer, counters))
+        })?;
+    counters.doc().scheduling = scheduling;
     fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let timeout = ipc.lossless_timeout();
     let period = Duration::from_micros(source.frame_period_us().max(1));
@@ -170,7 +174,7 @@ pub fn run_with_counters<S: NodeService>(
         ready: !writer.is_acknowledged(),
         due: tick.is_none(),
         last_log_ns: monotonic_now_ns(),
-        counters: Counters::open(transport, "producer", stats_json),
+        counters,
         last_counters_ns: monotonic_now_ns(),
         write_times: StageTimes::new(&STAGES).context("cannot create the write-time histograms")?,
     };
@@ -281,6 +285,7 @@ impl<S: NodeService> ProducerNode<'_, S> {
         let loan_ns = monotonic_now_ns();
         let mut loaned_ns = 0;
         let mut capture_ns = 0;
+        let mut publish_ns = 0;
         let outcome = self.writer.write_slice(
             self.payload_len,
             FrameHeader::zeroed(),
@@ -303,10 +308,12 @@ impl<S: NodeService> ProducerNode<'_, S> {
                 if !send {
                     return Ok(Publish::Discard);
                 }
-                header.publish_monotonic_ns = monotonic_now_ns();
+                publish_ns = monotonic_now_ns();
+                header.publish_monotonic_ns = publish_ns;
                 Ok(Publish::Send)
             },
         )?;
+        let sent_ns = monotonic_now_ns();
         if !produced {
             return self.send_end_of_stream();
         }
@@ -315,6 +322,7 @@ impl<S: NodeService> ProducerNode<'_, S> {
         self.write_times.record(1, loaned_ns, capture_ns);
         match outcome {
             Publish::Send => {
+                self.write_times.record(2, publish_ns, sent_ns);
                 self.stats.sent += 1;
                 self.credit.on_sent(frame_id);
             }

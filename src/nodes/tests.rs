@@ -320,7 +320,15 @@ fn the_stats_json_document_holds_the_run_s_counters_at_exit() {
         std::thread::spawn(move || {
             let transport = Transport::<Local>::open(&ipc, "fitroom-processor")?;
             let processor = FrameProcessor::new(ProcessorConfig::default())?;
-            super::processor::run_with_counters(&transport, true, processor, Some(path))
+            super::processor::run_with_counters(
+                &transport,
+                true,
+                processor,
+                &fitroom_transport::cli::RunOptions {
+                    stats_json: Some(path),
+                    scheduling: None,
+                },
+            )
         })
     };
     let status = {

@@ -68,6 +68,11 @@ pub struct SchedArgs {
     /// Overrides `scheduling.prefault`.
     #[arg(long)]
     pub sched_prefault: Option<bool>,
+    /// Overrides `scheduling.spin-before-frame-us` (0..=2000; 0: off): the processor
+    /// sleeps until this long before its next frame is due, then polls for it until this
+    /// long after, instead of being woken by the frame's event.
+    #[arg(long, value_name = "US")]
+    pub sched_spin_before_frame_us: Option<u32>,
 }
 
 impl SchedArgs {
@@ -103,6 +108,9 @@ impl SchedArgs {
         }
         if let Some(on) = self.sched_prefault {
             config.prefault = on;
+        }
+        if let Some(us) = self.sched_spin_before_frame_us {
+            config.spin_before_frame_us = us;
         }
         config.validate()?;
         let on = self.scheduling.map_or(default_on, |s| s == Switch::On);
@@ -142,7 +150,32 @@ impl SchedArgs {
             "--sched-prefault",
             self.sched_prefault.map(|b| b.to_string()),
         );
+        push(
+            "--sched-spin-before-frame-us",
+            self.sched_spin_before_frame_us.map(|us| us.to_string()),
+        );
         args
+    }
+}
+
+/// What a process's run function takes besides its transport (see
+/// [`CommonArgs::run_options`]); the default is what the in-process tests use: no
+/// counters file, no scheduling.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// `--stats-json`.
+    pub stats_json: Option<PathBuf>,
+    /// `[scheduling]` when `--scheduling on`.
+    pub scheduling: Option<crate::sched::SchedulingConfig>,
+}
+
+impl RunOptions {
+    /// `[scheduling] spin-before-frame-us` when scheduling is on (0 otherwise).
+    #[must_use]
+    pub fn spin_before_frame_us(&self) -> u32 {
+        self.scheduling
+            .as_ref()
+            .map_or(0, |s| s.spin_before_frame_us)
     }
 }
 
@@ -199,13 +232,14 @@ impl CommonArgs {
         self.sched.resolve(config, false)
     }
 
-    /// Applies [`scheduling`](Self::scheduling) to the calling thread of process `role`
-    /// (one line per option; a refused option is a notice, never an error).
-    pub fn apply_scheduling(&self, role: &str) -> anyhow::Result<()> {
-        if let Some(config) = self.scheduling()? {
-            crate::sched::apply(&config, role);
-        }
-        Ok(())
+    /// What the process's run function takes besides its transport: `--stats-json` and
+    /// [`scheduling`](Self::scheduling), validated now (before anything is opened), to
+    /// be applied once every port is open ([`crate::sched::open_then_apply`]).
+    pub fn run_options(&self) -> anyhow::Result<RunOptions> {
+        Ok(RunOptions {
+            stats_json: self.stats_json.clone(),
+            scheduling: self.scheduling()?,
+        })
     }
 
     /// The configuration file's section `name` (defaults where it is absent).

@@ -2,10 +2,18 @@
 //! a missed deadline (a silent writer or reader) or an interval fires, drain the wake-up
 //! notifications, and hand what fired to the node's step function.
 //!
+//! With a [`Pacing`] ([`Wakers::run_paced`]) the loop sleeps only until a poll window
+//! before the next expected frame opens and then polls the reader for it, at most until
+//! the window closes (see [`crate::pacing`]), instead of being woken by the frame's event:
+//! on a VM the wake-up of a sleeping process is most of the hand-off.
+//!
 //! Only SIGTERM and SIGINT end the loop ([`Ended::Terminated`]). Any other signal that
 //! interrupts the wait (SIGCONT after SIGSTOP, SIGWINCH, …) is waited through.
 
+use std::cell::RefCell;
 use std::time::Duration;
+
+use fitroom_shared_types::frame::monotonic_now_ns;
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::{CallbackProgression, WaitSetBuilder, WaitSetGuard};
@@ -24,6 +32,8 @@ pub struct WakeKey(usize);
 pub struct Wake {
     fired: u64,
     missed: u64,
+    woke_ns: u64,
+    polled: bool,
 }
 
 impl Wake {
@@ -37,6 +47,78 @@ impl Wake {
     #[must_use]
     pub fn missed(&self, key: WakeKey) -> bool {
         self.missed & (1 << key.0) != 0
+    }
+
+    /// When the wait ended (monotonic ns; 0 for the step before the first wait).
+    #[must_use]
+    pub fn woke_ns(&self) -> u64 {
+        self.woke_ns
+    }
+
+    /// The loop found the frame by polling in a [`Pacing`] window, not by its event.
+    #[must_use]
+    pub fn polled(&self) -> bool {
+        self.polled
+    }
+}
+
+/// A loop's poll before each expected frame ([`Wakers::run_paced`]): the pacer that
+/// predicts the frames (the step function feeds it the frames it takes) and the test
+/// whether the reader has one queued.
+pub struct Pacing<'p> {
+    pub pacer: &'p RefCell<crate::pacing::FramePacer>,
+    pub ready: &'p dyn Fn() -> bool,
+    /// Called with each window's poll: (start, end) monotonic ns, and whether the frame
+    /// came in it.
+    pub on_poll: &'p dyn Fn(u64, u64, bool),
+}
+
+impl std::fmt::Debug for Pacing<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pacing").finish_non_exhaustive()
+    }
+}
+
+/// Waits until one of `fds` is readable (an event came) or `until_ns` (monotonic) passes,
+/// with ppoll(2)'s nanosecond timeout (the WaitSet's epoll counts whole milliseconds).
+/// Returns whether an event came; a signal or an error ends the wait early as if the time
+/// had passed (the loop's WaitSet sees the signal next).
+fn wait_readable(fds: &mut [libc::pollfd], until_ns: u64) -> bool {
+    let left = until_ns.saturating_sub(monotonic_now_ns());
+    if left == 0 {
+        return false;
+    }
+    let ts = libc::timespec {
+        tv_sec: libc::time_t::try_from(left / 1_000_000_000).unwrap_or(libc::time_t::MAX),
+        tv_nsec: libc::c_long::try_from(left % 1_000_000_000).unwrap_or(0),
+    };
+    for fd in fds.iter_mut() {
+        fd.revents = 0;
+    }
+    // SAFETY: `fds` is a valid array of `fds.len()` pollfd that ppoll may write the
+    // `revents` of; `ts` is a valid timespec; no signal mask is changed (null).
+    let rc = unsafe {
+        libc::ppoll(
+            fds.as_mut_ptr(),
+            fds.len() as libc::nfds_t,
+            &raw const ts,
+            std::ptr::null(),
+        )
+    };
+    rc > 0
+}
+
+/// Polls `ready` until it holds or `end_ns` passes; yields the CPU between polls to any
+/// thread of the same real-time priority (never to a lower one). Returns whether it held.
+fn poll_until(ready: &dyn Fn() -> bool, end_ns: u64) -> bool {
+    loop {
+        if ready() {
+            return true;
+        }
+        if monotonic_now_ns() >= end_ns {
+            return false;
+        }
+        std::thread::yield_now();
     }
 }
 
@@ -117,6 +199,18 @@ impl<'a, S: Service> Wakers<'a, S> {
     /// [`Flow::Stop`], SIGTERM/SIGINT arrives, or `step` fails.
     pub fn run<E: From<TransportError>>(
         &self,
+        step: impl FnMut(Wake) -> Result<Flow, E>,
+    ) -> Result<Ended, E> {
+        self.run_paced(None, step)
+    }
+
+    /// [`run`](Self::run), with `pacing`: before each wait the pacer may offer a poll
+    /// window; the loop then waits on its events only until the window opens, polls
+    /// `pacing.ready` until the window closes, and calls `step` (with nothing fired,
+    /// [`Wake::polled`]) when a frame came, or waits on the events as usual when none did.
+    pub fn run_paced<E: From<TransportError>>(
+        &self,
+        pacing: Option<Pacing<'_>>,
         mut step: impl FnMut(Wake) -> Result<Flow, E>,
     ) -> Result<Ended, E> {
         let waitset = WaitSetBuilder::new()
@@ -145,6 +239,21 @@ impl<'a, S: Service> Wakers<'a, S> {
                     .push((i, waitset.attach_interval(*period).map_err(attach_error)?)),
             }
         }
+        // The listeners' descriptors, for the wait into a poll window.
+        let mut pollfds: Vec<libc::pollfd> = self
+            .entries
+            .iter()
+            .filter_map(|entry| match entry {
+                Entry::Listener(listener, _) => Some(libc::pollfd {
+                    // SAFETY: the descriptor stays open as long as the listener, which
+                    // outlives this loop; it is only polled, never closed here.
+                    fd: unsafe { S::multiplexed(listener).file_descriptor().native_handle() },
+                    events: libc::POLLIN,
+                    revents: 0,
+                }),
+                Entry::Interval(_) => None,
+            })
+            .collect();
         // One step before the first wait: what is already there (a reader that opened
         // before this writer, samples queued before this reader attached) is handled now,
         // not at the first deadline.
@@ -153,7 +262,17 @@ impl<'a, S: Service> Wakers<'a, S> {
         }
         loop {
             let mut wake = Wake::default();
-            let result = waitset.wait_and_process_once(|id| {
+            let window = pacing.as_ref().and_then(|p| {
+                let now = monotonic_now_ns();
+                p.pacer.borrow().window(now).map(|w| (p, w, now))
+            });
+            // How long the events are waited on: until the poll window opens (epoll
+            // counts whole milliseconds and rounds up, so the wait is cut to whole
+            // milliseconds before it and the rest slept precisely), or without end.
+            let timeout = window.map(|(_, w, now)| {
+                Duration::from_millis(w.start_ns.saturating_sub(now) / 1_000_000)
+            });
+            let mut process = |id: iceoryx2::waitset::WaitSetAttachmentId<S>| {
                 for (i, guard) in &listener_guards {
                     if id.has_event_from(guard) {
                         wake.fired |= 1 << i;
@@ -168,7 +287,13 @@ impl<'a, S: Service> Wakers<'a, S> {
                     }
                 }
                 CallbackProgression::Continue
-            });
+            };
+            let result = match timeout {
+                Some(t) if t.is_zero() => Ok(WaitSetRunResult::AllEventsHandled),
+                Some(t) => waitset.wait_and_process_once_with_timeout(&mut process, t),
+                None => waitset.wait_and_process_once(&mut process),
+            };
+            wake.woke_ns = monotonic_now_ns();
             match result {
                 Ok(WaitSetRunResult::TerminationRequest) => {
                     tracing::info!("termination requested");
@@ -178,6 +303,26 @@ impl<'a, S: Service> Wakers<'a, S> {
                 Ok(WaitSetRunResult::Interrupt) => continue,
                 Ok(_) => {}
                 Err(e) => return Err(TransportError::node("the WaitSet failed", e).into()),
+            }
+            if let Some((p, w, _)) = window
+                && wake.fired == 0
+                && wake.missed == 0
+            {
+                // Nothing came yet: wait for an event until the window opens, then poll.
+                if wait_readable(&mut pollfds, w.start_ns) && !(p.ready)() {
+                    // Another event (an acknowledgement): handled by the next wait.
+                    continue;
+                }
+                p.pacer.borrow_mut().polled();
+                let start = monotonic_now_ns();
+                let came = poll_until(p.ready, w.end_ns);
+                let end = monotonic_now_ns();
+                (p.on_poll)(start, end, came);
+                if !came {
+                    continue;
+                }
+                wake.woke_ns = end;
+                wake.polled = true;
             }
             for entry in &self.entries {
                 if let Entry::Listener(listener, _) = entry {

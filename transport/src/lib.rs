@@ -14,6 +14,8 @@
 //!   logic over a caller-supplied clock (unit-tested without processes).
 //! - [`sched`]: scheduling for the sensor path (`[scheduling]`: real-time policy or
 //!   nice, CPU affinity, `mlockall`, pre-faulted shared memory), never fatal.
+//! - [`pacing`]: when the processor polls for its next frame instead of sleeping on the
+//!   frame's event (`[scheduling] spin-before-frame-us`), as pure logic.
 //! - [`stats`]: per-hop counters, frame-id gaps and the latency histogram.
 //! - [`status`]: a process's counters as one JSON document, published once a second on
 //!   its status service and written with `--stats-json`.
@@ -32,13 +34,14 @@ mod error;
 pub mod event_loop;
 pub mod hops;
 mod node;
+pub mod pacing;
 mod ports;
 pub mod sched;
 pub mod stats;
 pub mod status;
 
 pub use error::TransportError;
-pub use event_loop::{Ended, Flow, Wake, WakeKey, Wakers};
+pub use event_loop::{Ended, Flow, Pacing, Wake, WakeKey, Wakers};
 pub use hops::{
     FRAMES, Hop, HopDecl, MEASUREMENTS, SIMULATION_PARAMETERS, STATUS_CONSUMER, STATUS_LAUNCHER,
     STATUS_PROCESSOR, STATUS_PRODUCER, status_hop_of,

@@ -685,6 +685,13 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopReader<S, P, H> {
             .map_err(|e| TransportError::hop("cannot receive from", &self.service_name, e))
     }
 
+    /// Whether a sample is queued (what a poll before the next frame asks; an error
+    /// counts as nothing queued, and [`Self::take`] reports it).
+    #[must_use]
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
     /// Lossless mode: tells the writer that the sample `id` was taken (its credit). A
     /// no-op for a live hop or a tap.
     pub fn acknowledge(&self, id: u64) {

@@ -15,10 +15,17 @@
 //!   `/dev/shm`) populated up front (`MADV_POPULATE_WRITE`/`_READ`, Linux ≥ 5.14), so the
 //!   first touch of each rotating sample does not fault.
 //!
+//! - `spin-before-frame-us`: the processor sleeps until this long before its next frame
+//!   is due and then polls for it, at most twice this long per frame (see
+//!   [`crate::pacing`]); 0: it only sleeps on the frame's wake-up event.
+//!
 //! An option the OS refuses is one notice line and the process runs on without it;
-//! nothing here is fatal. The shells call [`apply`] first thing and [`prefault`] after
-//! opening their hops and once after their first sample (a reader maps its writer's
-//! segment when it connects).
+//! nothing here is fatal. The shells open every port and service first and only then
+//! apply the options ([`open_then_apply`]): a process at a real-time priority that waits
+//! inside iceoryx2's open (which sleeps and retries while another process creates the
+//! service) must not hold off, on two cores, the process that is creating it. They call
+//! [`prefault`] after that and once after their first sample (a reader maps its
+//! writer's segment when it connects).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -27,6 +34,11 @@ use serde::{Deserialize, Serialize};
 /// The highest real-time priority accepted: below the kernel's interrupt threads (50),
 /// so a busy pipeline never holds off a device's interrupts.
 pub const MAX_PRIORITY: u32 = 49;
+
+/// The longest `spin-before-frame-us` accepted: the processor then polls at most 4 ms of
+/// each frame period (12 % of a core at 30 fps), so a real-time process that polls can
+/// never take a core from the rest of the machine for long.
+pub const MAX_SPIN_BEFORE_FRAME_US: u32 = 2_000;
 
 /// How the hot thread is scheduled.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -68,10 +80,15 @@ pub struct SchedulingConfig {
     pub cpus: Vec<usize>,
     pub mlockall: bool,
     pub prefault: bool,
+    /// The processor's poll before each expected frame, µs (0: off); it polls from this
+    /// long before the frame is due until this long after, then sleeps on the event.
+    /// 0..=[`MAX_SPIN_BEFORE_FRAME_US`].
+    pub spin_before_frame_us: u32,
 }
 
 impl Default for SchedulingConfig {
-    /// On: `SCHED_FIFO` at priority 10, every CPU, `mlockall`, pre-faulted segments.
+    /// On: `SCHED_FIFO` at priority 10, every CPU, `mlockall`, pre-faulted segments, the
+    /// processor's poll from 500 µs before each expected frame.
     fn default() -> Self {
         Self {
             policy: Policy::Fifo,
@@ -80,9 +97,15 @@ impl Default for SchedulingConfig {
             cpus: Vec::new(),
             mlockall: true,
             prefault: true,
+            spin_before_frame_us: DEFAULT_SPIN_BEFORE_FRAME_US,
         }
     }
 }
+
+/// `spin-before-frame-us` when `[scheduling]` does not say: at 30 fps the processor then
+/// polls at most 1 ms of each 33 ms frame period (3 % of a core), and the hand-off drops
+/// from the wake-up of a sleeping process to the poll (docs/performance.md has the runs).
+pub const DEFAULT_SPIN_BEFORE_FRAME_US: u32 = 500;
 
 /// A `[scheduling]` value outside its range; the message names the field.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -98,6 +121,11 @@ pub enum SchedulingError {
     Cpu(usize),
     #[error("scheduling.cpus lists CPU {0} twice")]
     DuplicateCpu(usize),
+    #[error(
+        "scheduling.spin-before-frame-us = {0} is above {MAX_SPIN_BEFORE_FRAME_US} (the \
+         processor polls at most twice this long per frame; 0 turns the poll off)"
+    )]
+    Spin(u32),
 }
 
 impl SchedulingConfig {
@@ -110,6 +138,9 @@ impl SchedulingConfig {
         }
         if !(-20..=19).contains(&self.nice) {
             return Err(SchedulingError::Nice(self.nice));
+        }
+        if self.spin_before_frame_us > MAX_SPIN_BEFORE_FRAME_US {
+            return Err(SchedulingError::Spin(self.spin_before_frame_us));
         }
         for (i, &cpu) in self.cpus.iter().enumerate() {
             if cpu >= libc::CPU_SETSIZE as usize {
@@ -130,6 +161,7 @@ impl SchedulingConfig {
             cpus: Vec::new(),
             mlockall: false,
             prefault: false,
+            spin_before_frame_us: 0,
             ..Self::default()
         }
     }
@@ -159,6 +191,30 @@ pub fn apply(config: &SchedulingConfig, role: &str) -> Vec<Outcome> {
         }
     }
     outcomes
+}
+
+/// Runs `open` (a process's ports and services), then — only if it succeeded — applies
+/// `config` as [`apply`] does (`None`: scheduling off). The real-time policy and the
+/// locked memory therefore never apply while the process waits inside iceoryx2's open
+/// for another process that is creating a service: on two cores, SCHED_FIFO processes
+/// waiting there held off the one still creating it (a start-up hang, `HangsInCreation`).
+/// Returns what `open` returned and one line per option applied or refused.
+pub fn open_then_apply<T, E>(
+    config: Option<&SchedulingConfig>,
+    role: &str,
+    open: impl FnOnce() -> Result<T, E>,
+) -> Result<(T, Vec<String>), E> {
+    let opened = open()?;
+    let lines = config.map_or_else(Vec::new, |config| {
+        apply(config, role)
+            .into_iter()
+            .map(|outcome| match outcome {
+                Outcome::Applied(what) => what,
+                Outcome::Refused(notice) => format!("refused: {notice}"),
+            })
+            .collect()
+    });
+    Ok((opened, lines))
 }
 
 /// [`apply`] without the log lines, and without remembering `prefault`.
@@ -405,6 +461,9 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(parse("policy = \"nice\"\nnice = -5").unwrap().nice, -5);
         assert_eq!(parse("policy = \"off\"").unwrap().policy, Policy::Off);
+        let c = parse("spin-before-frame-us = 2000").unwrap();
+        assert_eq!(c.spin_before_frame_us, 2000);
+        c.validate().unwrap();
 
         for (text, field) in [
             ("priority = 0", "scheduling.priority = 0"),
@@ -413,6 +472,10 @@ mod tests {
             ("nice = 20", "scheduling.nice = 20"),
             ("cpus = [5000]", "scheduling.cpus: CPU 5000"),
             ("cpus = [0, 1, 0]", "scheduling.cpus lists CPU 0 twice"),
+            (
+                "spin-before-frame-us = 2001",
+                "scheduling.spin-before-frame-us = 2001",
+            ),
         ] {
             let e = parse(text).unwrap().validate().unwrap_err().to_string();
             assert!(e.starts_with(field), "{text}: {e}");
@@ -511,6 +574,43 @@ mod tests {
                 && notice.contains("LimitRTPRIO=10"),
             "{notice}"
         );
+    }
+
+    #[test]
+    fn the_policy_applies_only_after_the_ports_are_open_and_never_after_a_failed_open() {
+        if !is_root() {
+            return; // Not permitted here: nothing would change the policy.
+        }
+        let config = SchedulingConfig {
+            policy: Policy::Rr,
+            priority: 2,
+            ..SchedulingConfig::off()
+        };
+        let first = config.clone();
+        let (during, after, lines) = std::thread::spawn(move || {
+            let config = first;
+            let ((during, ()), lines) = open_then_apply(Some(&config), "test", || {
+                Ok::<_, ()>((current_policy(), ()))
+            })
+            .unwrap();
+            (during, current_policy(), lines)
+        })
+        .join()
+        .unwrap();
+        assert_eq!((during, after), ("SCHED_OTHER", "SCHED_RR"));
+        assert_eq!(lines, ["SCHED_RR priority 2"]);
+
+        let (failed, after) = std::thread::spawn(move || {
+            let failed = open_then_apply(Some(&config), "test", || Err::<(), _>("no service"));
+            (failed, current_policy())
+        })
+        .join()
+        .unwrap();
+        assert_eq!(failed, Err("no service"));
+        assert_eq!(after, "SCHED_OTHER", "applied although the open failed");
+
+        let ((), lines) = open_then_apply(None, "test", || Ok::<_, ()>(())).unwrap();
+        assert!(lines.is_empty(), "{lines:?}");
     }
 
     #[test]

@@ -117,6 +117,10 @@ pub struct ProcessCounters {
     /// producer `loan` (of each frame's sample) and `write` (the source's write into it);
     /// processor `receive`, `filter`, `fit`, `measure`, `publish`.
     pub stages: Vec<crate::stats::StageDurations>,
+    /// What `[scheduling]` applied, once every port and service of the process was open:
+    /// one line per option (`SCHED_FIFO priority 10`, `mlockall (current and future
+    /// mappings)`, or `refused: <notice>`); empty while not applied or with scheduling off.
+    pub scheduling: Vec<String>,
 }
 
 impl ProcessCounters {
