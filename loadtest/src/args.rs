@@ -93,6 +93,12 @@ pub struct LoadtestArgs {
     /// comparison).
     #[command(flatten)]
     pub sched: fitroom_transport::cli::SchedArgs,
+    /// Runs the same configuration this many times, one after the other, and reports
+    /// each run's frames and load average and the median over the runs of every latency
+    /// figure and stage (`--json`: every run's report and the medians; `--plot` takes a
+    /// single run). 1..=100.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=100))]
+    pub repeat: u16,
 }
 
 /// Parses `10s`, `1.5s`, `500ms`, `2m`, `1h` or a bare number of seconds.

@@ -17,6 +17,9 @@
 //!   and its renderer beside the pipeline, for a known, repeatable contention
 //!   ([`background`]).
 //!
+//! - with `--repeat N` it runs the same configuration N times and reports the median of
+//!   each figure ([`repeat`]).
+//!
 //! Each run has its own service root and iceoryx2 prefix, stops the processes in pipeline
 //! order (SIGTERM, SIGKILL after a grace period) and removes what iceoryx2 left.
 
@@ -26,6 +29,7 @@ pub mod counters;
 pub mod latency;
 pub mod plot;
 pub mod procfs;
+pub mod repeat;
 pub mod report;
 mod run;
 

@@ -32,16 +32,45 @@ const SAMPLE_PERIOD: Duration = Duration::from_millis(500);
 /// Runs the load test with the `fitroom` executable at `fitroom_exe`, prints the table
 /// (or the JSON with `--json -`), writes `--json FILE` and `--plot FILE`.
 pub fn run(args: &LoadtestArgs, fitroom_exe: &Path) -> anyhow::Result<()> {
+    if args.repeat > 1 {
+        if args.plot.is_some() {
+            bail!("--plot takes a single run: drop it or --repeat");
+        }
+        let mut runs = Vec::with_capacity(usize::from(args.repeat));
+        for i in 1..=args.repeat {
+            let report = run_report(args, fitroom_exe)
+                .with_context(|| format!("in run {i} of --repeat {}", args.repeat))?;
+            eprintln!(
+                "run {i} of {}: offered {}, delivered {}, dropped {}",
+                args.repeat,
+                report.frames.offered,
+                report.frames.delivered,
+                report.frames.dropped()
+            );
+            runs.push(report);
+        }
+        let report = crate::repeat::RepeatReport::of(runs);
+        return write_out(args, &report, &report.table());
+    }
     let report = run_report(args, fitroom_exe)?;
-    let json = serde_json::to_string_pretty(&report).context("cannot serialise the report")?;
+    write_out(args, &report, &report.table())
+}
+
+/// Prints `table` (or the JSON with `--json -`) and writes `--json FILE`.
+fn write_out(
+    args: &LoadtestArgs,
+    report: &impl serde::Serialize,
+    table: &str,
+) -> anyhow::Result<()> {
+    let json = serde_json::to_string_pretty(report).context("cannot serialise the report")?;
     match args.json.as_deref() {
         Some(p) if p == Path::new("-") => println!("{json}"),
         Some(p) => {
             std::fs::write(p, format!("{json}\n"))
                 .with_context(|| format!("cannot write --json {}", p.display()))?;
-            print!("{}", report.table());
+            print!("{table}");
         }
-        None => print!("{}", report.table()),
+        None => print!("{table}"),
     }
     Ok(())
 }
@@ -326,7 +355,8 @@ fn config_text(args: &LoadtestArgs, ipc: &IpcConfig) -> anyhow::Result<String> {
     ))
 }
 
-/// `[scheduling]` as the report names it: `SCHED_FIFO 10, cpus 1, mlockall, prefault`.
+/// `[scheduling]` as the report names it: `SCHED_FIFO 10, cpus 1, mlockall, prefault,
+/// spin 300 us`.
 fn describe_scheduling(s: &fitroom_transport::sched::SchedulingConfig) -> String {
     use fitroom_transport::sched::Policy;
     let mut parts = vec![match s.policy {
@@ -343,6 +373,9 @@ fn describe_scheduling(s: &fitroom_transport::sched::SchedulingConfig) -> String
     }
     if s.prefault {
         parts.push("prefault".to_owned());
+    }
+    if s.spin_before_frame_us > 0 {
+        parts.push(format!("spin {} us", s.spin_before_frame_us));
     }
     parts.join(", ")
 }
