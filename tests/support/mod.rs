@@ -365,7 +365,14 @@ pub fn run_args(config: &Path, output: &Path) -> Vec<String> {
     // kiosks beside other tests' kiosks on the same cores: with it on, the storm test of
     // kiosk_faults.rs failed 2 of 5 fresh-clone runs (a processor that never finished
     // opening `frames`, the producer's open ending in HangsInCreation), 0 of 11 with it
-    // off (later runs with it on passed 16 of 16: rare, and the link is not shown).
+    // off. Since each process applies its scheduling only after its ports are open, 9 of
+    // 10 runs with it on passed; one hung in the same test with the producer and the
+    // processor still at the normal policy: the processor, SIGKILLed by the test as soon
+    // as it appeared, left a dynamic segment of zero bytes; the producer then never
+    // finished its open, and the test's clean-up waited on that segment forever (in
+    // iceoryx2's dead-node removal, which retries a zero-sized mapping without a
+    // deadline). Whether scheduling makes that kill land mid-creation more often is not
+    // shown; until the leftover is handled, the tests keep it off.
     // tests/scheduling.rs tests the scheduling itself.
     args.extend(["--scheduling".to_owned(), "off".to_owned()]);
     args
