@@ -7,10 +7,15 @@
 //! the window closes (see [`crate::pacing`]), instead of being woken by the frame's event:
 //! on a VM the wake-up of a sleeping process is most of the hand-off.
 //!
+//! Intervals fire on their grid: the WaitSet's epoll counts whole milliseconds and rounds
+//! a wait up, so the loop waits on it only to the last whole millisecond before an
+//! interval's next grid point and sleeps the rest in ppoll(2) (still woken by any event).
+//! A live producer's frames therefore come on a 33.3 ms grid, not 0–1 ms after it.
+//!
 //! Only SIGTERM and SIGINT end the loop ([`Ended::Terminated`]). Any other signal that
 //! interrupts the wait (SIGCONT after SIGSTOP, SIGWINCH, …) is waited through.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::time::Duration;
 
 use fitroom_shared_types::frame::monotonic_now_ns;
@@ -220,6 +225,8 @@ impl<'a, S: Service> Wakers<'a, S> {
         // the listeners: two lists, since a guard's attachment lifetime is invariant.
         let mut listener_guards: Vec<(usize, WaitSetGuard<'_, '_, S>)> = Vec::new();
         let mut interval_guards: Vec<(usize, WaitSetGuard<'_, 'static, S>)> = Vec::new();
+        // Each interval's grid: (origin, period) in monotonic ns.
+        let mut grids: Vec<(u64, u64)> = Vec::new();
         for (i, entry) in self.entries.iter().enumerate() {
             let attach_error = |e| TransportError::node("cannot attach to the WaitSet", e);
             match entry {
@@ -235,8 +242,14 @@ impl<'a, S: Service> Wakers<'a, S> {
                         .attach_notification(S::multiplexed(listener))
                         .map_err(attach_error)?,
                 )),
-                Entry::Interval(period) => interval_guards
-                    .push((i, waitset.attach_interval(*period).map_err(attach_error)?)),
+                Entry::Interval(period) => {
+                    interval_guards
+                        .push((i, waitset.attach_interval(*period).map_err(attach_error)?));
+                    // The WaitSet's interval fires on a grid from its attachment; stamped
+                    // after it, so this grid is never ahead of the WaitSet's.
+                    let period_ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX).max(1);
+                    grids.push((monotonic_now_ns(), period_ns));
+                }
             }
         }
         // The listeners' descriptors, for the wait into a poll window.
@@ -266,33 +279,61 @@ impl<'a, S: Service> Wakers<'a, S> {
                 let now = monotonic_now_ns();
                 p.pacer.borrow().window(now).map(|w| (p, w, now))
             });
-            // How long the events are waited on: until the poll window opens (epoll
-            // counts whole milliseconds and rounds up, so the wait is cut to whole
-            // milliseconds before it and the rest slept precisely), or without end.
-            let timeout = window.map(|(_, w, now)| {
-                Duration::from_millis(w.start_ns.saturating_sub(now) / 1_000_000)
-            });
+            // What the loop must be awake for: the poll window's start, or the next
+            // interval's grid point. The WaitSet's epoll counts whole milliseconds and
+            // rounds up, so an interval would fire up to 1 ms late (a live producer's
+            // frames 0-1 ms off their grid, which no poll window can follow): the wait
+            // is cut to whole milliseconds before it and the rest slept in ppoll.
+            let now = monotonic_now_ns();
+            let next_tick = grids
+                .iter()
+                .map(|&(origin, period)| {
+                    let since = now.saturating_sub(origin);
+                    origin.saturating_add((since / period + 1).saturating_mul(period))
+                })
+                .min();
+            let wake_at = match (window.map(|(_, w, _)| w.start_ns), next_tick) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            };
+            let timeout =
+                wake_at.map(|at| Duration::from_millis(at.saturating_sub(now) / 1_000_000));
+            let fired = Cell::new(0_u64);
+            let missed = Cell::new(0_u64);
             let mut process = |id: iceoryx2::waitset::WaitSetAttachmentId<S>| {
                 for (i, guard) in &listener_guards {
                     if id.has_event_from(guard) {
-                        wake.fired |= 1 << i;
+                        fired.set(fired.get() | 1 << i);
                     }
                     if id.has_missed_deadline(guard) {
-                        wake.missed |= 1 << i;
+                        missed.set(missed.get() | 1 << i);
                     }
                 }
                 for (i, guard) in &interval_guards {
                     if id.has_event_from(guard) {
-                        wake.fired |= 1 << i;
+                        fired.set(fired.get() | 1 << i);
                     }
                 }
                 CallbackProgression::Continue
             };
-            let result = match timeout {
+            let mut result = match timeout {
                 Some(t) if t.is_zero() => Ok(WaitSetRunResult::AllEventsHandled),
                 Some(t) => waitset.wait_and_process_once_with_timeout(&mut process, t),
                 None => waitset.wait_and_process_once(&mut process),
             };
+            // Nothing came before an interval's grid point that is now less than a
+            // millisecond away: sleep to it precisely (an event ends the sleep), then
+            // let the WaitSet report what fired without waiting.
+            if let (Some(tick), Ok(WaitSetRunResult::AllEventsHandled)) = (next_tick, &result)
+                && fired.get() == 0
+                && missed.get() == 0
+                && window.is_none_or(|(_, w, _)| tick <= w.start_ns)
+            {
+                wait_readable(&mut pollfds, tick);
+                result = waitset.wait_and_process_once_with_timeout(&mut process, Duration::ZERO);
+            }
+            wake.fired = fired.get();
+            wake.missed = missed.get();
             wake.woke_ns = monotonic_now_ns();
             match result {
                 Ok(WaitSetRunResult::TerminationRequest) => {
