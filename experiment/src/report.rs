@@ -726,7 +726,10 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         (width, Measure::ShoulderWidthDirect, "shoulder width"),
     ] {
         if let (Some(c), Some(d)) = (s.get(base, combined), s.get(base, Quantity::Body(direct))) {
-            let verdict = if d.mae < c.mae {
+            // Within half the printed 0.1 mm the two are the same to the reader.
+            let verdict = if (d.mae - c.mae).abs() < 0.05 {
+                "the combination equals the direct measure alone (within 0.05 mm)"
+            } else if d.mae < c.mae {
                 "the proportion estimates eq. 7 mixes in make it WORSE than the direct measure alone"
             } else {
                 "the combination beats the direct measure alone"

@@ -900,6 +900,29 @@ const DELTOID_FIT_RMS_PX: f64 = 2.0;
 /// Contour points farther than this from the algebraic circle are outliers, pixels.
 const DELTOID_OUTLIER_PX: f64 = 3.0;
 
+/// The shoulder joints as seeds of the deltoids' search, and why one was stood in for:
+/// a lost shoulder joint is the other mirrored across the neck joint in the camera's X
+/// (a seed only has to land within the search's reach of its cap, and the nine seeds of
+/// `deltoid_centre_robust` span a tracker's bias). `Err` when both shoulders, or one and
+/// the neck, are lost.
+fn shoulder_seeds(
+    input: &BodyInput<'_>,
+) -> Result<([f32; 3], [f32; 3], Option<NotMeasuredReason>), NotMeasuredReason> {
+    let mirror = |other: [f32; 3]| -> Result<[f32; 3], NotMeasuredReason> {
+        let neck = input.joint(Joint::Neck)?;
+        Ok([2.0 * neck[0] - other[0], other[1], other[2]])
+    };
+    match (
+        input.joint(Joint::LeftShoulder),
+        input.joint(Joint::RightShoulder),
+    ) {
+        (Ok(left), Ok(right)) => Ok((left, right, None)),
+        (Ok(left), Err(lost)) => Ok((left, mirror(left).map_err(|_| lost)?, Some(lost))),
+        (Err(lost), Ok(right)) => Ok((mirror(right).map_err(|_| lost)?, right, Some(lost))),
+        (Err(lost), Err(_)) => Err(lost),
+    }
+}
+
 /// Biacromial width from the body: the distance between the two deltoids' centres
 /// (`deltoid_centre_px`), back-projected at the shoulders' mean depth; `None` when either
 /// shoulder's contour gives no credible circle.
@@ -1405,13 +1428,14 @@ pub fn measure_body(
             silhouette_width(input, Joint::LeftShoulder, Joint::RightShoulder)
         }
         ShoulderWidthMethod::Contour => (|| {
-            let left = input.joint(Joint::LeftShoulder)?;
-            let right = input.joint(Joint::RightShoulder)?;
+            let (left, right, lost) = shoulder_seeds(input)?;
             let offset = 2.0 * config.shoulder_joint_to_acromion_mm;
-            Ok(
-                contour_shoulder_width(input, left, right).unwrap_or(distance(left, right))
-                    + offset,
-            )
+            match (contour_shoulder_width(input, left, right), lost) {
+                (Some(width), _) => Ok(width + offset),
+                (None, None) => Ok(distance(left, right) + offset),
+                // A mirrored seed is no measure of the width.
+                (None, Some(reason)) => Err(reason),
+            }
         })(),
     };
     m[Measure::HipWidth.index()] = silhouette_width(input, Joint::LeftHip, Joint::RightHip);
@@ -1674,6 +1698,36 @@ mod tests {
                 "joints {bias:?} px off: {got} mm, expected {expected}"
             );
         }
+    }
+
+    #[test]
+    fn a_lost_shoulder_joint_is_seeded_from_the_other_across_the_neck() {
+        let expected = 60.0 * MM_PER_PX + 40.0;
+        let (frame, k, mut joints) = shoulders([3.0, -2.0]);
+        joints[Joint::RightShoulder.index()].confidence = 0.0;
+        let depth = frame.unfiltered();
+        let width = |joints: &[JointSample; JOINT_COUNT]| {
+            let input = BodyInput {
+                depth: &depth,
+                intrinsics: &k,
+                joints,
+                raw: None,
+                floor: None,
+            };
+            measure_body(&input, &config(), &ProportionTable::paper_canon().unwrap())
+                [Measure::ShoulderWidthDirect.index()]
+        };
+        // No neck to mirror across: not measured.
+        assert_eq!(width(&joints), Err(NotMeasuredReason::JointLost));
+        joints[Joint::Neck.index()] = JointSample {
+            position_mm: k.point_in_camera(101.0, 47.0, Z),
+            confidence: 1.0,
+        };
+        let got = width(&joints).unwrap();
+        assert!(
+            (got - expected).abs() < MM_PER_PX,
+            "{got} mm, expected {expected}"
+        );
     }
 
     #[test]
