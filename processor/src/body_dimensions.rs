@@ -900,14 +900,16 @@ const DELTOID_FIT_RMS_PX: f64 = 2.0;
 /// Contour points farther than this from the algebraic circle are outliers, pixels.
 const DELTOID_OUTLIER_PX: f64 = 3.0;
 
+/// Left and right seeds of the deltoids' search, and why one was stood in for (`None`:
+/// both are the tracker's).
+type ShoulderSeeds = ([f32; 3], [f32; 3], Option<NotMeasuredReason>);
+
 /// The shoulder joints as seeds of the deltoids' search, and why one was stood in for:
 /// a lost shoulder joint is the other mirrored across the neck joint in the camera's X
 /// (a seed only has to land within the search's reach of its cap, and the nine seeds of
 /// `deltoid_centre_robust` span a tracker's bias). `Err` when both shoulders, or one and
 /// the neck, are lost.
-fn shoulder_seeds(
-    input: &BodyInput<'_>,
-) -> Result<([f32; 3], [f32; 3], Option<NotMeasuredReason>), NotMeasuredReason> {
+fn shoulder_seeds(input: &BodyInput<'_>) -> Result<ShoulderSeeds, NotMeasuredReason> {
     let mirror = |other: [f32; 3]| -> Result<[f32; 3], NotMeasuredReason> {
         let neck = input.joint(Joint::Neck)?;
         Ok([2.0 * neck[0] - other[0], other[1], other[2]])
