@@ -889,7 +889,9 @@ const DELTOID_MAX_REACH_MM: f32 = 160.0;
 /// The seeds of `deltoid_centre_robust` lie this far from the shoulder joint along the
 /// camera's X and Y, mm (about the tracker's per-coordinate joint bias).
 const DELTOID_SEED_STEP_MM: f32 = 16.0;
-/// At least this many of the 9 seeds must give a credible circle.
+/// The seeds of `deltoid_centre_robust`: a 3 × 3 grid.
+const DELTOID_SEEDS: usize = 9;
+/// At least this many of the seeds must give a credible circle.
 const DELTOID_MIN_FITS: usize = 3;
 /// How many times the arc is re-taken about the last fit's centre.
 const DELTOID_FIT_ROUNDS: usize = 6;
@@ -967,7 +969,7 @@ fn deltoid_centre_robust(
     outward: f32,
 ) -> Option<[f32; 3]> {
     let steps = [-DELTOID_SEED_STEP_MM, 0.0, DELTOID_SEED_STEP_MM];
-    let mut fits = [[0.0f32; 3]; 9];
+    let mut fits = [[0.0f32; 3]; DELTOID_SEEDS];
     let mut n = 0usize;
     let mut memo = ArcMemo::new();
     for dx in steps {
@@ -986,7 +988,7 @@ fn deltoid_centre_robust(
     }
     let mut centre = [0.0f32; 3];
     for (i, out) in centre.iter_mut().enumerate() {
-        let mut values = [0.0f32; 9];
+        let mut values = [0.0f32; DELTOID_SEEDS];
         for (v, fit) in values.iter_mut().zip(&fits[..n]) {
             *v = fit[i];
         }
@@ -1015,8 +1017,8 @@ struct ArcMemo {
     len: usize,
 }
 
-/// How many distinct arcs one shoulder's fits remember (9 seeds × 6 rounds at most).
-const ARC_MEMO_SIZE: usize = 54;
+/// How many distinct arcs one shoulder's fits remember (every round of every seed).
+const ARC_MEMO_SIZE: usize = DELTOID_SEEDS * DELTOID_FIT_ROUNDS;
 
 impl ArcMemo {
     fn new() -> Self {

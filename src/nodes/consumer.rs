@@ -101,15 +101,18 @@ pub fn run_with_counters<S: NodeService>(
     options: &RunOptions,
 ) -> anyhow::Result<()> {
     let ipc = transport.ipc();
-    let ((measurements, parameters, mut counters), scheduling) =
-        open_then_apply(options.scheduling.as_ref(), "consumer", || {
+    let ((measurements, parameters, mut counters), scheduling) = open_then_apply(
+        options.scheduling.as_ref(),
+        "consumer",
+        &ipc.iceoryx2_prefix,
+        || {
             let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
             let parameters = transport.writer(SIMULATION_PARAMETERS, 0)?;
             let counters = Counters::open(transport, "consumer", options.stats_json.clone());
             Ok::<_, anyhow::Error>((measurements, parameters, counters))
-        })?;
+        },
+    )?;
     counters.doc().scheduling = scheduling;
-    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let mut wakers = Wakers::new();
     let input = wakers.listen(
         &measurements,

@@ -79,15 +79,18 @@ pub fn run_with_counters<S: NodeService>(
     options: &RunOptions,
 ) -> anyhow::Result<fitroom_transport::stats::Counts> {
     let ipc = transport.ipc();
-    let ((frames, measurements, mut counters), scheduling) =
-        open_then_apply(options.scheduling.as_ref(), "processor", || {
+    let ((frames, measurements, mut counters), scheduling) = open_then_apply(
+        options.scheduling.as_ref(),
+        "processor",
+        &ipc.iceoryx2_prefix,
+        || {
             let frames = transport.reader(FRAMES, ReaderRole::Pipeline)?;
             let measurements = transport.writer(MEASUREMENTS, 0)?;
             let counters = Counters::open(transport, "processor", options.stats_json.clone());
             Ok::<_, anyhow::Error>((frames, measurements, counters))
-        })?;
+        },
+    )?;
     counters.doc().scheduling = scheduling;
-    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let mut wakers = Wakers::new();
     let frames_key = wakers.listen(&frames, Some(Duration::from_millis(ipc.silence_warning_ms)));
     let stats_key = wakers.every(Duration::from_millis(ipc.stats_interval_ms));

@@ -139,14 +139,17 @@ pub fn run_with_counters<S: NodeService>(
     let ipc = transport.ipc();
     let intrinsics = source.intrinsics();
     let payload_len = frame_payload_len(intrinsics.width, intrinsics.height);
-    let ((writer, mut counters), scheduling) =
-        open_then_apply(options.scheduling.as_ref(), "producer", || {
+    let ((writer, mut counters), scheduling) = open_then_apply(
+        options.scheduling.as_ref(),
+        "producer",
+        &ipc.iceoryx2_prefix,
+        || {
             let writer = transport.writer(FRAMES, payload_len)?;
             let counters = Counters::open(transport, "producer", options.stats_json.clone());
             Ok::<_, anyhow::Error>((writer, counters))
-        })?;
+        },
+    )?;
     counters.doc().scheduling = scheduling;
-    fitroom_transport::sched::prefault(&ipc.iceoryx2_prefix);
     let timeout = ipc.lossless_timeout();
     let period = Duration::from_micros(source.frame_period_us().max(1));
     let mut wakers = Wakers::new();

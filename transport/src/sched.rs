@@ -198,10 +198,13 @@ pub fn apply(config: &SchedulingConfig, role: &str) -> Vec<Outcome> {
 /// locked memory therefore never apply while the process waits inside iceoryx2's open
 /// for another process that is creating a service: on two cores, SCHED_FIFO processes
 /// waiting there held off the one still creating it (a start-up hang, `HangsInCreation`).
-/// Returns what `open` returned and one line per option applied or refused.
+/// Then the shared memory the open mapped is pre-faulted ([`prefault`], under
+/// `prefix`) when `prefault` is on. Returns what `open` returned and one line per option
+/// applied or refused.
 pub fn open_then_apply<T, E>(
     config: Option<&SchedulingConfig>,
     role: &str,
+    prefix: &str,
     open: impl FnOnce() -> Result<T, E>,
 ) -> Result<(T, Vec<String>), E> {
     let opened = open()?;
@@ -214,6 +217,7 @@ pub fn open_then_apply<T, E>(
             })
             .collect()
     });
+    prefault(prefix);
     Ok((opened, lines))
 }
 
@@ -589,10 +593,11 @@ mod tests {
         let first = config.clone();
         let (during, after, lines) = std::thread::spawn(move || {
             let config = first;
-            let ((during, ()), lines) = open_then_apply(Some(&config), "test", || {
-                Ok::<_, ()>((current_policy(), ()))
-            })
-            .unwrap();
+            let ((during, ()), lines) =
+                open_then_apply(Some(&config), "test", "iox2_fitroom_sched_test_", || {
+                    Ok::<_, ()>((current_policy(), ()))
+                })
+                .unwrap();
             (during, current_policy(), lines)
         })
         .join()
@@ -601,7 +606,9 @@ mod tests {
         assert_eq!(lines, ["SCHED_RR priority 2"]);
 
         let (failed, after) = std::thread::spawn(move || {
-            let failed = open_then_apply(Some(&config), "test", || Err::<(), _>("no service"));
+            let failed = open_then_apply(Some(&config), "test", "iox2_fitroom_sched_test_", || {
+                Err::<(), _>("no service")
+            });
             (failed, current_policy())
         })
         .join()
@@ -609,7 +616,8 @@ mod tests {
         assert_eq!(failed, Err("no service"));
         assert_eq!(after, "SCHED_OTHER", "applied although the open failed");
 
-        let ((), lines) = open_then_apply(None, "test", || Ok::<_, ()>(())).unwrap();
+        let ((), lines) =
+            open_then_apply(None, "test", "iox2_fitroom_sched_test_", || Ok::<_, ()>(())).unwrap();
         assert!(lines.is_empty(), "{lines:?}");
     }
 
