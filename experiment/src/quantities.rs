@@ -5,8 +5,15 @@
 //!   body geometry, the rest from the subject's ANSUR II row);
 //! - the proportion-scaled estimates of eq. 6 one by one (ratio × measured part), so the
 //!   bias each ratio of a table brings is visible, not only their mean;
-//! - each collision sphere's radius, against the distance from the joint centre to the
-//!   nearest surface point of the body;
+//! - each collision sphere's radius, against the distance from the true joint centre to
+//!   the nearest surface point of the body (contract 2's `sphere_radius_mm`);
+//! - each collision sphere as published (its own centre, the tracker's joint averaged over
+//!   the window, and its radius), against the true bare body in the window's middle frame:
+//!   the truth is the centre's clearance (signed distance to the body's surface, negative
+//!   outside), so the error radius − clearance is how far the sphere reaches outside the
+//!   body (it crosses the surface when that is positive). This is what a cloth simulator
+//!   meets; the radius error above also counts the tracker's joint offset, which moves
+//!   the centre and so the radius that fits there;
 //! - the avatar's and the garment's scale factors (Alg. 3), against the same factors
 //!   computed from the true stature and shoulder width (the garment's against the size
 //!   the true dimensions call for, so a wrong size shows as scale error);
@@ -40,6 +47,9 @@ pub enum Quantity {
     ShoulderWidthFrom(Measure),
     /// The averaged collision-sphere radius of a joint.
     SphereRadius(Joint),
+    /// The same sphere against the clearance of its own centre in the true bare body
+    /// (truth from the body, not from contract 2: [`Quantity::truth`] gives `None`).
+    SphereClearance(Joint),
     /// A scale factor; axis 0, 1, 2 = x, y, z.
     Scale(Mesh, usize),
     /// The recommended size of the garment, as its index in the garment's sizes.
@@ -55,6 +65,8 @@ pub enum Kind {
     ProportionMm,
     /// A collision-sphere radius, mm.
     SphereMm,
+    /// A collision sphere's radius against its centre's clearance in the body, mm.
+    ClearanceMm,
     /// A dimensionless scale factor.
     Scale,
     /// A garment size, as an index into the garment's sizes.
@@ -68,6 +80,7 @@ impl Kind {
             Kind::BodyMm => "body",
             Kind::ProportionMm => "proportion",
             Kind::SphereMm => "sphere",
+            Kind::ClearanceMm => "clearance",
             Kind::Scale => "scale",
             Kind::Size => "size",
         }
@@ -102,13 +115,14 @@ impl Quantity {
         out.extend(HEIGHT_PARTS.iter().map(|&m| Quantity::HeightFrom(m)));
         out.extend(WIDTH_PARTS.iter().map(|&m| Quantity::ShoulderWidthFrom(m)));
         out.extend(Joint::ALL.iter().map(|&j| Quantity::SphereRadius(j)));
+        out.extend(Joint::ALL.iter().map(|&j| Quantity::SphereClearance(j)));
         for mesh in [Mesh::Avatar, Mesh::Garment] {
             out.extend((0..3).map(|axis| Quantity::Scale(mesh, axis)));
         }
         out.push(Quantity::GarmentSize);
         debug_assert_eq!(
             out.len(),
-            MEASURE_COUNT + HEIGHT_PARTS.len() + WIDTH_PARTS.len() + JOINT_COUNT + 7
+            MEASURE_COUNT + HEIGHT_PARTS.len() + WIDTH_PARTS.len() + 2 * JOINT_COUNT + 7
         );
         out
     }
@@ -121,6 +135,7 @@ impl Quantity {
             Quantity::HeightFrom(m) => format!("height_from_{}", m.key()),
             Quantity::ShoulderWidthFrom(m) => format!("shoulder_width_from_{}", m.key()),
             Quantity::SphereRadius(j) => format!("sphere_radius_{}_mm", j.name()),
+            Quantity::SphereClearance(j) => format!("sphere_clearance_{}_mm", j.name()),
             Quantity::Scale(mesh, axis) => format!(
                 "{}_scale_{}",
                 match mesh {
@@ -139,6 +154,7 @@ impl Quantity {
             Quantity::Body(_) => Kind::BodyMm,
             Quantity::HeightFrom(_) | Quantity::ShoulderWidthFrom(_) => Kind::ProportionMm,
             Quantity::SphereRadius(_) => Kind::SphereMm,
+            Quantity::SphereClearance(_) => Kind::ClearanceMm,
             Quantity::Scale(..) => Kind::Scale,
             Quantity::GarmentSize => Kind::Size,
         }
@@ -166,6 +182,8 @@ impl Quantity {
             Quantity::HeightFrom(_) => mm(truth.stature_mm),
             Quantity::ShoulderWidthFrom(_) => mm(truth.shoulder_width_mm),
             Quantity::SphereRadius(j) => mm(truth.sphere_radius_mm.get(j)),
+            // The centre's clearance depends on the window: the runner computes it.
+            Quantity::SphereClearance(_) => None,
             Quantity::Scale(mesh, axis) => {
                 let reference = match mesh {
                     Mesh::Avatar => references.avatar,
@@ -201,7 +219,9 @@ impl Quantity {
                 let ratio = table.width_ratios().find(|(m, _)| *m == part)?.1;
                 finite(f64::from(ratio) * f64::from(p.body(part)?))
             }
-            Quantity::SphereRadius(j) => finite(f64::from(p.spheres[j.index()].radius_mm)),
+            Quantity::SphereRadius(j) | Quantity::SphereClearance(j) => {
+                finite(f64::from(p.spheres[j.index()].radius_mm))
+            }
             Quantity::Scale(mesh, axis) => {
                 let s = match mesh {
                     Mesh::Avatar => p.avatar_scale,

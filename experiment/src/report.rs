@@ -239,55 +239,82 @@ impl Summary {
         self.stats.get(c)?.get(q).filter(|s| s.n > 0)
     }
 
-    /// Statistics pooled over the 15 sphere radii under condition `name`.
+    /// Statistics pooled over the 15 spheres under condition `name`: the radius against
+    /// the true joint's radius, and the sphere at its own centre against the true body.
     #[must_use]
     pub fn spheres_pooled(&self, name: &str) -> Option<PooledSpheres> {
         let c = self.condition(name)?;
-        let mut n = 0usize;
-        let (mut abs, mut sq, mut cross, mut cross_mm, mut missing) = (0.0, 0.0, 0.0, 0.0, 0);
-        let mut worst: f64 = 0.0;
-        let mut far_outside = 0;
-        for (q, quantity) in self.quantities.iter().enumerate() {
-            if quantity.kind() != Kind::SphereMm {
-                continue;
-            }
-            let s = &self.stats[c][q];
-            missing += s.missing;
-            if s.n == 0 {
-                continue;
-            }
-            let k = s.n as f64;
-            n += s.n;
-            abs += s.mae * k;
-            sq += s.rmse * s.rmse * k;
-            cross += s.positive_rate * k;
-            cross_mm += s.positive_mean * s.positive_rate * k;
-            far_outside += s.far_outside;
-            if s.max > worst {
-                worst = s.max;
-            }
-        }
-        (n > 0).then(|| {
-            let k = n as f64;
-            PooledSpheres {
-                n,
-                missing,
-                mae: abs / k,
-                rmse: (sq / k).sqrt(),
-                crossing_rate: cross / k,
-                crossing_mean_mm: if cross > 0.0 { cross_mm / cross } else { 0.0 },
-                worst_crossing_mm: worst.max(0.0),
-                far_outside,
-            }
+        let radius = self.pooled_kind(c, Kind::SphereMm)?;
+        let reach = self.pooled_kind(c, Kind::ClearanceMm);
+        let nan = f64::NAN;
+        Some(PooledSpheres {
+            n: radius.n,
+            missing: radius.missing,
+            mae: radius.abs / radius.n as f64,
+            rmse: (radius.sq / radius.n as f64).sqrt(),
+            crossing_rate: radius.positive / radius.n as f64,
+            crossing_mean_mm: if radius.positive > 0.0 {
+                radius.positive_sum / radius.positive
+            } else {
+                0.0
+            },
+            worst_crossing_mm: radius.max.max(0.0),
+            far_outside: radius.far,
+            at_centre_n: reach.map_or(0, |r| r.n),
+            at_centre_crossing_rate: reach.map_or(nan, |r| r.positive / r.n as f64),
+            at_centre_worst_mm: reach.map_or(nan, |r| r.max.max(0.0)),
+            at_centre_far_outside: reach.map_or(0, |r| r.far),
         })
+    }
+
+    /// Sums over the joints' statistics of one kind of sphere quantity under condition
+    /// index `c`; `None` when none has a value.
+    fn pooled_kind(&self, c: usize, kind: Kind) -> Option<KindSums> {
+        let mut sums = KindSums::default();
+        for (q, quantity) in self.quantities.iter().enumerate() {
+            if quantity.kind() != kind {
+                continue;
+            }
+            let st = &self.stats[c][q];
+            sums.missing += st.missing;
+            if st.n == 0 {
+                continue;
+            }
+            let k = st.n as f64;
+            sums.n += st.n;
+            sums.abs += st.mae * k;
+            sums.sq += st.rmse * st.rmse * k;
+            sums.positive += st.positive_rate * k;
+            sums.positive_sum += st.positive_mean * st.positive_rate * k;
+            sums.far += st.far_outside;
+            sums.max = sums.max.max(st.max);
+        }
+        (sums.n > 0).then_some(sums)
     }
 }
 
-/// Sphere-radius errors pooled over every joint.
+/// Running sums of [`Summary::pooled_kind`].
+#[derive(Clone, Copy, Debug, Default)]
+struct KindSums {
+    n: usize,
+    missing: usize,
+    abs: f64,
+    sq: f64,
+    positive: f64,
+    positive_sum: f64,
+    far: usize,
+    max: f64,
+}
+
+/// The collision spheres pooled over every joint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PooledSpheres {
+    /// Spheres with a radius and a true joint radius.
     pub n: usize,
     pub missing: usize,
+    /// Radius against the true joint's radius (contract 2's `sphere_radius_mm`): MAE,
+    /// RMSE, and the spheres that cross the true surface by that measure (radius above
+    /// the true joint's clearance).
     pub mae: f64,
     pub rmse: f64,
     pub crossing_rate: f64,
@@ -296,6 +323,13 @@ pub struct PooledSpheres {
     pub worst_crossing_mm: f64,
     /// Spheres reaching more than [`crate::stats::FAR_OUTSIDE_MM`] outside.
     pub far_outside: usize,
+    /// The spheres at their own centres (the tracker's joints averaged over the window)
+    /// against the true bare body: how many were measured, how many reach outside, the
+    /// worst reach and how many reach more than [`crate::stats::FAR_OUTSIDE_MM`] outside.
+    pub at_centre_n: usize,
+    pub at_centre_crossing_rate: f64,
+    pub at_centre_worst_mm: f64,
+    pub at_centre_far_outside: usize,
 }
 
 /// Half the smallest step between neighbouring sizes of one cut of one garment (the
@@ -812,15 +846,24 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         let _ = writeln!(
             md,
             "- **Collision spheres** (baseline, all 15 joints pooled): radius MAE {} mm; {} of \
-             the spheres reach outside the true body surface, by {} mm on average and {} mm at \
-             worst; {} of {} by more than {} mm.",
+             the radii exceed the true joint's distance to the surface (the sphere would reach \
+             outside the true body about the true joint), by {} mm on average and {} mm at \
+             worst; {} of {} by more than {} mm. At their own centres (the tracker's joints), \
+             {} of the spheres reach outside the true body, {} by more than {} mm (worst {} \
+             mm); with exact joints none does (condition `joints-exact`), so that is the \
+             tracker's joint offsets, which move a centre nearer the surface than the radius \
+             fitted about it allows for.",
             mm_abs(sp.mae),
             pct1(sp.crossing_rate),
             mm_abs(sp.crossing_mean_mm),
             mm_abs(sp.worst_crossing_mm),
             sp.far_outside,
             sp.n,
-            crate::stats::FAR_OUTSIDE_MM
+            crate::stats::FAR_OUTSIDE_MM,
+            pct1(sp.at_centre_crossing_rate),
+            sp.at_centre_far_outside,
+            crate::stats::FAR_OUTSIDE_MM,
+            mm_abs(sp.at_centre_worst_mm),
         );
         if let Some(bi) = bi {
             let mut joints: Vec<(Joint, f64)> = Joint::ALL
@@ -1056,19 +1099,24 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
     );
     let _ = writeln!(
         md,
-        "A sphere crosses the true surface when its radius exceeds the distance from the \
-         joint centre to the nearest surface point.\n"
+        "Radius MAE and RMSE compare each radius with the true joint's radius (the distance \
+         from the true joint centre to the nearest surface point, contract 2's \
+         `sphere_radius_mm`); a sphere crosses the true surface when its radius exceeds it \
+         (crossing, mean / worst crossing, beyond 10 mm). \"At own centre\" puts each sphere \
+         where it is published, at the tracker's joint averaged over the window, in the true \
+         bare body of the window's middle frame: it crosses when its radius exceeds that \
+         centre's clearance (distance to the nearest surface point, negative outside).\n"
     );
     let _ = writeln!(
         md,
-        "| condition | radius MAE | RMSE | crossing | mean crossing | worst crossing | beyond 10 mm | spheres | no sphere |"
+        "| condition | radius MAE | RMSE | crossing | mean crossing | worst crossing | beyond 10 mm | at own centre: crossing | beyond 10 mm | worst | spheres | no sphere |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for info in &s.conditions {
         if let Some(p) = s.spheres_pooled(info.name) {
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 info.name,
                 mm_abs(p.mae),
                 mm_abs(p.rmse),
@@ -1076,6 +1124,9 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
                 mm_abs(p.crossing_mean_mm),
                 mm_abs(p.worst_crossing_mm),
                 p.far_outside,
+                pct1(p.at_centre_crossing_rate),
+                p.at_centre_far_outside,
+                mm_abs(p.at_centre_worst_mm),
                 p.n,
                 p.missing
             );

@@ -14,9 +14,10 @@ use bytemuck::Zeroable;
 use fitroom_consumer::{ConsumerConfig, SessionTracker, WindowConfig};
 use fitroom_processor::{FrameProcessor, ProportionTable};
 use fitroom_shared_types::{
-    FRAME_FLAG_FLOOR, FloorPlane, FrameHeader, FrameMeasurement, FrameView, JointSample,
-    SimulationParameters,
+    FRAME_FLAG_FLOOR, FloorPlane, FrameHeader, FrameMeasurement, FrameView, JOINT_COUNT,
+    JointSample, SimulationParameters,
 };
+use fitroom_world::geometry::Vec3;
 use fitroom_world::synthetic::SyntheticSensor;
 
 use crate::conditions::{Condition, ConsumerSetting, ProcessorSetting, SensorSetting};
@@ -130,6 +131,8 @@ struct Lane {
     processor: usize,
     tracker: SessionTracker,
     window: Option<SimulationParameters>,
+    /// The frame whose measurement completed the window.
+    window_frame: u64,
     frames: u32,
 }
 
@@ -220,6 +223,7 @@ pub fn run_subject(
                         .unwrap_or(0),
                     tracker,
                     window: None,
+                    window_frame: 0,
                     frames: c.consumer.frames,
                 });
             }
@@ -307,6 +311,7 @@ pub fn run_subject(
                         .filter(|l| l.processor == p && l.window.is_none())
                     {
                         lane.window = lane.tracker.push(&measurement).into_iter().next();
+                        lane.window_frame = frame;
                     }
                 }
             }
@@ -320,6 +325,10 @@ pub fn run_subject(
                     .map_or((0, lane.tracker.stats().frames_rejected as u32), |w| {
                         (w.frames_used, w.frames_rejected)
                     });
+                let clearances = lane
+                    .window
+                    .as_ref()
+                    .map(|w| sphere_clearances_mm(&sensor, w, lane.window_frame));
                 records[lane.condition] = Some(
                     quantities
                         .iter()
@@ -332,7 +341,12 @@ pub fn run_subject(
                                 .window
                                 .as_ref()
                                 .and_then(|w| quantity.estimate(w, table, references)),
-                            truth: quantity.truth(&truth, references),
+                            truth: match quantity {
+                                Quantity::SphereClearance(j) => {
+                                    clearances.and_then(|c| c[j.index()])
+                                }
+                                _ => quantity.truth(&truth, references),
+                            },
                             frames_used,
                             frames_rejected,
                             frames_rendered: g.rendered,
@@ -343,6 +357,26 @@ pub fn run_subject(
         }
     }
     Ok(records.into_iter().flatten().flatten().collect())
+}
+
+/// The clearance (signed distance to the true bare body's surface, mm; negative outside)
+/// of each sphere's published centre, in the body as it stood in the window's middle
+/// frame (`last_frame` completed the window); `None` for a joint without a sphere.
+fn sphere_clearances_mm(
+    sensor: &SyntheticSensor,
+    window: &SimulationParameters,
+    last_frame: u64,
+) -> [Option<f64>; JOINT_COUNT] {
+    let span = u64::from(window.frames_used + window.frames_rejected);
+    let middle = last_frame.saturating_sub(span / 2);
+    let Some(body) = sensor.body_in_camera(0, middle) else {
+        return [None; JOINT_COUNT];
+    };
+    window.spheres.map(|sphere| {
+        let [x, y, z] = sphere.center_mm;
+        (sphere.radius_mm.is_finite() && x.is_finite() && y.is_finite() && z.is_finite())
+            .then(|| f64::from(body.clearance_mm(&Vec3::new(x, y, z))))
+    })
 }
 
 #[cfg(test)]

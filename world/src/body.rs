@@ -19,7 +19,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use crate::anthropometry::AnsurSubject;
-use crate::geometry::{Primitive, Section, Vec3, distance_to_surface};
+use crate::geometry::{Primitive, Section, Vec3, distance_to_surface, signed_distance};
 
 /// The pose of the arms (legs stand straight, feet under the hips).
 #[derive(
@@ -534,6 +534,15 @@ impl Body {
     pub fn sphere_radii_mm(&self) -> [f32; JOINT_COUNT] {
         self.joints
             .map(|j| distance_to_surface(&self.primitives, &j, SURFACE_DIRECTIONS))
+    }
+
+    /// How far `point` lies inside the bare body (clothing is not body): the distance to
+    /// the nearest surface point, negative when `point` is outside (minus the distance to
+    /// the body). A sphere of radius r centred there reaches r − clearance outside the
+    /// body when that is positive.
+    #[must_use]
+    pub fn clearance_mm(&self, point: &Vec3) -> f32 {
+        signed_distance(&self.primitives, point, SURFACE_DIRECTIONS)
     }
 
     /// True when `point` is inside the body.

@@ -206,6 +206,29 @@ impl Primitive {
         }
     }
 
+    /// True when `point` lies inside the primitive or within about `margin_mm` of it
+    /// (exactly on the axes of a sphere, across a frustum's flat caps and of a round
+    /// cone; within the breadth/depth ratio on a frustum's side). Rounding tolerance for
+    /// faces that primitives share.
+    #[must_use]
+    pub fn contains_within(&self, point: &Vec3, margin_mm: f32) -> bool {
+        match self.shape {
+            LocalShape::UnitSphere => self.grown(margin_mm).contains(point),
+            LocalShape::RoundCone { r1, r2, length } => {
+                let p = self.local_from_world * (point - self.origin);
+                round_cone_sdf(&p, r1, r2, length) <= margin_mm
+            }
+            LocalShape::Frustum { r1, r2, length } => {
+                let p = self.local_from_world * (point - self.origin);
+                if p.y < -margin_mm || p.y > length + margin_mm {
+                    return false;
+                }
+                let r = r1 + (r2 - r1) * p.y.clamp(0.0, length) / length + margin_mm;
+                p.x * p.x + p.z * p.z <= r * r
+            }
+        }
+    }
+
     /// The eight corners of a box around the primitive, in the world.
     #[must_use]
     pub fn bounding_corners(&self) -> [Vec3; 8] {
@@ -347,6 +370,13 @@ fn round_cone_sdf(p: &Vec3, r1: f32, r2: f32, length: f32) -> f32 {
     q_x * a + q_y * b - r1
 }
 
+/// Gap between two primitives' intervals along a ray that still counts as touching, mm.
+/// Primitives that meet at a joint share a cap plane; a point on it, moved by a rotation,
+/// sees the next interval start a rounding error after the last one ends, or after 0.
+/// A longer gap whose middle lies within this of a primitive is such a face seen by a
+/// ray grazing it ([`exit_distance`]).
+const TOUCHING_MM: f32 = 1e-2;
+
 /// Distance from `point` to the exterior of the union of `primitives` along `direction`
 /// (unit): the first `t ≥ 0` at which the ray leaves every primitive. 0 when `point`
 /// is outside the union.
@@ -360,13 +390,33 @@ pub fn exit_distance(primitives: &[Primitive], point: &Vec3, direction: &Vec3) -
     intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut reach = 0.0f32;
     for (t_in, t_out) in intervals {
-        if t_in <= reach {
-            reach = reach.max(t_out);
-        } else {
-            break;
+        if t_in > reach + TOUCHING_MM {
+            // A gap, unless it only runs along a face two primitives share (a ray grazing
+            // it sees their rounding error stretched by 1 / sin of the angle).
+            let gap_middle = point + direction * (0.5 * (reach + t_in));
+            if !primitives
+                .iter()
+                .any(|p| p.contains_within(&gap_middle, TOUCHING_MM))
+            {
+                break;
+            }
         }
+        reach = reach.max(t_out);
     }
     reach
+}
+
+/// Distance from `point` to the union of `primitives` along `direction` (unit): the
+/// first `t ≥ 0` at which the ray enters a primitive, 0 when `point` is inside one,
+/// infinite when the ray misses them all.
+#[must_use]
+pub fn entry_distance(primitives: &[Primitive], point: &Vec3, direction: &Vec3) -> f32 {
+    primitives
+        .iter()
+        .filter_map(|p| p.ray_interval(point, direction))
+        .filter(|&(_, t_out)| t_out >= 0.0)
+        .map(|(t_in, _)| t_in.max(0.0))
+        .fold(f32::INFINITY, f32::min)
 }
 
 /// Distance from `point` (inside the union) to the nearest point of the union's
@@ -375,6 +425,30 @@ pub fn exit_distance(primitives: &[Primitive], point: &Vec3, direction: &Vec3) -
 /// the direction sampling, an over-estimate by a factor 1/cos of the angular error.
 #[must_use]
 pub fn distance_to_surface(primitives: &[Primitive], point: &Vec3, directions: usize) -> f32 {
+    nearest_over_directions(directions, |dir| exit_distance(primitives, point, dir))
+}
+
+/// Signed distance from `point` to the surface of the union of `primitives`: positive
+/// inside (the distance to the nearest surface point, [`distance_to_surface`]), negative
+/// outside (minus the distance to the nearest point of the union, found the same way
+/// from the rays that enter it). A point on a face two primitives share (a joint on the
+/// cap plane where a limb meets the trunk) may test outside both by a rounding error:
+/// one that lies within [`TOUCHING_MM`] of a primitive counts as inside.
+#[must_use]
+pub fn signed_distance(primitives: &[Primitive], point: &Vec3, directions: usize) -> f32 {
+    if primitives
+        .iter()
+        .any(|p| p.contains_within(point, TOUCHING_MM))
+    {
+        distance_to_surface(primitives, point, directions)
+    } else {
+        -nearest_over_directions(directions, |dir| entry_distance(primitives, point, dir))
+    }
+}
+
+/// The smallest `distance(direction)` over unit directions: a Fibonacci sphere of
+/// `directions` directions, then a local search around the best one at shrinking angles.
+fn nearest_over_directions(directions: usize, distance: impl Fn(&Vec3) -> f32) -> f32 {
     let n = directions.max(8);
     let golden = std::f32::consts::PI * (3.0 - 5.0f32.sqrt());
     let mut best = f32::INFINITY;
@@ -384,7 +458,7 @@ pub fn distance_to_surface(primitives: &[Primitive], point: &Vec3, directions: u
         let r = (1.0 - y * y).max(0.0).sqrt();
         let phi = golden * i as f32;
         let dir = Vec3::new(r * phi.cos(), y, r * phi.sin());
-        let d = exit_distance(primitives, point, &dir);
+        let d = distance(&dir);
         if d < best {
             best = d;
             best_dir = dir;
@@ -398,7 +472,7 @@ pub fn distance_to_surface(primitives: &[Primitive], point: &Vec3, directions: u
         let mut improved = false;
         for (a, b) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
             let dir = (best_dir + (e1 * a + e2 * b) * step).normalize();
-            let d = exit_distance(primitives, point, &dir);
+            let d = distance(&dir);
             if d < best {
                 best = d;
                 best_dir = dir;
@@ -581,5 +655,70 @@ mod tests {
             exit_distance(&s, &Vec3::new(0.0, 0.0, -50.0), &Vec3::z()),
             0.0
         );
+    }
+
+    #[test]
+    fn signed_distance_is_positive_inside_and_negative_outside() {
+        let s = [
+            Primitive::aligned_ellipsoid(Vec3::new(-60.0, 0.0, 0.0), [100.0; 3]),
+            Primitive::aligned_ellipsoid(Vec3::new(60.0, 0.0, 0.0), [100.0; 3]),
+        ];
+        let inside = signed_distance(&s, &Vec3::zeros(), 2000);
+        assert!(approx(inside, 80.0, 0.1), "{inside}");
+        // 30 mm beyond the right sphere's far side.
+        let outside = signed_distance(&s, &Vec3::new(190.0, 0.0, 0.0), 2000);
+        assert!(approx(outside, -30.0, 0.1), "{outside}");
+        // Off to the side of the gap between them: nearest is a sphere's flank.
+        let above = signed_distance(&s, &Vec3::new(0.0, 150.0, 0.0), 2000);
+        let expected = 100.0 - (60.0f32 * 60.0 + 150.0 * 150.0).sqrt();
+        assert!(approx(above, expected, 0.2), "{above} vs {expected}");
+    }
+
+    #[test]
+    fn a_point_on_the_face_two_primitives_share_is_inside_the_union() {
+        // A trunk above y = 0 and a thigh below, meeting in the plane y = 0 (as the body's
+        // pelvis frustum and thigh do at the hip joint), turned by a rotation so that the
+        // shared cap no longer passes exactly through the point, 3 m from the origin
+        // (f32 rounding there opens a gap of ~1e-3 mm between the caps, which a ray
+        // grazing them sees 0.05 mm long).
+        let lower = Section {
+            y: -200.0,
+            half_breadth: 80.0,
+            half_depth: 80.0,
+        };
+        let middle = Section {
+            y: 0.0,
+            half_breadth: 100.0,
+            half_depth: 100.0,
+        };
+        let upper = Section {
+            y: 300.0,
+            half_breadth: 100.0,
+            half_depth: 100.0,
+        };
+        let m = nalgebra::Rotation3::from_euler_angles(0.013, 0.0, 0.021).into_inner();
+        let offset = Vec3::new(12.3, -45.6, 3001.7);
+        let s = [
+            Primitive::elliptic_frustum(0.0, 0.0, middle, upper).transformed(&m, offset),
+            Primitive::elliptic_frustum(0.0, 0.0, lower, middle).transformed(&m, offset),
+        ];
+        for k in 0..40 {
+            let x = -60.0 + 3.0 * k as f32;
+            let on_face = m * Vec3::new(x, 0.0, 0.0) + offset;
+            let d = signed_distance(&s, &on_face, 1000);
+            // The nearest surface is the side, 100 − |x| away (not the shared face).
+            assert!(approx(d, 100.0 - x.abs(), 1.0), "x {x}: {d}");
+            let exit = distance_to_surface(&s, &on_face, 1000);
+            assert!(approx(exit, 100.0 - x.abs(), 1.0), "x {x}: {exit}");
+        }
+    }
+
+    #[test]
+    fn entry_distance_is_zero_inside_and_infinite_on_a_miss() {
+        let s = [Primitive::aligned_ellipsoid(Vec3::zeros(), [10.0; 3])];
+        assert_eq!(entry_distance(&s, &Vec3::zeros(), &Vec3::z()), 0.0);
+        let from_behind = entry_distance(&s, &Vec3::new(0.0, 0.0, -50.0), &Vec3::z());
+        assert!(approx(from_behind, 40.0, 1e-3), "{from_behind}");
+        assert!(entry_distance(&s, &Vec3::new(0.0, 0.0, -50.0), &(-Vec3::z())).is_infinite());
     }
 }
