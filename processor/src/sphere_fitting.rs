@@ -19,7 +19,7 @@
 //! is Alg. 2 as written.
 
 use fitroom_shared_types::{
-    CameraIntrinsics, JOINT_COUNT, JointSample, NoSphereReason, RadiusBound, Sphere,
+    CameraIntrinsics, JOINT_COUNT, Joint, JointSample, NoSphereReason, RadiusBound, Sphere,
     SphereMeasurement,
 };
 use serde::{Deserialize, Serialize};
@@ -66,6 +66,18 @@ pub fn fit_sphere(
     joint: &JointSample,
     method: SphereMethod,
 ) -> Result<Sphere, NoSphereReason> {
+    fit_sphere_with(depth, intrinsics, joint, method, None)
+}
+
+/// [`fit_sphere`] with the cross-section's depth per half-breadth for the unseen back
+/// (`None`: fitted to the visible front profile).
+pub fn fit_sphere_with(
+    depth: &OptimizedDepth,
+    intrinsics: &CameraIntrinsics,
+    joint: &JointSample,
+    method: SphereMethod,
+    depth_per_breadth: Option<f32>,
+) -> Result<Sphere, NoSphereReason> {
     if joint.confidence.is_nan() || joint.confidence <= 0.0 {
         return Err(NoSphereReason::JointLost);
     }
@@ -100,6 +112,7 @@ pub fn fit_sphere(
         u,
         v,
         surface: method == SphereMethod::SurfaceDistance,
+        depth_per_breadth,
     };
     let mut best = (RadiusBound::Depth, r_z);
     let mut bounded = false;
@@ -138,6 +151,9 @@ struct Scan<'a> {
     u: isize,
     v: isize,
     surface: bool,
+    /// The cross-section's depth semi-axis per half-breadth where anatomy gives it
+    /// ([`BACK_DEPTH_PER_BREADTH`]); `None`: fitted to the front profile.
+    depth_per_breadth: Option<f32>,
 }
 
 impl Scan<'_> {
@@ -297,13 +313,24 @@ impl Scan<'_> {
             sum_z += z;
             sum_sz += s * z;
         }
-        let det = n * sum_ss - sum_s * sum_s;
-        if n < 5.0 || det.is_nan() || det.abs() <= f32::EPSILON * n * sum_ss {
+        if n < 5.0 {
             return (bound, radius);
         }
-        // Normal equations of [1, −s]·(z_c, b) = z.
-        let zc = (sum_ss * sum_z - sum_s * sum_sz) / det;
-        let b = (sum_s * sum_z - n * sum_sz) / det;
+        let (zc, b) = if let Some(ratio) = self.depth_per_breadth {
+            // b from anatomy; z_c by least squares: the mean of z + b·s.
+            let b = ratio * a;
+            ((sum_z + b * sum_s) / n, b)
+        } else {
+            let det = n * sum_ss - sum_s * sum_s;
+            if det.is_nan() || det.abs() <= f32::EPSILON * n * sum_ss {
+                return (bound, radius);
+            }
+            // Normal equations of [1, −s]·(z_c, b) = z.
+            (
+                (sum_ss * sum_z - sum_s * sum_sz) / det,
+                (sum_s * sum_z - n * sum_sz) / det,
+            )
+        };
         if !(b > 0.0 && b <= 2.0 * a && zc.is_finite()) {
             return (bound, radius);
         }
@@ -341,6 +368,25 @@ fn direction_of(du: f32, dv: f32, dz: f32) -> RadiusBound {
     }
 }
 
+/// The trunk's depth per breadth at the joints whose image row crosses the trunk, for
+/// the back half of the cross-section the sensor does not see (indexed by joint; `None`:
+/// fitted to the front profile). The torso joint lies half way between the neck's base
+/// and the hips, between the waist and the chest: a person's ratio there is taken as the
+/// mean of waistdepth / waistbreadth and chestdepth / chestbreadth; the hip joints lie at
+/// the hips' widest: buttockdepth / hipbreadth. Each constant is the mean of the women's
+/// and the men's medians over ANSUR II's fitting half (even rows; women 0.813 and 0.655,
+/// men 0.802 and 0.709; `processor/tests/proportions_fit.rs` checks them). A fit of depth
+/// and centre together to the front profile is ill-conditioned there: over |t| ≤ 0.8 the
+/// profile pins z_c − b, not z_c + b (one standing woman's hip row gave b from 86 to
+/// 204 mm within one second).
+pub const BACK_DEPTH_PER_BREADTH: [Option<f32>; JOINT_COUNT] = {
+    let mut r = [None; JOINT_COUNT];
+    r[Joint::Torso.index()] = Some(0.8075);
+    r[Joint::LeftHip.index()] = Some(0.6819);
+    r[Joint::RightHip.index()] = Some(0.6819);
+    r
+};
+
 /// Fits every joint's sphere into `out` (indexed by joint).
 pub fn fit_spheres(
     depth: &OptimizedDepth,
@@ -349,8 +395,12 @@ pub fn fit_spheres(
     method: SphereMethod,
     out: &mut [SphereMeasurement; JOINT_COUNT],
 ) {
-    for (joint, slot) in joints.iter().zip(out.iter_mut()) {
-        *slot = match fit_sphere(depth, intrinsics, joint, method) {
+    for ((joint, slot), ratio) in joints
+        .iter()
+        .zip(out.iter_mut())
+        .zip(BACK_DEPTH_PER_BREADTH)
+    {
+        *slot = match fit_sphere_with(depth, intrinsics, joint, method, ratio) {
             Ok(sphere) => SphereMeasurement::fitted(sphere),
             Err(reason) => SphereMeasurement::missing(joint.position_mm, reason),
         };
@@ -569,6 +619,63 @@ mod tests {
         let centred = joint_at(&k, 30.0, 20.0, 1100.0);
         let s = fit_sphere(&depth, &k, &centred, SphereMethod::SurfaceDistance).unwrap();
         assert!((s.radius_mm - 100.0).abs() < 6.0, "{s:?}");
+    }
+
+    #[test]
+    fn an_anatomical_depth_per_breadth_keeps_the_unseen_back_in_place_under_depth_noise() {
+        // The elliptic cylinder above (200 mm across, 100 mm deep, back at 1200 mm), its
+        // depth read with ±8 mm of deterministic noise per pixel, a joint 50 mm behind the
+        // centre. With the cross-section's depth per breadth given (0.5), only the centre
+        // depth is fitted and the back stays within a few mm of where it is, for every
+        // noise pattern.
+        let (w, h) = (61usize, 41usize);
+        let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
+        let k = CameraIntrinsics {
+            width: w as u32,
+            height: h as u32,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 30.0,
+            cy: 20.0,
+        };
+        for seed in 1..=10u64 {
+            let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let mut noise_mm = || {
+                state = state
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                ((state >> 33) as f64 / f64::from(1u32 << 31) - 0.5) * 16.0
+            };
+            let mut frame = TestFrame::new(w, h);
+            for v in 5..=35 {
+                for u in 0..w {
+                    let m = (u as f64 - 30.0) / 100.0;
+                    let (qa, qb, qc) = (
+                        m * m / (a * a) + 1.0 / (b * b),
+                        -2.0 * zc / (b * b),
+                        zc * zc / (b * b) - 1.0,
+                    );
+                    let disc = qb * qb - 4.0 * qa * qc;
+                    if disc < 0.0 {
+                        continue;
+                    }
+                    let z = (-qb - disc.sqrt()) / (2.0 * qa) + noise_mm();
+                    frame.depth[v * w + u] = z.round() as u16;
+                    frame.labels[v * w + u] = 1;
+                }
+            }
+            let depth = frame.unfiltered();
+            let joint = joint_at(&k, 30.0, 20.0, 1150.0);
+            let s = fit_sphere_with(
+                &depth,
+                &k,
+                &joint,
+                SphereMethod::SurfaceDistance,
+                Some((b / a) as f32),
+            )
+            .unwrap();
+            assert!((s.radius_mm - 50.0).abs() < 8.0, "seed {seed}: {s:?}");
+        }
     }
 
     #[test]

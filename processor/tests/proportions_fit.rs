@@ -146,3 +146,58 @@ fn fitted_ratios_beat_the_canon_on_the_held_out_half() {
         );
     }
 }
+
+/// The median of `values` (the mean of the two middle ones for an even count).
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
+}
+
+#[test]
+fn the_trunk_s_depth_per_breadth_for_the_unseen_back_is_ansur_s_fitting_half() {
+    use fitroom_processor::sphere_fitting::BACK_DEPTH_PER_BREADTH;
+    use fitroom_shared_types::Joint;
+    type Ratio = fn(&AnsurSubject) -> f64;
+    let hips: Ratio = |s| f64::from(s.buttock_depth_mm / s.hip_breadth_mm);
+    let torso: Ratio = |s| {
+        0.5 * f64::from(
+            s.waist_depth_mm / s.waist_breadth_mm + s.chest_depth_mm / s.chest_breadth_mm,
+        )
+    };
+    for (joint, ratio) in [
+        (Joint::Torso, torso),
+        (Joint::LeftHip, hips),
+        (Joint::RightHip, hips),
+    ] {
+        let per_sex: Vec<f64> = [Sex::Female, Sex::Male]
+            .iter()
+            .map(|&sex| {
+                median(
+                    load_embedded(sex)
+                        .unwrap()
+                        .iter()
+                        .step_by(2)
+                        .map(ratio)
+                        .collect(),
+                )
+            })
+            .collect();
+        let fitted = 0.5 * (per_sex[0] + per_sex[1]);
+        let constant = f64::from(BACK_DEPTH_PER_BREADTH[joint.index()].unwrap());
+        assert!(
+            (fitted - constant).abs() < 1e-4,
+            "{joint}: fitting half {fitted:.4}, constant {constant}"
+        );
+    }
+    // Every other joint's back is fitted to its row's front profile.
+    let with_prior = BACK_DEPTH_PER_BREADTH
+        .iter()
+        .filter(|r| r.is_some())
+        .count();
+    assert_eq!(with_prior, 3);
+}
