@@ -214,7 +214,9 @@ impl ProcessorSetting {
             config.body.shoulder_joint_to_acromion_mm = 0.0;
             config.body.hand_joint_past_wrist = 0.0;
             config.body.elbow_back_of_joint = false;
-            // Eq. 7 as the paper writes it: every term joins the width.
+            // Eq. 7 as the paper writes it: the plain mean of every term, the head-width
+            // term joining the width.
+            config.body.combine = Combine::Mean;
             config.body.shoulder_head_width_term = TermUse::Combine;
         }
         config
