@@ -388,6 +388,24 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            "kiosk-1.2m-5deg",
+            "camera pose",
+            "1.2 m up, 5° down (the low, nearly level end of a kiosk's mounts)",
+            &|s| {
+                s.camera_height_mm = 1200;
+                s.camera_tilt_deg = 5;
+            },
+        ),
+        with_sensor(
+            "kiosk-1.9m-5deg",
+            "camera pose",
+            "1.9 m up, 5° down (the high, nearly level end of a kiosk's mounts)",
+            &|s| {
+                s.camera_height_mm = 1900;
+                s.camera_tilt_deg = 5;
+            },
+        ),
+        with_sensor(
             "kiosk-1.9m-10deg",
             "camera pose",
             "1.9 m up, 10° down",
