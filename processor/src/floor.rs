@@ -110,34 +110,43 @@ impl Plane {
     }
 }
 
-/// Weighted least-squares sums of `y = a·x + b·z + c` (a floor is never vertical in the
-/// camera's frame, so its height over X–Z is a function).
+/// Weighted least-squares sums of the plane in inverse depth: `1/Z = α·s + β·t + γ`,
+/// where `(s, t) = (X/Z, Y/Z)` is the pixel's ray. A plane through the camera's frame
+/// not through its centre is exactly linear there, and the ray is exact: only the depth
+/// reading is noisy, so the noise is all in the left side and least squares is not
+/// biased by it. (A fit of the height over X–Z takes the noisy Z as exact and flattens
+/// a tilted floor seen at a grazing angle: errors in a regressor attenuate its slope.)
+/// Each point is weighted by 1/σ² of its inverse depth, σ_Z / Z².
 #[derive(Clone, Copy, Debug, Default)]
 struct Sums {
-    /// Σw·[x, z, 1]ᵀ[x, z, 1] (upper triangle: xx, xz, x, zz, z, 1).
+    /// Σw·[s, t, 1]ᵀ[s, t, 1] (upper triangle: ss, st, s, tt, t, 1).
     m: [f64; 6],
-    /// Σw·y·[x, z, 1].
+    /// Σw·(1/Z)·[s, t, 1].
     r: [f64; 3],
     points: usize,
 }
 
 impl Sums {
-    fn add(&mut self, p: [f32; 3], w: f32) {
-        let (x, y, z, w) = (
-            f64::from(p[0]),
-            f64::from(p[1]),
-            f64::from(p[2]),
-            f64::from(w),
-        );
-        self.m[0] += w * x * x;
-        self.m[1] += w * x * z;
-        self.m[2] += w * x;
-        self.m[3] += w * z * z;
-        self.m[4] += w * z;
+    /// Adds the point `p` (camera frame, mm) whose depth reading has σ `sigma_mm`.
+    fn add(&mut self, p: [f32; 3], sigma_mm: f32) {
+        let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+        if !(z > 0.0) {
+            return;
+        }
+        let (s, t, q) = (x / z, y / z, 1.0 / z);
+        // σ of 1/Z is σ_Z / Z²; the weight is its inverse square (in m⁻² units of
+        // 1/Z, so that the sums stay near 1).
+        let sigma_q = f64::from(sigma_mm.max(0.1)) / (z * z) * 1e3;
+        let w = 1.0 / (sigma_q * sigma_q);
+        self.m[0] += w * s * s;
+        self.m[1] += w * s * t;
+        self.m[2] += w * s;
+        self.m[3] += w * t * t;
+        self.m[4] += w * t;
         self.m[5] += w;
-        self.r[0] += w * y * x;
-        self.r[1] += w * y * z;
-        self.r[2] += w * y;
+        self.r[0] += w * q * s;
+        self.r[1] += w * q * t;
+        self.r[2] += w * q;
         self.points += 1;
     }
 
@@ -154,15 +163,15 @@ impl Sums {
     /// Solves the 3×3 normal equations (Cramer's rule); the plane or `None` when
     /// singular.
     fn solve(&self) -> Option<Plane> {
-        let [xx, xz, x, zz, z, one] = self.m;
-        let m = [[xx, xz, x], [xz, zz, z], [x, z, one]];
+        let [ss, st, s, tt, t, one] = self.m;
+        let m = [[ss, st, s], [st, tt, t], [s, t, one]];
         let det3 = |m: &[[f64; 3]; 3]| {
             m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
                 - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
                 + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
         };
         let det = det3(&m);
-        if !det.is_finite() || det.abs() < 1e-12 * (xx * zz * one).abs().max(1e-300) {
+        if !det.is_finite() || det.abs() < 1e-12 * (ss * tt * one).abs().max(1e-300) {
             return None;
         }
         let mut coef = [0.0f64; 3];
@@ -173,14 +182,16 @@ impl Sums {
             }
             *c = det3(&mk) / det;
         }
+        // 1/Z = (α, β, γ)·(s, t, 1) is (α, β, γ)·p = 1: the plane n·p + d = 0 with
+        // n = −(α, β, γ)/|·| (up: the floor lies below the camera, β < 0) and d = 1/|·|.
         let [a, b, c] = coef;
-        // y − a·x − b·z − c = 0, normalised with n_y > 0.
-        let norm = (a * a + 1.0 + b * b).sqrt();
+        let norm = (a * a + b * b + c * c).sqrt();
         let plane = Plane {
-            n: [(-a / norm) as f32, (1.0 / norm) as f32, (-b / norm) as f32],
-            d: (-c / norm) as f32,
+            n: [(-a / norm) as f32, (-b / norm) as f32, (-c / norm) as f32],
+            d: (1.0 / norm) as f32,
         };
-        (plane.n.iter().all(|v| v.is_finite()) && plane.d.is_finite()).then_some(plane)
+        (plane.n.iter().all(|v| v.is_finite()) && plane.d.is_finite() && plane.n[1] > 0.0)
+            .then_some(plane)
     }
 }
 
@@ -366,7 +377,7 @@ impl FloorEstimator {
             if self.is_inlier(plane, point) {
                 let s = (tol - INLIER_FLOOR_MM) / 3.0 + 1.0;
                 let w = 1.0 / (s * s);
-                sums.add(point.p, w);
+                sums.add(point.p, point.sigma_mm);
                 offsets.0 += f64::from(w) * f64::from(-dot(plane.n, point.p));
                 offsets.1 += f64::from(w);
             }
@@ -575,6 +586,58 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn depth_noise_does_not_flatten_the_tilt_of_a_far_narrow_floor() {
+        // 1.9 m up, 5° down, the wall 4.5 m ahead: the floor is seen only from 3.3 m to
+        // the wall, at a grazing angle. Each reading carries contract 1's Kinect-class
+        // noise along its ray (σ = 1.425e-3·Z², Z in m; deterministic draws) over 30
+        // frames. A least-squares fit of the height over X–Z takes the noisy Z as exact
+        // and flattens the tilt (it read 4.5°, 0.5° off, and the floor 9 mm too low at 3 m
+        // ahead); the fit in inverse depth, linear in the exact pixel rays, does not.
+        let (h, tilt) = (1900.0f32, 5.0f32);
+        let (k, exact) = room(h, tilt, 4500.0);
+        let labels = vec![0u8; exact.len()];
+        let joints = [JointSample::default(); JOINT_COUNT];
+        let mut e = FloorEstimator::new();
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut gauss = || {
+            // Sum of 12 uniforms − 6: a unit normal deviate, deterministic.
+            let mut sum = 0.0f32;
+            for _ in 0..12 {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                sum += (state >> 40) as f32 / (1u64 << 24) as f32;
+            }
+            sum - 6.0
+        };
+        let mut floor = None;
+        let mut depth = exact.clone();
+        for _ in 0..30 {
+            for (d, &z) in depth.iter_mut().zip(&exact) {
+                let zf = f32::from(z);
+                let z_m = zf * 1e-3;
+                *d = (zf + gauss() * 1.425 * z_m * z_m)
+                    .round()
+                    .clamp(0.0, 65535.0) as u16;
+            }
+            floor = e.update(&in_view(&k, &depth, &labels, &joints));
+        }
+        let (floor, _) = floor.unwrap();
+        let (s, c) = tilt.to_radians().sin_cos();
+        let angle = dot(floor.normal, [0.0, c, -s])
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees();
+        assert!(angle < 0.15, "normal {:?} off by {angle}°", floor.normal);
+        for ahead in [2000.0f32, 3000.0] {
+            let room = [0.0, -h, ahead];
+            let p = [0.0, c * room[1] + s * room[2], -s * room[1] + c * room[2]];
+            let got = floor.height_mm(p);
+            assert!(got.abs() < 4.0, "{got} mm above the floor at {ahead} mm");
         }
     }
 
