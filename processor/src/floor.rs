@@ -130,7 +130,7 @@ impl Sums {
     /// Adds the point `p` (camera frame, mm) whose depth reading has σ `sigma_mm`.
     fn add(&mut self, p: [f32; 3], sigma_mm: f32) {
         let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-        if !(z > 0.0) {
+        if z.is_nan() || z <= 0.0 {
             return;
         }
         let (s, t, q) = (x / z, y / z, 1.0 / z);
