@@ -89,9 +89,6 @@ struct Slot {
 /// [`MAX_BACKOFF`]; a child that ran for [`STABLE_AFTER`] starts again from here.
 pub const MIN_BACKOFF: Duration = Duration::from_millis(100);
 
-/// How long a segment stays unsized before a restart takes it for abandoned: far longer
-/// than iceoryx2 takes from creating a segment to sizing it, shorter than [`MIN_BACKOFF`].
-const UNSIZED_SEGMENT_AGE: Duration = Duration::from_millis(50);
 pub const MAX_BACKOFF: Duration = Duration::from_secs(5);
 pub const STABLE_AFTER: Duration = Duration::from_secs(10);
 
@@ -173,8 +170,8 @@ impl Supervisor {
             slots: Vec::new(),
             signals: handle,
         };
-        // No child runs yet: any unsized segment of the pipeline is abandoned.
-        supervisor.remove_unsized_segments(Duration::ZERO);
+        // Removes, first, the zero-byte segments a process killed while creating them
+        // left (every open of one, this cleanup's own included, would wait forever).
         supervisor.cleanup_dead_nodes();
         // A start interrupted by a power cut or an early SIGTERM can leave a service
         // half-created; every later start would fail on it.
@@ -191,20 +188,10 @@ impl Supervisor {
         Ok(supervisor)
     }
 
-    /// Removes the unsized segments that an interrupted service creation left and that
-    /// are older than `min_age` (see [`fitroom_transport::remove_unsized_segments`]): a
-    /// dead-node cleanup, and every open of the service, would wait for them forever.
-    fn remove_unsized_segments(&self, min_age: Duration) {
-        let before = std::time::SystemTime::now()
-            .checked_sub(min_age)
-            .unwrap_or(std::time::UNIX_EPOCH);
-        if let Err(e) = fitroom_transport::remove_unsized_segments(&self.ipc, before) {
-            tracing::error!("{e}");
-        }
-    }
-
     /// Removes the iceoryx2 resources of every dead fitroom node (iceoryx2's dead-node
-    /// cleanup); returns how many were removed.
+    /// cleanup), and first the zero-byte segments that no process holds open
+    /// ([`fitroom_transport::remove_unsized_segments`]); returns how many nodes were
+    /// removed.
     pub fn cleanup_dead_nodes(&self) -> usize {
         fitroom_transport::clean_up_dead_nodes(&self.ipc)
     }
@@ -413,10 +400,9 @@ impl Supervisor {
         if due.is_empty() {
             return;
         }
-        // The dead child's shared memory and files go before its successor starts. The
-        // children that live are past creating their services, or microseconds into
-        // sizing a segment: one unsized for longer was abandoned by the dead child.
-        self.remove_unsized_segments(UNSIZED_SEGMENT_AGE);
+        // The dead child's shared memory and files go before its successor starts; a
+        // segment that a live child is creating right now is open in that child, and
+        // stays.
         self.cleanup_dead_nodes();
         for i in due {
             let spec = self.slots[i].spec.clone();
@@ -487,8 +473,6 @@ impl Supervisor {
                 statuses.push((role, status));
             }
         }
-        // Every child is gone: any unsized segment of the pipeline is abandoned.
-        self.remove_unsized_segments(Duration::ZERO);
         self.cleanup_dead_nodes();
         statuses
     }

@@ -145,8 +145,17 @@ impl Drop for Isolation {
         for pid in self.all_pids() {
             signal(pid, libc::SIGKILL);
         }
+        // Until they are gone (a killed process still holds its files while it exits),
+        // for a few seconds at most: the clean-up below neither waits on a process nor
+        // takes an exiting one for alive.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !self.all_pids().is_empty() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
         // Nothing of this prefix runs any more, so iceoryx2's per-prefix node counter
-        // can go too (the rest went with the nodes).
+        // can go too (the rest went with the nodes). The dead-node cleanup first removes
+        // the zero-byte segments a process killed while creating them left, which it
+        // would otherwise wait on forever.
         let ipc = self.ipc();
         let _ = fitroom_transport::remove_dead_nodes(&ipc, "");
         // SAFETY: every process of this unique prefix has been killed above; no other
@@ -159,7 +168,13 @@ impl Drop for Isolation {
         collect_files(Path::new("/dev/shm"), &self.prefix, &mut left);
         collect_files(Path::new("/tmp/iceoryx2"), &self.prefix, &mut left);
         for path in left {
-            let _ = std::fs::remove_file(path);
+            let _ = std::fs::remove_file(&path);
+            // A node's directory (named by its id alone), once empty.
+            if let Some(dir) = path.parent()
+                && dir.parent() == Some(Path::new("/tmp/iceoryx2/nodes"))
+            {
+                let _ = std::fs::remove_dir(dir);
+            }
         }
     }
 }

@@ -39,6 +39,7 @@ mod ports;
 pub mod sched;
 pub mod stats;
 pub mod status;
+mod unsized_segments;
 
 pub use error::TransportError;
 pub use event_loop::{Ended, Flow, Pacing, Wake, WakeKey, Wakers};

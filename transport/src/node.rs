@@ -52,12 +52,15 @@ pub struct DeadNodeCleanup {
     pub alive: usize,
     /// Why the failed ones failed (iceoryx2's error names, each once).
     pub causes: Vec<String>,
+    /// The zero-byte segments of interrupted creations removed first.
+    pub unsized_segments: Vec<std::path::PathBuf>,
 }
 
 /// Removes the stale shared memory and files of every dead node under `ipc`'s prefix
 /// whose name starts with `name_prefix` (iceoryx2's dead-node cleanup), so a kiosk that
 /// lost power, or a child that was killed, leaves nothing behind. Live nodes are counted,
-/// not touched.
+/// not touched. The prefix's unsized segments go first ([`remove_unsized_segments`]),
+/// whoever left them: the cleanup would wait on them forever.
 pub fn remove_dead_nodes(
     ipc: &IpcConfig,
     name_prefix: &str,
@@ -70,7 +73,12 @@ fn remove_dead_nodes_of<S: Service>(
     name_prefix: &str,
 ) -> Result<DeadNodeCleanup, TransportError> {
     let config = iceoryx2_config(ipc)?;
-    let mut report = DeadNodeCleanup::default();
+    let mut report = DeadNodeCleanup {
+        // First: iceoryx2's cleanup opens the dead nodes' segments, and waits forever on
+        // one left at zero bytes.
+        unsized_segments: remove_unsized_segments(ipc)?,
+        ..DeadNodeCleanup::default()
+    };
     Node::<S>::list(&config, |state| {
         match state {
             NodeState::Alive(_) => report.alive += 1,
@@ -204,7 +212,7 @@ pub fn remove_broken_services(ipc: &IpcConfig) -> Result<Vec<String>, TransportE
     let mut removed: Vec<String> = Vec::new();
     for _round in 0..4 {
         // An unsized segment would make the probe itself wait forever.
-        remove_unsized_segments(ipc, std::time::SystemTime::now())?;
+        remove_unsized_segments(ipc)?;
         let mut found = false;
         for (name, pattern) in &services {
             let service_name = ServiceName::new(name)
@@ -269,22 +277,6 @@ fn pipeline_services(
     services
 }
 
-/// The largest static service config this reads (iceoryx2's are a few hundred bytes).
-const STATIC_CONFIG_MAX_BYTES: u64 = 64 * 1024;
-
-/// The one part of a service's static config (`/tmp/iceoryx2/services/*.service`, TOML)
-/// that names its dynamic segment.
-#[derive(serde::Deserialize)]
-struct StaticConfigId {
-    unique_service_id: UniqueServiceIdToml,
-}
-
-#[derive(serde::Deserialize)]
-struct UniqueServiceIdToml {
-    payload_value: u64,
-    unique_value: u64,
-}
-
 /// The start of the names iceoryx2 gives the static config of service `name` in the
 /// service directory: the prefix and the service's hash.
 fn static_config_stem(
@@ -298,121 +290,23 @@ fn static_config_stem(
     format!("{}{}", config.global.prefix, hash.as_str())
 }
 
-/// The static config file of service `name` under `config`, if there is one.
-fn static_config_path(
-    config: &Iceoryx2Config,
-    name: &ServiceName,
-    pattern: iceoryx2::service::messaging_pattern::MessagingPattern,
-) -> Option<std::path::PathBuf> {
-    let file = format!(
-        "{}{}",
-        static_config_stem(config, name, pattern),
-        config.global.service.static_config_storage_suffix
-    );
-    let path = std::path::Path::new(&config.global.service_dir().to_string()).join(file);
-    path.is_file().then_some(path)
-}
-
-/// The file name suffix (`_<id>.dynamic`) of the dynamic segment of the service whose
-/// static config is at `static_config`: iceoryx2 names it after the service's unique id,
-/// `unique_value << 64 | payload_value`, in decimal.
-fn dynamic_segment_suffix(
-    config: &Iceoryx2Config,
-    static_config: &std::path::Path,
-) -> Option<String> {
-    use std::io::Read as _;
-    let mut text = String::new();
-    std::fs::File::open(static_config)
-        .ok()?
-        .take(STATIC_CONFIG_MAX_BYTES)
-        .read_to_string(&mut text)
-        .ok()?;
-    let id: StaticConfigId = toml::from_str(&text).ok()?;
-    let value = (u128::from(id.unique_service_id.unique_value) << 64)
-        | u128::from(id.unique_service_id.payload_value);
-    Some(format!(
-        "_{value}{}",
-        config.global.service.dynamic_config_storage_suffix
-    ))
-}
-
-/// Where iceoryx2 0.10 keeps its POSIX shared memory on Linux.
-const SHM_DIR: &str = "/dev/shm";
-
-/// Removes the zero-byte dynamic segments of the pipeline's services last modified before
-/// `modified_before`, and returns their paths.
+/// Removes the zero-byte segments of `ipc`'s prefix in `/dev/shm` that no process has
+/// open, and returns their paths (each removal is logged with the file's path).
 ///
-/// iceoryx2 0.10 creates a service's dynamic segment (`shm_open`) before it sizes it; a
-/// process killed in between leaves a segment of zero bytes, and every later open of that
-/// service — iceoryx2's own dead-node cleanup included — then waits for it forever (its
-/// retry for a zero-sized mapping has no deadline). A start, a shutdown and a restart
-/// would hang on it without a word. A segment is sized microseconds after it is created,
-/// so one that is still empty and older than a moment is abandoned.
-pub fn remove_unsized_segments(
-    ipc: &IpcConfig,
-    modified_before: std::time::SystemTime,
-) -> Result<Vec<std::path::PathBuf>, TransportError> {
+/// iceoryx2 0.10 creates each segment (`shm_open`) before it sizes it; a process killed
+/// in between leaves a segment of zero bytes, and every later open of it — iceoryx2's
+/// own dead-node cleanup included — then waits for it forever (its retry for a
+/// zero-sized mapping has no deadline): a start, a shutdown and a restart would hang on
+/// it without a word. A live creator holds the segment open until it has sized it, so
+/// one that nobody holds is abandoned (the race is reasoned out in
+/// `unsized_segments.rs`). Only iceoryx2's segment names under the prefix are looked at,
+/// whichever program's node left them: the prefix is shared with the programs on it.
+pub fn remove_unsized_segments(ipc: &IpcConfig) -> Result<Vec<std::path::PathBuf>, TransportError> {
     let config = iceoryx2_config(ipc)?;
-    let names = ipc.service_names();
-    let mut suffixes = Vec::new();
-    for (name, pattern) in pipeline_services(&names) {
-        let service_name = ServiceName::new(&name)
-            .map_err(|e| TransportError::hop("invalid service name", &name, e))?;
-        if let Some(path) = static_config_path(&config, &service_name, pattern)
-            && let Some(suffix) = dynamic_segment_suffix(&config, &path)
-        {
-            suffixes.push((name, suffix));
-        }
-    }
-    let mut removed = Vec::new();
-    if suffixes.is_empty() {
-        return Ok(removed);
-    }
-    let prefix = config.global.prefix.to_string();
-    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
-        return Ok(removed);
-    };
-    for entry in entries.flatten() {
-        let file = entry.file_name();
-        let file = file.to_string_lossy();
-        if !file.starts_with(&prefix) {
-            continue;
-        }
-        let Some((service, _)) = suffixes
-            .iter()
-            .find(|(_, suffix)| file.ends_with(suffix.as_str()))
-        else {
-            continue;
-        };
-        let path = entry.path();
-        let Ok(meta) = std::fs::symlink_metadata(&path) else {
-            continue;
-        };
-        let abandoned =
-            meta.is_file() && meta.len() == 0 && meta.modified().is_ok_and(|t| t < modified_before);
-        if !abandoned {
-            continue;
-        }
-        match std::fs::remove_file(&path) {
-            Ok(()) => {
-                tracing::warn!(
-                    service = service.as_str(),
-                    path = %path.display(),
-                    "removed the unsized segment of an interrupted service creation"
-                );
-                removed.push(path);
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => {
-                return Err(TransportError::hop(
-                    "cannot remove the unsized segment of the service",
-                    service,
-                    format!("{}: {e}", path.display()),
-                ));
-            }
-        }
-    }
-    Ok(removed)
+    Ok(crate::unsized_segments::remove_unsized_in(
+        std::path::Path::new(crate::unsized_segments::SHM_DIR),
+        &config.global.prefix.to_string(),
+    ))
 }
 
 /// A creation interrupted before iceoryx2 finalised the service's static config leaves
@@ -633,11 +527,11 @@ mod tests {
         assert!(err.contains("ipc.iceoryx2-prefix"), "{err}");
     }
 
-    /// The name this module derives for a service's dynamic segment (from the static
-    /// config's unique id) is the one iceoryx2 gives it: a segment really created.
+    /// Every segment iceoryx2 creates for a service and its ports is named as
+    /// `unsized_segments.rs` expects (so its zero-byte leftovers are found), and a sized one is
+    /// never taken for abandoned.
     #[test]
-    fn the_dynamic_segment_is_found_from_the_static_config() {
-        use iceoryx2::service::messaging_pattern::MessagingPattern;
+    fn real_segments_are_recognised_and_sized_ones_left_alone() {
         let ipc = IpcConfig {
             service_root: format!("segtest{}", std::process::id()),
             iceoryx2_prefix: format!("fitroom_segtest{}_", std::process::id()),
@@ -645,30 +539,48 @@ mod tests {
         };
         let config = iceoryx2_config(&ipc).unwrap();
         let names = ipc.service_names();
-        let (name, pattern) = pipeline_services(&names)
-            .into_iter()
-            .find(|(_, p)| *p == MessagingPattern::Event)
-            .unwrap();
-        let service_name = ServiceName::new(&name).unwrap();
+        let segments = || -> Vec<String> {
+            std::fs::read_dir(crate::unsized_segments::SHM_DIR)
+                .unwrap()
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|f| f.starts_with(&ipc.iceoryx2_prefix) && !f.ends_with(".global_mgmt"))
+                .collect()
+        };
         {
             let node = NodeBuilder::new().config(&config).create::<Ipc>().unwrap();
-            let _service = node
-                .service_builder(&service_name)
+            let event = node
+                .service_builder(&ServiceName::new(&names.frames_event()).unwrap())
                 .event()
                 .create()
                 .unwrap();
-            let static_config = static_config_path(&config, &service_name, pattern).unwrap();
-            let suffix = dynamic_segment_suffix(&config, &static_config).unwrap();
-            let found = std::fs::read_dir(SHM_DIR).unwrap().flatten().any(|e| {
-                let file = e.file_name().to_string_lossy().into_owned();
-                file.starts_with(&ipc.iceoryx2_prefix) && file.ends_with(&suffix)
-            });
-            assert!(found, "no segment in {SHM_DIR} ends with {suffix}");
-            // A sized segment is never taken for abandoned.
-            let removed = remove_unsized_segments(&ipc, std::time::SystemTime::now()).unwrap();
+            let _listener = event.listener_builder().create().unwrap();
+            let _notifier = event.notifier_builder().create().unwrap();
+            let data = node
+                .service_builder(&ServiceName::new(&names.frames()).unwrap())
+                .publish_subscribe::<u64>()
+                .create()
+                .unwrap();
+            let _subscriber = data.subscriber_builder().create().unwrap();
+            let _publisher = data.publisher_builder().create().unwrap();
+            let found = segments();
+            for kind in [".dynamic", ".data", ".connection", ".event_mgmt"] {
+                assert!(
+                    found.iter().any(|f| f.ends_with(kind)),
+                    "no {kind} segment: {found:?}"
+                );
+            }
+            for file in &found {
+                assert!(
+                    crate::unsized_segments::is_segment_of(file, &ipc.iceoryx2_prefix),
+                    "{file} is not recognised as a segment"
+                );
+            }
+            let removed = remove_unsized_segments(&ipc).unwrap();
             assert!(removed.is_empty(), "{removed:?}");
         }
-        // SAFETY: the node and service above are gone and the prefix is this test's own.
+        assert!(segments().is_empty(), "{:?}", segments());
+        // SAFETY: the node and services above are gone and the prefix is this test's own.
         unsafe { remove_prefix_management_file(&ipc) }.unwrap();
     }
 }
