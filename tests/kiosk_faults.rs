@@ -41,7 +41,8 @@ fn sigstop_and_sigcont_end_no_process() {
     let output = tmp.path().join("parameters.jsonl");
     let log = tmp.path().join("launcher.log");
     let _show = ShowOnFailure(log.clone());
-    let _launcher = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    let _launcher =
+        Launcher::start_with_stderr(&scheduled_run_args(&config, &output), Stdio::null(), &log);
     eventually("parameters flowing", Duration::from_secs(40), || {
         !read_lines(&output).is_empty()
     });
@@ -80,7 +81,7 @@ fn a_second_kiosk_on_the_same_pipeline_fails_at_once_naming_the_first() {
     let isolation = Isolation::new("twice");
     let config = kiosk_config(tmp.path(), &isolation);
     let first = Launcher::start(
-        &run_args(&config, &tmp.path().join("a.jsonl")),
+        &scheduled_run_args(&config, &tmp.path().join("a.jsonl")),
         Stdio::null(),
     );
     eventually(
@@ -90,7 +91,7 @@ fn a_second_kiosk_on_the_same_pipeline_fails_at_once_naming_the_first() {
     );
     let log = tmp.path().join("second.log");
     let mut second = Launcher::start_with_stderr(
-        &run_args(&config, &tmp.path().join("b.jsonl")),
+        &scheduled_run_args(&config, &tmp.path().join("b.jsonl")),
         Stdio::null(),
         &log,
     );
@@ -115,7 +116,7 @@ fn sigkill_of_the_launcher_takes_its_children_along() {
     let isolation = Isolation::new("orphan");
     let config = kiosk_config(tmp.path(), &isolation);
     let mut launcher = Launcher::start(
-        &run_args(&config, &tmp.path().join("p.jsonl")),
+        &scheduled_run_args(&config, &tmp.path().join("p.jsonl")),
         Stdio::null(),
     );
     eventually("all three processes", Duration::from_secs(20), || {
@@ -130,7 +131,8 @@ fn sigkill_of_the_launcher_takes_its_children_along() {
     let log = tmp.path().join("next.log");
     let _show = ShowOnFailure(log.clone());
     let output = tmp.path().join("next.jsonl");
-    let _next = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    let _next =
+        Launcher::start_with_stderr(&scheduled_run_args(&config, &output), Stdio::null(), &log);
     eventually(
         "parameters after the restart",
         Duration::from_secs(40),
@@ -145,7 +147,7 @@ fn a_second_writer_cannot_publish_frames_into_a_running_kiosk() {
     let isolation = Isolation::new("inject");
     let config = kiosk_config(tmp.path(), &isolation);
     let _launcher = Launcher::start(
-        &run_args(&config, &tmp.path().join("p.jsonl")),
+        &scheduled_run_args(&config, &tmp.path().join("p.jsonl")),
         Stdio::null(),
     );
     eventually("the kiosk's producer", Duration::from_secs(20), || {
@@ -219,7 +221,7 @@ fn a_truncated_prefix_management_file_is_reported_by_path() {
 /// children at once, leaving everything they had open behind.
 fn kill_a_running_kiosk(config: &Path, isolation: &Isolation, dir: &Path) {
     let first_output = dir.join("a.jsonl");
-    let mut launcher = Launcher::start(&run_args(config, &first_output), Stdio::null());
+    let mut launcher = Launcher::start(&scheduled_run_args(config, &first_output), Stdio::null());
     eventually("parameters flowing", Duration::from_secs(40), || {
         !read_lines(&first_output).is_empty()
     });
@@ -257,7 +259,8 @@ fn a_service_left_half_created_by_an_interrupted_start_is_removed_at_the_next() 
     let log = tmp.path().join("next.log");
     let _show = ShowOnFailure(log.clone());
     let output = tmp.path().join("b.jsonl");
-    let _next = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    let _next =
+        Launcher::start_with_stderr(&scheduled_run_args(&config, &output), Stdio::null(), &log);
     eventually(
         "parameters after the repair",
         Duration::from_secs(60),
@@ -298,7 +301,8 @@ fn a_segment_left_unsized_by_a_kill_never_hangs_the_next_start_or_its_shutdown()
     let log = tmp.path().join("next.log");
     let _show = ShowOnFailure(log.clone());
     let output = tmp.path().join("b.jsonl");
-    let mut next = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    let mut next =
+        Launcher::start_with_stderr(&scheduled_run_args(&config, &output), Stdio::null(), &log);
     eventually(
         "parameters after the repair",
         Duration::from_secs(60),
@@ -319,7 +323,7 @@ fn run_with_max_restarts_gives_up_on_a_process_that_keeps_dying() {
     let tmp = tempfile::tempdir().unwrap();
     let isolation = Isolation::new("storm");
     let config = kiosk_config(tmp.path(), &isolation);
-    let mut args = run_args(&config, &tmp.path().join("p.jsonl"));
+    let mut args = scheduled_run_args(&config, &tmp.path().join("p.jsonl"));
     args.extend(["--max-restarts".to_owned(), "2".to_owned()]);
     let log = tmp.path().join("launcher.log");
     let _show = ShowOnFailure(log.clone());
@@ -370,7 +374,7 @@ fn a_start_that_cannot_complete_ends_at_the_deadline_saying_what_it_waited_for()
         .unwrap();
     let log = tmp.path().join("launcher.log");
     let mut launcher = Launcher::start_with_stderr(
-        &run_args(&config, &tmp.path().join("p.jsonl")),
+        &scheduled_run_args(&config, &tmp.path().join("p.jsonl")),
         Stdio::null(),
         &log,
     );
@@ -398,7 +402,7 @@ fn sigterm_early_in_the_start_never_bricks_the_next_start() {
     // the next start's dead-node cleanup first — waited for forever.
     for (attempt, delay_ms) in [20u64, 30, 40, 50, 60, 70, 80].into_iter().enumerate() {
         let mut launcher = Launcher::start(
-            &run_args(&config, &tmp.path().join(format!("early-{attempt}.jsonl"))),
+            &scheduled_run_args(&config, &tmp.path().join(format!("early-{attempt}.jsonl"))),
             Stdio::null(),
         );
         std::thread::sleep(Duration::from_millis(delay_ms));
@@ -411,7 +415,8 @@ fn sigterm_early_in_the_start_never_bricks_the_next_start() {
     let log = tmp.path().join("after.log");
     let _show = ShowOnFailure(log.clone());
     let output = tmp.path().join("after.jsonl");
-    let _after = Launcher::start_with_stderr(&run_args(&config, &output), Stdio::null(), &log);
+    let _after =
+        Launcher::start_with_stderr(&scheduled_run_args(&config, &output), Stdio::null(), &log);
     eventually(
         "parameters after seven interrupted starts",
         Duration::from_secs(60),

@@ -373,22 +373,19 @@ impl Drop for ShowOnFailure {
     }
 }
 
-/// `fitroom run --config CONFIG --output OUTPUT`.
+/// `fitroom run --config CONFIG --output OUTPUT --scheduling off`: the kiosks of the
+/// tests that check what a kiosk outputs, not how it survives, which run beside other
+/// tests' kiosks on the same cores.
 pub fn run_args(config: &Path, output: &Path) -> Vec<String> {
     let mut args = scheduled_run_args(config, output);
-    // Real-time scheduling is `fitroom run`'s default, but every test here runs its
-    // kiosks beside other tests' kiosks on the same cores: with it on, the storm test of
-    // kiosk_faults.rs failed 2 of 5 fresh-clone runs (a processor that never finished
-    // opening `frames`, the producer's open ending in HangsInCreation), 0 of 11 with it
-    // off. Since each process applies its scheduling only after its ports are open, 9 of
-    // 10 runs with it on passed; one hung in the same test with the producer and the
-    // processor still at the normal policy: the processor, SIGKILLed by the test as soon
-    // as it appeared, left a dynamic segment of zero bytes; the producer then never
-    // finished its open, and the test's clean-up waited on that segment forever (in
-    // iceoryx2's dead-node removal, which retries a zero-sized mapping without a
-    // deadline). Whether scheduling makes that kill land mid-creation more often is not
-    // shown; until the leftover is handled, the tests keep it off.
-    // tests/scheduling.rs tests the scheduling itself.
+    // The fault tests (kiosk_faults.rs, killed_during_creation.rs) run the kiosk's
+    // default scheduling ([`scheduled_run_args`]). They ran with it off too until a
+    // storm-test processor, SIGKILLed while it created a segment, left it at zero bytes
+    // and the test's clean-up waited on it forever (iceoryx2's dead-node cleanup retries a
+    // zero-sized mapping without a deadline); the dead-node cleanup now removes such
+    // segments first (fitroom_transport::remove_unsized_segments), and kiosk_faults.rs
+    // passed 5 of 5 runs with real-time scheduling on. tests/scheduling.rs tests the
+    // scheduling itself.
     args.extend(["--scheduling".to_owned(), "off".to_owned()]);
     args
 }
