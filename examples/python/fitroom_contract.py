@@ -37,7 +37,7 @@ FRAME_FLAG_END_OF_STREAM = 1
 # `SimulationParameters.garment_cut` codes (0: no size chosen) and their JSON names.
 GARMENT_CUTS = {1: "men", 2: "women"}
 # `SimulationParameters.floor_source` codes (0: no floor plane) and their JSON names.
-FLOOR_SOURCES = {1: "recording", 2: "recording_gravity", 3: "estimated"}
+FLOOR_SOURCES = {1: "recording", 2: "recording_gravity", 3: "estimated", 4: "installed"}
 # `FrameHeader.floor` holds the floor plane the source reports (NiTE2's per-frame floor).
 FRAME_FLAG_FLOOR = 2
 # `FrameHeader.floor.normal` holds the up direction of a gravity sensor; its point is NaN.

@@ -177,6 +177,9 @@ pub enum Method {
     /// fitroom's defaults but the height is the crown-cut shoulder term alone (shoulder
     /// joints → acromial height × ratio), for every frame.
     ShouldersTerm,
+    /// fitroom's defaults with the installation configured: the camera's measured height
+    /// (mm) and tilt down (hundredths of a degree), for when no floor is in view.
+    InstalledCamera { height_mm: u32, tilt_centideg: i32 },
 }
 
 /// The processor side of a condition.
@@ -205,6 +208,14 @@ impl ProcessorSetting {
         }
         if self.method == Method::ShouldersTerm {
             config.body.height_from = HeightFrom::Shoulders;
+        }
+        if let Method::InstalledCamera {
+            height_mm,
+            tilt_centideg,
+        } = self.method
+        {
+            config.body.installed_camera_height_mm = Some(height_mm as f32);
+            config.body.installed_camera_tilt_deg = Some(tilt_centideg as f32 / 100.0);
         }
         if self.method == Method::Paper {
             config.filter.mode = FilterMode::Paper;
@@ -480,6 +491,21 @@ pub fn all_conditions() -> Vec<Condition> {
         level.processor.method = Method::LevelFloor;
         out.push(level);
     }
+    let mut installed = base.clone();
+    installed.name = "camera-1.9m-installed";
+    installed.factor = "floor";
+    // An installer's tape and inclinometer: 10 mm and 0.2° off, in the directions that
+    // add at the shopper (10 mm too high a camera puts the floor 10 mm low; 0.2° too
+    // little tilt puts it 3000 mm · tan 0.2° = 10.5 mm lower still, 3 m ahead).
+    installed.level = "1.9 m up, level, no floor in view: the floor placed from the \
+                       installation's measured camera height and tilt, 10 mm and 0.2° off \
+                       (errors that add: +20 mm at 3 m)";
+    installed.sensor.camera_height_mm = 1900;
+    installed.processor.method = Method::InstalledCamera {
+        height_mm: 1910,
+        tilt_centideg: -20,
+    };
+    out.push(installed);
     let mut table = base.clone();
     table.name = "table-weights";
     table.factor = "combination";
@@ -599,7 +625,11 @@ mod tests {
             .count();
             if c.name == "paper-as-written" {
                 assert_eq!(changed, 3, "{}", c.name);
-            } else if c.name == "kiosk-1.9m-20deg-2.2m" || c.name == "level-floor-2.5m" {
+            } else if c.name == "kiosk-1.9m-20deg-2.2m"
+                || c.name == "level-floor-2.5m"
+                || c.name == "camera-1.9m-installed"
+            {
+                // Compared with the condition of the same camera (and distance).
                 assert_eq!(changed, 2, "{}", c.name);
             } else if c.name == "camera-1.0m" {
                 // The baseline's own camera under its camera-pose name: the same sensor,

@@ -186,6 +186,7 @@ fn stages(c: &mut Criterion) {
             joints: &frame.header.joints,
             reported: None,
             reported_up: None,
+            installed: None,
         };
         let mut floor = FloorEstimator::new();
         let plane = floor.update(&floor_input).map(|(plane, _)| plane);

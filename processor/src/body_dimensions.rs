@@ -221,6 +221,17 @@ pub struct BodyConfig {
     pub crown_cut_sigma_mm: [f32; 2],
     /// Which estimate `height_mm` reports.
     pub height_from: HeightFrom,
+    /// `floor = "plane"` with no floor in view (a high, level camera; a fitting corner
+    /// whose floor is hidden): the camera's optical centre's height above the floor as
+    /// measured when the kiosk was installed, mm. The floor is then the plane that far
+    /// below the camera, along the source's gravity when it reports one, else along the
+    /// up direction of `installed-camera-tilt-deg`. Unset: no such plane. Each mm it is
+    /// off moves every height by a mm.
+    pub installed_camera_height_mm: Option<f32>,
+    /// With `installed-camera-height-mm` and no gravity from the source: how far the
+    /// camera is tilted down from level, degrees (an inclinometer's reading at
+    /// installation). Each 0.1° it is off moves a height 3 m away by 5 mm.
+    pub installed_camera_tilt_deg: Option<f32>,
 }
 
 impl Default for BodyConfig {
@@ -243,6 +254,8 @@ impl Default for BodyConfig {
             shoulder_joint_below_acromion_mm: FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM,
             crown_cut_sigma_mm: FITTED_CROWN_CUT_SIGMA_MM,
             height_from: HeightFrom::Combined,
+            installed_camera_height_mm: None,
+            installed_camera_tilt_deg: None,
         }
     }
 }

@@ -38,6 +38,8 @@
 //! shoulder-joint-below-acromion-mm = 53.4
 //! crown-cut-sigma-mm = [...]          # fitted on ANSUR II's fitting half
 //! height-from = "combined"            # or "head-joint", "shoulders" (one term alone)
+//! installed-camera-height-mm = 1900.0 # no floor in view: the mount's measured height
+//! installed-camera-tilt-deg = 0.0     # ... and tilt down, when the source has no gravity
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -163,6 +165,39 @@ impl ProcessorConfig {
                     ),
                 });
             }
+        }
+        for (key, value, range) in [
+            (
+                "body.installed-camera-height-mm",
+                b.installed_camera_height_mm,
+                crate::floor::MIN_CAMERA_HEIGHT_MM..=3000.0,
+            ),
+            (
+                "body.installed-camera-tilt-deg",
+                b.installed_camera_tilt_deg,
+                -crate::floor::MAX_TILT_DEG..=crate::floor::MAX_TILT_DEG,
+            ),
+        ] {
+            if let Some(value) = value
+                && !(value.is_finite() && range.contains(&value))
+            {
+                return Err(ConfigError::Invalid {
+                    key,
+                    message: format!(
+                        "{value} must be between {} and {}",
+                        range.start(),
+                        range.end()
+                    ),
+                });
+            }
+        }
+        if b.installed_camera_tilt_deg.is_some() && b.installed_camera_height_mm.is_none() {
+            return Err(ConfigError::Invalid {
+                key: "body.installed-camera-tilt-deg",
+                message: "needs body.installed-camera-height-mm (the tilt alone places no \
+                          floor)"
+                    .to_owned(),
+            });
         }
         let terms = b
             .height_term_sigma_mm
@@ -319,6 +354,33 @@ mod tests {
         config.filter.sigma_px = f32::NAN;
         let err = config.validate().unwrap_err();
         assert!(err.to_string().contains("filter.sigma-px"), "{err}");
+    }
+
+    #[test]
+    fn an_installed_camera_needs_a_plausible_height_and_a_tilt_needs_the_height() {
+        let config = ProcessorConfig::from_toml_str(
+            "[body]\ninstalled-camera-height-mm = 1900.0\ninstalled-camera-tilt-deg = 5.0\n",
+        )
+        .unwrap();
+        assert_eq!(config.body.installed_camera_height_mm, Some(1900.0));
+        assert_eq!(config.body.installed_camera_tilt_deg, Some(5.0));
+        for (text, key) in [
+            (
+                "[body]\ninstalled-camera-height-mm = 100.0\n",
+                "body.installed-camera-height-mm",
+            ),
+            (
+                "[body]\ninstalled-camera-height-mm = 1900.0\ninstalled-camera-tilt-deg = 60.0\n",
+                "body.installed-camera-tilt-deg",
+            ),
+            (
+                "[body]\ninstalled-camera-tilt-deg = 5.0\n",
+                "body.installed-camera-tilt-deg",
+            ),
+        ] {
+            let err = ProcessorConfig::from_toml_str(text).unwrap_err();
+            assert!(err.to_string().contains(key), "{text}: {err}");
+        }
     }
 
     #[test]

@@ -209,6 +209,31 @@ pub struct FloorInput<'a> {
     pub reported: Option<FloorPlane>,
     /// The source's upward direction (gravity), if any.
     pub reported_up: Option<[f32; 3]>,
+    /// The installation's camera, for when no floor is in view.
+    pub installed: Option<InstalledCamera>,
+}
+
+/// The camera as installed (`installed-camera-height-mm`, `installed-camera-tilt-deg`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InstalledCamera {
+    /// The optical centre's height above the floor, mm.
+    pub height_mm: f32,
+    /// Tilt down from level, degrees; `None`: only a source's gravity gives the normal.
+    pub tilt_deg: Option<f32>,
+}
+
+impl InstalledCamera {
+    /// The floor `height_mm` below the camera along `up` (the source's gravity), else
+    /// along the up direction of the tilt: a camera pitched down by θ sees the room's up
+    /// as (0, cos θ, −sin θ). `None` without either.
+    #[must_use]
+    pub fn floor(&self, up: Option<[f32; 3]>) -> Option<FloorPlane> {
+        let n = up.or_else(|| {
+            let (s, c) = self.tilt_deg?.to_radians().sin_cos();
+            Some([0.0, c, -s])
+        })?;
+        FloorPlane::new(n.map(|c| -c * self.height_mm), n)
+    }
 }
 
 /// The per-session floor estimate (see the module docs). Reuses its buffers: after the
@@ -248,9 +273,18 @@ impl FloorEstimator {
     }
 
     /// The floor for this frame and where it came from: the reported plane, else the
-    /// estimate refined by this frame's background; `None` when no floor is in view and
-    /// none was seen before.
+    /// estimate refined by this frame's background, else the installed camera's floor;
+    /// `None` when no floor is in view, none was seen before and no installation is
+    /// configured.
     pub fn update(&mut self, input: &FloorInput<'_>) -> Option<(FloorPlane, FloorSource)> {
+        self.update_from_view(input).or_else(|| {
+            let floor = input.installed?.floor(input.reported_up)?;
+            Some((floor, FloorSource::Installed))
+        })
+    }
+
+    /// [`Self::update`] from the reported plane or the background alone.
+    fn update_from_view(&mut self, input: &FloorInput<'_>) -> Option<(FloorPlane, FloorSource)> {
         if let Some(floor) = input.reported {
             return Some((floor, FloorSource::Recording));
         }
@@ -532,6 +566,7 @@ mod tests {
             joints,
             reported: None,
             reported_up: None,
+            installed: None,
         }
     }
 
@@ -653,6 +688,60 @@ mod tests {
         let given = FloorPlane::new([0.0, -1900.0, 0.0], [0.0, 1.0, 0.0]).unwrap();
         input.reported = Some(given);
         assert_eq!(e.update(&input), Some((given, FloorSource::Recording)));
+    }
+
+    #[test]
+    fn with_no_floor_in_view_the_installed_camera_places_it_and_a_seen_floor_wins() {
+        // Level camera 1.9 m up with the wall at 3 m: the wall hides the floor.
+        let (k, depth) = room(1900.0, 0.0, 3000.0);
+        let labels = vec![0u8; depth.len()];
+        let joints = [JointSample::default(); JOINT_COUNT];
+        let hidden = in_view(&k, &depth, &labels, &joints);
+        let mut e = FloorEstimator::new();
+        // The height alone places nothing: no gravity and no tilt give no normal.
+        let height_only = FloorInput {
+            installed: Some(InstalledCamera {
+                height_mm: 1910.0,
+                tilt_deg: None,
+            }),
+            ..hidden
+        };
+        assert_eq!(e.update(&height_only), None);
+        let tilted = FloorInput {
+            installed: Some(InstalledCamera {
+                height_mm: 1910.0,
+                tilt_deg: Some(0.0),
+            }),
+            ..hidden
+        };
+        let (floor, source) = e.update(&tilted).unwrap();
+        assert_eq!(source, FloorSource::Installed);
+        assert!(
+            (floor.camera_height_mm() - 1910.0).abs() < 1e-3,
+            "{floor:?}"
+        );
+        assert!(dot(floor.normal, [0.0, 1.0, 0.0]) > 0.999_999);
+        // The source's gravity is the normal when it reports one.
+        let (s, c) = 3f32.to_radians().sin_cos();
+        let with_gravity = FloorInput {
+            reported_up: Some([0.0, c, -s]),
+            ..height_only
+        };
+        let (floor, source) = e.update(&with_gravity).unwrap();
+        assert_eq!(source, FloorSource::Installed);
+        assert!(dot(floor.normal, [0.0, c, -s]) > 0.999_999, "{floor:?}");
+        // A floor in view is measured, not assumed.
+        let (k, depth) = room(1600.0, 10.0, 4000.0);
+        let seen = FloorInput {
+            installed: Some(InstalledCamera {
+                height_mm: 1700.0,
+                tilt_deg: Some(0.0),
+            }),
+            ..in_view(&k, &depth, &labels, &joints)
+        };
+        let (floor, source) = FloorEstimator::new().update(&seen).unwrap();
+        assert_eq!(source, FloorSource::Estimated);
+        assert!((floor.camera_height_mm() - 1600.0).abs() < 3.0, "{floor:?}");
     }
 
     #[test]

@@ -28,7 +28,7 @@ use crate::config::{ConfigError, ProcessorConfig};
 use crate::depth_optimization::{
     DepthInput, FilterSettings, GaussianKernel, OptimizeError, OptimizedDepth,
 };
-use crate::floor::{FloorEstimator, FloorInput};
+use crate::floor::{FloorEstimator, FloorInput, InstalledCamera};
 use crate::proportions::ProportionTable;
 use crate::sphere_fitting::fit_spheres;
 
@@ -347,6 +347,14 @@ impl FrameProcessor {
                 joints: &header.joints,
                 reported: header.reported_floor(),
                 reported_up: header.reported_up(),
+                installed: self
+                    .config
+                    .body
+                    .installed_camera_height_mm
+                    .map(|height_mm| InstalledCamera {
+                        height_mm,
+                        tilt_deg: self.config.body.installed_camera_tilt_deg,
+                    }),
             })
         } else {
             None

@@ -354,13 +354,18 @@ pub enum FloorSource {
     RecordingGravity = 2,
     /// Fitted to the background's depth (robust plane fit, refined over the frames).
     Estimated = 3,
+    /// No floor in view: the plane the installation's configuration gives (the camera's
+    /// measured height above the floor, the normal from the source's gravity or the
+    /// configured tilt).
+    Installed = 4,
 }
 
 impl FloorSource {
-    pub const ALL: [FloorSource; 3] = [
+    pub const ALL: [FloorSource; 4] = [
         FloorSource::Recording,
         FloorSource::RecordingGravity,
         FloorSource::Estimated,
+        FloorSource::Installed,
     ];
 
     #[must_use]
@@ -380,6 +385,7 @@ impl FloorSource {
             FloorSource::Recording => "recording",
             FloorSource::RecordingGravity => "recording_gravity",
             FloorSource::Estimated => "estimated",
+            FloorSource::Installed => "installed",
         }
     }
 }
