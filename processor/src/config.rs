@@ -141,32 +141,19 @@ impl ProcessorConfig {
         for (key, value, range) in [
             (
                 "body.head-joint-to-vertex-mm",
-                b.head_joint_to_vertex_mm,
+                Some(b.head_joint_to_vertex_mm),
                 0.0..=200.0,
             ),
             (
                 "body.stature-per-acromial-height",
-                b.stature_per_acromial_height,
+                Some(b.stature_per_acromial_height),
                 1.0..=1.5,
             ),
             (
                 "body.shoulder-joint-below-acromion-mm",
-                b.shoulder_joint_below_acromion_mm,
+                Some(b.shoulder_joint_below_acromion_mm),
                 0.0..=150.0,
             ),
-        ] {
-            if !(value.is_finite() && range.contains(&value)) {
-                return Err(ConfigError::Invalid {
-                    key,
-                    message: format!(
-                        "{value} must be between {} and {}",
-                        range.start(),
-                        range.end()
-                    ),
-                });
-            }
-        }
-        for (key, value, range) in [
             (
                 "body.installed-camera-height-mm",
                 b.installed_camera_height_mm,
@@ -178,6 +165,7 @@ impl ProcessorConfig {
                 -crate::floor::MAX_TILT_DEG..=crate::floor::MAX_TILT_DEG,
             ),
         ] {
+            // `None`: an optional key left unset.
             if let Some(value) = value
                 && !(value.is_finite() && range.contains(&value))
             {

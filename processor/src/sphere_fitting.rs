@@ -573,11 +573,10 @@ mod tests {
         assert_eq!(s.bound, RadiusBound::PlusUPlusV);
     }
 
-    #[test]
-    fn a_joint_reported_behind_the_middle_gets_a_sphere_inside_the_unseen_back() {
-        // A vertical elliptic cylinder seen from the front, ray-cast: semi-axes 200 mm
-        // across and 100 mm deep, centre 1100 mm deep, so its back is at 1200 mm. The
-        // joint is reported 50 mm behind the centre: r_z is 150 mm, the back 50 mm away.
+    /// A vertical elliptic cylinder seen from the front, ray-cast into a 61 × 41 frame
+    /// (f = 100 px, centre (30, 20)): semi-axes 200 mm across and 100 mm deep, centre
+    /// 1100 mm deep, so its back is at 1200 mm; `noise_mm` is added to each reading.
+    fn elliptic_cylinder(mut noise_mm: impl FnMut() -> f64) -> (OptimizedDepth, CameraIntrinsics) {
         let (w, h) = (61usize, 41usize);
         let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
         let mut frame = TestFrame::new(w, h);
@@ -594,12 +593,11 @@ mod tests {
                 if disc < 0.0 {
                     continue;
                 }
-                let z = (-qb - disc.sqrt()) / (2.0 * qa);
+                let z = (-qb - disc.sqrt()) / (2.0 * qa) + noise_mm();
                 frame.depth[v * w + u] = z.round() as u16;
                 frame.labels[v * w + u] = 1;
             }
         }
-        let depth = frame.unfiltered();
         let k = CameraIntrinsics {
             width: w as u32,
             height: h as u32,
@@ -608,6 +606,14 @@ mod tests {
             cx: 30.0,
             cy: 20.0,
         };
+        (frame.unfiltered(), k)
+    }
+
+    #[test]
+    fn a_joint_reported_behind_the_middle_gets_a_sphere_inside_the_unseen_back() {
+        // The joint is reported 50 mm behind the cylinder's centre: r_z is 150 mm, the
+        // back 50 mm away.
+        let (depth, k) = elliptic_cylinder(|| 0.0);
         let joint = joint_at(&k, 30.0, 20.0, 1150.0);
         let paper = fit_sphere(&depth, &k, &joint, SphereMethod::Paper).unwrap();
         assert!((paper.radius_mm - 150.0).abs() < 1.0, "{paper:?}");
@@ -623,57 +629,21 @@ mod tests {
 
     #[test]
     fn an_anatomical_depth_per_breadth_keeps_the_unseen_back_in_place_under_depth_noise() {
-        // The elliptic cylinder above (200 mm across, 100 mm deep, back at 1200 mm), its
-        // depth read with ±8 mm of deterministic noise per pixel, a joint 50 mm behind the
-        // centre. With the cross-section's depth per breadth given (0.5), only the centre
-        // depth is fitted and the back stays within a few mm of where it is, for every
-        // noise pattern.
-        let (w, h) = (61usize, 41usize);
-        let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
-        let k = CameraIntrinsics {
-            width: w as u32,
-            height: h as u32,
-            fx: 100.0,
-            fy: 100.0,
-            cx: 30.0,
-            cy: 20.0,
-        };
+        // The cylinder read with ±8 mm of deterministic noise per pixel, a joint 50 mm
+        // behind its centre. With the cross-section's depth per breadth given (0.5), only
+        // the centre depth is fitted and the back stays within a few mm of where it is,
+        // for every noise pattern (the two-parameter fit missed it by 19 mm for one).
         for seed in 1..=10u64 {
             let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            let mut noise_mm = || {
+            let (depth, k) = elliptic_cylinder(|| {
                 state = state
                     .wrapping_mul(6_364_136_223_846_793_005)
                     .wrapping_add(1_442_695_040_888_963_407);
                 ((state >> 33) as f64 / f64::from(1u32 << 31) - 0.5) * 16.0
-            };
-            let mut frame = TestFrame::new(w, h);
-            for v in 5..=35 {
-                for u in 0..w {
-                    let m = (u as f64 - 30.0) / 100.0;
-                    let (qa, qb, qc) = (
-                        m * m / (a * a) + 1.0 / (b * b),
-                        -2.0 * zc / (b * b),
-                        zc * zc / (b * b) - 1.0,
-                    );
-                    let disc = qb * qb - 4.0 * qa * qc;
-                    if disc < 0.0 {
-                        continue;
-                    }
-                    let z = (-qb - disc.sqrt()) / (2.0 * qa) + noise_mm();
-                    frame.depth[v * w + u] = z.round() as u16;
-                    frame.labels[v * w + u] = 1;
-                }
-            }
-            let depth = frame.unfiltered();
+            });
             let joint = joint_at(&k, 30.0, 20.0, 1150.0);
-            let s = fit_sphere_with(
-                &depth,
-                &k,
-                &joint,
-                SphereMethod::SurfaceDistance,
-                Some((b / a) as f32),
-            )
-            .unwrap();
+            let s = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, Some(0.5))
+                .unwrap();
             assert!((s.radius_mm - 50.0).abs() < 8.0, "seed {seed}: {s:?}");
         }
     }
