@@ -15,14 +15,21 @@
 //! (normalised), the filter is computed only over the bounding box of the subject's labels
 //! — exactly equal to filtering the whole frame, at a fraction of the cost.
 //!
+//! Within the box, an output pixel outside its row's label extent is 0, so each row is
+//! filtered only over the blocks of 16 pixels around its extent: the row pass over the
+//! extent, the vertical pass over it widened by the kernel's radius, and the selection
+//! of an input row over what the vertical passes of the rows within the radius read.
+//! The first pass, which finds the box and the subject's mean, records each row's extent.
+//!
 //! Single-threaded, the whole filter is one fused stream (see `BENCHMARKS.md`): each ROI
 //! row is selected once (u16 depth and u8 label → f32 mm or the background) straight into
 //! a padded ring of rows; as soon as an output row's window is in the ring, its vertical
-//! pass goes into one padded row, and the horizontal pass over it is computed together
+//! pass goes into a padded row, and the horizontal pass over it is computed together
 //! with the write-back, the hole count and the row's extent. The instruction set is
-//! chosen at run time ([`InstructionSet`]): AVX-512 kernels written with intrinsics, or
-//! portable kernels compiled for AVX2 + FMA or for the baseline. Every path is tested
-//! against the same f64 reference. The rayon variant keeps two frame-sized planes.
+//! chosen at run time ([`InstructionSet`]): AVX-512 or AVX2 kernels written with
+//! intrinsics, or the portable kernels (the baseline). Every path is tested against the
+//! same f64 reference, and the AVX2 kernels also against the portable ones with fused
+//! multiply-adds, bit for bit. The rayon variant keeps two frame-sized planes.
 //!
 //! The result lives in reused buffers of [`OptimizedDepth`]: after the first frame of a
 //! size, optimising a frame allocates nothing.
@@ -98,7 +105,7 @@ enum Simd {
 pub enum InstructionSet {
     /// Portable code (SSE2 on x86-64): the reference path.
     Baseline,
-    /// AVX2 + FMA.
+    /// AVX2 + FMA (and the POPCNT/LZCNT/BMI1 every AVX2 CPU has).
     Avx2,
     /// AVX-512 F/BW/VL + FMA (and the POPCNT/LZCNT/BMI1 every AVX-512 CPU has).
     Avx512,
@@ -128,7 +135,10 @@ impl Simd {
             InstructionSet::Baseline => Some(Simd::Baseline),
             #[cfg(target_arch = "x86_64")]
             InstructionSet::Avx2 => (std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma"))
+                && std::arch::is_x86_feature_detected!("fma")
+                && std::arch::is_x86_feature_detected!("popcnt")
+                && std::arch::is_x86_feature_detected!("lzcnt")
+                && std::arch::is_x86_feature_detected!("bmi1"))
             .then_some(Simd::Avx2Fma),
             #[cfg(target_arch = "x86_64")]
             InstructionSet::Avx512 => (std::arch::is_x86_feature_detected!("avx512f")
@@ -417,15 +427,17 @@ pub struct OptimizedDepth {
     subject_pixels: u32,
     filled_holes: u32,
     mean_depth_mm: f32,
-    // Scratch: padded input rows and the horizontal pass of one or two planes.
+    // Scratch of one or two planes: the ring of selected rows (single-threaded) or the
+    // horizontal pass (rayon), and the column-pass rows.
     row_a: Vec<f32>,
     row_b: Vec<f32>,
     tmp_a: Vec<f32>,
     tmp_b: Vec<f32>,
-    col_a: Vec<f32>,
-    col_b: Vec<f32>,
-    /// Per ring row and block of 16 pixels: subject with a reading, and holes (AVX-512).
+    /// Per ring row and block of 16 pixels: subject with a reading, and holes (the AVX2
+    /// and AVX-512 kernels).
     masks: Vec<u16>,
+    /// Per image row: the first and last column with the subject's label, if any.
+    label_extent: Vec<Option<(usize, usize)>>,
 }
 
 impl OptimizedDepth {
@@ -443,14 +455,14 @@ impl OptimizedDepth {
         }
         self.depth_mm.reserve(pixels);
         for buf in [&mut self.row_a, &mut self.row_b] {
-            buf.reserve(max_width + kernel_size);
-        }
-        for buf in [&mut self.col_a, &mut self.col_b] {
-            buf.reserve(max_width);
+            buf.reserve(column_rows_len(max_width, kernel_size / 2));
         }
         let h = pixels / max_width.max(1);
         self.row_first_u.reserve(h);
         self.row_last_u.reserve(h);
+        self.label_extent.reserve(h);
+        self.masks
+            .reserve(kernel_size * 2 * max_width.div_ceil(LANES));
     }
 
     #[must_use]
@@ -537,7 +549,7 @@ impl OptimizedDepth {
         kernel: &GaussianKernel,
         settings: &FilterSettings,
     ) -> Result<(), OptimizeError> {
-        self.optimize_with(input, kernel, settings, false)
+        self.optimize_with(input, kernel, settings, Passes::Streaming)
     }
 
     /// Runs Alg. 1 with the row passes spread over rayon's pool.
@@ -547,7 +559,7 @@ impl OptimizedDepth {
         kernel: &GaussianKernel,
         settings: &FilterSettings,
     ) -> Result<(), OptimizeError> {
-        self.optimize_with(input, kernel, settings, true)
+        self.optimize_with(input, kernel, settings, Passes::Planes)
     }
 
     fn optimize_with(
@@ -555,8 +567,9 @@ impl OptimizedDepth {
         input: &DepthInput<'_>,
         kernel: &GaussianKernel,
         settings: &FilterSettings,
-        parallel: bool,
+        passes: Passes,
     ) -> Result<(), OptimizeError> {
+        let parallel = passes == Passes::Planes;
         let (w, h) = (input.width, input.height);
         let expected = w.saturating_mul(h);
         if input.depth.len() != expected || input.labels.len() != expected || expected == 0 {
@@ -574,11 +587,13 @@ impl OptimizedDepth {
         self.filled_holes = 0;
         self.roi = PixelRect::default();
 
-        // Pass 1: the subject's label bounding box, pixel count and depth sum.
+        // Pass 1: the subject's label bounding box, pixel count and depth sum, and each
+        // row's label extent.
+        resize(&mut self.label_extent, h);
         let stats = if parallel {
-            subject_stats_parallel(input, kernel.simd)
+            subject_stats_parallel(input, kernel.simd, &mut self.label_extent)
         } else {
-            subject_stats(input, 0, h, kernel.simd)
+            subject_stats(input, 0, h, kernel.simd, &mut self.label_extent)
         };
         if stats.count == 0 {
             return Err(OptimizeError::NoSubjectPixels);
@@ -603,10 +618,6 @@ impl OptimizedDepth {
         resize(&mut self.depth_mm, roi.width * roi.height);
         resize(&mut self.row_first_u, roi.height);
         resize(&mut self.row_last_u, roi.height);
-        resize(&mut self.row_a, roi.width + 2 * r);
-        resize(&mut self.row_b, roi.width + 2 * r);
-        resize(&mut self.col_a, roi.width);
-        resize(&mut self.col_b, roi.width);
 
         let ctx = RowContext {
             input,
@@ -617,10 +628,13 @@ impl OptimizedDepth {
             kernel,
             settings,
         };
-        self.filled_holes = if parallel {
-            self.filter_planes(&ctx, tmp_rows, background_a)
-        } else {
-            self.filter_streaming(&ctx, tmp_rows, background_a)
+        self.filled_holes = match passes {
+            Passes::Streaming => self.filter_streaming(&ctx, tmp_rows, background_a),
+            Passes::Planes => self.filter_planes(&ctx, tmp_rows, background_a),
+            #[cfg(test)]
+            Passes::StreamingPortableFma => {
+                self.filter_streaming_taps::<Portable<true>>(&ctx, tmp_rows, background_a)
+            }
         };
         Ok(())
     }
@@ -629,10 +643,11 @@ impl OptimizedDepth {
     /// row is selected once (u16 depth and u8 label → f32 mm, or the background value)
     /// straight into a ring of `size` rows, each padded with `r` background columns on
     /// both sides; as soon as an output row's window of `size` rows is in the ring, its
-    /// column pass goes into one padded row, and the row pass over that row is computed
+    /// column pass goes into a padded row, and the row pass over that row is computed
     /// block by block together with the write-back at subject pixels, the hole count and
-    /// the row's extent. Everything stays in L1: no frame-sized plane, no copied rows, one
-    /// conversion per pixel. Returns the number of holes filled.
+    /// the row's extent. Each pass covers only the blocks around the rows' label extents
+    /// (see the module documentation). Everything stays in L1 or L2: no frame-sized
+    /// plane, no copied rows, one conversion per pixel. Returns the number of holes filled.
     fn filter_streaming(
         &mut self,
         ctx: &RowContext<'_, '_>,
@@ -645,7 +660,7 @@ impl OptimizedDepth {
             }
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Simd::Avx2Fma` is only chosen after `is_x86_feature_detected!`
-            // confirmed AVX2 and FMA on this CPU.
+            // confirmed AVX2, FMA, POPCNT, LZCNT and BMI1 on this CPU.
             Simd::Avx2Fma => unsafe { self.filter_streaming_avx2(ctx, tmp_rows, background_a) },
             #[cfg(target_arch = "x86_64")]
             // SAFETY: `Simd::Avx512` is only chosen after `is_x86_feature_detected!`
@@ -654,17 +669,17 @@ impl OptimizedDepth {
         }
     }
 
-    /// [`Self::filter_streaming_generic`] compiled for AVX2 + FMA, so that every loop of
-    /// the fused filter (u8/u16/f32 lanes) is vectorised with 256-bit registers.
+    /// [`Self::filter_streaming_generic`] with the AVX2 kernels ([`Avx2Kernels`]), the
+    /// loops around them compiled for AVX2 too.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
     fn filter_streaming_avx2(
         &mut self,
         ctx: &RowContext<'_, '_>,
         tmp_rows: usize,
         background_a: f32,
     ) -> u32 {
-        self.filter_streaming_taps::<Portable<true>>(ctx, tmp_rows, background_a)
+        self.filter_streaming_taps::<Avx2Kernels>(ctx, tmp_rows, background_a)
     }
 
     /// [`Self::filter_streaming_generic`] compiled for AVX-512 (512-bit registers, mask
@@ -713,102 +728,153 @@ impl OptimizedDepth {
         // and stores never split across two cache lines.
         let pw = (w + 2 * r).next_multiple_of(LINE_F32);
         let ring_len = size * pw + r + LINE_F32;
+        // Two column-pass rows (the same layout): the row pass of output row i − 1 runs
+        // after the column pass of row i, so it does not read values still on their way
+        // from the store buffer.
+        let col_len = column_rows_len(w, r);
         let normalized = ctx.normalized;
         let taps = ctx.kernel.taps();
         resize(&mut self.tmp_a, ring_len);
         resize(&mut self.tmp_b, if normalized { ring_len } else { 0 });
-        resize(&mut self.row_a, pw + r + LINE_F32);
-        resize(
-            &mut self.row_b,
-            if normalized { pw + r + LINE_F32 } else { 0 },
-        );
-        let mask_stride = 2 * w.div_ceil(16);
-        resize(&mut self.masks, size * mask_stride);
+        resize(&mut self.row_a, col_len);
+        resize(&mut self.row_b, if normalized { col_len } else { 0 });
+        // The selection's masks of size + 1 ring rows: an output row's stay until its
+        // row pass, one ring row later.
+        let mask_stride = 2 * w.div_ceil(LANES);
+        resize(&mut self.masks, (size + 1) * mask_stride);
         let (ring_a, ring_b) = (aligned_start(&self.tmp_a, r), aligned_start(&self.tmp_b, r));
         let (col_a, col_b) = (aligned_start(&self.row_a, r), aligned_start(&self.row_b, r));
         // The padding columns of every ring row and of the column-pass rows: background.
         for k in 0..size {
             pad(&mut self.tmp_a, ring_a + k * pw, w, r, background_a);
         }
-        pad(&mut self.row_a, col_a, w, r, background_a);
+        for k in 0..2 {
+            pad(&mut self.row_a, col_a + k * pw, w, r, background_a);
+        }
         if normalized {
             for k in 0..size {
                 pad(&mut self.tmp_b, ring_b + k * pw, w, r, 0.0);
             }
-            pad(&mut self.row_b, col_b, w, r, 0.0);
+            for k in 0..2 {
+                pad(&mut self.row_b, col_b + k * pw, w, r, 0.0);
+            }
         }
         let input = ctx.input;
         let (iw, s, unit) = (input.width, input.subject, input.depth_unit_mm);
+        // Each ROI row's label extent in ROI columns: outside it the output is 0, so the
+        // row pass covers only the blocks of 16 around it, the column pass only the blocks
+        // around it widened by r, and the selection of a row only what the column passes
+        // of the output rows within r of it read.
+        let extents = &self.label_extent[roi.v0..roi.v0 + roi.height];
+        let local = |i: usize| extents[i].map(|(f, l)| (f - roi.u0, l - roi.u0));
         let mut filled = 0;
         // Where each row of the current output row's window starts in the rings.
         let mut offsets_a = [0usize; MAX_KERNEL_SIZE];
         let mut offsets_b = [0usize; MAX_KERNEL_SIZE];
-        for j in 0..tmp_rows {
+        // One step more than ring rows: the last one only runs the last row pass.
+        for j in 0..=tmp_rows {
             // Ring row j is image row roi.v0 + j - r; rows outside the box are background.
             let (slot_a, slot_b) = ((j % size) * pw + ring_a, (j % size) * pw + ring_b);
-            let masks = &mut self.masks[(j % size) * mask_stride..][..mask_stride];
-            let a = &mut self.tmp_a[slot_a..slot_a + w];
-            let inside = j >= r && j < r + roi.height;
-            if inside {
-                let start = (roi.v0 + j - r) * iw + roi.u0;
-                let labels = &input.labels[start..start + w];
-                let depth = &input.depth[start..start + w];
-                if normalized {
-                    let b = &mut self.tmp_b[slot_b..slot_b + w];
-                    R::select_normalized(labels, depth, s, unit, a, b, masks);
-                } else {
-                    R::select_paper(labels, depth, s, unit, background_a, a, masks);
+            if j >= r && j < r + roi.height {
+                // The columns the output rows within r of this row read from it.
+                let rows = &extents[(j - r).saturating_sub(r)..(j + 1).min(roi.height)];
+                let (lo, hi) = rows.iter().fold((usize::MAX, 0), |(lo, hi), e| match e {
+                    Some((f, l)) => (lo.min(*f), hi.max(*l)),
+                    None => (lo, hi),
+                });
+                if lo <= hi {
+                    let (lo, hi) = (lo - roi.u0, hi - roi.u0);
+                    let (c0, c1) = block_span(lo.saturating_sub(r), (hi + r).min(w - 1), w);
+                    let start = (roi.v0 + j - r) * iw + roi.u0;
+                    let labels = &input.labels[start + c0..start + c1];
+                    let depth = &input.depth[start + c0..start + c1];
+                    let masks = &mut self.masks[(j % (size + 1)) * mask_stride..][..mask_stride]
+                        [2 * (c0 / LANES)..];
+                    let a = &mut self.tmp_a[slot_a + c0..slot_a + c1];
+                    if normalized {
+                        let b = &mut self.tmp_b[slot_b + c0..slot_b + c1];
+                        R::select_normalized(labels, depth, s, unit, a, b, masks);
+                    } else {
+                        R::select_paper(labels, depth, s, unit, background_a, a, masks);
+                    }
                 }
-            } else {
-                a.fill(background_a);
+            } else if j < tmp_rows {
+                self.tmp_a[slot_a..slot_a + w].fill(background_a);
                 if normalized {
                     self.tmp_b[slot_b..slot_b + w].fill(0.0);
                 }
             }
-            if j + 1 < size {
+            // The column pass of output row i (window: ring rows i..=i + 2r), then the row
+            // pass of row i − 1.
+            let Some(i) = (j + 1).checked_sub(size) else {
                 continue;
-            }
-            // Output row i's window is ring rows i..=i + 2r.
-            let i = j + 1 - size;
-            for t in 0..size {
-                offsets_a[t] = ((i + t) % size) * pw + ring_a;
-                offsets_b[t] = ((i + t) % size) * pw + ring_b;
-            }
-            R::column_pass::<K>(
-                &self.tmp_a,
-                &offsets_a[..size],
-                taps,
-                &mut self.row_a[col_a..col_a + w],
-            );
-            if normalized {
+            };
+            if let Some((f, l)) = (i < roi.height).then(|| local(i)).flatten() {
+                let (c0, c1) = block_span(f.saturating_sub(r), (l + r).min(w - 1), w);
+                // Ring slot of window row t: (i + t) mod size, from i mod size on.
+                let mut slot = i % size;
+                for (a, b) in offsets_a[..size].iter_mut().zip(&mut offsets_b[..size]) {
+                    *a = slot * pw + ring_a + c0;
+                    *b = slot * pw + ring_b + c0;
+                    slot = if slot + 1 == size { 0 } else { slot + 1 };
+                }
+                let (dst_a, dst_b) = (col_a + (i % 2) * pw, col_b + (i % 2) * pw);
                 R::column_pass::<K>(
-                    &self.tmp_b,
-                    &offsets_b[..size],
+                    &self.tmp_a,
+                    &offsets_a[..size],
                     taps,
-                    &mut self.row_b[col_b..col_b + w],
+                    &mut self.row_a[dst_a + c0..dst_a + c1],
                 );
+                if normalized {
+                    R::column_pass::<K>(
+                        &self.tmp_b,
+                        &offsets_b[..size],
+                        taps,
+                        &mut self.row_b[dst_b + c0..dst_b + c1],
+                    );
+                }
+            }
+            let Some(i) = i.checked_sub(1) else {
+                continue;
+            };
+            let out = &mut self.depth_mm[i * w..(i + 1) * w];
+            let Some((f, l)) = local(i) else {
+                out.fill(0.0);
+                self.row_first_u[i] = 1;
+                self.row_last_u[i] = 0;
+                continue;
+            };
+            let (b0, b1) = block_span(f, l, w);
+            if b0 > 0 {
+                out[..b0].fill(0.0);
+            }
+            if b1 < w {
+                out[b1..].fill(0.0);
             }
             let start = (roi.v0 + i) * iw + roi.u0;
             let px = RowPixels {
-                masks: &self.masks[((i + r) % size) * mask_stride..][..mask_stride],
-                labels: &input.labels[start..start + w],
-                depth: &input.depth[start..start + w],
+                masks: &self.masks[((i + r) % (size + 1)) * mask_stride..][..mask_stride]
+                    [2 * (b0 / LANES)..],
+                labels: &input.labels[start + b0..start + b1],
+                depth: &input.depth[start + b0..start + b1],
                 subject: s,
                 fill: ctx.settings.fill_holes,
                 min_weight: ctx.settings.hole_min_weight,
             };
-            let out = &mut self.depth_mm[i * w..(i + 1) * w];
+            let out = &mut out[b0..b1];
+            let (src_a, src_b) = (col_a + (i % 2) * pw, col_b + (i % 2) * pw);
+            let padded_a = &self.row_a[src_a - r + b0..];
             let row = if normalized {
-                let padded_b = &self.row_b[col_b - r..];
-                R::row_pass_normalized::<K>(&self.row_a[col_a - r..], padded_b, taps, &px, out)
+                let padded_b = &self.row_b[src_b - r + b0..];
+                R::row_pass_normalized::<K>(padded_a, padded_b, taps, &px, out)
             } else {
-                R::row_pass_paper::<K>(&self.row_a[col_a - r..], taps, &px, out)
+                R::row_pass_paper::<K>(padded_a, taps, &px, out)
             };
             filled += row.filled;
             match row.extent {
                 Some((f, l)) => {
-                    self.row_first_u[i] = (roi.u0 + f) as u32;
-                    self.row_last_u[i] = (roi.u0 + l) as u32;
+                    self.row_first_u[i] = (roi.u0 + b0 + f) as u32;
+                    self.row_last_u[i] = (roi.u0 + b0 + l) as u32;
                 }
                 None => {
                     self.row_first_u[i] = 1;
@@ -896,8 +962,27 @@ impl OptimizedDepth {
     }
 }
 
+/// How [`OptimizedDepth::optimize_with`] runs passes 2 and 3.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Passes {
+    /// Fused and streamed, single-threaded, on the kernel's instruction set.
+    Streaming,
+    /// Over whole-frame planes with rayon.
+    Planes,
+    /// Streamed with the portable kernels using fused multiply-adds (`f32::mul_add`,
+    /// whatever the CPU), whose results the AVX2 kernels reproduce bit for bit.
+    #[cfg(test)]
+    StreamingPortableFma,
+}
+
 /// f32 values in one 64-byte cache line.
 const LINE_F32: usize = 16;
+
+/// Length of the buffer of the streaming filter's two column-pass rows of `w` values,
+/// padded by `r` and each starting on a cache line.
+fn column_rows_len(w: usize, r: usize) -> usize {
+    2 * (w + 2 * r).next_multiple_of(LINE_F32) + r + LINE_F32
+}
 
 /// The first index `≥ r` of `buf` whose address is on a 64-byte line (or `r` when `buf`
 /// is too short to hold one); `buf` must have `r + LINE_F32` values to spare after it.
@@ -905,6 +990,12 @@ fn aligned_start(buf: &[f32], r: usize) -> usize {
     let address = buf.as_ptr().wrapping_add(r) as usize;
     let skip = (64 - address % 64) % 64 / std::mem::size_of::<f32>();
     if buf.len() >= r + skip { r + skip } else { r }
+}
+
+/// The columns `lo..=hi` of a row of `w`, widened to whole blocks of [`LANES`] (the end
+/// clamped to `w`): `(start, end)`, `start` a multiple of `LANES`.
+fn block_span(lo: usize, hi: usize, w: usize) -> (usize, usize) {
+    (lo / LANES * LANES, (hi + 1).next_multiple_of(LANES).min(w))
 }
 
 /// Fills the `r` values either side of the row `start..start + w` of `buf` with `value`.
@@ -1856,6 +1947,794 @@ mod avx512 {
     }
 }
 
+/// AVX2 + FMA kernels written with intrinsics: blocks of 16 pixels in two registers of
+/// eight f32, the selection's per-block masks as bits (as [`Avx512Kernels`] keeps
+/// them), a row-pass block that holds no subject pixel skipped, and the end of a row by
+/// masked loads (no scalar tail, no out-of-line `fmaf`). Every value is the same
+/// sequence of fused multiply-adds as the portable kernels compiled for FMA.
+///
+/// Only [`OptimizedDepth::filter_streaming`] uses this type, and only for
+/// `Simd::Avx2Fma`, which is chosen after `is_x86_feature_detected!` confirmed AVX2, FMA,
+/// POPCNT, LZCNT and BMI1: that is the safety argument of every `unsafe` call below.
+#[cfg(target_arch = "x86_64")]
+struct Avx2Kernels;
+
+#[cfg(target_arch = "x86_64")]
+impl RowKernels for Avx2Kernels {
+    #[inline(always)]
+    fn select_paper(
+        labels: &[u8],
+        depth: &[u16],
+        s: u8,
+        unit: f32,
+        background: f32,
+        a: &mut [f32],
+        masks: &mut [u16],
+    ) {
+        // SAFETY: see the type's documentation (the CPU has the features).
+        unsafe { avx2::select(labels, depth, s, unit, background, a, None, masks) }
+    }
+
+    #[inline(always)]
+    fn select_normalized(
+        labels: &[u8],
+        depth: &[u16],
+        s: u8,
+        unit: f32,
+        a: &mut [f32],
+        b: &mut [f32],
+        masks: &mut [u16],
+    ) {
+        // SAFETY: see the type's documentation (the CPU has the features).
+        unsafe { avx2::select(labels, depth, s, unit, 0.0, a, Some(b), masks) }
+    }
+
+    #[inline(always)]
+    fn column_pass<const K: usize>(ring: &[f32], offsets: &[usize], taps: &[f32], dst: &mut [f32]) {
+        // SAFETY: see the type's documentation (the CPU has the features).
+        unsafe { avx2::column_pass::<K>(ring, offsets, taps, dst) }
+    }
+
+    #[inline(always)]
+    fn row_pass_paper<const K: usize>(
+        padded: &[f32],
+        taps: &[f32],
+        px: &RowPixels<'_>,
+        out: &mut [f32],
+    ) -> RowResult {
+        // SAFETY: see the type's documentation (the CPU has the features).
+        unsafe { avx2::row_pass::<false, K>(padded, padded, taps, px, out) }
+    }
+
+    #[inline(always)]
+    fn row_pass_normalized<const K: usize>(
+        padded_a: &[f32],
+        padded_b: &[f32],
+        taps: &[f32],
+        px: &RowPixels<'_>,
+        out: &mut [f32],
+    ) -> RowResult {
+        // SAFETY: see the type's documentation (the CPU has the features).
+        unsafe { avx2::row_pass::<true, K>(padded_a, padded_b, taps, px, out) }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{RowPixels, RowResult};
+    use std::arch::x86_64::*;
+
+    /// Pixels per block: two registers of eight f32 (the masks hold 16 bits per block).
+    const L: usize = 16;
+    /// f32 lanes of one register.
+    const H: usize = 8;
+
+    /// Lane masks (all ones where true) of the low and the high eight of `bits`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn lane_masks(bits: u16) -> (__m256, __m256) {
+        let b = _mm256_set1_epi32(i32::from(bits));
+        let lo = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+        let hi = _mm256_slli_epi32::<8>(lo);
+        (
+            _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(b, lo), lo)),
+            _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(b, hi), hi)),
+        )
+    }
+
+    /// Integer lane masks of the first `min(rest, 8)` and the next `min(rest − 8, 8)`
+    /// lanes, for `_mm256_maskload_ps`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn first_lanes(rest: usize) -> (__m256i, __m256i) {
+        let n = _mm256_set1_epi32(rest.min(L) as i32);
+        let lo = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let hi = _mm256_add_epi32(lo, _mm256_set1_epi32(H as i32));
+        (_mm256_cmpgt_epi32(n, lo), _mm256_cmpgt_epi32(n, hi))
+    }
+
+    /// Positive lanes of a block as bits.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn positive(lo: __m256, hi: __m256) -> u16 {
+        let zero = _mm256_setzero_ps();
+        let p_lo = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(lo, zero)) as u16;
+        let p_hi = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(hi, zero)) as u16;
+        p_lo | p_hi << H
+    }
+
+    /// A byte that is not `s`: the label of the pixels past a row's end.
+    #[inline(always)]
+    fn not_subject(s: u8) -> u8 {
+        !s
+    }
+
+    /// First and last index of the label `s` in `labels`: 64 labels per step over the
+    /// whole blocks from the start, then from the end, and the labels past the last
+    /// whole block one by one.
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    pub(super) fn label_extent(labels: &[u8], s: u8) -> Option<(usize, usize)> {
+        const STEP: usize = 64;
+        let n = labels.len();
+        let whole = n / STEP * STEP;
+        let subject = _mm256_set1_epi8(s as i8);
+        // Which of the 64 labels from x (x + 64 ≤ n) are s.
+        let bits = |x: usize| -> u64 {
+            // SAFETY: the callers pass x + 64 ≤ whole ≤ n.
+            let (l0, l1) = unsafe {
+                let p = labels.as_ptr().add(x);
+                (
+                    _mm256_loadu_si256(p.cast()),
+                    _mm256_loadu_si256(p.add(32).cast()),
+                )
+            };
+            let m0 = _mm256_movemask_epi8(_mm256_cmpeq_epi8(l0, subject)) as u32;
+            let m1 = _mm256_movemask_epi8(_mm256_cmpeq_epi8(l1, subject)) as u32;
+            u64::from(m0) | u64::from(m1) << 32
+        };
+        let tail = &labels[whole..];
+        let mut x = 0;
+        let first = loop {
+            if x == whole {
+                break whole + tail.iter().position(|&l| l == s)?;
+            }
+            let m = bits(x);
+            if m != 0 {
+                break x + m.trailing_zeros() as usize;
+            }
+            x += STEP;
+        };
+        if let Some(i) = tail.iter().rposition(|&l| l == s) {
+            return Some((first, whole + i));
+        }
+        let mut x = whole;
+        while x > first {
+            x -= STEP;
+            let m = bits(x);
+            if m != 0 {
+                return Some((first, x + 63 - m.leading_zeros() as usize));
+            }
+        }
+        Some((first, first))
+    }
+
+    /// Count and sum of the depths with label `s` and a reading, 32 pixels per step, in
+    /// chunks of at most 4096 steps (so that no lane can overflow).
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    pub(super) fn count_and_sum(labels: &[u8], depth: &[u16], s: u8) -> (u64, u64) {
+        const CHUNK: usize = 4096 * 2 * L;
+        let n = labels.len().min(depth.len());
+        let (mut count, mut sum) = (0u64, 0u64);
+        let mut start = 0;
+        while start < n {
+            let end = (start + CHUNK).min(n);
+            let (c, s) = count_and_sum_chunk(&labels[start..end], &depth[start..end], s);
+            count += c;
+            sum += s;
+            start = end;
+        }
+        (count, sum)
+    }
+
+    /// [`count_and_sum`] of at most 4096 steps of 32 pixels. Counts go into u16 lanes
+    /// (at most 2 per lane and step). Sums: the selected depths (0 elsewhere) offset by
+    /// −32768 to fit i16, pairs added by `madd` into i32 lanes (at most ±65536 per lane
+    /// and step), the offset added back at the end.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn count_and_sum_chunk(labels: &[u8], depth: &[u16], s: u8) -> (u64, u64) {
+        const STEP: usize = 2 * L;
+        let n = labels.len().min(depth.len());
+        let subject = _mm256_set1_epi8(s as i8);
+        let zero = _mm256_setzero_si256();
+        let offset = _mm256_set1_epi16(i16::MIN);
+        let ones = _mm256_set1_epi16(1);
+        let (mut count, mut sum) = (zero, zero);
+        let mut steps = 0u64;
+        let mut add = |l: __m256i, d0: __m256i, d1: __m256i| {
+            let label = _mm256_cmpeq_epi8(l, subject);
+            let on = |label: __m128i, d: __m256i| {
+                _mm256_andnot_si256(_mm256_cmpeq_epi16(d, zero), _mm256_cvtepi8_epi16(label))
+            };
+            let on0 = on(_mm256_castsi256_si128(label), d0);
+            let on1 = on(_mm256_extracti128_si256::<1>(label), d1);
+            // `on` is −1 in the selected u16 lanes.
+            count = _mm256_sub_epi16(_mm256_sub_epi16(count, on0), on1);
+            let shifted = |d: __m256i, on: __m256i| {
+                _mm256_madd_epi16(_mm256_xor_si256(_mm256_and_si256(d, on), offset), ones)
+            };
+            sum = _mm256_add_epi32(sum, _mm256_add_epi32(shifted(d0, on0), shifted(d1, on1)));
+            steps += 1;
+        };
+        let mut x = 0;
+        while x + STEP <= n {
+            // SAFETY: pixels x..x + 32 lie inside both slices.
+            unsafe {
+                let (lp, dp) = (labels.as_ptr().add(x), depth.as_ptr().add(x));
+                add(
+                    _mm256_loadu_si256(lp.cast()),
+                    _mm256_loadu_si256(dp.cast()),
+                    _mm256_loadu_si256(dp.add(L).cast()),
+                );
+            }
+            x += STEP;
+        }
+        if x < n {
+            let (mut l, mut d) = ([not_subject(s); STEP], [0u16; STEP]);
+            l[..n - x].copy_from_slice(&labels[x..n]);
+            d[..n - x].copy_from_slice(&depth[x..n]);
+            // SAFETY: the arrays hold 32 bytes and 32 u16.
+            unsafe {
+                add(
+                    _mm256_loadu_si256(l.as_ptr().cast()),
+                    _mm256_loadu_si256(d.as_ptr().cast()),
+                    _mm256_loadu_si256(d.as_ptr().add(L).cast()),
+                );
+            }
+        }
+        let (mut counts, mut sums) = ([0u16; L], [0i32; H]);
+        // SAFETY: `counts` is one register of 16 u16, `sums` one of 8 i32.
+        unsafe {
+            _mm256_storeu_si256(counts.as_mut_ptr().cast(), count);
+            _mm256_storeu_si256(sums.as_mut_ptr().cast(), sum);
+        }
+        let shifted_sum: i64 = sums.iter().map(|&v| i64::from(v)).sum();
+        // Every one of the 32 lanes of every step carried the −32768 offset.
+        let total = shifted_sum + 32768 * STEP as i64 * steps as i64;
+        (
+            counts.iter().map(|&c| u64::from(c)).sum(),
+            u64::try_from(total).unwrap_or(0),
+        )
+    }
+
+    struct SelectConsts {
+        subject: __m128i,
+        unit: __m256,
+        background: __m256,
+    }
+
+    /// One block of the selection from 16 labels at `lp` and depths at `dp` into 16 f32
+    /// at `ap` (and `bp`); returns its masks: subject with a reading, holes.
+    ///
+    /// # Safety
+    /// 16 values must be readable at `lp` and `dp` and writable at `ap` (and `bp`).
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn select_block(
+        lp: *const u8,
+        dp: *const u16,
+        c: &SelectConsts,
+        ap: *mut f32,
+        bp: Option<*mut f32>,
+    ) -> [u16; 2] {
+        // SAFETY: the caller guarantees the 16 values at each pointer.
+        unsafe {
+            let l = _mm_loadu_si128(lp.cast());
+            let d = _mm256_loadu_si256(dp.cast());
+            let label = _mm_cmpeq_epi8(l, c.subject);
+            let no_reading16 = _mm256_cmpeq_epi16(d, _mm256_setzero_si256());
+            let no_reading = _mm_packs_epi16(
+                _mm256_castsi256_si128(no_reading16),
+                _mm256_extracti128_si256::<1>(no_reading16),
+            );
+            let with_reading = _mm_andnot_si128(no_reading, label);
+            let holes = _mm_and_si128(no_reading, label);
+            let mm =
+                |d: __m128i| _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(d)), c.unit);
+            let on_lo = _mm256_castsi256_ps(_mm256_cvtepi8_epi32(with_reading));
+            let on_hi =
+                _mm256_castsi256_ps(_mm256_cvtepi8_epi32(_mm_srli_si128::<8>(with_reading)));
+            let mm_lo = mm(_mm256_castsi256_si128(d));
+            let mm_hi = mm(_mm256_extracti128_si256::<1>(d));
+            _mm256_storeu_ps(ap, _mm256_blendv_ps(c.background, mm_lo, on_lo));
+            _mm256_storeu_ps(ap.add(H), _mm256_blendv_ps(c.background, mm_hi, on_hi));
+            if let Some(bp) = bp {
+                let one = _mm256_set1_ps(1.0);
+                _mm256_storeu_ps(bp, _mm256_and_ps(on_lo, one));
+                _mm256_storeu_ps(bp.add(H), _mm256_and_ps(on_hi, one));
+            }
+            [
+                _mm_movemask_epi8(with_reading) as u16,
+                _mm_movemask_epi8(holes) as u16,
+            ]
+        }
+    }
+
+    /// Selection of one row: `a = depth · unit` where the label is `s` and there is a
+    /// reading, else `background`; with `b`, also `b = 1` there and 0 elsewhere. Records
+    /// per block of 16 the subject pixels with a reading and the holes in `masks` (two
+    /// entries per block), for the row pass.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    pub(super) fn select(
+        labels: &[u8],
+        depth: &[u16],
+        s: u8,
+        unit: f32,
+        background: f32,
+        a: &mut [f32],
+        mut b: Option<&mut [f32]>,
+        masks: &mut [u16],
+    ) {
+        let mut n = a.len().min(labels.len()).min(depth.len());
+        if let Some(b) = b.as_deref() {
+            n = n.min(b.len());
+        }
+        let n = n.min(masks.len() / 2 * L);
+        let c = SelectConsts {
+            subject: _mm_set1_epi8(s as i8),
+            unit: _mm256_set1_ps(unit),
+            background: _mm256_set1_ps(background),
+        };
+        let (ap, bp) = (a.as_mut_ptr(), b.as_deref_mut().map(<[f32]>::as_mut_ptr));
+        let mut x = 0;
+        for block in masks.chunks_exact_mut(2).take(n / L) {
+            // SAFETY: values x..x + 16 ≤ n, and n is at most every slice's length.
+            let m = unsafe {
+                select_block(
+                    labels.as_ptr().add(x),
+                    depth.as_ptr().add(x),
+                    &c,
+                    ap.add(x),
+                    bp.map(|bp| bp.add(x)),
+                )
+            };
+            block.copy_from_slice(&m);
+            x += L;
+        }
+        if x < n {
+            // The row's end, through blocks on the stack padded with pixels that are not
+            // the subject's (so their mask bits are 0).
+            let rest = n - x;
+            let (mut l, mut d) = ([not_subject(s); L], [0u16; L]);
+            l[..rest].copy_from_slice(&labels[x..n]);
+            d[..rest].copy_from_slice(&depth[x..n]);
+            let (mut ta, mut tb) = ([0f32; L], [0f32; L]);
+            // SAFETY: each array holds 16 values.
+            let m = unsafe {
+                select_block(
+                    l.as_ptr(),
+                    d.as_ptr(),
+                    &c,
+                    ta.as_mut_ptr(),
+                    Some(tb.as_mut_ptr()),
+                )
+            };
+            a[x..n].copy_from_slice(&ta[..rest]);
+            if let Some(b) = b {
+                b[x..n].copy_from_slice(&tb[..rest]);
+            }
+            masks[2 * (x / L)..2 * (x / L) + 2].copy_from_slice(&m);
+        }
+    }
+
+    /// Sixteen f32 from `p` in two registers: plain loads for a whole block (`FULL`;
+    /// they fold into the multiply-adds), masked ones for the end of a row.
+    ///
+    /// # Safety
+    /// The lanes admitted by `m` (all 16 when `FULL`) must be readable from `p`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn load<const FULL: bool>(m: (__m256i, __m256i), p: *const f32) -> (__m256, __m256) {
+        // SAFETY: the caller guarantees the lanes are readable; masked-out lanes are not
+        // accessed by `_mm256_maskload_ps`.
+        unsafe {
+            if FULL {
+                (_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(H)))
+            } else {
+                (
+                    _mm256_maskload_ps(p, m.0),
+                    _mm256_maskload_ps(p.wrapping_add(H), m.1),
+                )
+            }
+        }
+    }
+
+    /// Stores a block: all 16 lanes at `out[x..]` (`FULL`), or the first `rest` through
+    /// the stack.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn store<const FULL: bool>(out: &mut [f32], x: usize, lo: __m256, hi: __m256) {
+        if FULL && let Some(dst) = out.get_mut(x..x + L) {
+            // SAFETY: `dst` holds 16 f32.
+            unsafe {
+                _mm256_storeu_ps(dst.as_mut_ptr(), lo);
+                _mm256_storeu_ps(dst.as_mut_ptr().add(H), hi);
+            }
+            return;
+        }
+        let rest = out.len().saturating_sub(x).min(L);
+        let mut block = [0f32; L];
+        // SAFETY: `block` holds 16 f32.
+        unsafe {
+            _mm256_storeu_ps(block.as_mut_ptr(), lo);
+            _mm256_storeu_ps(block.as_mut_ptr().add(H), hi);
+        }
+        if let Some(dst) = out.get_mut(x..x + rest) {
+            dst.copy_from_slice(&block[..rest]);
+        }
+    }
+
+    /// `dst[x] = Σ_t taps[t] · ring[offsets[t] + x]`. `K`: the tap count, or 0 for
+    /// `taps.len()`. The taps' registers and the rows' pointers are set up once per row.
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    pub(super) fn column_pass<const K: usize>(
+        ring: &[f32],
+        offsets: &[usize],
+        taps: &[f32],
+        dst: &mut [f32],
+    ) {
+        let n = dst.len();
+        let k = if K > 0 { K } else { taps.len() };
+        if !super::column_pass_fits(ring, offsets, taps, n, k) {
+            return;
+        }
+        let row = |t: usize| ring.as_ptr().wrapping_add(offsets[t]);
+        // SAFETY (both calls): every row offsets[t]..offsets[t] + n lies inside the ring
+        // (checked above), and there are as many rows as taps.
+        if K > 0 {
+            let tv: [__m256; K] = core::array::from_fn(|t| _mm256_set1_ps(taps[t]));
+            let rows: [*const f32; K] = core::array::from_fn(row);
+            unsafe { column_rows::<K>(&tv, &rows, dst) }
+        } else {
+            let mut tv = [_mm256_setzero_ps(); super::MAX_KERNEL_SIZE];
+            let mut rows = [ring.as_ptr(); super::MAX_KERNEL_SIZE];
+            for t in 0..k {
+                (tv[t], rows[t]) = (_mm256_set1_ps(taps[t]), row(t));
+            }
+            unsafe { column_rows::<0>(&tv[..k], &rows[..k], dst) }
+        }
+    }
+
+    /// `B` blocks of 16 from `x`: `Σ_t tv[t] · rows[t][x + lane]`, tap by tap in order,
+    /// the `2B` registers' chains interleaved (they are independent).
+    ///
+    /// # Safety
+    /// The lanes admitted by `m` (all `16·B` when `FULL`) from `x` must be readable from
+    /// every one of `rows`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn column_blocks<const FULL: bool, const B: usize>(
+        m: (__m256i, __m256i),
+        tv: &[__m256],
+        rows: &[*const f32],
+        x: usize,
+    ) -> [[__m256; 2]; B] {
+        let mut acc = [[_mm256_setzero_ps(); 2]; B];
+        for (&tap, &row) in tv.iter().zip(rows) {
+            for (b, acc) in acc.iter_mut().enumerate() {
+                // SAFETY: the caller guarantees the lanes are readable.
+                let (lo, hi) = unsafe { load::<FULL>(m, row.wrapping_add(x + b * L)) };
+                acc[0] = _mm256_fmadd_ps(tap, lo, acc[0]);
+                acc[1] = _mm256_fmadd_ps(tap, hi, acc[1]);
+            }
+        }
+        acc
+    }
+
+    /// `dst[x] = Σ_t tv[t] · rows[t][x]`, two blocks of 16 per step. `K`: the tap count,
+    /// or 0 for `tv.len()`.
+    ///
+    /// # Safety
+    /// Every pointer of `rows` must point at `dst.len()` readable f32.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn column_rows<const K: usize>(tv: &[__m256], rows: &[*const f32], dst: &mut [f32]) {
+        let n = dst.len();
+        let k = if K > 0 { K } else { tv.len() };
+        let (Some(tv), Some(rows)) = (tv.get(..k), rows.get(..k)) else {
+            return;
+        };
+        let all = first_lanes(L);
+        let mut x = 0;
+        while x + 2 * L <= n {
+            // SAFETY: lanes x..x + 32 ≤ n of every row (the caller's guarantee).
+            let [a, b] = unsafe { column_blocks::<true, 2>(all, tv, rows, x) };
+            store::<true>(dst, x, a[0], a[1]);
+            store::<true>(dst, x + L, b[0], b[1]);
+            x += 2 * L;
+        }
+        if x + L <= n {
+            // SAFETY: lanes x..x + 16 ≤ n of every row.
+            let [a] = unsafe { column_blocks::<true, 1>(all, tv, rows, x) };
+            store::<true>(dst, x, a[0], a[1]);
+            x += L;
+        }
+        if x < n {
+            // SAFETY: the masks admit lanes below n only.
+            let [a] = unsafe { column_blocks::<false, 1>(first_lanes(n - x), tv, rows, x) };
+            store::<false>(dst, x, a[0], a[1]);
+        }
+    }
+
+    /// The row pass over the column-pass row(s) and the write-back of one output row:
+    /// paper mode (`NORMALIZED` false: the filtered `padded_a`) or normalised (`a / b`).
+    /// A block without a pixel to write back is 0 without being filtered.
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    pub(super) fn row_pass<const NORMALIZED: bool, const K: usize>(
+        padded_a: &[f32],
+        padded_b: &[f32],
+        taps: &[f32],
+        px: &RowPixels<'_>,
+        out: &mut [f32],
+    ) -> RowResult {
+        let n = out.len();
+        let k = if K > 0 { K } else { taps.len() };
+        let short = |row: &[f32]| row.len() + 1 < n + k;
+        if taps.len() != k
+            || k == 0
+            || short(padded_a)
+            || short(padded_b)
+            || px.masks.len() < 2 * n.div_ceil(L)
+        {
+            out.fill(0.0);
+            return RowResult {
+                filled: 0,
+                extent: None,
+            };
+        }
+        let c = RowConsts {
+            fill: if px.fill { u16::MAX } else { 0 },
+            min_weight: _mm256_set1_ps(px.min_weight),
+        };
+        let rows = (padded_a.as_ptr(), padded_b.as_ptr());
+        // SAFETY (both calls): the padded rows hold n + k - 1 values and the masks two
+        // per block of out (checked above).
+        let filled = if K > 0 {
+            let tv: [__m256; K] = core::array::from_fn(|t| _mm256_set1_ps(taps[t]));
+            unsafe { row_blocks::<NORMALIZED, K>(&tv, rows, px.masks, &c, out) }
+        } else {
+            let mut tv = [_mm256_setzero_ps(); super::MAX_KERNEL_SIZE];
+            for (v, &t) in tv.iter_mut().zip(taps) {
+                *v = _mm256_set1_ps(t);
+            }
+            unsafe { row_blocks::<NORMALIZED, 0>(&tv[..k], rows, px.masks, &c, out) }
+        };
+        RowResult {
+            filled,
+            extent: extent(out),
+        }
+    }
+
+    struct RowConsts {
+        fill: u16,
+        min_weight: __m256,
+    }
+
+    /// The blocks of [`row_pass`], two per step where both have pixels to write back;
+    /// returns the holes filled. `K`: the tap count, or 0 for `tv.len()`.
+    ///
+    /// # Safety
+    /// Both `rows` must point at `out.len() + k - 1` readable f32 (`k` taps), and
+    /// `masks` must hold two entries per block of 16 of `out`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn row_blocks<const NORMALIZED: bool, const K: usize>(
+        tv: &[__m256],
+        rows: (*const f32, *const f32),
+        masks: &[u16],
+        c: &RowConsts,
+        out: &mut [f32],
+    ) -> u32 {
+        let n = out.len();
+        let k = if K > 0 { K } else { tv.len() };
+        let Some(tv) = tv.get(..k) else {
+            return 0;
+        };
+        let whole = n / L;
+        let Some(whole_masks) = masks.get(..2 * whole) else {
+            return 0;
+        };
+        let all = first_lanes(L);
+        let mut filled = 0u32;
+        // The selection's masks of a block: subject with a reading, holes to fill.
+        let block_masks = |m: &[u16]| (m[0], m[1] & c.fill);
+        let base = out.as_mut_ptr();
+        // One whole block from x.
+        let one = |x: usize, masks: (u16, u16), filled: &mut u32| {
+            let o = base.wrapping_add(x);
+            let v = if masks.0 | masks.1 == 0 {
+                [_mm256_setzero_ps(); 2]
+            } else {
+                // SAFETY: lanes x + t .. x + t + 16 ≤ n + k - 1 lie inside both rows for
+                // every tap t (the caller's guarantee; a whole block, x + 16 ≤ n).
+                let [a] = unsafe { filter_blocks::<true, NORMALIZED, 1>(all, tv, rows, x) };
+                write_back::<NORMALIZED>(a, masks, c, filled)
+            };
+            // SAFETY: x + 16 ≤ n.
+            unsafe {
+                _mm256_storeu_ps(o, v[0]);
+                _mm256_storeu_ps(o.add(H), v[1]);
+            }
+        };
+        let mut x = 0;
+        let mut pairs = whole_masks.chunks_exact(4);
+        for m in pairs.by_ref() {
+            let (m0, m1) = (block_masks(&m[..2]), block_masks(&m[2..]));
+            if m0.0 | m0.1 != 0 && m1.0 | m1.1 != 0 {
+                // SAFETY: as in `one`, for the two whole blocks from x (x + 32 ≤ n).
+                let [a, b] = unsafe { filter_blocks::<true, NORMALIZED, 2>(all, tv, rows, x) };
+                let (v0, v1) = (
+                    write_back::<NORMALIZED>(a, m0, c, &mut filled),
+                    write_back::<NORMALIZED>(b, m1, c, &mut filled),
+                );
+                let o = base.wrapping_add(x);
+                // SAFETY: x + 32 ≤ n.
+                unsafe {
+                    _mm256_storeu_ps(o, v0[0]);
+                    _mm256_storeu_ps(o.add(H), v0[1]);
+                    _mm256_storeu_ps(o.add(L), v1[0]);
+                    _mm256_storeu_ps(o.add(L + H), v1[1]);
+                }
+            } else {
+                one(x, m0, &mut filled);
+                one(x + L, m1, &mut filled);
+            }
+            x += 2 * L;
+        }
+        if let [w, h] = *pairs.remainder() {
+            one(x, (w, h & c.fill), &mut filled);
+            x += L;
+        }
+        if let (true, Some(m)) = (x < n, masks.get(2 * whole..2 * whole + 2)) {
+            // SAFETY: the masks admit lanes below n only, which lie inside both rows.
+            let [a] =
+                unsafe { filter_blocks::<false, NORMALIZED, 1>(first_lanes(n - x), tv, rows, x) };
+            let v = write_back::<NORMALIZED>(a, block_masks(m), c, &mut filled);
+            store::<false>(out, x, v[0], v[1]);
+        }
+        filled
+    }
+
+    /// `B` blocks of 16 from `x` of the row pass: for each, `[a_lo, a_hi, b_lo, b_hi]`,
+    /// `Σ_t tv[t] · rows.0[x + lane + t]` (and the same of `rows.1` when `NORMALIZED`),
+    /// tap by tap in order, the chains of the blocks interleaved.
+    ///
+    /// # Safety
+    /// The lanes admitted by `m` (all `16·B` when `FULL`) from `x + t` must be readable
+    /// from both rows for every tap `t`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn filter_blocks<const FULL: bool, const NORMALIZED: bool, const B: usize>(
+        m: (__m256i, __m256i),
+        tv: &[__m256],
+        rows: (*const f32, *const f32),
+        x: usize,
+    ) -> [[__m256; 4]; B] {
+        let mut acc = [[_mm256_setzero_ps(); 4]; B];
+        for (t, &tap) in tv.iter().enumerate() {
+            for (b, acc) in acc.iter_mut().enumerate() {
+                let at = x + b * L + t;
+                // SAFETY: the caller guarantees the lanes lie inside the rows.
+                let (lo, hi) = unsafe { load::<FULL>(m, rows.0.wrapping_add(at)) };
+                acc[0] = _mm256_fmadd_ps(tap, lo, acc[0]);
+                acc[1] = _mm256_fmadd_ps(tap, hi, acc[1]);
+                if NORMALIZED {
+                    // SAFETY: as above.
+                    let (lo, hi) = unsafe { load::<FULL>(m, rows.1.wrapping_add(at)) };
+                    acc[2] = _mm256_fmadd_ps(tap, lo, acc[2]);
+                    acc[3] = _mm256_fmadd_ps(tap, hi, acc[3]);
+                }
+            }
+        }
+        acc
+    }
+
+    /// The write-back of one block's filtered values `[a_lo, a_hi, b_lo, b_hi]` by the
+    /// selection's masks `(with_reading, holes)` (holes only when filling): the paper
+    /// mode's `a`, or the normalised `a / b`, where the pixel is kept, else 0. Adds the
+    /// holes given a (positive) depth to `filled`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn write_back<const NORMALIZED: bool>(
+        [a_lo, a_hi, b_lo, b_hi]: [__m256; 4],
+        (with_reading, holes): (u16, u16),
+        c: &RowConsts,
+        filled: &mut u32,
+    ) -> [__m256; 2] {
+        let zero = _mm256_setzero_ps();
+        let o = if NORMALIZED {
+            let (q_lo, q_hi) = (_mm256_div_ps(a_lo, b_lo), _mm256_div_ps(a_hi, b_hi));
+            if with_reading == u16::MAX {
+                // Every pixel has a reading (the interior of the subject).
+                [q_lo, q_hi]
+            } else {
+                let (mut keep_lo, mut keep_hi) = lane_masks(with_reading);
+                if holes != 0 {
+                    // Fill a hole only where enough of the kernel's weight is on the subject.
+                    let (h_lo, h_hi) = lane_masks(holes);
+                    let fillable = |h: __m256, b: __m256| {
+                        _mm256_and_ps(
+                            h,
+                            _mm256_and_ps(
+                                _mm256_cmp_ps::<_CMP_GE_OQ>(b, c.min_weight),
+                                _mm256_cmp_ps::<_CMP_GT_OQ>(b, zero),
+                            ),
+                        )
+                    };
+                    keep_lo = _mm256_or_ps(keep_lo, fillable(h_lo, b_lo));
+                    keep_hi = _mm256_or_ps(keep_hi, fillable(h_hi, b_hi));
+                }
+                [_mm256_and_ps(keep_lo, q_lo), _mm256_and_ps(keep_hi, q_hi)]
+            }
+        } else if with_reading | holes == u16::MAX {
+            [a_lo, a_hi]
+        } else {
+            let (keep_lo, keep_hi) = lane_masks(with_reading | holes);
+            [_mm256_and_ps(keep_lo, a_lo), _mm256_and_ps(keep_hi, a_hi)]
+        };
+        if holes != 0 {
+            *filled += (holes & positive(o[0], o[1])).count_ones();
+        }
+        o
+    }
+
+    /// First and last positive value of `out`, scanning 16 at a time from either end
+    /// (a row pass's span starts and ends at the subject's labels, so usually the first
+    /// block from each side holds them).
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn extent(out: &[f32]) -> Option<(usize, usize)> {
+        let n = out.len();
+        // Which of the (up to) 16 values from x are positive.
+        let bits = |x: usize| -> u16 {
+            if x + L <= n {
+                // SAFETY: out[x..x + 16] lies inside `out`.
+                let (lo, hi) = unsafe {
+                    let p = out.as_ptr().add(x);
+                    (_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(H)))
+                };
+                positive(lo, hi)
+            } else {
+                (out[x.min(n)..].iter().enumerate())
+                    .fold(0, |m, (i, &o)| m | u16::from(o > 0.0) << i)
+            }
+        };
+        let mut x = 0;
+        let first = loop {
+            if x >= n {
+                return None;
+            }
+            let p = bits(x);
+            if p != 0 {
+                break x + p.trailing_zeros() as usize;
+            }
+            x += L;
+        };
+        // The last block starts at a multiple of 16, so the blocks line up with the first.
+        let mut x = (n - 1) / L * L;
+        loop {
+            let p = bits(x);
+            if p != 0 {
+                return Some((first, x + L - 1 - p.leading_zeros() as usize));
+            }
+            if x < L {
+                return Some((first, first));
+            }
+            x -= L;
+        }
+    }
+}
+
 /// Grows or shrinks a scratch buffer; once it has reached a frame's size this never
 /// allocates again.
 fn resize<T: Copy + Default>(buf: &mut Vec<T>, len: usize) {
@@ -1895,33 +2774,85 @@ impl SubjectStats {
 }
 
 /// Bounding box of the subject's labels (holes included, so they can be filled) and the
-/// count and sum of its pixels with a reading, over rows `v_begin..v_end`.
-fn subject_stats(input: &DepthInput<'_>, v_begin: usize, v_end: usize, simd: Simd) -> SubjectStats {
+/// count and sum of its pixels with a reading, over rows `v_begin..v_end`. Records each
+/// row's first and last column with the subject's label in `extents` (one per row).
+fn subject_stats(
+    input: &DepthInput<'_>,
+    v_begin: usize,
+    v_end: usize,
+    simd: Simd,
+    extents: &mut [Option<(usize, usize)>],
+) -> SubjectStats {
     match simd {
-        Simd::Baseline => subject_stats_generic(input, v_begin, v_end),
+        Simd::Baseline => subject_stats_generic(input, v_begin, v_end, extents),
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Simd::Avx2Fma` is only chosen after `is_x86_feature_detected!`
-        // confirmed AVX2 and FMA on this CPU.
-        Simd::Avx2Fma => unsafe { subject_stats_avx2(input, v_begin, v_end) },
+        // confirmed AVX2, FMA, POPCNT, LZCNT and BMI1 on this CPU.
+        Simd::Avx2Fma => unsafe { subject_stats_avx2(input, v_begin, v_end, extents) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Simd::Avx512` is only chosen after `is_x86_feature_detected!`
         // confirmed AVX-512 F/BW/VL, AVX2, FMA, POPCNT, LZCNT and BMI1 on this CPU.
-        Simd::Avx512 => unsafe { subject_stats_avx512(input, v_begin, v_end) },
+        Simd::Avx512 => unsafe { subject_stats_avx512(input, v_begin, v_end, extents) },
     }
 }
 
+impl SubjectStats {
+    /// Adds row `v`, whose subject labels span `first..=last`, with `count` readings
+    /// summing to `sum`.
+    #[inline(always)]
+    fn add_row(&mut self, v: usize, first: usize, last: usize, count: u64, sum: u64) {
+        self.count += count;
+        self.sum += sum;
+        self.u_min = self.u_min.min(first);
+        self.u_max = self.u_max.max(last);
+        self.v_min = self.v_min.min(v);
+        self.v_max = self.v_max.max(v);
+    }
+}
+
+/// Subject statistics with intrinsics for AVX2: 32 labels per step for the extent, 16
+/// pixels per step for the count and sum.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn subject_stats_avx2(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> SubjectStats {
-    subject_stats_generic(input, v_begin, v_end)
+#[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+fn subject_stats_avx2(
+    input: &DepthInput<'_>,
+    v_begin: usize,
+    v_end: usize,
+    extents: &mut [Option<(usize, usize)>],
+) -> SubjectStats {
+    let w = input.width;
+    let mut st = SubjectStats::EMPTY;
+    for (v, extent) in (v_begin..v_end).zip(extents.iter_mut()) {
+        *extent = None;
+        let (Some(labels), Some(depth)) = (
+            input.labels.get(v * w..(v + 1) * w),
+            input.depth.get(v * w..(v + 1) * w),
+        ) else {
+            break;
+        };
+        let Some((first, last)) = avx2::label_extent(labels, input.subject) else {
+            continue;
+        };
+        *extent = Some((first, last));
+        let (count, sum) =
+            avx2::count_and_sum(&labels[first..=last], &depth[first..=last], input.subject);
+        st.add_row(v, first, last, count, sum);
+    }
+    st
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma,avx512f,avx512bw,avx512vl,popcnt,lzcnt,bmi1")]
-fn subject_stats_avx512(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> SubjectStats {
+fn subject_stats_avx512(
+    input: &DepthInput<'_>,
+    v_begin: usize,
+    v_end: usize,
+    extents: &mut [Option<(usize, usize)>],
+) -> SubjectStats {
     let w = input.width;
     let mut st = SubjectStats::EMPTY;
-    for v in v_begin..v_end {
+    for (v, extent) in (v_begin..v_end).zip(extents.iter_mut()) {
+        *extent = None;
         let (Some(labels), Some(depth)) = (
             input.labels.get(v * w..(v + 1) * w),
             input.depth.get(v * w..(v + 1) * w),
@@ -1931,29 +2862,32 @@ fn subject_stats_avx512(input: &DepthInput<'_>, v_begin: usize, v_end: usize) ->
         let Some((first, last)) = avx512::label_extent(labels, input.subject) else {
             continue;
         };
+        *extent = Some((first, last));
         let (count, sum) =
             avx512::count_and_sum(&labels[first..=last], &depth[first..=last], input.subject);
-        st.count += count;
-        st.sum += sum;
-        st.u_min = st.u_min.min(first);
-        st.u_max = st.u_max.max(last);
-        st.v_min = st.v_min.min(v);
-        st.v_max = st.v_max.max(v);
+        st.add_row(v, first, last, count, sum);
     }
     st
 }
 
 #[inline(always)]
-fn subject_stats_generic(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -> SubjectStats {
+fn subject_stats_generic(
+    input: &DepthInput<'_>,
+    v_begin: usize,
+    v_end: usize,
+    extents: &mut [Option<(usize, usize)>],
+) -> SubjectStats {
     let w = input.width;
     let s = input.subject;
     let mut st = SubjectStats::EMPTY;
-    for v in v_begin..v_end {
+    for (v, extent) in (v_begin..v_end).zip(extents.iter_mut()) {
+        *extent = None;
         let labels = &input.labels[v * w..(v + 1) * w];
         let Some(first) = find_first(labels, s) else {
             continue;
         };
         let last = find_last(labels, s).unwrap_or(first);
+        *extent = Some((first, last));
         let depth = &input.depth[v * w + first..=v * w + last];
         // u32 lanes vectorise; a row of ≤ 65 536 pixels of u16 cannot overflow them.
         let (mut count, mut sum) = (0u32, 0u32);
@@ -1962,22 +2896,22 @@ fn subject_stats_generic(input: &DepthInput<'_>, v_begin: usize, v_end: usize) -
             count += on;
             sum = sum.wrapping_add(u32::from(d) * on);
         }
-        st.count += u64::from(count);
-        st.sum += u64::from(sum);
-        st.u_min = st.u_min.min(first);
-        st.u_max = st.u_max.max(last);
-        st.v_min = st.v_min.min(v);
-        st.v_max = st.v_max.max(v);
+        st.add_row(v, first, last, u64::from(count), u64::from(sum));
     }
     st
 }
 
-fn subject_stats_parallel(input: &DepthInput<'_>, simd: Simd) -> SubjectStats {
+fn subject_stats_parallel(
+    input: &DepthInput<'_>,
+    simd: Simd,
+    extents: &mut [Option<(usize, usize)>],
+) -> SubjectStats {
     let h = input.height;
     let mid = h / 2;
+    let (top, bottom) = extents.split_at_mut(mid.min(extents.len()));
     let (a, b) = rayon::join(
-        || subject_stats(input, 0, mid, simd),
-        || subject_stats(input, mid, h, simd),
+        || subject_stats(input, 0, mid, simd, top),
+        || subject_stats(input, mid, h, simd, bottom),
     );
     a.merge(b)
 }
@@ -2382,6 +3316,200 @@ pub(crate) mod tests {
                     .unwrap();
                 assert_eq!(kernel.instruction_set(), set);
                 assert_matches_reference(&frame, &kernel, &s);
+            }
+            assert_avx2_bits_equal_portable_fma(&frame, size, &s);
+        }
+    }
+
+    /// The AVX2 kernels reproduce the portable kernels with fused multiply-adds bit for
+    /// bit (the same multiply-adds in the same order): depth, row extents, holes.
+    fn assert_avx2_bits_equal_portable_fma(frame: &TestFrame, size: usize, s: &FilterSettings) {
+        let Some(kernel) = GaussianKernel::new(size, 1.3)
+            .unwrap()
+            .with_instruction_set(InstructionSet::Avx2)
+        else {
+            return;
+        };
+        let input = frame.input();
+        let mut simd = OptimizedDepth::new();
+        simd.optimize(&input, &kernel, s).unwrap();
+        let mut portable = OptimizedDepth::new();
+        portable
+            .optimize_with(&input, &kernel, s, Passes::StreamingPortableFma)
+            .unwrap();
+        let bits = |d: &OptimizedDepth| d.depth_mm.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(simd.roi, portable.roi);
+        assert_eq!(bits(&simd), bits(&portable), "size {size}, {s:?}");
+        assert_eq!(simd.row_first_u, portable.row_first_u, "size {size}, {s:?}");
+        assert_eq!(simd.row_last_u, portable.row_last_u, "size {size}, {s:?}");
+        assert_eq!(
+            simd.filled_holes, portable.filled_holes,
+            "size {size}, {s:?}"
+        );
+        assert_eq!(simd.subject_pixels, portable.subject_pixels);
+        assert_eq!(
+            simd.mean_depth_mm.to_bits(),
+            portable.mean_depth_mm.to_bits()
+        );
+    }
+
+    /// A figure like the rendered person's, small: a hat above a band of rows with no
+    /// label inside the box, a head, a torso with holes, arms apart from it (their rows
+    /// hold three runs), legs with a gap, another person's label over one arm, and a
+    /// ragged edge. Wider than 64 labels so the label scans run whole steps.
+    fn silhouette_frame() -> TestFrame {
+        let (w, h) = (157, 96);
+        let mut frame = TestFrame::new(w, h);
+        let mut seed = 7u32;
+        let mut paint = |frame: &mut TestFrame, u: usize, v: usize| {
+            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            let i = v * w + u;
+            frame.labels[i] = 1;
+            frame.depth[i] = if (seed >> 24).is_multiple_of(17) {
+                0
+            } else {
+                1800 + (seed >> 16) as u16 % 900
+            };
+        };
+        for v in 3..6 {
+            for u in 70..84 {
+                paint(&mut frame, u, v); // hat
+            }
+        }
+        for v in 10..90 {
+            let (lo, hi) = match v {
+                10..=19 => (72, 82),                 // head
+                20..=54 => (60 + v % 3, 95 - v % 4), // torso, ragged
+                _ => (0, 0),
+            };
+            for u in lo..hi {
+                paint(&mut frame, u, v);
+            }
+            if (22..60).contains(&v) {
+                // Arms, 45° out from the shoulders.
+                let d = v - 22;
+                for u in (40usize.saturating_sub(d)..52 - d / 2).chain(103 + d / 2..115 + d) {
+                    paint(&mut frame, u.min(w - 1), v);
+                }
+            }
+            if (55..90).contains(&v) {
+                for u in (62..74).chain(82..94) {
+                    paint(&mut frame, u, v); // legs
+                }
+            }
+        }
+        // Another person's label over the left arm, and a stray subject pixel at the edge.
+        for v in 30..40 {
+            for u in 20..45 {
+                frame.labels[v * w + u] = 2;
+            }
+        }
+        frame.labels[60 * w + w - 1] = 1;
+        frame.depth[60 * w + w - 1] = 2500;
+        frame
+    }
+
+    #[test]
+    fn every_instruction_set_matches_the_reference_on_a_sparse_silhouette() {
+        let frame = silhouette_frame();
+        for set in InstructionSet::available() {
+            for mode in [FilterMode::Paper, FilterMode::Normalized] {
+                for fill_holes in [true, false] {
+                    let s = FilterSettings {
+                        fill_holes,
+                        ..settings(mode)
+                    };
+                    for size in [1, 3, 5, 7, 9, 11] {
+                        let kernel = GaussianKernel::new(size, 1.3)
+                            .unwrap()
+                            .with_instruction_set(set)
+                            .unwrap();
+                        assert_matches_reference(&frame, &kernel, &s);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn avx2_kernels_give_the_bits_of_the_portable_fma_kernels() {
+        let mut frames = vec![silhouette_frame()];
+        // Whole frames of subject (the full-frame benchmark's case) at widths around
+        // the blocks of 16 and 32.
+        for (w, h) in [(16, 5), (33, 7), (64, 9), (100, 6)] {
+            let mut frame = TestFrame::new(w, h);
+            for i in 0..w * h {
+                frame.labels[i] = 1;
+                frame.depth[i] = 1000 + (i * 7919 % 3000) as u16;
+            }
+            frames.push(frame);
+        }
+        for frame in &frames {
+            for mode in [FilterMode::Paper, FilterMode::Normalized] {
+                for fill_holes in [true, false] {
+                    let s = FilterSettings {
+                        fill_holes,
+                        ..settings(mode)
+                    };
+                    for size in [1, 3, 5, 7, 9] {
+                        assert_avx2_bits_equal_portable_fma(frame, size, &s);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn subject_stats_agree_on_every_instruction_set() {
+        let mut seed = 31u32;
+        let mut next = move || {
+            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            seed >> 8
+        };
+        for w in [
+            1, 15, 16, 17, 31, 32, 33, 63, 64, 65, 100, 127, 128, 129, 640,
+        ] {
+            for density in [0u32, 1, 8, 64, 255] {
+                let h = 6;
+                let mut frame = TestFrame::new(w, h);
+                for i in 0..w * h {
+                    frame.labels[i] = match next() % 256 {
+                        x if x < density => 1,
+                        x if x < density + 20 => 2,
+                        _ => 0,
+                    };
+                    // Every u16 value is possible, 0 (no reading) and 65535 often.
+                    frame.depth[i] = match next() % 8 {
+                        0 => 0,
+                        1 => u16::MAX,
+                        _ => next() as u16,
+                    };
+                }
+                let input = frame.input();
+                let mut expected_extents = vec![None; h];
+                let expected = subject_stats(&input, 0, h, Simd::Baseline, &mut expected_extents);
+                for set in InstructionSet::available() {
+                    let simd = Simd::from_set(set).unwrap();
+                    let mut extents = vec![Some((7, 7)); h];
+                    let got = subject_stats(&input, 0, h, simd, &mut extents);
+                    let key =
+                        |s: SubjectStats| (s.count, s.sum, s.u_min, s.u_max, s.v_min, s.v_max);
+                    assert_eq!(
+                        key(got),
+                        key(expected),
+                        "{set:?}, width {w}, density {density}"
+                    );
+                    assert_eq!(extents, expected_extents, "{set:?}, width {w}");
+                    let mut parallel_extents = vec![Some((7, 7)); h];
+                    let par = subject_stats_parallel(&input, simd, &mut parallel_extents);
+                    assert_eq!(key(par), key(expected), "{set:?} parallel, width {w}");
+                    assert_eq!(parallel_extents, expected_extents);
+                }
+                // The count and sum against a direct one.
+                let direct = (frame.labels.iter().zip(&frame.depth))
+                    .filter(|&(&l, &d)| l == 1 && d != 0)
+                    .fold((0u64, 0u64), |(c, s), (_, &d)| (c + 1, s + u64::from(d)));
+                assert_eq!((expected.count, expected.sum), direct, "width {w}");
             }
         }
     }
