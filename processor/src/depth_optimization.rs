@@ -514,6 +514,18 @@ impl OptimizedDepth {
         self.depth_mm.get(i).copied().unwrap_or(0.0)
     }
 
+    /// Row `v` of the optimised depth inside the box: the depth of pixels
+    /// `roi().u0..roi().u0 + roi().width`, in mm (every other pixel of the row is 0);
+    /// empty when the row lies outside the box.
+    #[must_use]
+    pub fn roi_row_mm(&self, v: usize) -> &[f32] {
+        let w = self.roi.width;
+        v.checked_sub(self.roi.v0)
+            .filter(|&i| i < self.roi.height)
+            .and_then(|i| self.depth_mm.get(i * w..(i + 1) * w))
+            .unwrap_or(&[])
+    }
+
     /// True when `(u, v)` is a subject pixel after optimisation.
     #[must_use]
     #[inline]

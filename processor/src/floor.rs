@@ -248,6 +248,9 @@ pub struct FloorEstimator {
     points: Vec<Point>,
     /// Per grid column: the index of that column's point in the previous grid row.
     previous_row: Vec<u32>,
+    /// Per point: its tolerance against the plane being summed, and whether it lies
+    /// within it (scratch of `inlier_sums`).
+    near: Vec<(f32, bool)>,
     rng: u64,
     /// The intrinsics the estimate belongs to; other intrinsics start again.
     intrinsics: Option<CameraIntrinsics>,
@@ -294,7 +297,8 @@ impl FloorEstimator {
         }
         self.sample(input);
         let up = input.reported_up;
-        let refined = self.plane.and_then(|plane| {
+        let current = self.plane;
+        let refined = current.and_then(|plane| {
             let (frame_sums, inliers) = self.inlier_sums(&plane, input.joints, up);
             let usual = self.sums.points / self.frames.max(1) as usize;
             (inliers >= MIN_INLIERS && 2 * inliers >= usual).then_some(frame_sums)
@@ -394,9 +398,11 @@ impl FloorEstimator {
     }
 
     /// Sums of this frame's inliers of `plane` (weighted by 1/σ² along the normal), and
-    /// their number.
+    /// their number. Each point's tolerance is computed once: whether a point is near
+    /// the plane is recorded for all of them first, then an inlier is a near point whose
+    /// point above is near too ([`Self::is_inlier`]).
     fn inlier_sums(
-        &self,
+        &mut self,
         plane: &Plane,
         joints: &[JointSample; JOINT_COUNT],
         up: Option<[f32; 3]>,
@@ -405,10 +411,18 @@ impl FloorEstimator {
         if !self.acceptable(plane, joints) {
             return (sums, 0);
         }
+        self.near.clear();
+        self.near.extend(self.points.iter().map(|p| {
+            let tol = plane.tolerance(p);
+            (tol, plane.height(p.p).abs() <= tol)
+        }));
         let mut offsets = (0.0f64, 0.0f64);
-        for point in &self.points {
-            let tol = plane.tolerance(point);
-            if self.is_inlier(plane, point) {
+        for (point, &(tol, near)) in self.points.iter().zip(&self.near) {
+            let above_near = self
+                .near
+                .get(point.above as usize)
+                .is_none_or(|&(_, near)| near);
+            if near && above_near {
                 let s = (tol - INLIER_FLOOR_MM) / 3.0 + 1.0;
                 let w = 1.0 / (s * s);
                 sums.add(point.p, point.sigma_mm);
@@ -581,6 +595,49 @@ mod tests {
         assert_eq!(e.frames(), 2, "the second frame refines the same plane");
         assert!(dot(floor.normal, floor2.normal) > 0.9999);
         floor2
+    }
+
+    #[test]
+    fn inlier_sums_sum_exactly_the_points_is_inlier_accepts() {
+        // A tilted room with a cabinet whose base meets the floor: points near the plane
+        // whose neighbour above is not (the cabinet's foot) must be left out.
+        let (k, mut depth) = room(1500.0, 15.0, 3200.0);
+        let w = k.width as usize;
+        for v in 300..440 {
+            for u in 80..200 {
+                depth[v * w + u] = 2600;
+            }
+        }
+        let labels = vec![0u8; depth.len()];
+        let joints = [JointSample::default(); JOINT_COUNT];
+        let mut e = FloorEstimator::new();
+        e.update(&in_view(&k, &depth, &labels, &joints)).unwrap();
+        let refined = e.plane.unwrap();
+        // The refined plane, and ones tilted off it (fewer, different inliers).
+        for tilt in [0.0f32, 0.002, -0.004] {
+            let n = [refined.n[0], refined.n[1], refined.n[2] + tilt];
+            let len = dot(n, n).sqrt();
+            let plane = Plane {
+                n: n.map(|c| c / len),
+                d: refined.d,
+            };
+            let (sums, inliers) = e.inlier_sums(&plane, &joints, None);
+            let mut expected = Sums::default();
+            for point in &e.points {
+                if e.is_inlier(&plane, point) {
+                    let s = (plane.tolerance(point) - INLIER_FLOOR_MM) / 3.0 + 1.0;
+                    expected.add(point.p, 1.0 / (s * s));
+                }
+            }
+            assert!(
+                inliers > MIN_INLIERS && inliers < e.points.len(),
+                "{tilt}: {inliers} of {}",
+                e.points.len()
+            );
+            assert_eq!(inliers, expected.points);
+            assert_eq!(sums.m.map(f64::to_bits), expected.m.map(f64::to_bits));
+            assert_eq!(sums.r.map(f64::to_bits), expected.r.map(f64::to_bits));
+        }
     }
 
     #[test]

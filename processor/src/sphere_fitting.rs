@@ -206,7 +206,30 @@ impl Scan<'_> {
     /// sphere covers is skipped; it shrinks as the radius does. The bound reported is the
     /// direction of the point that bounded it (`Depth` when it lies mostly in front).
     /// O(footprint) with no allocation.
-    fn footprint(&self, (mut bound, mut radius): (RadiusBound, f32)) -> (RadiusBound, f32) {
+    fn footprint(&self, best: (RadiusBound, f32)) -> (RadiusBound, f32) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (detected just now).
+            return unsafe { self.footprint_avx2(best) };
+        }
+        self.footprint_lanes(best)
+    }
+
+    /// [`Self::footprint_lanes`] compiled for AVX2 (eight lanes instead of four; the same
+    /// operations, so the same result).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn footprint_avx2(&self, best: (RadiusBound, f32)) -> (RadiusBound, f32) {
+        self.footprint_lanes(best)
+    }
+
+    /// The footprint's candidates [`FOOTPRINT_LANES`] pixels of a row at a time (a loop
+    /// the compiler vectorises), each computed as the scalar definition
+    /// [`Self::footprint_offset`] does; the radius is the first strictly smaller one in
+    /// raster order, as a pixel-by-pixel scan finds it.
+    #[inline(always)]
+    fn footprint_lanes(&self, (mut bound, mut radius): (RadiusBound, f32)) -> (RadiusBound, f32) {
+        const N: usize = FOOTPRINT_LANES;
         let k = self.intrinsics;
         let (wi, hi) = (
             self.depth.image_width() as isize,
@@ -220,33 +243,86 @@ impl Scan<'_> {
         let reach_v = (radius * k.fy / near_mm).ceil() as isize + 1;
         let (u0, u1) = ((self.u - reach_u).max(0), (self.u + reach_u).min(wi - 1));
         let (v0, v1) = ((self.v - reach_v).max(0), (self.v + reach_v).min(hi - 1));
+        let roi_u0 = self.depth.roi().u0 as isize;
+        // Lane offsets as f32: base + lane is (pu + lane) as f32 exactly (< 2^24).
+        let lanes: [f32; N] = core::array::from_fn(|i| i as f32);
+        let mut winner = None;
         for pv in v0..=v1 {
-            for pu in u0..=u1 {
-                // The pixel's ray at the joint's depth, relative to the centre.
-                let su = (pu as f32 - self.uf) * jz / k.fx;
-                let sv = (pv as f32 - self.vf) * jz / k.fy;
-                let d = self.depth.depth_mm_at(pu, pv);
-                let (candidate, du, dv, dz) = if d > 0.0 {
-                    let [x, y, z] = k.point_in_camera(pu as f32, pv as f32, d);
-                    let (dx, dy, dz) = (x - jx, y - jy, z - jz);
-                    ((dx * dx + dy * dy + dz * dz).sqrt(), dx, dy, dz)
-                } else {
-                    (
-                        ((su * su + sv * sv).sqrt() - half_px_mm).max(0.0),
-                        su,
-                        sv,
-                        0.0,
-                    )
-                };
-                if candidate < radius {
-                    radius = candidate;
-                    bound = direction_of(du, dv, dz);
+            let sv = (pv as f32 - self.vf) * jz / k.fy;
+            let cy_v = k.cy - pv as f32;
+            let row = self.depth.roi_row_mm(pv as usize);
+            let mut pu = u0;
+            while pu <= u1 {
+                let n = ((u1 - pu + 1) as usize).min(N);
+                // The depth of pixels pu..pu + n; 0 outside the box (not the subject's).
+                let mut d = [0.0f32; N];
+                let first = (roi_u0 - pu).clamp(0, n as isize) as usize;
+                let start = (pu + first as isize - roi_u0) as usize;
+                if let Some(src) = row.get(start..(start + n - first).min(row.len()))
+                    && let Some(dst) = d.get_mut(first..first + src.len())
+                {
+                    dst.copy_from_slice(src);
                 }
+                let base = pu as f32;
+                let mut candidate = [0.0f32; N];
+                for ((c, &d), &lane) in candidate.iter_mut().zip(&d).zip(&lanes) {
+                    let u = base + lane;
+                    // As `point_in_camera(u, v, d)` relative to the centre, and the ray's
+                    // offset at the joint's depth (`Self::footprint_offset`).
+                    let (dx, dy, dz) = ((u - k.cx) * d / k.fx - jx, cy_v * d / k.fy - jy, d - jz);
+                    let su = (u - self.uf) * jz / k.fx;
+                    let surface = (dx * dx + dy * dy + dz * dz).sqrt();
+                    let outside = ((su * su + sv * sv).sqrt() - half_px_mm).max(0.0);
+                    *c = if d > 0.0 { surface } else { outside };
+                }
+                let candidate = &candidate[..n];
+                if candidate.iter().fold(false, |any, &c| any | (c < radius)) {
+                    for (i, &c) in candidate.iter().enumerate() {
+                        if c < radius {
+                            radius = c;
+                            winner = Some((pu + i as isize, pv));
+                        }
+                    }
+                }
+                pu += N as isize;
             }
+        }
+        if let Some((pu, pv)) = winner {
+            let (_, du, dv, dz) = self.footprint_offset(pu, pv);
+            bound = direction_of(du, dv, dz);
         }
         (bound, radius)
     }
+
+    /// The footprint's candidate radius of pixel `(pu, pv)` and the offset whose direction
+    /// it reports: for a subject pixel, the 3-D distance from the centre to its surface
+    /// point; for any other, the sideways distance at the joint's depth to its ray, less
+    /// half a pixel (at least 0).
+    fn footprint_offset(&self, pu: isize, pv: isize) -> (f32, f32, f32, f32) {
+        let k = self.intrinsics;
+        let [jx, jy, jz] = self.joint_mm;
+        let half_px_mm = 0.5 * jz / k.fx.max(k.fy);
+        // The pixel's ray at the joint's depth, relative to the centre.
+        let su = (pu as f32 - self.uf) * jz / k.fx;
+        let sv = (pv as f32 - self.vf) * jz / k.fy;
+        let d = self.depth.depth_mm_at(pu, pv);
+        if d > 0.0 {
+            let [x, y, z] = k.point_in_camera(pu as f32, pv as f32, d);
+            let (dx, dy, dz) = (x - jx, y - jy, z - jz);
+            ((dx * dx + dy * dy + dz * dz).sqrt(), dx, dy, dz)
+        } else {
+            (
+                ((su * su + sv * sv).sqrt() - half_px_mm).max(0.0),
+                su,
+                sv,
+                0.0,
+            )
+        }
+    }
 }
+
+/// Pixels of a footprint row whose candidates are computed together.
+const FOOTPRINT_LANES: usize = 16;
 
 /// Points of the back's half-ellipse tried for the nearest back surface point.
 const BACK_SAMPLES: usize = 33;
@@ -445,6 +521,112 @@ mod tests {
             position_mm: k.point_in_camera(u, v, z),
             confidence: 1.0,
         }
+    }
+
+    /// The footprint bound as first written: pixel by pixel in raster order.
+    fn footprint_by_pixel(
+        scan: &Scan<'_>,
+        (mut bound, mut radius): (RadiusBound, f32),
+    ) -> (RadiusBound, f32) {
+        let k = scan.intrinsics;
+        let (wi, hi) = (
+            scan.depth.image_width() as isize,
+            scan.depth.image_height() as isize,
+        );
+        let [jx, jy, jz] = scan.joint_mm;
+        let half_px_mm = 0.5 * jz / k.fx.max(k.fy);
+        let near_mm = (jz - radius).max(jz * 0.25);
+        let reach_u = (radius * k.fx / near_mm).ceil() as isize + 1;
+        let reach_v = (radius * k.fy / near_mm).ceil() as isize + 1;
+        let (u0, u1) = ((scan.u - reach_u).max(0), (scan.u + reach_u).min(wi - 1));
+        let (v0, v1) = ((scan.v - reach_v).max(0), (scan.v + reach_v).min(hi - 1));
+        for pv in v0..=v1 {
+            for pu in u0..=u1 {
+                let su = (pu as f32 - scan.uf) * jz / k.fx;
+                let sv = (pv as f32 - scan.vf) * jz / k.fy;
+                let d = scan.depth.depth_mm_at(pu, pv);
+                let (candidate, du, dv, dz) = if d > 0.0 {
+                    let [x, y, z] = k.point_in_camera(pu as f32, pv as f32, d);
+                    let (dx, dy, dz) = (x - jx, y - jy, z - jz);
+                    ((dx * dx + dy * dy + dz * dz).sqrt(), dx, dy, dz)
+                } else {
+                    (
+                        ((su * su + sv * sv).sqrt() - half_px_mm).max(0.0),
+                        su,
+                        sv,
+                        0.0,
+                    )
+                };
+                if candidate < radius {
+                    radius = candidate;
+                    bound = direction_of(du, dv, dz);
+                }
+            }
+        }
+        (bound, radius)
+    }
+
+    #[test]
+    fn footprint_equals_the_pixel_by_pixel_scan() {
+        // A filtered, ragged blob with holes, off-centre in a 97 × 61 image, so footprints
+        // cross the box's and the image's edges and rows of every length occur.
+        let (w, h) = (97, 61);
+        let mut frame = TestFrame::new(w, h);
+        let mut seed = 3u32;
+        for v in 5..50 {
+            for u in (20 + v % 5)..(80 - v % 7) {
+                seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                if (seed >> 27) != 0 {
+                    frame.rect(u, u, v, v, 1500 + (seed >> 20) as u16 % 400);
+                }
+            }
+        }
+        let depth = frame.unfiltered();
+        let k = CameraIntrinsics {
+            width: w as u32,
+            height: h as u32,
+            fx: 91.0,
+            fy: 93.5,
+            cx: 47.3,
+            cy: 30.1,
+        };
+        let mut checked = 0;
+        // Joints on a grid over the whole image (the box's edges among them), at depths
+        // in front of, inside and behind the blob, with small to huge starting radii.
+        let grid = (0..24)
+            .flat_map(|i| (0..15).map(move |j| (0.3 + 4.1 * i as f32, 0.6 + 4.1 * j as f32)));
+        for (u, v) in grid {
+            for z in [1400.0, 1600.0, 1750.0, 2300.0] {
+                for radius in [5.0, 40.0, 130.0, 700.0] {
+                    let joint = joint_at(&k, u, v, z);
+                    let [uf, vf] = k.pixel_of(joint.position_mm).unwrap();
+                    let scan = Scan {
+                        depth: &depth,
+                        intrinsics: &k,
+                        joint_mm: joint.position_mm,
+                        uf,
+                        vf,
+                        u: uf.round() as isize,
+                        v: vf.round() as isize,
+                        surface: true,
+                        depth_per_breadth: None,
+                    };
+                    let start = (RadiusBound::Depth, radius);
+                    let expected = footprint_by_pixel(&scan, start);
+                    for got in [scan.footprint(start), scan.footprint_lanes(start)] {
+                        assert_eq!(got.0, expected.0, "({u}, {v}, {z}) r {radius}");
+                        assert_eq!(
+                            got.1.to_bits(),
+                            expected.1.to_bits(),
+                            "({u}, {v}, {z}) r {radius}"
+                        );
+                    }
+                    checked += usize::from(expected.1 < radius);
+                }
+            }
+        }
+        // Most of them were bounded by the footprint, not left as they came.
+        assert!(checked > 2000, "{checked}");
     }
 
     #[test]
