@@ -2226,18 +2226,20 @@ mod avx2 {
     }
 
     /// One block of the selection from 16 labels at `lp` and depths at `dp` into 16 f32
-    /// at `ap` (and `bp`); returns its masks: subject with a reading, holes.
+    /// at `ap` (and `bp` when `NORMALIZED`); returns its masks: subject with a reading,
+    /// holes. `UNIT_ONE`: the depth unit is 1 mm (the product by it is left out; it is
+    /// exact). A block whose pixels all have a reading is stored without blending.
     ///
     /// # Safety
     /// 16 values must be readable at `lp` and `dp` and writable at `ap` (and `bp`).
     #[inline]
     #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
-    unsafe fn select_block(
+    unsafe fn select_block<const NORMALIZED: bool, const UNIT_ONE: bool>(
         lp: *const u8,
         dp: *const u16,
         c: &SelectConsts,
         ap: *mut f32,
-        bp: Option<*mut f32>,
+        bp: *mut f32,
     ) -> [u16; 2] {
         // SAFETY: the caller guarantees the 16 values at each pointer.
         unsafe {
@@ -2251,24 +2253,40 @@ mod avx2 {
             );
             let with_reading = _mm_andnot_si128(no_reading, label);
             let holes = _mm_and_si128(no_reading, label);
-            let mm =
-                |d: __m128i| _mm256_mul_ps(_mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(d)), c.unit);
+            let masks = [
+                _mm_movemask_epi8(with_reading) as u16,
+                _mm_movemask_epi8(holes) as u16,
+            ];
+            let mm = |d: __m128i| {
+                let v = _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(d));
+                if UNIT_ONE {
+                    v
+                } else {
+                    _mm256_mul_ps(v, c.unit)
+                }
+            };
+            let mm_lo = mm(_mm256_castsi256_si128(d));
+            let mm_hi = mm(_mm256_extracti128_si256::<1>(d));
+            let one = _mm256_set1_ps(1.0);
+            if masks[0] == u16::MAX {
+                _mm256_storeu_ps(ap, mm_lo);
+                _mm256_storeu_ps(ap.add(H), mm_hi);
+                if NORMALIZED {
+                    _mm256_storeu_ps(bp, one);
+                    _mm256_storeu_ps(bp.add(H), one);
+                }
+                return masks;
+            }
             let on_lo = _mm256_castsi256_ps(_mm256_cvtepi8_epi32(with_reading));
             let on_hi =
                 _mm256_castsi256_ps(_mm256_cvtepi8_epi32(_mm_srli_si128::<8>(with_reading)));
-            let mm_lo = mm(_mm256_castsi256_si128(d));
-            let mm_hi = mm(_mm256_extracti128_si256::<1>(d));
             _mm256_storeu_ps(ap, _mm256_blendv_ps(c.background, mm_lo, on_lo));
             _mm256_storeu_ps(ap.add(H), _mm256_blendv_ps(c.background, mm_hi, on_hi));
-            if let Some(bp) = bp {
-                let one = _mm256_set1_ps(1.0);
+            if NORMALIZED {
                 _mm256_storeu_ps(bp, _mm256_and_ps(on_lo, one));
                 _mm256_storeu_ps(bp.add(H), _mm256_and_ps(on_hi, one));
             }
-            [
-                _mm_movemask_epi8(with_reading) as u16,
-                _mm_movemask_epi8(holes) as u16,
-            ]
+            masks
         }
     }
 
@@ -2285,11 +2303,42 @@ mod avx2 {
         unit: f32,
         background: f32,
         a: &mut [f32],
-        mut b: Option<&mut [f32]>,
+        b: Option<&mut [f32]>,
+        masks: &mut [u16],
+    ) {
+        match (b, unit == 1.0) {
+            (Some(b), true) => {
+                select_blocks::<true, true>(labels, depth, s, unit, background, a, b, masks)
+            }
+            (Some(b), false) => {
+                select_blocks::<true, false>(labels, depth, s, unit, background, a, b, masks)
+            }
+            (None, true) => {
+                select_blocks::<false, true>(labels, depth, s, unit, background, a, &mut [], masks)
+            }
+            (None, false) => {
+                select_blocks::<false, false>(labels, depth, s, unit, background, a, &mut [], masks)
+            }
+        }
+    }
+
+    /// [`select`] with the plane `b` (`NORMALIZED`, else `b` is unused) and `UNIT_ONE`
+    /// known.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    fn select_blocks<const NORMALIZED: bool, const UNIT_ONE: bool>(
+        labels: &[u8],
+        depth: &[u16],
+        s: u8,
+        unit: f32,
+        background: f32,
+        a: &mut [f32],
+        b: &mut [f32],
         masks: &mut [u16],
     ) {
         let mut n = a.len().min(labels.len()).min(depth.len());
-        if let Some(b) = b.as_deref() {
+        if NORMALIZED {
             n = n.min(b.len());
         }
         let n = n.min(masks.len() / 2 * L);
@@ -2298,17 +2347,18 @@ mod avx2 {
             unit: _mm256_set1_ps(unit),
             background: _mm256_set1_ps(background),
         };
-        let (ap, bp) = (a.as_mut_ptr(), b.as_deref_mut().map(<[f32]>::as_mut_ptr));
+        let (ap, bp) = (a.as_mut_ptr(), b.as_mut_ptr());
         let mut x = 0;
         for block in masks.chunks_exact_mut(2).take(n / L) {
-            // SAFETY: values x..x + 16 ≤ n, and n is at most every slice's length.
+            // SAFETY: values x..x + 16 ≤ n, and n is at most every slice's length (b's
+            // only when NORMALIZED, the only case in which it is written).
             let m = unsafe {
-                select_block(
+                select_block::<NORMALIZED, UNIT_ONE>(
                     labels.as_ptr().add(x),
                     depth.as_ptr().add(x),
                     &c,
                     ap.add(x),
-                    bp.map(|bp| bp.add(x)),
+                    bp.wrapping_add(x),
                 )
             };
             block.copy_from_slice(&m);
@@ -2324,16 +2374,16 @@ mod avx2 {
             let (mut ta, mut tb) = ([0f32; L], [0f32; L]);
             // SAFETY: each array holds 16 values.
             let m = unsafe {
-                select_block(
+                select_block::<NORMALIZED, UNIT_ONE>(
                     l.as_ptr(),
                     d.as_ptr(),
                     &c,
                     ta.as_mut_ptr(),
-                    Some(tb.as_mut_ptr()),
+                    tb.as_mut_ptr(),
                 )
             };
             a[x..n].copy_from_slice(&ta[..rest]);
-            if let Some(b) = b {
+            if NORMALIZED {
                 b[x..n].copy_from_slice(&tb[..rest]);
             }
             masks[2 * (x / L)..2 * (x / L) + 2].copy_from_slice(&m);
@@ -3108,6 +3158,7 @@ pub(crate) mod tests {
         pub height: usize,
         pub depth: Vec<u16>,
         pub labels: Vec<u8>,
+        pub depth_unit_mm: f32,
     }
 
     impl TestFrame {
@@ -3117,6 +3168,7 @@ pub(crate) mod tests {
                 height,
                 depth: vec![0; width * height],
                 labels: vec![0; width * height],
+                depth_unit_mm: 1.0,
             }
         }
 
@@ -3137,7 +3189,7 @@ pub(crate) mod tests {
                 depth: &self.depth,
                 labels: &self.labels,
                 subject: 1,
-                depth_unit_mm: 1.0,
+                depth_unit_mm: self.depth_unit_mm,
             }
         }
 
@@ -3300,6 +3352,7 @@ pub(crate) mod tests {
                     height: h,
                     depth,
                     labels,
+                    depth_unit_mm: 1.0,
                 })
         })
     }
@@ -3424,7 +3477,15 @@ pub(crate) mod tests {
     #[test]
     fn every_instruction_set_matches_the_reference_on_a_sparse_silhouette() {
         let frame = silhouette_frame();
-        for set in InstructionSet::available() {
+        // Also in units of 1/8 mm (the selection's product by the unit is then not 1).
+        let eighths = TestFrame {
+            depth_unit_mm: 0.125,
+            ..silhouette_frame()
+        };
+        for (frame, set) in [&frame, &eighths]
+            .into_iter()
+            .flat_map(|f| InstructionSet::available().into_iter().map(move |s| (f, s)))
+        {
             for mode in [FilterMode::Paper, FilterMode::Normalized] {
                 for fill_holes in [true, false] {
                     let s = FilterSettings {
@@ -3445,7 +3506,13 @@ pub(crate) mod tests {
 
     #[test]
     fn avx2_kernels_give_the_bits_of_the_portable_fma_kernels() {
-        let mut frames = vec![silhouette_frame()];
+        let mut frames = vec![
+            silhouette_frame(),
+            TestFrame {
+                depth_unit_mm: 0.125,
+                ..silhouette_frame()
+            },
+        ];
         // Whole frames of subject (the full-frame benchmark's case) at widths around
         // the blocks of 16 and 32.
         for (w, h) in [(16, 5), (33, 7), (64, 9), (100, 6)] {
