@@ -3497,7 +3497,7 @@ pub(crate) mod tests {
                             .unwrap()
                             .with_instruction_set(set)
                             .unwrap();
-                        assert_matches_reference(&frame, &kernel, &s);
+                        assert_matches_reference(frame, &kernel, &s);
                     }
                 }
             }
