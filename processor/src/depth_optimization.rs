@@ -783,10 +783,16 @@ impl OptimizedDepth {
         // Where each row of the current output row's window starts in the rings.
         let mut offsets_a = [0usize; MAX_KERNEL_SIZE];
         let mut offsets_b = [0usize; MAX_KERNEL_SIZE];
+        // Ring row j's slot in the rings (j mod size) and in the masks (j mod (size + 1)),
+        // kept by counting rather than dividing.
+        let (mut ring_slot, mut mask_slot) = (0, 0);
+        let next = |slot: usize, n: usize| if slot + 1 == n { 0 } else { slot + 1 };
         // One step more than ring rows: the last one only runs the last row pass.
         for j in 0..=tmp_rows {
             // Ring row j is image row roi.v0 + j - r; rows outside the box are background.
-            let (slot_a, slot_b) = ((j % size) * pw + ring_a, (j % size) * pw + ring_b);
+            let (slot, masks_of_j) = (ring_slot, mask_slot);
+            (ring_slot, mask_slot) = (next(ring_slot, size), next(mask_slot, size + 1));
+            let (slot_a, slot_b) = (slot * pw + ring_a, slot * pw + ring_b);
             if j >= r && j < r + roi.height {
                 // The columns the output rows within r of this row read from it.
                 let rows = &extents[(j - r).saturating_sub(r)..(j + 1).min(roi.height)];
@@ -800,7 +806,7 @@ impl OptimizedDepth {
                     let start = (roi.v0 + j - r) * iw + roi.u0;
                     let labels = &input.labels[start + c0..start + c1];
                     let depth = &input.depth[start + c0..start + c1];
-                    let masks = &mut self.masks[(j % (size + 1)) * mask_stride..][..mask_stride]
+                    let masks = &mut self.masks[masks_of_j * mask_stride..][..mask_stride]
                         [2 * (c0 / LANES)..];
                     let a = &mut self.tmp_a[slot_a + c0..slot_a + c1];
                     if normalized {
@@ -823,14 +829,15 @@ impl OptimizedDepth {
             };
             if let Some((f, l)) = (i < roi.height).then(|| local(i)).flatten() {
                 let (c0, c1) = block_span(f.saturating_sub(r), (l + r).min(w - 1), w);
-                // Ring slot of window row t: (i + t) mod size, from i mod size on.
-                let mut slot = i % size;
+                // Ring slot of window row t: (i + t) mod size, from i mod size (that of
+                // ring row j + 1, the slot after j's) on.
+                let mut slot = ring_slot;
                 for (a, b) in offsets_a[..size].iter_mut().zip(&mut offsets_b[..size]) {
                     *a = slot * pw + ring_a + c0;
                     *b = slot * pw + ring_b + c0;
-                    slot = if slot + 1 == size { 0 } else { slot + 1 };
+                    slot = next(slot, size);
                 }
-                let (dst_a, dst_b) = (col_a + (i % 2) * pw, col_b + (i % 2) * pw);
+                let (dst_a, dst_b) = (col_a + (i & 1) * pw, col_b + (i & 1) * pw);
                 R::column_pass::<K>(
                     &self.tmp_a,
                     &offsets_a[..size],
@@ -849,6 +856,12 @@ impl OptimizedDepth {
             let Some(i) = i.checked_sub(1) else {
                 continue;
             };
+            // Output row i's selection masks: those of ring row i + r = j − r − 1, whose
+            // slot is r + 1 before j's (mod size + 1).
+            let row_masks = match masks_of_j + size - r {
+                t if t > size => t - (size + 1),
+                t => t,
+            };
             let out = &mut self.depth_mm[i * w..(i + 1) * w];
             let Some((f, l)) = local(i) else {
                 out.fill(0.0);
@@ -865,8 +878,7 @@ impl OptimizedDepth {
             }
             let start = (roi.v0 + i) * iw + roi.u0;
             let px = RowPixels {
-                masks: &self.masks[((i + r) % (size + 1)) * mask_stride..][..mask_stride]
-                    [2 * (b0 / LANES)..],
+                masks: &self.masks[row_masks * mask_stride..][..mask_stride][2 * (b0 / LANES)..],
                 labels: &input.labels[start + b0..start + b1],
                 depth: &input.depth[start + b0..start + b1],
                 subject: s,
@@ -874,7 +886,7 @@ impl OptimizedDepth {
                 min_weight: ctx.settings.hole_min_weight,
             };
             let out = &mut out[b0..b1];
-            let (src_a, src_b) = (col_a + (i % 2) * pw, col_b + (i % 2) * pw);
+            let (src_a, src_b) = (col_a + (i & 1) * pw, col_b + (i & 1) * pw);
             let padded_a = &self.row_a[src_a - r + b0..];
             let row = if normalized {
                 let padded_b = &self.row_b[src_b - r + b0..];
