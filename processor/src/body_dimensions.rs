@@ -985,10 +985,14 @@ fn deltoid_centre_robust(
     let mut fits = [[0.0f32; 3]; DELTOID_SEEDS];
     let mut n = 0usize;
     let mut memo = ArcMemo::new();
+    // The fits' contour points, one buffer for all seeds (each round writes the points
+    // it reads).
+    let mut points = [(0.0f64, 0.0f64); MAX_CONTOUR_POINTS];
     for dx in steps {
         for dy in steps {
             let start = [seed[0] + dx, seed[1] + dy, seed[2]];
-            if let Some(c) = deltoid_centre_px(input, start, seed, z_mm, outward, &mut memo)
+            if let Some(c) =
+                deltoid_centre_px(input, start, seed, z_mm, outward, &mut memo, &mut points)
                 && let Some(slot) = fits.get_mut(n)
             {
                 *slot = c;
@@ -1094,6 +1098,7 @@ fn deltoid_centre_px(
     z_mm: f32,
     outward: f32,
     memo: &mut ArcMemo,
+    points: &mut [(f64, f64); MAX_CONTOUR_POINTS],
 ) -> Option<[f32; 3]> {
     let k = input.intrinsics;
     let px_per_mm = k.fx / z_mm;
@@ -1106,7 +1111,6 @@ fn deltoid_centre_px(
     let max_reach = (DELTOID_MAX_REACH_MM * px_per_mm).ceil() as isize;
     let step = if outward > 0.0 { 1isize } else { -1 };
     let (mut cu, mut cv, mut r) = (start_u, start_v, 60.0 * px_per_mm);
-    let mut points = [(0.0f64, 0.0f64); MAX_CONTOUR_POINTS];
     let mut fit = None;
     for _ in 0..DELTOID_FIT_ROUNDS {
         let mut n = 0usize;

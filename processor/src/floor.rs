@@ -625,8 +625,7 @@ mod tests {
             let mut expected = Sums::default();
             for point in &e.points {
                 if e.is_inlier(&plane, point) {
-                    let s = (plane.tolerance(point) - INLIER_FLOOR_MM) / 3.0 + 1.0;
-                    expected.add(point.p, 1.0 / (s * s));
+                    expected.add(point.p, point.sigma_mm);
                 }
             }
             assert!(
