@@ -2175,8 +2175,8 @@ mod avx2 {
         let ones = _mm256_set1_epi16(1);
         let (mut count, mut sum) = (zero, zero);
         let mut steps = 0u64;
-        let mut add = |l: __m256i, d0: __m256i, d1: __m256i| {
-            let label = _mm256_cmpeq_epi8(l, subject);
+        let mut add = |l: __m256i, d0: __m256i, d1: __m256i, keep: __m256i| {
+            let label = _mm256_and_si256(_mm256_cmpeq_epi8(l, subject), keep);
             let on = |label: __m128i, d: __m256i| {
                 _mm256_andnot_si256(_mm256_cmpeq_epi16(d, zero), _mm256_cvtepi8_epi16(label))
             };
@@ -2190,20 +2190,39 @@ mod avx2 {
             sum = _mm256_add_epi32(sum, _mm256_add_epi32(shifted(d0, on0), shifted(d1, on1)));
             steps += 1;
         };
-        let mut x = 0;
-        while x + STEP <= n {
-            // SAFETY: pixels x..x + 32 lie inside both slices.
+        let all = _mm256_set1_epi8(-1);
+        let block = |x: usize| {
+            // SAFETY: the callers pass x + 32 ≤ n: pixels x..x + 32 lie inside both slices.
             unsafe {
                 let (lp, dp) = (labels.as_ptr().add(x), depth.as_ptr().add(x));
-                add(
+                (
                     _mm256_loadu_si256(lp.cast()),
                     _mm256_loadu_si256(dp.cast()),
                     _mm256_loadu_si256(dp.add(L).cast()),
-                );
+                )
             }
+        };
+        let mut x = 0;
+        while x + STEP <= n {
+            let (l, d0, d1) = block(x);
+            add(l, d0, d1, all);
             x += STEP;
         }
-        if x < n {
+        if x < n && n >= STEP {
+            // The end: the last 32 pixels, those before x (counted already) masked off.
+            let (l, d0, d1) = block(n - STEP);
+            let seen = (x + STEP - n) as i8;
+            let lane = _mm256_setr_epi8(
+                0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22,
+                23, 24, 25, 26, 27, 28, 29, 30, 31,
+            );
+            add(
+                l,
+                d0,
+                d1,
+                _mm256_cmpgt_epi8(lane, _mm256_set1_epi8(seen - 1)),
+            );
+        } else if x < n {
             let (mut l, mut d) = ([not_subject(s); STEP], [0u16; STEP]);
             l[..n - x].copy_from_slice(&labels[x..n]);
             d[..n - x].copy_from_slice(&depth[x..n]);
@@ -2213,6 +2232,7 @@ mod avx2 {
                     _mm256_loadu_si256(l.as_ptr().cast()),
                     _mm256_loadu_si256(d.as_ptr().cast()),
                     _mm256_loadu_si256(d.as_ptr().add(L).cast()),
+                    all,
                 );
             }
         }
