@@ -455,7 +455,7 @@ impl OptimizedDepth {
         }
         self.depth_mm.reserve(pixels);
         for buf in [&mut self.row_a, &mut self.row_b] {
-            buf.reserve(column_rows_len(max_width, kernel_size / 2));
+            buf.reserve(column_row_len(max_width, kernel_size / 2));
         }
         let h = pixels / max_width.max(1);
         self.row_first_u.reserve(h);
@@ -740,36 +740,28 @@ impl OptimizedDepth {
         // and stores never split across two cache lines.
         let pw = (w + 2 * r).next_multiple_of(LINE_F32);
         let ring_len = size * pw + r + LINE_F32;
-        // Two column-pass rows (the same layout): the row pass of output row i − 1 runs
-        // after the column pass of row i, so it does not read values still on their way
-        // from the store buffer.
-        let col_len = column_rows_len(w, r);
+        let col_len = column_row_len(w, r);
         let normalized = ctx.normalized;
         let taps = ctx.kernel.taps();
         resize(&mut self.tmp_a, ring_len);
         resize(&mut self.tmp_b, if normalized { ring_len } else { 0 });
         resize(&mut self.row_a, col_len);
         resize(&mut self.row_b, if normalized { col_len } else { 0 });
-        // The selection's masks of size + 1 ring rows: an output row's stay until its
-        // row pass, one ring row later.
+        // The selection's masks, one row of them per ring row.
         let mask_stride = 2 * w.div_ceil(LANES);
-        resize(&mut self.masks, (size + 1) * mask_stride);
+        resize(&mut self.masks, size * mask_stride);
         let (ring_a, ring_b) = (aligned_start(&self.tmp_a, r), aligned_start(&self.tmp_b, r));
         let (col_a, col_b) = (aligned_start(&self.row_a, r), aligned_start(&self.row_b, r));
         // The padding columns of every ring row and of the column-pass rows: background.
         for k in 0..size {
             pad(&mut self.tmp_a, ring_a + k * pw, w, r, background_a);
         }
-        for k in 0..2 {
-            pad(&mut self.row_a, col_a + k * pw, w, r, background_a);
-        }
+        pad(&mut self.row_a, col_a, w, r, background_a);
         if normalized {
             for k in 0..size {
                 pad(&mut self.tmp_b, ring_b + k * pw, w, r, 0.0);
             }
-            for k in 0..2 {
-                pad(&mut self.row_b, col_b + k * pw, w, r, 0.0);
-            }
+            pad(&mut self.row_b, col_b, w, r, 0.0);
         }
         let input = ctx.input;
         let (iw, s, unit) = (input.width, input.subject, input.depth_unit_mm);
@@ -783,15 +775,13 @@ impl OptimizedDepth {
         // Where each row of the current output row's window starts in the rings.
         let mut offsets_a = [0usize; MAX_KERNEL_SIZE];
         let mut offsets_b = [0usize; MAX_KERNEL_SIZE];
-        // Ring row j's slot in the rings (j mod size) and in the masks (j mod (size + 1)),
-        // kept by counting rather than dividing.
-        let (mut ring_slot, mut mask_slot) = (0, 0);
-        let next = |slot: usize, n: usize| if slot + 1 == n { 0 } else { slot + 1 };
-        // One step more than ring rows: the last one only runs the last row pass.
-        for j in 0..=tmp_rows {
+        // Ring row j's slot (j mod size), kept by counting rather than dividing.
+        let mut ring_slot = 0;
+        let next = |slot: usize| if slot + 1 == size { 0 } else { slot + 1 };
+        for j in 0..tmp_rows {
             // Ring row j is image row roi.v0 + j - r; rows outside the box are background.
-            let (slot, masks_of_j) = (ring_slot, mask_slot);
-            (ring_slot, mask_slot) = (next(ring_slot, size), next(mask_slot, size + 1));
+            let slot = ring_slot;
+            ring_slot = next(ring_slot);
             let (slot_a, slot_b) = (slot * pw + ring_a, slot * pw + ring_b);
             if j >= r && j < r + roi.height {
                 // The columns the output rows within r of this row read from it.
@@ -806,8 +796,8 @@ impl OptimizedDepth {
                     let start = (roi.v0 + j - r) * iw + roi.u0;
                     let labels = &input.labels[start + c0..start + c1];
                     let depth = &input.depth[start + c0..start + c1];
-                    let masks = &mut self.masks[masks_of_j * mask_stride..][..mask_stride]
-                        [2 * (c0 / LANES)..];
+                    let masks =
+                        &mut self.masks[slot * mask_stride..][..mask_stride][2 * (c0 / LANES)..];
                     let a = &mut self.tmp_a[slot_a + c0..slot_a + c1];
                     if normalized {
                         let b = &mut self.tmp_b[slot_b + c0..slot_b + c1];
@@ -816,51 +806,16 @@ impl OptimizedDepth {
                         R::select_paper(labels, depth, s, unit, background_a, a, masks);
                     }
                 }
-            } else if j < tmp_rows {
+            } else {
                 self.tmp_a[slot_a..slot_a + w].fill(background_a);
                 if normalized {
                     self.tmp_b[slot_b..slot_b + w].fill(0.0);
                 }
             }
-            // The column pass of output row i (window: ring rows i..=i + 2r), then the row
-            // pass of row i − 1.
+            // Output row i's window is ring rows i..=i + 2r: ring slots from i mod size,
+            // that of ring row j + 1 (the slot after j's).
             let Some(i) = (j + 1).checked_sub(size) else {
                 continue;
-            };
-            if let Some((f, l)) = (i < roi.height).then(|| local(i)).flatten() {
-                let (c0, c1) = block_span(f.saturating_sub(r), (l + r).min(w - 1), w);
-                // Ring slot of window row t: (i + t) mod size, from i mod size (that of
-                // ring row j + 1, the slot after j's) on.
-                let mut slot = ring_slot;
-                for (a, b) in offsets_a[..size].iter_mut().zip(&mut offsets_b[..size]) {
-                    *a = slot * pw + ring_a + c0;
-                    *b = slot * pw + ring_b + c0;
-                    slot = next(slot, size);
-                }
-                let (dst_a, dst_b) = (col_a + (i & 1) * pw, col_b + (i & 1) * pw);
-                R::column_pass::<K>(
-                    &self.tmp_a,
-                    &offsets_a[..size],
-                    taps,
-                    &mut self.row_a[dst_a + c0..dst_a + c1],
-                );
-                if normalized {
-                    R::column_pass::<K>(
-                        &self.tmp_b,
-                        &offsets_b[..size],
-                        taps,
-                        &mut self.row_b[dst_b + c0..dst_b + c1],
-                    );
-                }
-            }
-            let Some(i) = i.checked_sub(1) else {
-                continue;
-            };
-            // Output row i's selection masks: those of ring row i + r = j − r − 1, whose
-            // slot is r + 1 before j's (mod size + 1).
-            let row_masks = match masks_of_j + size - r {
-                t if t > size => t - (size + 1),
-                t => t,
             };
             let out = &mut self.depth_mm[i * w..(i + 1) * w];
             let Some((f, l)) = local(i) else {
@@ -868,6 +823,32 @@ impl OptimizedDepth {
                 self.row_first_u[i] = 1;
                 self.row_last_u[i] = 0;
                 continue;
+            };
+            let (c0, c1) = block_span(f.saturating_sub(r), (l + r).min(w - 1), w);
+            let mut window = ring_slot;
+            for (a, b) in offsets_a[..size].iter_mut().zip(&mut offsets_b[..size]) {
+                *a = window * pw + ring_a + c0;
+                *b = window * pw + ring_b + c0;
+                window = next(window);
+            }
+            R::column_pass::<K>(
+                &self.tmp_a,
+                &offsets_a[..size],
+                taps,
+                &mut self.row_a[col_a + c0..col_a + c1],
+            );
+            if normalized {
+                R::column_pass::<K>(
+                    &self.tmp_b,
+                    &offsets_b[..size],
+                    taps,
+                    &mut self.row_b[col_b + c0..col_b + c1],
+                );
+            }
+            // Output row i's selection masks: those of ring row i + r, r slots on.
+            let row_masks = match ring_slot + r {
+                t if t >= size => t - size,
+                t => t,
             };
             let (b0, b1) = block_span(f, l, w);
             if b0 > 0 {
@@ -886,10 +867,9 @@ impl OptimizedDepth {
                 min_weight: ctx.settings.hole_min_weight,
             };
             let out = &mut out[b0..b1];
-            let (src_a, src_b) = (col_a + (i & 1) * pw, col_b + (i & 1) * pw);
-            let padded_a = &self.row_a[src_a - r + b0..];
+            let padded_a = &self.row_a[col_a - r + b0..];
             let row = if normalized {
-                let padded_b = &self.row_b[src_b - r + b0..];
+                let padded_b = &self.row_b[col_b - r + b0..];
                 R::row_pass_normalized::<K>(padded_a, padded_b, taps, &px, out)
             } else {
                 R::row_pass_paper::<K>(padded_a, taps, &px, out)
@@ -1002,10 +982,10 @@ enum Passes {
 /// f32 values in one 64-byte cache line.
 const LINE_F32: usize = 16;
 
-/// Length of the buffer of the streaming filter's two column-pass rows of `w` values,
-/// padded by `r` and each starting on a cache line.
-fn column_rows_len(w: usize, r: usize) -> usize {
-    2 * (w + 2 * r).next_multiple_of(LINE_F32) + r + LINE_F32
+/// Length of the buffer of the streaming filter's column-pass row of `w` values, padded
+/// by `r` and starting on a cache line.
+fn column_row_len(w: usize, r: usize) -> usize {
+    (w + 2 * r).next_multiple_of(LINE_F32) + r + LINE_F32
 }
 
 /// The first index `≥ r` of `buf` whose address is on a 64-byte line (or `r` when `buf`
