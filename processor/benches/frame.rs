@@ -222,6 +222,30 @@ fn stages(c: &mut Criterion) {
             });
             assert_eq!(out.status(), Ok(()));
         }
+        // The same frame as a pipeline sees it: each call reads a copy no earlier call
+        // touched since, one of enough copies to overflow the last-level cache (64 MiB),
+        // as a new frame in shared memory is. `frame` re-reads one frame from a warm
+        // cache; the difference is what the cold read costs.
+        let frame_bytes = view.depth.len() * 2 + view.labels.len();
+        let copies: Vec<(Vec<u16>, Vec<u8>)> = (0..(64 << 20) / frame_bytes.max(1) + 1)
+            .map(|_| (view.depth.to_vec(), view.labels.to_vec()))
+            .collect();
+        let mut processor = FrameProcessor::new(ProcessorConfig::default()).unwrap();
+        let mut out = FrameMeasurement::empty(0, 0, 0);
+        let mut next = 0usize;
+        group.bench_function(format!("frame-cold/{preset}"), |b| {
+            b.iter(|| {
+                let (depth, labels) = &copies[next];
+                next = (next + 1) % copies.len();
+                let cold = fitroom_shared_types::FrameView {
+                    header: view.header,
+                    depth,
+                    labels,
+                };
+                processor.process(black_box(cold), &mut out)
+            })
+        });
+        assert_eq!(out.status(), Ok(()));
     }
     group.finish();
 }
