@@ -317,6 +317,9 @@ pub fn run_subject(
             }
         }
 
+        // Conditions that differ only in the estimator often publish the same spheres in
+        // the same frames: their clearances are computed once.
+        let mut clearances = ClearanceCache::default();
         for g in &groups {
             for lane in &g.lanes {
                 let table = &g.tables[lane.processor];
@@ -328,7 +331,7 @@ pub fn run_subject(
                 let clearances = lane
                     .window
                     .as_ref()
-                    .map(|w| sphere_clearances_mm(&sensor, w, lane.window_frame));
+                    .map(|w| clearances.get(&sensor, w, lane.window_frame));
                 records[lane.condition] = Some(
                     quantities
                         .iter()
@@ -361,22 +364,48 @@ pub fn run_subject(
 
 /// The clearance (signed distance to the true bare body's surface, mm; negative outside)
 /// of each sphere's published centre, in the body as it stood in the window's middle
-/// frame (`last_frame` completed the window); `None` for a joint without a sphere.
-fn sphere_clearances_mm(
-    sensor: &SyntheticSensor,
-    window: &SimulationParameters,
-    last_frame: u64,
-) -> [Option<f64>; JOINT_COUNT] {
-    let span = u64::from(window.frames_used + window.frames_rejected);
-    let middle = last_frame.saturating_sub(span / 2);
-    let Some(body) = sensor.body_in_camera(0, middle) else {
-        return [None; JOINT_COUNT];
-    };
-    window.spheres.map(|sphere| {
-        let [x, y, z] = sphere.center_mm;
-        (sphere.radius_mm.is_finite() && x.is_finite() && y.is_finite() && z.is_finite())
-            .then(|| f64::from(body.clearance_mm(&Vec3::new(x, y, z))))
-    })
+/// frame; `None` for a joint without a sphere. Remembers what it computed for one
+/// sensor: windows with the same middle frame and the same spheres' centres get the
+/// same clearances.
+#[derive(Default)]
+struct ClearanceCache {
+    seen: Vec<(ClearanceKey, [Option<f64>; JOINT_COUNT])>,
+}
+
+/// The window's middle frame and, per joint, its sphere's centre (bits) when it has one.
+type ClearanceKey = (u64, [Option<[u32; 3]>; JOINT_COUNT]);
+
+impl ClearanceCache {
+    /// The clearances of `window`'s spheres; `last_frame` completed the window.
+    fn get(
+        &mut self,
+        sensor: &SyntheticSensor,
+        window: &SimulationParameters,
+        last_frame: u64,
+    ) -> [Option<f64>; JOINT_COUNT] {
+        let span = u64::from(window.frames_used + window.frames_rejected);
+        let middle = last_frame.saturating_sub(span / 2);
+        let centres = window.spheres.map(|sphere| {
+            let c = sphere.center_mm;
+            (sphere.radius_mm.is_finite() && c.iter().all(|v| v.is_finite()))
+                .then(|| c.map(f32::to_bits))
+        });
+        let key = (middle, centres);
+        if let Some((_, known)) = self.seen.iter().find(|(k, _)| *k == key) {
+            return *known;
+        }
+        let clearances = match sensor.body_in_camera(0, middle) {
+            Some(body) => centres.map(|centre| {
+                centre.map(|[x, y, z]| {
+                    let point = Vec3::new(f32::from_bits(x), f32::from_bits(y), f32::from_bits(z));
+                    f64::from(body.clearance_mm(&point))
+                })
+            }),
+            None => [None; JOINT_COUNT],
+        };
+        self.seen.push((key, clearances));
+        clearances
+    }
 }
 
 #[cfg(test)]
