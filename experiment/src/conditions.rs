@@ -316,13 +316,17 @@ pub fn baseline() -> Condition {
 #[must_use]
 pub fn all_conditions() -> Vec<Condition> {
     let base = baseline();
-    let with_sensor = |name, factor, level, f: &dyn Fn(&mut SensorSetting)| {
+    // The baseline with one factor changed by `f`, named.
+    let variant = |name, factor, level, f: &dyn Fn(&mut Condition)| {
         let mut c = base.clone();
         c.name = name;
         c.factor = factor;
         c.level = level;
-        f(&mut c.sensor);
+        f(&mut c);
         c
+    };
+    let with_sensor = |name, factor, level, f: &dyn Fn(&mut SensorSetting)| {
+        variant(name, factor, level, &|c| f(&mut c.sensor))
     };
     let mut out = vec![
         base.clone(),
@@ -491,27 +495,29 @@ pub fn all_conditions() -> Vec<Condition> {
         level.processor.method = Method::LevelFloor;
         out.push(level);
     }
-    let mut installed = base.clone();
-    installed.name = "camera-1.9m-installed";
-    installed.factor = "floor";
     // An installer's tape and inclinometer: 10 mm and 0.2° off, in the directions that
     // add at the shopper (10 mm too high a camera puts the floor 10 mm low; 0.2° too
     // little tilt puts it 3000 mm · tan 0.2° = 10.5 mm lower still, 3 m ahead).
-    installed.level = "1.9 m up, level, no floor in view: the floor placed from the \
-                       installation's measured camera height and tilt, 10 mm and 0.2° off \
-                       (errors that add: +20 mm at 3 m)";
-    installed.sensor.camera_height_mm = 1900;
-    installed.processor.method = Method::InstalledCamera {
-        height_mm: 1910,
-        tilt_centideg: -20,
-    };
-    out.push(installed);
-    let mut table = base.clone();
-    table.name = "table-weights";
-    table.factor = "combination";
-    table.level = "issue 6's eq. 7 weights: the table's population residuals";
-    table.processor.method = Method::TableWeights;
-    out.push(table);
+    out.push(variant(
+        "camera-1.9m-installed",
+        "floor",
+        "1.9 m up, level, no floor in view: the floor placed from the installation's \
+         measured camera height and tilt, 10 mm and 0.2° off (errors that add: +20 mm at \
+         3 m)",
+        &|c| {
+            c.sensor.camera_height_mm = 1900;
+            c.processor.method = Method::InstalledCamera {
+                height_mm: 1910,
+                tilt_centideg: -20,
+            };
+        },
+    ));
+    out.push(variant(
+        "table-weights",
+        "combination",
+        "issue 6's eq. 7 weights: the table's population residuals",
+        &|c| c.processor.method = Method::TableWeights,
+    ));
     for (name, level, method) in [
         (
             "term-head-joint",
@@ -526,19 +532,16 @@ pub fn all_conditions() -> Vec<Condition> {
             Method::ShouldersTerm,
         ),
     ] {
-        let mut c = base.clone();
-        c.name = name;
-        c.factor = "combination";
-        c.level = level;
-        c.processor.method = method;
-        out.push(c);
+        out.push(variant(name, "combination", level, &|c| {
+            c.processor.method = method;
+        }));
     }
-    let mut canon = base.clone();
-    canon.name = "paper-canon";
-    canon.factor = "proportions";
-    canon.level = "the paper's 7-head canon";
-    canon.processor.proportions = Proportions::PaperCanon;
-    out.push(canon);
+    out.push(variant(
+        "paper-canon",
+        "proportions",
+        "the paper's 7-head canon",
+        &|c| c.processor.proportions = Proportions::PaperCanon,
+    ));
     for (name, level, averaging) in [
         (
             "mean",
@@ -547,23 +550,17 @@ pub fn all_conditions() -> Vec<Condition> {
         ),
         ("median", "median", AveragingSetting::Median),
     ] {
-        let mut c = base.clone();
-        c.name = name;
-        c.factor = "averaging";
-        c.level = level;
-        c.consumer.averaging = averaging;
-        out.push(c);
+        out.push(variant(name, "averaging", level, &|c| {
+            c.consumer.averaging = averaging;
+        }));
     }
     for (name, level, frames) in [
         ("frames-1", "1 frame per window", 1),
         ("frames-10", "10 frames per window", 10),
     ] {
-        let mut c = base.clone();
-        c.name = name;
-        c.factor = "frames per window";
-        c.level = level;
-        c.consumer.frames = frames;
-        out.push(c);
+        out.push(variant(name, "frames per window", level, &|c| {
+            c.consumer.frames = frames;
+        }));
     }
     let mut paper = base;
     paper.name = "paper-as-written";
