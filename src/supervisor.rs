@@ -175,17 +175,20 @@ impl Supervisor {
         supervisor.cleanup_dead_nodes();
         // A start interrupted by a power cut or an early SIGTERM can leave a service
         // half-created; every later start would fail on it.
-        match fitroom_transport::remove_broken_services(&supervisor.ipc) {
-            Ok(removed) if !removed.is_empty() => {
-                tracing::warn!(
-                    ?removed,
-                    "removed half-created services of an interrupted start"
-                );
-            }
-            Ok(_) => {}
-            Err(e) => return Err(anyhow!(e).context("cannot clear the pipeline's broken services")),
-        }
+        supervisor
+            .remove_broken_services("an interrupted start")
+            .map_err(|e| anyhow!(e).context("cannot clear the pipeline's broken services"))?;
         Ok(supervisor)
+    }
+
+    /// Removes the pipeline's half-created services
+    /// ([`fitroom_transport::remove_broken_services`]), saying which and after what.
+    fn remove_broken_services(&self, after: &str) -> Result<(), fitroom_transport::TransportError> {
+        let removed = fitroom_transport::remove_broken_services(&self.ipc)?;
+        if !removed.is_empty() {
+            tracing::warn!(?removed, "removed half-created services of {after}");
+        }
+        Ok(())
     }
 
     /// Removes the iceoryx2 resources of every dead fitroom node (iceoryx2's dead-node
@@ -404,6 +407,12 @@ impl Supervisor {
         // segment that a live child is creating right now is open in that child, and
         // stays.
         self.cleanup_dead_nodes();
+        // A child killed while it created a service only it uses (an OOM kill during its
+        // start-up) left it half-created: its successor could not open it (its status
+        // service: `fitroom status` would not see it) until the launcher's next start.
+        if let Err(e) = self.remove_broken_services("a child killed during its start-up") {
+            tracing::error!("cannot clear the pipeline's broken services: {e}");
+        }
         for i in due {
             let spec = self.slots[i].spec.clone();
             match self.start(&spec) {

@@ -9,7 +9,9 @@ use std::path::Path;
 use std::process::Stdio;
 use std::time::Duration;
 
-use fitroom_transport::{FRAMES, Ipc, ReaderRole, SIMULATION_PARAMETERS, Transport};
+use fitroom_transport::{
+    FRAMES, Ipc, ReaderRole, SIMULATION_PARAMETERS, STATUS_PROCESSOR, Transport,
+};
 
 mod support;
 
@@ -422,4 +424,84 @@ fn sigterm_early_in_the_start_never_bricks_the_next_start() {
         Duration::from_secs(60),
         || !read_lines(&output).is_empty(),
     );
+}
+
+/// A child killed while it re-created, on a restart, a service only it uses (an OOM kill
+/// during its start-up) leaves that service half-created: iceoryx2 reports it as hanging
+/// in creation to every later open, so the restarted child failed at each restart, and
+/// the kiosk made no parameters until the launcher itself was restarted.
+///
+/// The state is made by the launcher's own steps, stopped in between: with the launcher
+/// stopped (SIGSTOP), the processor is killed; iceoryx2's dead-node cleanup removes the
+/// services only it used; those are put back as a kill right after their static config
+/// was written leaves them (that config at its initial permissions, 0600, and nothing
+/// else); then the launcher continues and restarts the processor.
+#[test]
+fn a_service_left_half_created_by_a_killed_restart_is_removed_at_the_next_restart() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let _slot = PipelineSlot::take();
+    let tmp = tempfile::tempdir().unwrap();
+    let isolation = Isolation::new("halfrestart");
+    let config = kiosk_config(tmp.path(), &isolation);
+    let output = tmp.path().join("parameters.jsonl");
+    let log = tmp.path().join("launcher.log");
+    let _show = ShowOnFailure(log.clone());
+    let launcher =
+        Launcher::start_with_stderr(&scheduled_run_args(&config, &output), Stdio::null(), &log);
+    eventually("parameters flowing", Duration::from_secs(40), || {
+        !read_lines(&output).is_empty()
+    });
+    let static_configs = || {
+        let mut files = Vec::new();
+        collect_files(
+            Path::new("/tmp/iceoryx2/services"),
+            &isolation.prefix,
+            &mut files,
+        );
+        files.retain(|f| f.extension().is_some_and(|e| e == "service"));
+        files
+    };
+    let saved: Vec<(std::path::PathBuf, Vec<u8>)> = static_configs()
+        .into_iter()
+        .map(|f| {
+            let bytes = std::fs::read(&f).unwrap();
+            (f, bytes)
+        })
+        .collect();
+    let processor = isolation.pids("processor");
+    assert_eq!(processor.len(), 1, "{processor:?}");
+    signal(launcher.pid(), libc::SIGSTOP);
+    signal(processor[0], libc::SIGKILL);
+    let _ = fitroom_transport::remove_dead_nodes(&isolation.ipc(), "fitroom");
+    let left = static_configs();
+    let mut half_created = Vec::new();
+    for (file, bytes) in &saved {
+        if !left.contains(file) {
+            std::fs::write(file, bytes).unwrap();
+            std::fs::set_permissions(file, std::fs::Permissions::from_mode(0o600)).unwrap();
+            half_created.push(file.clone());
+        }
+    }
+    signal(launcher.pid(), libc::SIGCONT);
+    assert!(
+        !half_created.is_empty(),
+        "no service was the processor's alone: {saved:?}"
+    );
+    let lines_before = read_lines(&output).len();
+    eventually(
+        "parameters after the processor's restart",
+        Duration::from_secs(40),
+        || read_lines(&output).len() > lines_before + 1,
+    );
+    // The restarted processor publishes its status again (`fitroom status` sees it):
+    // before, it went on without its status service, `HangsInCreation`.
+    let transport = Transport::<Ipc>::open(&isolation.ipc(), "fitroom-test-probe").unwrap();
+    let status = transport.ports_of(STATUS_PROCESSOR);
+    assert!(
+        matches!(&status, Ok(Some(p)) if p.writers == 1),
+        "the processor's status service: {status:?}"
+    );
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(text.contains("half-created"), "{text}");
+    assert!(!text.contains("no status service"), "{text}");
 }

@@ -165,8 +165,12 @@ pub unsafe fn remove_prefix_management_file(ipc: &IpcConfig) -> Result<(), Trans
 /// of the pipeline's services is probed with iceoryx2's own open; a broken one is removed
 /// with iceoryx2's forced service removal. Returns the names removed.
 ///
-/// Only the launcher calls this, while it holds the pipeline's single-instance lock and
-/// before it starts its processes, so no fitroom process is creating these services.
+/// Only the launcher calls this, while it holds the pipeline's single-instance lock:
+/// before it starts its processes, and before it restarts one while the others run. A
+/// service that a live process is creating right now is not taken for a broken one:
+/// iceoryx2 reports `HangsInCreation` only after waiting its creation timeout (1 s by
+/// default) for the creator to finish, so a probe of it waits at most that long; and
+/// a service that never finished its creation has no port any process could be using.
 pub fn remove_broken_services(ipc: &IpcConfig) -> Result<Vec<String>, TransportError> {
     use iceoryx2::service::builder::event::EventOpenError;
     use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
