@@ -9,6 +9,10 @@
 //! python3 processor/benches/opencv_gaussian.py --runs 2000 \
 //!   && cargo run --release -p fitroom-processor --example alg1_speed -- 2000
 //! ```
+//!
+//! `alg1_speed -- ROUNDS paper` (or `normalized`) times that mode alone, on the widest
+//! instruction set, at 640×480: the loop to profile
+//! (`perf record -e cpu-clock -F 10000 -g target/release/examples/alg1_speed 20000 paper`).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -30,11 +34,28 @@ fn main() -> anyhow::Result<()> {
         Some(n) => n.parse()?,
         None => 2000,
     };
-    let sets = InstructionSet::available();
+    // An optional second argument keeps one mode and the widest instruction set, at
+    // 640×480 only: what a profiler should see (`perf record ... -- 20000 paper`).
+    let only: Option<FilterMode> = match std::env::args().nth(2).as_deref() {
+        None => None,
+        Some("paper") => Some(FilterMode::Paper),
+        Some("normalized") => Some(FilterMode::Normalized),
+        Some(other) => anyhow::bail!("mode `{other}`: `paper` or `normalized`"),
+    };
+    let mut sets = InstructionSet::available();
+    if only.is_some() {
+        // Baseline first: the last is the widest.
+        sets.drain(..sets.len() - 1);
+    }
+    let sizes = if only.is_some() {
+        &SIZES[..1]
+    } else {
+        &SIZES[..]
+    };
     println!("Alg. 1 full frame, 5x5, sigma 1.1 px, {rounds} interleaved rounds, sets {sets:?}");
     println!("| frame | variant | median | p10 | min |");
     println!("|---|---|---|---|---|");
-    for (name, w, h) in SIZES {
+    for &(name, w, h) in sizes {
         let depth: Vec<u16> = (0..w * h)
             .map(|i| 1000 + (i * 7919 % 3000) as u16)
             .collect();
@@ -49,6 +70,9 @@ fn main() -> anyhow::Result<()> {
         };
         let mut variants = Vec::new();
         for mode in [FilterMode::Paper, FilterMode::Normalized] {
+            if only.is_some_and(|m| m != mode) {
+                continue;
+            }
             for &set in &sets {
                 let kernel = GaussianKernel::new(5, 1.1)?
                     .with_instruction_set(set)
