@@ -250,37 +250,18 @@ fn stages(c: &mut Criterion) {
     group.finish();
 }
 
-/// The frames `fitroom loadtest` sends, measured as the processor's hop inside the
-/// pipeline measures them: the synthetic sensor in its `cycle` mode with its defaults
-/// (Kinect v1 640×480, a man 3 m away, Kinect-class noise, quantisation, edge faults and
-/// joint errors; seed 1; 90 frames), so the hop can be compared with its benchmark for
-/// the same frames. `frame-sensor` processes the 90 frames in turn, each call a frame no
-/// call touched for 89 calls (83 MB apart: read from memory, as a new frame in shared
-/// memory is at best from the last-level cache); `frame-sensor-warm` times only a second
-/// call on the same frame, everything in cache.
+/// The frames `fitroom loadtest` sends ([`support::sensor_cycle`]), measured as the
+/// processor's hop inside the pipeline measures them, so the hop can be compared with its
+/// benchmark for the same frames. `frame-sensor` processes the 90 frames in turn, each
+/// call a frame no call touched for 89 calls (83 MB apart: read from memory, as a new
+/// frame in shared memory is at best from the last-level cache); `frame-sensor-warm`
+/// times only a second call on the same frame, everything in cache.
 fn sensor_frames(c: &mut Criterion) {
-    use bytemuck::Zeroable;
-    use fitroom_shared_types::{FrameHeader, frame_payload_len, split_frame_mut};
-    use fitroom_world::synthetic::{RenderMode, SyntheticConfig, SyntheticSensor};
-    let config = SyntheticConfig {
-        mode: RenderMode::Cycle,
-        ..SyntheticConfig::default()
-    };
-    let k = config.preset.intrinsics();
-    let mut sensor = SyntheticSensor::new(config.clone()).unwrap();
-    let frames: Vec<(FrameHeader, Vec<u16>)> = (0..u64::from(config.cycle_frames))
-        .map(|f| {
-            let mut header = FrameHeader::zeroed();
-            let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
-            let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
-            assert!(sensor.render_frame(f, &mut header, depth, labels).unwrap());
-            (header, payload)
-        })
-        .collect();
+    let frames = support::sensor_cycle();
     let mut group = c.benchmark_group("stages");
-    let preset = config.preset;
+    let preset = fitroom_world::synthetic::SyntheticConfig::default().preset;
     let mut processor = FrameProcessor::new(ProcessorConfig::default()).unwrap();
-    let mut out = FrameMeasurement::zeroed();
+    let mut out = FrameMeasurement::empty(0, 0, 0);
     let mut next = 0usize;
     group.bench_function(format!("frame-sensor/{preset}"), |b| {
         b.iter(|| {

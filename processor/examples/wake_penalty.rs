@@ -1,13 +1,14 @@
 //! What a processor that sleeps between frames pays on waking, with no IPC at all: the
 //! frames `fitroom loadtest` sends (the synthetic sensor in `cycle` mode with its
 //! defaults, as `stages/frame-sensor` in the `frame` benchmark) processed one at a time,
-//! interleaved in one run:
+//! each case in turn, interleaved in one run:
 //!
 //! - `sleep`: after a 32 ms sleep, as the pipeline's processor does between frames at
 //!   30 fps (without its poll before the frame);
-//! - `sleep, spin S`: after the sleep, S µs of busy-waiting first (what
-//!   `spin-before-frame-us` does before a frame is due);
-//! - `sleep, busy B`: after the sleep, B ms of processing other frames first;
+//! - `sleep, then …`: after the sleep, first a busy wait (spinning, as
+//!   `spin-before-frame-us` does before a frame is due; `sched_yield`, as its poll does;
+//!   a chain of multiplies), the last frame processed again, or other frames processed
+//!   for a while;
 //! - `busy`: back to back, never sleeping (what the benchmark measures).
 //!
 //! Each case's frame is one no case touched for 89 calls (read from memory). Prints the
@@ -17,29 +18,40 @@
 //! cargo run --release -p fitroom-processor --example wake_penalty -- [rounds]
 //! ```
 
+#[path = "../tests/support/mod.rs"]
+mod support;
+
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use bytemuck::Zeroable;
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
-use fitroom_shared_types::{FrameHeader, FrameMeasurement, frame_payload_len, split_frame_mut};
-use fitroom_world::synthetic::{RenderMode, SyntheticConfig, SyntheticSensor};
+use fitroom_shared_types::FrameMeasurement;
 
 /// The frame period of a 30 fps sensor less the processing, slept between frames.
 const SLEEP: Duration = Duration::from_millis(32);
 
+/// What comes before the timed frame.
 enum Before {
-    Sleep {
-        spin: Duration,
-        busy: Duration,
-    },
-    /// After the sleep, this long in `sched_yield` (what the poll before a frame does).
-    Yield(Duration),
-    /// After the sleep, this long in a chain of integer multiplies.
-    Compute(Duration),
-    /// After the sleep, the last frame processed again (its result thrown away).
-    Rehearse,
+    /// A [`SLEEP`], then this.
+    Sleep(Then),
+    /// Ten other frames processed, no sleep.
     Busy,
+}
+
+/// What follows the sleep.
+enum Then {
+    Nothing,
+    /// This long in a spin loop.
+    Spin(Duration),
+    /// This long in `sched_yield` (what the poll before a frame does).
+    Yield(Duration),
+    /// This long in a chain of integer multiplies.
+    Multiply(Duration),
+    /// The last frame processed again (its result thrown away).
+    LastFrameAgain,
+    /// Other frames processed for this long.
+    Process(Duration),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -47,63 +59,26 @@ fn main() -> anyhow::Result<()> {
         Some(n) => n.parse().context("rounds: a whole number")?,
         None => 2,
     };
-    let config = SyntheticConfig {
-        mode: RenderMode::Cycle,
-        ..SyntheticConfig::default()
-    };
-    let k = config.preset.intrinsics();
-    let mut sensor = SyntheticSensor::new(config.clone())?;
-    let mut frames = Vec::new();
-    for f in 0..u64::from(config.cycle_frames) {
-        let mut header = FrameHeader::zeroed();
-        let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
-        let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height)?;
-        sensor.render_frame(f, &mut header, depth, labels)?;
-        frames.push((header, payload));
-    }
+    let frames = support::sensor_cycle();
     let ms = Duration::from_millis;
     let us = Duration::from_micros;
     let cases = [
+        ("sleep", Before::Sleep(Then::Nothing)),
+        ("sleep, spin 500 us", Before::Sleep(Then::Spin(us(500)))),
+        ("sleep, spin 2 ms", Before::Sleep(Then::Spin(ms(2)))),
+        ("sleep, yield 500 us", Before::Sleep(Then::Yield(us(500)))),
+        ("sleep, yield 2 ms", Before::Sleep(Then::Yield(ms(2)))),
         (
-            "sleep",
-            Before::Sleep {
-                spin: us(0),
-                busy: ms(0),
-            },
+            "sleep, multiply 500 us",
+            Before::Sleep(Then::Multiply(us(500))),
         ),
+        ("sleep, multiply 2 ms", Before::Sleep(Then::Multiply(ms(2)))),
         (
-            "sleep, spin 500 us",
-            Before::Sleep {
-                spin: us(500),
-                busy: ms(0),
-            },
+            "sleep, the last frame again",
+            Before::Sleep(Then::LastFrameAgain),
         ),
-        (
-            "sleep, spin 2 ms",
-            Before::Sleep {
-                spin: ms(2),
-                busy: ms(0),
-            },
-        ),
-        ("sleep, yield 500 us", Before::Yield(us(500))),
-        ("sleep, yield 2 ms", Before::Yield(ms(2))),
-        ("sleep, multiply 500 us", Before::Compute(us(500))),
-        ("sleep, multiply 2 ms", Before::Compute(ms(2))),
-        ("sleep, the last frame again", Before::Rehearse),
-        (
-            "sleep, busy 2 ms",
-            Before::Sleep {
-                spin: us(0),
-                busy: ms(2),
-            },
-        ),
-        (
-            "sleep, busy 30 ms",
-            Before::Sleep {
-                spin: us(0),
-                busy: ms(30),
-            },
-        ),
+        ("sleep, busy 2 ms", Before::Sleep(Then::Process(ms(2)))),
+        ("sleep, busy 30 ms", Before::Sleep(Then::Process(ms(30)))),
         ("busy", Before::Busy),
     ];
     let mut processor = FrameProcessor::new(ProcessorConfig::default())?;
@@ -124,40 +99,43 @@ fn main() -> anyhow::Result<()> {
         for _ in 0..frames.len() {
             for ((_, before), times) in cases.iter().zip(&mut samples) {
                 match before {
-                    Before::Sleep { spin, busy } => {
+                    Before::Sleep(then) => {
                         std::thread::sleep(SLEEP);
                         let start = Instant::now();
-                        while start.elapsed() < *spin {
-                            std::hint::spin_loop();
-                        }
-                        let start = Instant::now();
-                        while start.elapsed() < *busy {
-                            let (h, p) = &frames[next(&mut at)];
-                            processor.process_frame(h, p, &mut out);
-                        }
-                    }
-                    Before::Yield(t) => {
-                        std::thread::sleep(SLEEP);
-                        let start = Instant::now();
-                        while start.elapsed() < *t {
-                            std::thread::yield_now();
-                        }
-                    }
-                    Before::Compute(t) => {
-                        std::thread::sleep(SLEEP);
-                        let start = Instant::now();
-                        let mut x = 1u64;
-                        while start.elapsed() < *t {
-                            for i in 0..100 {
-                                x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(i);
+                        match then {
+                            Then::Nothing => {}
+                            Then::Spin(t) => {
+                                while start.elapsed() < *t {
+                                    std::hint::spin_loop();
+                                }
+                            }
+                            Then::Yield(t) => {
+                                while start.elapsed() < *t {
+                                    std::thread::yield_now();
+                                }
+                            }
+                            Then::Multiply(t) => {
+                                let mut x = 1u64;
+                                while start.elapsed() < *t {
+                                    for i in 0..100 {
+                                        x = x
+                                            .wrapping_mul(6_364_136_223_846_793_005)
+                                            .wrapping_add(i);
+                                    }
+                                }
+                                std::hint::black_box(x);
+                            }
+                            Then::LastFrameAgain => {
+                                let (h, p) = &frames[at];
+                                processor.process_frame(h, p, &mut out);
+                            }
+                            Then::Process(t) => {
+                                while start.elapsed() < *t {
+                                    let (h, p) = &frames[next(&mut at)];
+                                    processor.process_frame(h, p, &mut out);
+                                }
                             }
                         }
-                        std::hint::black_box(x);
-                    }
-                    Before::Rehearse => {
-                        std::thread::sleep(SLEEP);
-                        let (h, p) = &frames[at];
-                        processor.process_frame(h, p, &mut out);
                     }
                     Before::Busy => {
                         for _ in 0..10 {

@@ -102,3 +102,25 @@ pub fn render_with_abduction(
 pub fn typical(preset: SensorPreset) -> RenderedFrame {
     render(Sex::Male, 0, Pose::APose, preset, 3000.0)
 }
+
+/// The frames `fitroom loadtest` sends: the synthetic sensor in its `cycle` mode with its
+/// defaults (Kinect v1 640×480, a man 3 m away, Kinect-class noise, quantisation, edge
+/// faults and joint errors; seed 1), one header and payload per frame of the cycle (90).
+pub fn sensor_cycle() -> Vec<(FrameHeader, Vec<u16>)> {
+    use fitroom_world::synthetic::{RenderMode, SyntheticConfig, SyntheticSensor};
+    let config = SyntheticConfig {
+        mode: RenderMode::Cycle,
+        ..SyntheticConfig::default()
+    };
+    let k = config.preset.intrinsics();
+    let mut sensor = SyntheticSensor::new(config.clone()).unwrap();
+    (0..u64::from(config.cycle_frames))
+        .map(|f| {
+            let mut header = FrameHeader::zeroed();
+            let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
+            let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
+            assert!(sensor.render_frame(f, &mut header, depth, labels).unwrap());
+            (header, payload)
+        })
+        .collect()
+}
