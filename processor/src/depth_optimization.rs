@@ -1056,21 +1056,36 @@ fn column_pass<const FMA: bool, const K: usize>(
     let mut x = 0;
     while x + LANES <= n {
         let mut acc = [0.0f32; LANES];
-        for t in 0..k {
-            let o = offsets[t] + x;
-            let v: &[f32; LANES] = ring[o..o + LANES].try_into().unwrap_or(&[0.0; LANES]);
-            for (a, &v) in acc.iter_mut().zip(v) {
-                *a = madd::<FMA>(*a, taps[t], v);
+        for (t, &tap) in taps.iter().enumerate().take(k / 2 + 1) {
+            let row = |t: usize| -> &[f32; LANES] {
+                let o = offsets[t] + x;
+                ring[o..o + LANES].try_into().unwrap_or(&[0.0; LANES])
+            };
+            let (near, far) = (row(t), row(k - 1 - t));
+            for ((a, &v), &w) in acc.iter_mut().zip(near).zip(far) {
+                *a = madd::<FMA>(*a, tap, mirrored_sum(t, k, v, w));
             }
         }
         dst[x..x + LANES].copy_from_slice(&acc);
         x += LANES;
     }
     for (i, d) in dst.iter_mut().enumerate().skip(x) {
-        *d = (0..k).fold(0.0, |acc, t| {
-            madd::<FMA>(acc, taps[t], ring[offsets[t] + i])
+        *d = (0..=k / 2).fold(0.0, |acc, t| {
+            let (v, w) = (ring[offsets[t] + i], ring[offsets[k - 1 - t] + i]);
+            madd::<FMA>(acc, taps[t], mirrored_sum(t, k, v, w))
         });
     }
+}
+
+/// The value tap `t` of a symmetric kernel of `k` taps multiplies: `v + w`, the samples
+/// under it and under its mirror tap `k − 1 − t`, or `v` alone at the centre tap. The
+/// filters take each pair of equal taps once (`t ≤ k / 2`), so a pass costs `k / 2`
+/// additions and `k / 2 + 1` multiply-adds instead of `k` multiply-adds, and its chain of
+/// dependent multiply-adds is half as long. Every kernel set that must give the portable
+/// kernels' bits (AVX2) adds and multiplies in this order.
+#[inline(always)]
+fn mirrored_sum(t: usize, k: usize, v: f32, w: f32) -> f32 {
+    if 2 * t + 1 < k { v + w } else { v }
 }
 
 /// The column pass's bounds: `k` taps and offsets, each row of `n` values inside `ring`.
@@ -1115,10 +1130,11 @@ fn row_block<const FMA: bool, const K: usize>(
     let (Some(window), Some(taps)) = (padded.get(x..x + LANES + k - 1), taps.get(..k)) else {
         return acc;
     };
-    for (t, &tap) in taps.iter().enumerate() {
-        let v: &[f32; LANES] = window[t..t + LANES].try_into().unwrap_or(&[0.0; LANES]);
-        for (a, &v) in acc.iter_mut().zip(v) {
-            *a = madd::<FMA>(*a, tap, v);
+    let at =
+        |t: usize| -> &[f32; LANES] { window[t..t + LANES].try_into().unwrap_or(&[0.0; LANES]) };
+    for (t, &tap) in taps.iter().enumerate().take(k / 2 + 1) {
+        for ((a, &v), &w) in acc.iter_mut().zip(at(t)).zip(at(k - 1 - t)) {
+            *a = madd::<FMA>(*a, tap, mirrored_sum(t, k, v, w));
         }
     }
     acc
@@ -1126,9 +1142,11 @@ fn row_block<const FMA: bool, const K: usize>(
 
 #[inline(always)]
 fn row_one<const FMA: bool>(padded: &[f32], taps: &[f32], x: usize) -> f32 {
-    taps.iter()
-        .zip(&padded[x..])
-        .fold(0.0, |acc, (&k, &v)| madd::<FMA>(acc, k, v))
+    let k = taps.len();
+    let window = &padded[x..x + k];
+    (taps.iter().enumerate().take(k / 2 + 1)).fold(0.0, |acc, (t, &tap)| {
+        madd::<FMA>(acc, tap, mirrored_sum(t, k, window[t], window[k - 1 - t]))
+    })
 }
 
 /// Tracks the first and last block with a positive output, refined to pixels at the end.
@@ -2495,15 +2513,43 @@ mod avx2 {
         x: usize,
     ) -> [[__m256; 2]; B] {
         let mut acc = [[_mm256_setzero_ps(); 2]; B];
-        for (&tap, &row) in tv.iter().zip(rows) {
+        let k = tv.len().min(rows.len());
+        for (t, &tap) in tv.iter().enumerate().take(k / 2 + 1) {
             for (b, acc) in acc.iter_mut().enumerate() {
+                let at = |t: usize| rows[t].wrapping_add(x + b * L);
                 // SAFETY: the caller guarantees the lanes are readable.
-                let (lo, hi) = unsafe { load::<FULL>(m, row.wrapping_add(x + b * L)) };
+                let (lo, hi) = unsafe { load_mirrored::<FULL>(m, at(t), at(k - 1 - t), t, k) };
                 acc[0] = _mm256_fmadd_ps(tap, lo, acc[0]);
                 acc[1] = _mm256_fmadd_ps(tap, hi, acc[1]);
             }
         }
         acc
+    }
+
+    /// [`load`] at `near` plus [`load`] at `far` for tap `t` of `k` (its mirror tap's
+    /// samples), or `near` alone at the centre tap: the portable `mirrored_sum`.
+    ///
+    /// # Safety
+    /// As for [`load`], at both pointers (`far` only read when `2t + 1 < k`).
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn load_mirrored<const FULL: bool>(
+        m: (__m256i, __m256i),
+        near: *const f32,
+        far: *const f32,
+        t: usize,
+        k: usize,
+    ) -> (__m256, __m256) {
+        // SAFETY: the caller's guarantee.
+        unsafe {
+            let (lo, hi) = load::<FULL>(m, near);
+            if 2 * t + 1 < k {
+                let (lo2, hi2) = load::<FULL>(m, far);
+                (_mm256_add_ps(lo, lo2), _mm256_add_ps(hi, hi2))
+            } else {
+                (lo, hi)
+            }
+        }
     }
 
     /// `dst[x] = Σ_t tv[t] · rows[t][x]`, two blocks of 16 per step. `K`: the tap count,
@@ -2696,16 +2742,22 @@ mod avx2 {
         x: usize,
     ) -> [[__m256; 4]; B] {
         let mut acc = [[_mm256_setzero_ps(); 4]; B];
-        for (t, &tap) in tv.iter().enumerate() {
+        let k = tv.len();
+        for (t, &tap) in tv.iter().enumerate().take(k / 2 + 1) {
             for (b, acc) in acc.iter_mut().enumerate() {
-                let at = x + b * L + t;
+                let (near, far) = (x + b * L + t, x + b * L + k - 1 - t);
+                let (a, b) = (rows.0, rows.1);
                 // SAFETY: the caller guarantees the lanes lie inside the rows.
-                let (lo, hi) = unsafe { load::<FULL>(m, rows.0.wrapping_add(at)) };
+                let (lo, hi) = unsafe {
+                    load_mirrored::<FULL>(m, a.wrapping_add(near), a.wrapping_add(far), t, k)
+                };
                 acc[0] = _mm256_fmadd_ps(tap, lo, acc[0]);
                 acc[1] = _mm256_fmadd_ps(tap, hi, acc[1]);
                 if NORMALIZED {
                     // SAFETY: as above.
-                    let (lo, hi) = unsafe { load::<FULL>(m, rows.1.wrapping_add(at)) };
+                    let (lo, hi) = unsafe {
+                        load_mirrored::<FULL>(m, b.wrapping_add(near), b.wrapping_add(far), t, k)
+                    };
                     acc[2] = _mm256_fmadd_ps(tap, lo, acc[2]);
                     acc[3] = _mm256_fmadd_ps(tap, hi, acc[3]);
                 }
