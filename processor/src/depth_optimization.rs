@@ -23,9 +23,11 @@
 //!
 //! Single-threaded, the whole filter is one fused stream (see `BENCHMARKS.md`): each ROI
 //! row is selected once (u16 depth and u8 label → f32 mm or the background) straight into
-//! a padded ring of rows; as soon as an output row's window is in the ring, its vertical
-//! pass goes into a padded row, and the horizontal pass over it is computed together
-//! with the write-back, the hole count and the row's extent. The instruction set is
+//! a padded ring of rows; as soon as the windows of two output rows are in the ring,
+//! their vertical passes go into two padded rows in one pass over the ring rows they
+//! read, and the horizontal pass over each is computed together with the write-back,
+//! the hole count and the row's extent. The kernel is symmetric, so every pass takes each
+//! pair of equal taps once (`v + w`, then one multiply-add). The instruction set is
 //! chosen at run time ([`InstructionSet`]): AVX-512 or AVX2 kernels written with
 //! intrinsics, or the portable kernels (the baseline). Every path is tested against the
 //! same f64 reference, and the AVX2 kernels also against the portable ones with fused
@@ -431,6 +433,9 @@ pub struct OptimizedDepth {
     // horizontal pass (rayon), and the column-pass rows.
     row_a: Vec<f32>,
     row_b: Vec<f32>,
+    /// The column-pass rows of the second output row of a pair (single-threaded).
+    row_a2: Vec<f32>,
+    row_b2: Vec<f32>,
     tmp_a: Vec<f32>,
     tmp_b: Vec<f32>,
     /// Per ring row and block of 16 pixels: subject with a reading, and holes (the AVX2
@@ -454,7 +459,12 @@ impl OptimizedDepth {
             buf.reserve(rows * max_width);
         }
         self.depth_mm.reserve(pixels);
-        for buf in [&mut self.row_a, &mut self.row_b] {
+        for buf in [
+            &mut self.row_a,
+            &mut self.row_b,
+            &mut self.row_a2,
+            &mut self.row_b2,
+        ] {
             buf.reserve(column_row_len(max_width, kernel_size / 2));
         }
         let h = pixels / max_width.max(1);
@@ -462,7 +472,7 @@ impl OptimizedDepth {
         self.row_last_u.reserve(h);
         self.label_extent.reserve(h);
         self.masks
-            .reserve(kernel_size * 2 * max_width.div_ceil(LANES));
+            .reserve((kernel_size + 1) * 2 * max_width.div_ceil(LANES));
     }
 
     #[must_use]
@@ -653,9 +663,9 @@ impl OptimizedDepth {
 
     /// Single-threaded passes 2 and 3, fused and streamed, vertical pass first. Each ROI
     /// row is selected once (u16 depth and u8 label → f32 mm, or the background value)
-    /// straight into a ring of `size` rows, each padded with `r` background columns on
-    /// both sides; as soon as an output row's window of `size` rows is in the ring, its
-    /// column pass goes into a padded row, and the row pass over that row is computed
+    /// straight into a ring of `size + 1` rows, each padded with `r` background columns on
+    /// both sides; as soon as the windows of `size` rows of two output rows are in the
+    /// ring, their column passes go into two padded rows, and the row pass over each is computed
     /// block by block together with the write-back at subject pixels, the hole count and
     /// the row's extent. Each pass covers only the blocks around the rows' label extents
     /// (see the module documentation). Everything stays in L1 or L2: no frame-sized
@@ -725,6 +735,12 @@ impl OptimizedDepth {
     }
 
     /// `K` is the tap count, or 0 for "as many as the kernel has".
+    ///
+    /// The ring holds one row more than a window (`size + 1` slots), so that the output
+    /// rows are filtered two at a time: once ring row `i + 1 + 2r` is selected, the
+    /// windows of output rows `i` and `i + 1` are both in the ring, and one column pass
+    /// over their `size + 1` rows gives both ([`RowKernels::column_pass2`]: the rows they
+    /// share are read once, and the loop runs once for the two).
     #[inline(always)]
     fn filter_streaming_generic<R: RowKernels, const K: usize>(
         &mut self,
@@ -734,34 +750,52 @@ impl OptimizedDepth {
     ) -> u32 {
         let (roi, r) = (ctx.roi, ctx.r);
         let size = 2 * r + 1;
+        let slots = size + 1;
         let w = roi.width;
         // Each ring row's interior starts on a 64-byte line (a row stride of whole lines,
         // the first interior placed by the buffer's address), so the vertical pass's loads
         // and stores never split across two cache lines.
         let pw = (w + 2 * r).next_multiple_of(LINE_F32);
-        let ring_len = size * pw + r + LINE_F32;
+        let ring_len = slots * pw + r + LINE_F32;
         let col_len = column_row_len(w, r);
         let normalized = ctx.normalized;
         let taps = ctx.kernel.taps();
         resize(&mut self.tmp_a, ring_len);
         resize(&mut self.tmp_b, if normalized { ring_len } else { 0 });
-        resize(&mut self.row_a, col_len);
-        resize(&mut self.row_b, if normalized { col_len } else { 0 });
+        // The column-pass rows: the first and the second output row of a pair.
+        let col_b_len = if normalized { col_len } else { 0 };
+        for (buf, len) in [
+            (&mut self.row_a, col_len),
+            (&mut self.row_a2, col_len),
+            (&mut self.row_b, col_b_len),
+            (&mut self.row_b2, col_b_len),
+        ] {
+            resize(buf, len);
+        }
         // The selection's masks, one row of them per ring row.
         let mask_stride = 2 * w.div_ceil(LANES);
-        resize(&mut self.masks, size * mask_stride);
+        resize(&mut self.masks, slots * mask_stride);
         let (ring_a, ring_b) = (aligned_start(&self.tmp_a, r), aligned_start(&self.tmp_b, r));
-        let (col_a, col_b) = (aligned_start(&self.row_a, r), aligned_start(&self.row_b, r));
+        let col_a = [
+            aligned_start(&self.row_a, r),
+            aligned_start(&self.row_a2, r),
+        ];
+        let col_b = [
+            aligned_start(&self.row_b, r),
+            aligned_start(&self.row_b2, r),
+        ];
         // The padding columns of every ring row and of the column-pass rows: background.
-        for k in 0..size {
+        for k in 0..slots {
             pad(&mut self.tmp_a, ring_a + k * pw, w, r, background_a);
         }
-        pad(&mut self.row_a, col_a, w, r, background_a);
+        pad(&mut self.row_a, col_a[0], w, r, background_a);
+        pad(&mut self.row_a2, col_a[1], w, r, background_a);
         if normalized {
-            for k in 0..size {
+            for k in 0..slots {
                 pad(&mut self.tmp_b, ring_b + k * pw, w, r, 0.0);
             }
-            pad(&mut self.row_b, col_b, w, r, 0.0);
+            pad(&mut self.row_b, col_b[0], w, r, 0.0);
+            pad(&mut self.row_b2, col_b[1], w, r, 0.0);
         }
         let input = ctx.input;
         let (iw, s, unit) = (input.width, input.subject, input.depth_unit_mm);
@@ -771,13 +805,17 @@ impl OptimizedDepth {
         // of the output rows within r of it read.
         let extents = &self.label_extent[roi.v0..roi.v0 + roi.height];
         let local = |i: usize| extents[i].map(|(f, l)| (f - roi.u0, l - roi.u0));
+        // The column-pass span of output row i: its label extent widened by r, in blocks.
+        let span = |i: usize| {
+            local(i).map(|(f, l)| block_span(f.saturating_sub(r), (l + r).min(w - 1), w))
+        };
         let mut filled = 0;
-        // Where each row of the current output row's window starts in the rings.
-        let mut offsets_a = [0usize; MAX_KERNEL_SIZE];
-        let mut offsets_b = [0usize; MAX_KERNEL_SIZE];
-        // Ring row j's slot (j mod size), kept by counting rather than dividing.
+        // Where each row of the current pair's windows starts in the rings.
+        let mut offsets_a = [0usize; MAX_KERNEL_SIZE + 1];
+        let mut offsets_b = [0usize; MAX_KERNEL_SIZE + 1];
+        // Ring row j's slot (j mod slots), kept by counting rather than dividing.
         let mut ring_slot = 0;
-        let next = |slot: usize| if slot + 1 == size { 0 } else { slot + 1 };
+        let next = |slot: usize| if slot + 1 == slots { 0 } else { slot + 1 };
         for j in 0..tmp_rows {
             // Ring row j is image row roi.v0 + j - r; rows outside the box are background.
             let slot = ring_slot;
@@ -812,77 +850,124 @@ impl OptimizedDepth {
                     self.tmp_b[slot_b..slot_b + w].fill(0.0);
                 }
             }
-            // Output row i's window is ring rows i..=i + 2r: ring slots from i mod size,
-            // that of ring row j + 1 (the slot after j's).
+            // Output row i's window is ring rows i..=i + 2r: it is complete now.
             let Some(i) = (j + 1).checked_sub(size) else {
                 continue;
             };
-            let out = &mut self.depth_mm[i * w..(i + 1) * w];
-            let Some((f, l)) = local(i) else {
-                out.fill(0.0);
-                self.row_first_u[i] = 1;
-                self.row_last_u[i] = 0;
+            // The pair (i − 1, i) once i is odd; the last row alone when it is even.
+            let (first, count, window) = if i % 2 == 1 {
+                // Ring row i − 1 = j − size sits in the slot after j's.
+                (i - 1, 2, ring_slot)
+            } else if i + 1 == roi.height {
+                // Ring row i = j + 1 − size, two slots after j's.
+                (i, 1, next(ring_slot))
+            } else {
                 continue;
             };
-            let (c0, c1) = block_span(f.saturating_sub(r), (l + r).min(w - 1), w);
-            let mut window = ring_slot;
-            for (a, b) in offsets_a[..size].iter_mut().zip(&mut offsets_b[..size]) {
-                *a = window * pw + ring_a + c0;
-                *b = window * pw + ring_b + c0;
-                window = next(window);
-            }
-            R::column_pass::<K>(
-                &self.tmp_a,
-                &offsets_a[..size],
-                taps,
-                &mut self.row_a[col_a + c0..col_a + c1],
-            );
-            if normalized {
-                R::column_pass::<K>(
-                    &self.tmp_b,
-                    &offsets_b[..size],
-                    taps,
-                    &mut self.row_b[col_b + c0..col_b + c1],
-                );
-            }
-            // Output row i's selection masks: those of ring row i + r, r slots on.
-            let row_masks = match ring_slot + r {
-                t if t >= size => t - size,
-                t => t,
-            };
-            let (b0, b1) = block_span(f, l, w);
-            if b0 > 0 {
-                out[..b0].fill(0.0);
-            }
-            if b1 < w {
-                out[b1..].fill(0.0);
-            }
-            let start = (roi.v0 + i) * iw + roi.u0;
-            let px = RowPixels {
-                masks: &self.masks[row_masks * mask_stride..][..mask_stride][2 * (b0 / LANES)..],
-                labels: &input.labels[start + b0..start + b1],
-                depth: &input.depth[start + b0..start + b1],
-                subject: s,
-                fill: ctx.settings.fill_holes,
-                min_weight: ctx.settings.hole_min_weight,
-            };
-            let out = &mut out[b0..b1];
-            let padded_a = &self.row_a[col_a - r + b0..];
-            let row = if normalized {
-                let padded_b = &self.row_b[col_b - r + b0..];
-                R::row_pass_normalized::<K>(padded_a, padded_b, taps, &px, out)
-            } else {
-                R::row_pass_paper::<K>(padded_a, taps, &px, out)
-            };
-            filled += row.filled;
-            match row.extent {
-                Some((f, l)) => {
-                    self.row_first_u[i] = (roi.u0 + b0 + f) as u32;
-                    self.row_last_u[i] = (roi.u0 + b0 + l) as u32;
+            // The column span both rows need (a row without subject needs none).
+            let spans = [span(first), if count == 2 { span(first + 1) } else { None }];
+            let (c0, c1) = spans
+                .iter()
+                .flatten()
+                .fold((w, 0), |(c0, c1), &(a, b)| (c0.min(a), c1.max(b)));
+            if c0 < c1 {
+                let mut slot = window;
+                for (a, b) in offsets_a[..size + 1]
+                    .iter_mut()
+                    .zip(&mut offsets_b[..size + 1])
+                {
+                    *a = slot * pw + ring_a + c0;
+                    *b = slot * pw + ring_b + c0;
+                    slot = next(slot);
                 }
-                None => {
+                if count == 2 {
+                    R::column_pass2::<K>(
+                        &self.tmp_a,
+                        &offsets_a[..size + 1],
+                        taps,
+                        &mut self.row_a[col_a[0] + c0..col_a[0] + c1],
+                        &mut self.row_a2[col_a[1] + c0..col_a[1] + c1],
+                    );
+                    if normalized {
+                        R::column_pass2::<K>(
+                            &self.tmp_b,
+                            &offsets_b[..size + 1],
+                            taps,
+                            &mut self.row_b[col_b[0] + c0..col_b[0] + c1],
+                            &mut self.row_b2[col_b[1] + c0..col_b[1] + c1],
+                        );
+                    }
+                } else {
+                    R::column_pass::<K>(
+                        &self.tmp_a,
+                        &offsets_a[..size],
+                        taps,
+                        &mut self.row_a[col_a[0] + c0..col_a[0] + c1],
+                    );
+                    if normalized {
+                        R::column_pass::<K>(
+                            &self.tmp_b,
+                            &offsets_b[..size],
+                            taps,
+                            &mut self.row_b[col_b[0] + c0..col_b[0] + c1],
+                        );
+                    }
+                }
+            }
+            for q in 0..count {
+                let i = first + q;
+                let out = &mut self.depth_mm[i * w..(i + 1) * w];
+                let Some((f, l)) = local(i) else {
+                    out.fill(0.0);
                     self.row_first_u[i] = 1;
                     self.row_last_u[i] = 0;
+                    continue;
+                };
+                // Row i's selection masks: those of ring row i + r, q + r slots on.
+                let row_masks = match window + q + r {
+                    t if t >= slots => t - slots,
+                    t => t,
+                };
+                let (b0, b1) = block_span(f, l, w);
+                if b0 > 0 {
+                    out[..b0].fill(0.0);
+                }
+                if b1 < w {
+                    out[b1..].fill(0.0);
+                }
+                let start = (roi.v0 + i) * iw + roi.u0;
+                let px = RowPixels {
+                    masks: &self.masks[row_masks * mask_stride..][..mask_stride]
+                        [2 * (b0 / LANES)..],
+                    labels: &input.labels[start + b0..start + b1],
+                    depth: &input.depth[start + b0..start + b1],
+                    subject: s,
+                    fill: ctx.settings.fill_holes,
+                    min_weight: ctx.settings.hole_min_weight,
+                };
+                let out = &mut out[b0..b1];
+                let (row_a, row_b) = if q == 0 {
+                    (&self.row_a, &self.row_b)
+                } else {
+                    (&self.row_a2, &self.row_b2)
+                };
+                let padded_a = &row_a[col_a[q] - r + b0..];
+                let row = if normalized {
+                    let padded_b = &row_b[col_b[q] - r + b0..];
+                    R::row_pass_normalized::<K>(padded_a, padded_b, taps, &px, out)
+                } else {
+                    R::row_pass_paper::<K>(padded_a, taps, &px, out)
+                };
+                filled += row.filled;
+                match row.extent {
+                    Some((f, l)) => {
+                        self.row_first_u[i] = (roi.u0 + b0 + f) as u32;
+                        self.row_last_u[i] = (roi.u0 + b0 + l) as u32;
+                    }
+                    None => {
+                        self.row_first_u[i] = 1;
+                        self.row_last_u[i] = 0;
+                    }
                 }
             }
         }
@@ -1307,6 +1392,24 @@ trait RowKernels {
         masks: &mut [u16],
     );
     fn column_pass<const K: usize>(ring: &[f32], offsets: &[usize], taps: &[f32], dst: &mut [f32]);
+    /// The column passes of two output rows whose windows are `offsets[..k]` and
+    /// `offsets[1..]` (`k + 1` ring rows), into `dst0` and `dst1`: the same values as
+    /// two [`RowKernels::column_pass`] calls, bit for bit (a kernel set may read the
+    /// rows the two share once).
+    #[inline(always)]
+    fn column_pass2<const K: usize>(
+        ring: &[f32],
+        offsets: &[usize],
+        taps: &[f32],
+        dst0: &mut [f32],
+        dst1: &mut [f32],
+    ) {
+        let k = taps.len();
+        if offsets.len() == k + 1 {
+            Self::column_pass::<K>(ring, &offsets[..k], taps, dst0);
+            Self::column_pass::<K>(ring, &offsets[1..], taps, dst1);
+        }
+    }
     fn row_pass_paper<const K: usize>(
         padded: &[f32],
         taps: &[f32],
@@ -2018,6 +2121,18 @@ impl RowKernels for Avx2Kernels {
     }
 
     #[inline(always)]
+    fn column_pass2<const K: usize>(
+        ring: &[f32],
+        offsets: &[usize],
+        taps: &[f32],
+        dst0: &mut [f32],
+        dst1: &mut [f32],
+    ) {
+        // SAFETY: see the type's documentation (the CPU has the features).
+        unsafe { avx2::column_pass2::<K>(ring, offsets, taps, dst0, dst1) }
+    }
+
+    #[inline(always)]
     fn row_pass_paper<const K: usize>(
         padded: &[f32],
         taps: &[f32],
@@ -2496,6 +2611,101 @@ mod avx2 {
             }
             unsafe { column_rows::<0>(&tv[..k], &rows[..k], dst) }
         }
+    }
+
+    /// [`column_pass`] of two output rows at once: their windows are `offsets[..k]` and
+    /// `offsets[1..]`, and each of the `k + 1` rows is loaded once for both. Each output
+    /// takes the same additions and multiply-adds in the same order as [`column_pass`],
+    /// so the values are its bits.
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    pub(super) fn column_pass2<const K: usize>(
+        ring: &[f32],
+        offsets: &[usize],
+        taps: &[f32],
+        dst0: &mut [f32],
+        dst1: &mut [f32],
+    ) {
+        let n = dst0.len();
+        let k = if K > 0 { K } else { taps.len() };
+        let fits = dst1.len() == n
+            && taps.len() == k
+            && offsets.len() == k + 1
+            && offsets
+                .iter()
+                .all(|&o| o.checked_add(n).is_some_and(|end| end <= ring.len()));
+        if !fits || k > super::MAX_KERNEL_SIZE {
+            return;
+        }
+        let mut tv = [_mm256_setzero_ps(); super::MAX_KERNEL_SIZE];
+        let mut rows = [ring.as_ptr(); super::MAX_KERNEL_SIZE + 1];
+        for t in 0..k {
+            tv[t] = _mm256_set1_ps(taps[t]);
+        }
+        for (row, &o) in rows.iter_mut().zip(offsets) {
+            *row = ring.as_ptr().wrapping_add(o);
+        }
+        let (tv, rows) = (&tv[..k], &rows[..k + 1]);
+        let (p0, p1) = (dst0.as_mut_ptr(), dst1.as_mut_ptr());
+        let mut x = 0;
+        // SAFETY (every call below): lanes x..x + 8 (or those the mask admits, all below
+        // n) of every row lie inside the ring (checked above), and of dst0 and dst1.
+        unsafe {
+            while x + L <= n {
+                let a = column2_lanes::<true, K>(_mm256_setzero_si256(), tv, rows, x);
+                let b = column2_lanes::<true, K>(_mm256_setzero_si256(), tv, rows, x + H);
+                _mm256_storeu_ps(p0.add(x), a.0);
+                _mm256_storeu_ps(p1.add(x), a.1);
+                _mm256_storeu_ps(p0.add(x + H), b.0);
+                _mm256_storeu_ps(p1.add(x + H), b.1);
+                x += L;
+            }
+            while x < n {
+                let m = first_lanes(n - x).0;
+                let a = column2_lanes::<false, K>(m, tv, rows, x);
+                _mm256_maskstore_ps(p0.add(x), m, a.0);
+                _mm256_maskstore_ps(p1.add(x), m, a.1);
+                x += H;
+            }
+        }
+    }
+
+    /// Eight lanes from `x` of the two column passes of [`column_pass2`]: `rows` holds
+    /// `k + 1` rows, the first output's window `rows[..k]`, the second's `rows[1..]`.
+    ///
+    /// # Safety
+    /// The lanes admitted by `m` (all 8 when `FULL`) from `x` must be readable from every
+    /// one of `rows`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
+    unsafe fn column2_lanes<const FULL: bool, const K: usize>(
+        m: __m256i,
+        tv: &[__m256],
+        rows: &[*const f32],
+        x: usize,
+    ) -> (__m256, __m256) {
+        let k = if K > 0 { K } else { tv.len() };
+        // SAFETY: the caller guarantees the lanes are readable.
+        let at = |t: usize| unsafe {
+            if FULL {
+                _mm256_loadu_ps(rows[t].wrapping_add(x))
+            } else {
+                _mm256_maskload_ps(rows[t].wrapping_add(x), m)
+            }
+        };
+        let (mut a0, mut a1) = (_mm256_setzero_ps(), _mm256_setzero_ps());
+        for (t, &tap) in tv.iter().enumerate().take(k / 2 + 1) {
+            let (v0, v1) = if 2 * t + 1 < k {
+                (
+                    _mm256_add_ps(at(t), at(k - 1 - t)),
+                    _mm256_add_ps(at(t + 1), at(k - t)),
+                )
+            } else {
+                (at(t), at(t + 1))
+            };
+            a0 = _mm256_fmadd_ps(tap, v0, a0);
+            a1 = _mm256_fmadd_ps(tap, v1, a1);
+        }
+        (a0, a1)
     }
 
     /// `B` blocks of 16 from `x`: `Σ_t tv[t] · rows[t][x + lane]`, tap by tap in order,
