@@ -1170,7 +1170,14 @@ fn column_pass<const FMA: bool, const K: usize>(
 /// kernels' bits (AVX2) adds and multiplies in this order.
 #[inline(always)]
 fn mirrored_sum(t: usize, k: usize, v: f32, w: f32) -> f32 {
-    if 2 * t + 1 < k { v + w } else { v }
+    if has_mirror_tap(t, k) { v + w } else { v }
+}
+
+/// Whether tap `t` (`t ≤ k / 2`) of a kernel of `k` taps has a mirror tap `k − 1 − t`
+/// other than itself: every tap but the centre one.
+#[inline(always)]
+const fn has_mirror_tap(t: usize, k: usize) -> bool {
+    2 * t + 1 < k
 }
 
 /// The column pass's bounds: `k` taps and offsets, each row of `n` values inside `ring`.
@@ -2628,11 +2635,9 @@ mod avx2 {
         let n = dst0.len();
         let k = if K > 0 { K } else { taps.len() };
         let fits = dst1.len() == n
-            && taps.len() == k
             && offsets.len() == k + 1
-            && offsets
-                .iter()
-                .all(|&o| o.checked_add(n).is_some_and(|end| end <= ring.len()));
+            && super::column_pass_fits(ring, &offsets[..k], taps, n, k)
+            && super::column_pass_fits(ring, &offsets[1..], taps, n, k);
         if !fits || k > super::MAX_KERNEL_SIZE {
             return;
         }
@@ -2694,7 +2699,7 @@ mod avx2 {
         };
         let (mut a0, mut a1) = (_mm256_setzero_ps(), _mm256_setzero_ps());
         for (t, &tap) in tv.iter().enumerate().take(k / 2 + 1) {
-            let (v0, v1) = if 2 * t + 1 < k {
+            let (v0, v1) = if super::has_mirror_tap(t, k) {
                 (
                     _mm256_add_ps(at(t), at(k - 1 - t)),
                     _mm256_add_ps(at(t + 1), at(k - t)),
@@ -2740,7 +2745,7 @@ mod avx2 {
     /// samples), or `near` alone at the centre tap: the portable `mirrored_sum`.
     ///
     /// # Safety
-    /// As for [`load`], at both pointers (`far` only read when `2t + 1 < k`).
+    /// As for [`load`], at both pointers (`far` only read when the tap has a mirror).
     #[inline]
     #[target_feature(enable = "avx2,fma,popcnt,lzcnt,bmi1")]
     unsafe fn load_mirrored<const FULL: bool>(
@@ -2753,7 +2758,7 @@ mod avx2 {
         // SAFETY: the caller's guarantee.
         unsafe {
             let (lo, hi) = load::<FULL>(m, near);
-            if 2 * t + 1 < k {
+            if super::has_mirror_tap(t, k) {
                 let (lo2, hi2) = load::<FULL>(m, far);
                 (_mm256_add_ps(lo, lo2), _mm256_add_ps(hi, hi2))
             } else {
@@ -2956,17 +2961,29 @@ mod avx2 {
         for (t, &tap) in tv.iter().enumerate().take(k / 2 + 1) {
             for (b, acc) in acc.iter_mut().enumerate() {
                 let (near, far) = (x + b * L + t, x + b * L + k - 1 - t);
-                let (a, b) = (rows.0, rows.1);
+                let (row_a, row_b) = rows;
                 // SAFETY: the caller guarantees the lanes lie inside the rows.
                 let (lo, hi) = unsafe {
-                    load_mirrored::<FULL>(m, a.wrapping_add(near), a.wrapping_add(far), t, k)
+                    load_mirrored::<FULL>(
+                        m,
+                        row_a.wrapping_add(near),
+                        row_a.wrapping_add(far),
+                        t,
+                        k,
+                    )
                 };
                 acc[0] = _mm256_fmadd_ps(tap, lo, acc[0]);
                 acc[1] = _mm256_fmadd_ps(tap, hi, acc[1]);
                 if NORMALIZED {
                     // SAFETY: as above.
                     let (lo, hi) = unsafe {
-                        load_mirrored::<FULL>(m, b.wrapping_add(near), b.wrapping_add(far), t, k)
+                        load_mirrored::<FULL>(
+                            m,
+                            row_b.wrapping_add(near),
+                            row_b.wrapping_add(far),
+                            t,
+                            k,
+                        )
                     };
                     acc[2] = _mm256_fmadd_ps(tap, lo, acc[2]);
                     acc[3] = _mm256_fmadd_ps(tap, hi, acc[3]);
