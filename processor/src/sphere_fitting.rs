@@ -66,17 +66,17 @@ pub fn fit_sphere(
     joint: &JointSample,
     method: SphereMethod,
 ) -> Result<Sphere, NoSphereReason> {
-    fit_sphere_with(depth, intrinsics, joint, method, None)
+    fit_sphere_with(depth, intrinsics, joint, method, JointAnatomy::default())
 }
 
-/// [`fit_sphere`] with the cross-section's depth per half-breadth for the unseen back
-/// (`None`: fitted to the visible front profile).
+/// [`fit_sphere`] with what anatomy says of the joint's cross-section ([`JointAnatomy`]:
+/// the unseen back's depth per half-breadth, where the joint centre lies across it).
 pub fn fit_sphere_with(
     depth: &OptimizedDepth,
     intrinsics: &CameraIntrinsics,
     joint: &JointSample,
     method: SphereMethod,
-    depth_per_breadth: Option<f32>,
+    anatomy: JointAnatomy,
 ) -> Result<Sphere, NoSphereReason> {
     if joint.confidence.is_nan() || joint.confidence <= 0.0 {
         return Err(NoSphereReason::JointLost);
@@ -112,7 +112,7 @@ pub fn fit_sphere_with(
         u,
         v,
         surface: method == SphereMethod::SurfaceDistance,
-        depth_per_breadth,
+        anatomy,
     };
     let mut best = (RadiusBound::Depth, r_z);
     let mut bounded = false;
@@ -151,9 +151,8 @@ struct Scan<'a> {
     u: isize,
     v: isize,
     surface: bool,
-    /// The cross-section's depth semi-axis per half-breadth where anatomy gives it
-    /// ([`BACK_DEPTH_PER_BREADTH`]); `None`: fitted to the front profile.
-    depth_per_breadth: Option<f32>,
+    /// What anatomy says of the joint's cross-section ([`JOINT_ANATOMY`]).
+    anatomy: JointAnatomy,
 }
 
 impl Scan<'_> {
@@ -392,7 +391,7 @@ impl Scan<'_> {
         if n < 5.0 {
             return (bound, radius);
         }
-        let (zc, b) = if let Some(ratio) = self.depth_per_breadth {
+        let (zc, b) = if let Some(ratio) = self.anatomy.depth_per_breadth {
             // b from anatomy; z_c by least squares: the mean of z + b·s.
             let b = ratio * a;
             ((sum_z + b * sum_s) / n, b)
@@ -420,8 +419,51 @@ impl Scan<'_> {
                 bound = direction_of(dx, 0.0, dz);
             }
         }
+        if let Some(centre) = self.anatomy.centre {
+            let [px, _, _] = centre.partner_mm;
+            let (side, partner_side) = (jx - xc, px - xc);
+            // The row is the section through both joints of the pair (the pelvis, not
+            // one thigh): the partner lies in it, on the other side of its midline.
+            if px >= x_left && px <= x_right && side * partner_side < 0.0 {
+                let x = xc + side.signum() * centre.from_midline_per_half_breadth * a;
+                let (dx, dz, distance) = nearest_on_ellipse(a, b, x - xc, 0.0);
+                if distance < radius {
+                    radius = distance;
+                    bound = direction_of(dx, 0.0, dz);
+                }
+            }
+        }
         (bound, radius)
     }
+}
+
+/// The point of the ellipse (x / a)² + (z / b)² = 1 nearest `(x, z)` (centre-relative),
+/// as its offset from `(x, z)` and its distance: the nearest of 64 points round it, then
+/// refined by a ternary search between its neighbours (the distance is unimodal there).
+fn nearest_on_ellipse(a: f32, b: f32, x: f32, z: f32) -> (f32, f32, f32) {
+    const STEPS: usize = 64;
+    let step = std::f32::consts::TAU / STEPS as f32;
+    let offset = |theta: f32| (a * theta.cos() - x, b * theta.sin() - z);
+    let squared = |theta: f32| {
+        let (dx, dz) = offset(theta);
+        dx * dx + dz * dz
+    };
+    let best = (0..STEPS)
+        .map(|i| i as f32 * step)
+        .min_by(|&p, &q| squared(p).total_cmp(&squared(q)))
+        .unwrap_or(0.0);
+    let (mut lo, mut hi) = (best - step, best + step);
+    for _ in 0..24 {
+        let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+        if squared(m1) <= squared(m2) {
+            hi = m2;
+        } else {
+            lo = m1;
+        }
+    }
+    let theta = 0.5 * (lo + hi);
+    let (dx, dz) = offset(theta);
+    (dx, dz, squared(theta).sqrt())
 }
 
 /// The [`RadiusBound`] whose direction is nearest an offset `(du, dv, dz)` from the centre.
@@ -463,6 +505,80 @@ pub const BACK_DEPTH_PER_BREADTH: [Option<f32>; JOINT_COUNT] = {
     r
 };
 
+/// Where anatomy places a joint centre across its cross-section, for [`JointAnatomy`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnatomicalCentre {
+    /// The centre's distance from the section's midline, per half-breadth.
+    pub from_midline_per_half_breadth: f32,
+    /// The other joint of the pair (the other hip), as the tracker reports it: the bound
+    /// applies only on a row that spans both.
+    pub partner_mm: [f32; 3],
+}
+
+/// What anatomy says of the body's cross-section through a joint's image row, for what
+/// the sensor does not see.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct JointAnatomy {
+    /// The depth semi-axis per half-breadth ([`BACK_DEPTH_PER_BREADTH`]); `None`: fitted
+    /// to the row's front profile.
+    pub depth_per_breadth: Option<f32>,
+    /// Where the joint centre lies across the section ([`JOINT_FROM_MIDLINE_PER_HALF_BREADTH`]).
+    /// The radius becomes at most the distance from that point to the section's fitted
+    /// ellipse: the truth of a sphere is the clearance of the TRUE joint centre, and a
+    /// tracker's hip joint displaced towards the pelvis' middle would otherwise get a
+    /// sphere as wide as the pelvis allows there, more than the hip's own. A joint the
+    /// tracker places nearer the surface than anatomy keeps its own, smaller bound.
+    pub centre: Option<AnatomicalCentre>,
+}
+
+/// Where anatomy places a joint centre across its image row's cross-section: its
+/// distance from the section's midline per half-breadth (indexed by joint; `None`: not
+/// bounded by it). The hip joint centres lie half-way between the midline and the hips'
+/// lateral surface: Harrington et al. (2007) place them 0.33 × pelvic width + 7.3 mm from
+/// the midline; with ANSUR II's `bicristalbreadth` as the pelvic width that is 0.55 (women)
+/// and 0.57 (men) of half the `hipbreadth` over the fitting half (medians), and 0.48 and
+/// 0.49 with the inter-ASIS width taken as 0.85 × the bicristal breadth (an assumed ratio:
+/// Harrington's measure is the inter-ASIS width, which ANSUR does not have); 0.5 lies
+/// between (`processor/tests/proportions_fit.rs` recomputes both). The
+/// synthetic body places its hip joints at exactly 0.5 (`world::body`), so its
+/// experiment cannot show this constant's own error: on a body whose hip centres lie at
+/// 0.6, the bound is 0.1 × the half-breadth (≈ 17 mm) too wide and the sphere keeps
+/// whatever its other bounds give it.
+pub const JOINT_FROM_MIDLINE_PER_HALF_BREADTH: [Option<f32>; JOINT_COUNT] = {
+    let mut r = [None; JOINT_COUNT];
+    r[Joint::LeftHip.index()] = Some(0.5);
+    r[Joint::RightHip.index()] = Some(0.5);
+    r
+};
+
+/// The other joint of a pair whose cross-section is shared (the hips).
+const fn partner_of(joint: Joint) -> Option<Joint> {
+    match joint {
+        Joint::LeftHip => Some(Joint::RightHip),
+        Joint::RightHip => Some(Joint::LeftHip),
+        _ => None,
+    }
+}
+
+/// The [`JointAnatomy`] of `joint` among the tracker's `joints` (its partner must be
+/// tracked for the centre to count).
+pub fn joint_anatomy(joint: Joint, joints: &[JointSample; JOINT_COUNT]) -> JointAnatomy {
+    let centre = JOINT_FROM_MIDLINE_PER_HALF_BREADTH[joint.index()]
+        .zip(partner_of(joint))
+        .map(|(f, partner)| (f, joints[partner.index()]))
+        .filter(|(_, partner)| {
+            partner.confidence > 0.0 && partner.position_mm.iter().all(|c| c.is_finite())
+        })
+        .map(|(f, partner)| AnatomicalCentre {
+            from_midline_per_half_breadth: f,
+            partner_mm: partner.position_mm,
+        });
+    JointAnatomy {
+        depth_per_breadth: BACK_DEPTH_PER_BREADTH[joint.index()],
+        centre,
+    }
+}
+
 /// Fits every joint's sphere into `out` (indexed by joint).
 pub fn fit_spheres(
     depth: &OptimizedDepth,
@@ -471,14 +587,11 @@ pub fn fit_spheres(
     method: SphereMethod,
     out: &mut [SphereMeasurement; JOINT_COUNT],
 ) {
-    for ((joint, slot), ratio) in joints
-        .iter()
-        .zip(out.iter_mut())
-        .zip(BACK_DEPTH_PER_BREADTH)
-    {
-        *slot = match fit_sphere_with(depth, intrinsics, joint, method, ratio) {
+    for ((sample, slot), joint) in joints.iter().zip(out.iter_mut()).zip(Joint::ALL) {
+        let anatomy = joint_anatomy(joint, joints);
+        *slot = match fit_sphere_with(depth, intrinsics, sample, method, anatomy) {
             Ok(sphere) => SphereMeasurement::fitted(sphere),
-            Err(reason) => SphereMeasurement::missing(joint.position_mm, reason),
+            Err(reason) => SphereMeasurement::missing(sample.position_mm, reason),
         };
     }
 }
@@ -609,7 +722,7 @@ mod tests {
                         u: uf.round() as isize,
                         v: vf.round() as isize,
                         surface: true,
-                        depth_per_breadth: None,
+                        anatomy: JointAnatomy::default(),
                     };
                     let start = (RadiusBound::Depth, radius);
                     let expected = footprint_by_pixel(&scan, start);
@@ -824,10 +937,103 @@ mod tests {
                 ((state >> 33) as f64 / f64::from(1u32 << 31) - 0.5) * 16.0
             });
             let joint = joint_at(&k, 30.0, 20.0, 1150.0);
-            let s = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, Some(0.5))
+            let anatomy = JointAnatomy {
+                depth_per_breadth: Some(0.5),
+                centre: None,
+            };
+            let s = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, anatomy)
                 .unwrap();
             assert!((s.radius_mm - 50.0).abs() < 8.0, "seed {seed}: {s:?}");
         }
+    }
+
+    #[test]
+    fn a_hip_joint_reported_towards_the_midline_gets_the_anatomical_centre_s_clearance() {
+        // The elliptic cylinder as a pelvis: half-breadth 200 mm, depth semi-axis 100 mm
+        // (given, 0.5), so the hip joint centres lie 100 mm either side of its middle and
+        // are 81.6 mm from its surface (nearest at cos θ = 2/3). The tracker reports the
+        // left hip 40 mm towards the middle, where the surface is 93.8 mm away.
+        let (depth, k) = elliptic_cylinder(|| 0.0);
+        let joint = JointSample {
+            position_mm: [60.0, 0.0, 1100.0],
+            confidence: 1.0,
+        };
+        let back = JointAnatomy {
+            depth_per_breadth: Some(0.5),
+            centre: None,
+        };
+        let own = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, back).unwrap();
+        assert!((own.radius_mm - 93.8).abs() < 5.0, "{own:?}");
+        let mut joints = [JointSample::default(); JOINT_COUNT];
+        joints[Joint::LeftHip.index()] = joint;
+        joints[Joint::RightHip.index()] = JointSample {
+            position_mm: [-100.0, 0.0, 1100.0],
+            confidence: 1.0,
+        };
+        let hip = JointAnatomy {
+            depth_per_breadth: Some(0.5),
+            ..joint_anatomy(Joint::LeftHip, &joints)
+        };
+        assert!(hip.centre.is_some());
+        let s = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, hip).unwrap();
+        assert!((s.radius_mm - 81.6).abs() < 4.0, "{s:?}");
+        // The sphere stays centred on the tracker's joint.
+        assert_eq!(s.center_mm, joint.position_mm);
+        // A lost partner, or one off the row's section, leaves the joint its own bounds.
+        for partner in [
+            JointSample::default(),
+            JointSample {
+                position_mm: [-400.0, 0.0, 1100.0],
+                confidence: 1.0,
+            },
+        ] {
+            joints[Joint::RightHip.index()] = partner;
+            let alone = JointAnatomy {
+                depth_per_breadth: Some(0.5),
+                ..joint_anatomy(Joint::LeftHip, &joints)
+            };
+            let s =
+                fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, alone).unwrap();
+            assert_eq!(
+                s.radius_mm.to_bits(),
+                own.radius_mm.to_bits(),
+                "{partner:?}"
+            );
+        }
+        // A hip the tracker places nearer the surface than anatomy keeps its own radius.
+        let lateral = JointSample {
+            position_mm: [140.0, 0.0, 1100.0],
+            confidence: 1.0,
+        };
+        joints[Joint::RightHip.index()] = JointSample {
+            position_mm: [-100.0, 0.0, 1100.0],
+            confidence: 1.0,
+        };
+        let hip = JointAnatomy {
+            depth_per_breadth: Some(0.5),
+            ..joint_anatomy(Joint::LeftHip, &joints)
+        };
+        let with = fit_sphere_with(&depth, &k, &lateral, SphereMethod::SurfaceDistance, hip);
+        let without = fit_sphere_with(&depth, &k, &lateral, SphereMethod::SurfaceDistance, back);
+        assert_eq!(
+            with.unwrap().radius_mm.to_bits(),
+            without.unwrap().radius_mm.to_bits()
+        );
+    }
+
+    #[test]
+    fn the_distance_to_an_ellipse_s_nearest_point_is_found_to_a_micrometre() {
+        // From the centre of a 200 × 100 ellipse: the minor axis' end, 100 away.
+        let (_, _, d) = nearest_on_ellipse(200.0, 100.0, 0.0, 0.0);
+        assert!((d - 100.0).abs() < 1e-3, "{d}");
+        // From (100, 0): cos θ = 2/3, distance √(40000 / 9 + 10000 · 5 / 9) = 81.65.
+        let (dx, dz, d) = nearest_on_ellipse(200.0, 100.0, 100.0, 0.0);
+        assert!((d - 81.6497).abs() < 1e-3, "{d}");
+        assert!((dx - (200.0 * 2.0 / 3.0 - 100.0)).abs() < 0.5, "{dx}");
+        assert!(dz.abs() > 70.0, "{dz}");
+        // From outside, beyond the major axis' end: the end itself.
+        let (_, _, d) = nearest_on_ellipse(200.0, 100.0, 250.0, 0.0);
+        assert!((d - 50.0).abs() < 1e-3, "{d}");
     }
 
     #[test]

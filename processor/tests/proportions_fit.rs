@@ -201,3 +201,48 @@ fn the_trunk_s_depth_per_breadth_for_the_unseen_back_is_ansur_s_fitting_half() {
         .count();
     assert_eq!(with_prior, 3);
 }
+
+#[test]
+fn the_hip_joint_centre_s_place_across_the_pelvis_lies_within_harrington_s_regression_on_ansur() {
+    // Harrington et al. (2007): the hip joint centre lies 0.33 × pelvic width + 7.3 mm
+    // from the midline. Their pelvic width is the inter-ASIS width, which ANSUR II does
+    // not have: its bicristal breadth is wider, so it bounds the ratio from above, and an
+    // assumed inter-ASIS width of 0.85 × that from below.
+    use fitroom_processor::sphere_fitting::JOINT_FROM_MIDLINE_PER_HALF_BREADTH;
+    use fitroom_shared_types::Joint;
+    let ratio = |pelvis_per_bicristal: f32| -> Vec<f64> {
+        [Sex::Female, Sex::Male]
+            .iter()
+            .map(|&sex| {
+                median(
+                    load_embedded(sex)
+                        .unwrap()
+                        .iter()
+                        .step_by(2)
+                        .map(|s| {
+                            let pelvis = pelvis_per_bicristal * s.bicristal_breadth_mm;
+                            f64::from((0.33 * pelvis + 7.3) / (0.5 * s.hip_breadth_mm))
+                        })
+                        .collect(),
+                )
+            })
+            .collect()
+    };
+    let (upper, lower) = (ratio(1.0), ratio(0.85));
+    for joint in [Joint::LeftHip, Joint::RightHip] {
+        let constant = f64::from(JOINT_FROM_MIDLINE_PER_HALF_BREADTH[joint.index()].unwrap());
+        for (sex, (&lo, &hi)) in ["women", "men"].iter().zip(lower.iter().zip(&upper)) {
+            assert!(
+                lo < constant && constant < hi,
+                "{joint}, {sex}: {lo:.3} .. {hi:.3}, constant {constant}"
+            );
+        }
+    }
+    assert_eq!(
+        JOINT_FROM_MIDLINE_PER_HALF_BREADTH
+            .iter()
+            .filter(|r| r.is_some())
+            .count(),
+        2
+    );
+}
