@@ -15,8 +15,10 @@
 //! [`SphereMethod::SurfaceDistance`] (default) also scans the four diagonals, then bounds
 //! the radius by every pixel of the sphere's image footprint: at most the 3-D distance
 //! to the nearest visible surface point (the user's pixels, back-projected) and the
-//! sideways distance to the nearest pixel outside the silhouette; [`SphereMethod::Paper`]
-//! is Alg. 2 as written.
+//! sideways distance to the nearest pixel outside the silhouette, then by the unseen back
+//! of the joint row's cross-section ([`JointAnatomy`]) and, for a hip, by the clearance
+//! of the hip joint centre where anatomy puts it in that section;
+//! [`SphereMethod::Paper`] is Alg. 2 as written.
 
 use fitroom_shared_types::{
     CameraIntrinsics, JOINT_COUNT, Joint, JointSample, NoSphereReason, RadiusBound, Sphere,
