@@ -493,17 +493,23 @@ fn direction_of(du: f32, dv: f32, dz: f32) -> RadiusBound {
 /// fitted to the front profile). The torso joint lies half way between the neck's base
 /// and the hips, between the waist and the chest: a person's ratio there is taken as the
 /// mean of waistdepth / waistbreadth and chestdepth / chestbreadth; the hip joints lie at
-/// the hips' widest: buttockdepth / hipbreadth. Each constant is the mean of the women's
-/// and the men's medians over ANSUR II's fitting half (even rows; women 0.813 and 0.655,
-/// men 0.802 and 0.709; `processor/tests/proportions_fit.rs` checks them). A fit of depth
-/// and centre together to the front profile is ill-conditioned there: over |t| ≤ 0.8 the
-/// profile pins z_c − b, not z_c + b (one standing woman's hip row gave b from 86 to
-/// 204 mm within one second).
+/// the hips' widest: buttockdepth / hipbreadth. The back bounds the radius from above, and
+/// nobody's back can be seen, so the ratio is one that holds for nearly every person, not
+/// the typical one: each constant is the mean of the women's and the men's 5th
+/// percentiles over ANSUR II's fitting half (even rows; torso: women 0.729, men 0.718;
+/// hips: 0.589 and 0.630; `processor/tests/proportions_fit.rs` checks them). With the
+/// medians (0.8075 and 0.6819) the back lay too far for half the people, and a torso
+/// joint the tracker reports behind the trunk's middle got a sphere through the back
+/// (baseline: 32 % of the torso spheres crossed the true body at their own centre, 22
+/// of 200 by more than 10 mm; with these, 6.5 % and none, for radii 9 mm smaller on
+/// average). A fit of depth and centre together to the front profile is ill-conditioned
+/// there: over |t| ≤ 0.8 the profile pins z_c − b, not z_c + b (one standing woman's hip
+/// row gave b from 86 to 204 mm within one second).
 pub const BACK_DEPTH_PER_BREADTH: [Option<f32>; JOINT_COUNT] = {
     let mut r = [None; JOINT_COUNT];
-    r[Joint::Torso.index()] = Some(0.8075);
-    r[Joint::LeftHip.index()] = Some(0.6819);
-    r[Joint::RightHip.index()] = Some(0.6819);
+    r[Joint::Torso.index()] = Some(0.7235);
+    r[Joint::LeftHip.index()] = Some(0.6094);
+    r[Joint::RightHip.index()] = Some(0.6094);
     r
 };
 

@@ -158,6 +158,36 @@ fn median(mut values: Vec<f64>) -> f64 {
     }
 }
 
+/// The `p`-quantile of `values` by the "exclusive" definition (the rank p·(n + 1),
+/// interpolated between its neighbours; Python's `statistics.quantiles` default).
+fn quantile(mut values: Vec<f64>, p: f64) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    let rank = (p * (n + 1) as f64).clamp(1.0, n as f64);
+    let below = rank.floor() as usize;
+    let above = (below + 1).min(n);
+    let frac = rank - below as f64;
+    values[below - 1] + frac * (values[above - 1] - values[below - 1])
+}
+
+/// `statistic` of `ratio` over each sex's fitting half of ANSUR II (even rows): women's,
+/// then men's.
+fn per_sex_fitting_half(
+    ratio: impl Fn(&AnsurSubject) -> f64,
+    statistic: impl Fn(Vec<f64>) -> f64,
+) -> [f64; 2] {
+    [Sex::Female, Sex::Male].map(|sex| {
+        statistic(
+            load_embedded(sex)
+                .unwrap()
+                .iter()
+                .step_by(2)
+                .map(&ratio)
+                .collect(),
+        )
+    })
+}
+
 #[test]
 fn the_trunk_s_depth_per_breadth_for_the_unseen_back_is_ansur_s_fitting_half() {
     use fitroom_processor::sphere_fitting::BACK_DEPTH_PER_BREADTH;
@@ -174,19 +204,9 @@ fn the_trunk_s_depth_per_breadth_for_the_unseen_back_is_ansur_s_fitting_half() {
         (Joint::LeftHip, hips),
         (Joint::RightHip, hips),
     ] {
-        let per_sex: Vec<f64> = [Sex::Female, Sex::Male]
-            .iter()
-            .map(|&sex| {
-                median(
-                    load_embedded(sex)
-                        .unwrap()
-                        .iter()
-                        .step_by(2)
-                        .map(ratio)
-                        .collect(),
-                )
-            })
-            .collect();
+        // The 5th percentile: the back bounds the radius, so it must hold for nearly
+        // every person.
+        let per_sex = per_sex_fitting_half(ratio, |v| quantile(v, 0.05));
         let fitted = 0.5 * (per_sex[0] + per_sex[1]);
         let constant = f64::from(BACK_DEPTH_PER_BREADTH[joint.index()].unwrap());
         assert!(
@@ -210,23 +230,14 @@ fn the_hip_joint_centre_s_place_across_the_pelvis_lies_within_harrington_s_regre
     // assumed inter-ASIS width of 0.85 × that from below.
     use fitroom_processor::sphere_fitting::JOINT_FROM_MIDLINE_PER_HALF_BREADTH;
     use fitroom_shared_types::Joint;
-    let ratio = |pelvis_per_bicristal: f32| -> Vec<f64> {
-        [Sex::Female, Sex::Male]
-            .iter()
-            .map(|&sex| {
-                median(
-                    load_embedded(sex)
-                        .unwrap()
-                        .iter()
-                        .step_by(2)
-                        .map(|s| {
-                            let pelvis = pelvis_per_bicristal * s.bicristal_breadth_mm;
-                            f64::from((0.33 * pelvis + 7.3) / (0.5 * s.hip_breadth_mm))
-                        })
-                        .collect(),
-                )
-            })
-            .collect()
+    let ratio = |pelvis_per_bicristal: f32| {
+        per_sex_fitting_half(
+            |s| {
+                let pelvis = pelvis_per_bicristal * s.bicristal_breadth_mm;
+                f64::from((0.33 * pelvis + 7.3) / (0.5 * s.hip_breadth_mm))
+            },
+            median,
+        )
     };
     let (upper, lower) = (ratio(1.0), ratio(0.85));
     for joint in [Joint::LeftHip, Joint::RightHip] {
