@@ -874,16 +874,20 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
                         .iter()
                         .position(|x| *x == Quantity::SphereRadius(j))?;
                     let st = &s.stats[bi][q];
-                    (st.n > 0).then_some((j, st.positive_rate))
+                    (st.n > 0 && st.positive_rate > 0.0).then_some((j, st.positive_rate))
                 })
                 .collect();
             joints.sort_by(|a, b| b.1.total_cmp(&a.1));
             let worst: Vec<String> = joints
                 .iter()
                 .take(3)
-                .map(|(j, r)| format!("{j} ({})", pct(*r)))
+                .map(|(j, r)| format!("{j} ({})", pct1(*r)))
                 .collect();
-            let _ = writeln!(md, "  Most often crossing: {}.", worst.join(", "));
+            if worst.is_empty() {
+                let _ = writeln!(md, "  No joint's sphere crosses.");
+            } else {
+                let _ = writeln!(md, "  Most often crossing: {}.", worst.join(", "));
+            }
         }
     }
     // Error decomposition.
