@@ -962,71 +962,41 @@ mod tests {
         // are 81.6 mm from its surface (nearest at cos θ = 2/3). The tracker reports the
         // left hip 40 mm towards the middle, where the surface is 93.8 mm away.
         let (depth, k) = elliptic_cylinder(|| 0.0);
-        let joint = JointSample {
-            position_mm: [60.0, 0.0, 1100.0],
+        let at = |x_mm: f32| JointSample {
+            position_mm: [x_mm, 0.0, 1100.0],
             confidence: 1.0,
         };
-        let back = JointAnatomy {
-            depth_per_breadth: Some(0.5),
-            centre: None,
+        let fit = |joint: &JointSample, anatomy: JointAnatomy| {
+            let anatomy = JointAnatomy {
+                depth_per_breadth: Some(0.5),
+                ..anatomy
+            };
+            fit_sphere_with(&depth, &k, joint, SphereMethod::SurfaceDistance, anatomy).unwrap()
         };
-        let own = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, back).unwrap();
+        let with_partner = |partner: JointSample| {
+            let mut joints = [JointSample::default(); JOINT_COUNT];
+            joints[Joint::RightHip.index()] = partner;
+            joint_anatomy(Joint::LeftHip, &joints)
+        };
+        let joint = at(60.0);
+        let own = fit(&joint, JointAnatomy::default());
         assert!((own.radius_mm - 93.8).abs() < 5.0, "{own:?}");
-        let mut joints = [JointSample::default(); JOINT_COUNT];
-        joints[Joint::LeftHip.index()] = joint;
-        joints[Joint::RightHip.index()] = JointSample {
-            position_mm: [-100.0, 0.0, 1100.0],
-            confidence: 1.0,
-        };
-        let hip = JointAnatomy {
-            depth_per_breadth: Some(0.5),
-            ..joint_anatomy(Joint::LeftHip, &joints)
-        };
+        let hip = with_partner(at(-100.0));
         assert!(hip.centre.is_some());
-        let s = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, hip).unwrap();
+        let s = fit(&joint, hip);
         assert!((s.radius_mm - 81.6).abs() < 4.0, "{s:?}");
         // The sphere stays centred on the tracker's joint.
         assert_eq!(s.center_mm, joint.position_mm);
         // A lost partner, or one off the row's section, leaves the joint its own bounds.
-        for partner in [
-            JointSample::default(),
-            JointSample {
-                position_mm: [-400.0, 0.0, 1100.0],
-                confidence: 1.0,
-            },
-        ] {
-            joints[Joint::RightHip.index()] = partner;
-            let alone = JointAnatomy {
-                depth_per_breadth: Some(0.5),
-                ..joint_anatomy(Joint::LeftHip, &joints)
-            };
-            let s =
-                fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, alone).unwrap();
-            assert_eq!(
-                s.radius_mm.to_bits(),
-                own.radius_mm.to_bits(),
-                "{partner:?}"
-            );
+        for partner in [JointSample::default(), at(-400.0)] {
+            let s = fit(&joint, with_partner(partner));
+            let (got, expected) = (s.radius_mm.to_bits(), own.radius_mm.to_bits());
+            assert_eq!(got, expected, "{partner:?}");
         }
         // A hip the tracker places nearer the surface than anatomy keeps its own radius.
-        let lateral = JointSample {
-            position_mm: [140.0, 0.0, 1100.0],
-            confidence: 1.0,
-        };
-        joints[Joint::RightHip.index()] = JointSample {
-            position_mm: [-100.0, 0.0, 1100.0],
-            confidence: 1.0,
-        };
-        let hip = JointAnatomy {
-            depth_per_breadth: Some(0.5),
-            ..joint_anatomy(Joint::LeftHip, &joints)
-        };
-        let with = fit_sphere_with(&depth, &k, &lateral, SphereMethod::SurfaceDistance, hip);
-        let without = fit_sphere_with(&depth, &k, &lateral, SphereMethod::SurfaceDistance, back);
-        assert_eq!(
-            with.unwrap().radius_mm.to_bits(),
-            without.unwrap().radius_mm.to_bits()
-        );
+        let lateral = at(140.0);
+        let (with, without) = (fit(&lateral, hip), fit(&lateral, JointAnatomy::default()));
+        assert_eq!(with.radius_mm.to_bits(), without.radius_mm.to_bits());
     }
 
     #[test]
