@@ -25,7 +25,7 @@ pub mod runner;
 pub mod stats;
 pub mod subjects;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -87,6 +87,12 @@ pub struct ExperimentArgs {
     /// `term-shoulders` also the crown-cut terms').
     #[arg(long)]
     pub fitting_half: bool,
+    /// Also rewrite the Experiments table of this README from the run: the lines between
+    /// `<!-- fitroom experiment --readme: the table begins -->` and `... the table ends -->`
+    /// (checked before the run starts). Not with --quick or --fitting-half, whose people
+    /// are not the held-out sample the README reports.
+    #[arg(long, value_name = "FILE")]
+    pub readme: Option<PathBuf>,
 }
 
 impl Default for ExperimentArgs {
@@ -102,6 +108,7 @@ impl Default for ExperimentArgs {
             threads: 0,
             no_plots: false,
             fitting_half: false,
+            readme: None,
         }
     }
 }
@@ -185,6 +192,16 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         out: Some(out.clone()),
         ..args.clone()
     };
+    if let Some(readme) = &args.readme {
+        if args.quick || args.fitting_half {
+            bail!(
+                "--readme {}: a --quick or --fitting-half run does not measure the held-out \
+                 people the README reports",
+                readme.display()
+            );
+        }
+        readme_with_table(readme, "")?;
+    }
     let (subjects, conditions) = plan(args)?;
     let refs = references()?;
     eprintln!(
@@ -252,12 +269,28 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     let md = report::summary_markdown(&summary, &meta);
     let md_path = out.join("summary.md");
     std::fs::write(&md_path, md).with_context(|| format!("writing {}", md_path.display()))?;
+    if let Some(readme) = &args.readme {
+        let text = readme_with_table(readme, &report::readme_table(&summary))?;
+        std::fs::write(readme, text).with_context(|| format!("writing {}", readme.display()))?;
+        eprintln!(
+            "experiment: rewrote the Experiments table of {}",
+            readme.display()
+        );
+    }
     eprintln!(
         "experiment: done in {elapsed_s:.0} s; {} rows; see {}",
         records.len(),
         md_path.display()
     );
     Ok(())
+}
+
+/// The text of `readme` with its Experiments table replaced by `table`.
+fn readme_with_table(readme: &Path, table: &str) -> anyhow::Result<String> {
+    let text = std::fs::read_to_string(readme)
+        .with_context(|| format!("reading --readme {}", readme.display()))?;
+    report::replace_readme_table(&text, table)
+        .with_context(|| format!("--readme {}", readme.display()))
 }
 
 /// RMS of the errors of `quantity` under condition `baseline` (an index), over the people
@@ -396,6 +429,9 @@ fn command_line(args: &ExperimentArgs) -> String {
     }
     if args.seed != DEFAULT_SEED {
         cmd.push_str(&format!(" --seed {}", args.seed));
+    }
+    if let Some(readme) = &args.readme {
+        cmd.push_str(&format!(" --readme {}", readme.display()));
     }
     cmd
 }

@@ -532,6 +532,138 @@ fn shown(q: Quantity, v: f64) -> f64 {
     }
 }
 
+/// The conditions of the README's Experiments table, in its order, with the label each
+/// row shows (a condition the run did not include is left out).
+pub const README_ROWS: [(&str, &str); 27] = [
+    (
+        "baseline",
+        "baseline: all faults, 3.0 m, camera 1.0 m up and level, kinect-v1, A-pose, fitted table, trimmed mean, 30 frames",
+    ),
+    ("noise-off", "no sensor fault at all"),
+    ("joints-exact", "joints exact (no jitter, bias, loss)"),
+    ("distance-2.0m", "2.0 m (feet cut off)"),
+    ("distance-2.2m", "2.2 m (feet cut off)"),
+    ("distance-2.5m", "2.5 m (feet cut off)"),
+    ("camera-1.6m", "camera 1.6 m up, level"),
+    ("camera-1.9m", "camera 1.9 m up, level (no floor in view)"),
+    (
+        "camera-1.9m-installed",
+        "camera 1.9 m up, level, floor from the installation (height and tilt 10 mm and 0.2° off)",
+    ),
+    ("kiosk-1.2m-5deg", "camera 1.2 m up, 5° down"),
+    ("kiosk-1.9m-5deg", "camera 1.9 m up, 5° down"),
+    (
+        "kiosk-1.0m-10deg",
+        "camera 1.0 m up, 10° down (tall heads leave the image)",
+    ),
+    ("kiosk-1.6m-10deg", "camera 1.6 m up, 10° down"),
+    (
+        "kiosk-1.6m-20deg",
+        "camera 1.6 m up, 20° down (tall heads leave the image)",
+    ),
+    ("kiosk-1.9m-10deg", "camera 1.9 m up, 10° down"),
+    ("kiosk-1.9m-20deg", "camera 1.9 m up, 20° down"),
+    ("kiosk-1.9m-20deg-2.2m", "camera 1.9 m up, 20° down, 2.2 m"),
+    (
+        "floor-reported",
+        "the recording carries the floor (NiTE2-style)",
+    ),
+    (
+        "level-floor",
+        "issue 6's floor (background below the feet, level camera assumed)",
+    ),
+    ("level-floor-2.5m", "… at 2.5 m"),
+    ("clothing-10mm", "loose clothing, 10 mm off the body"),
+    ("clothing-30mm", "loose clothing, 30 mm off the body"),
+    ("skirt", "a skirt"),
+    ("table-weights", "issue 6's eq. 7 weights (table residuals)"),
+    ("paper-canon", "the paper's 7-head canon"),
+    ("frames-1", "1 frame per window"),
+    ("paper-as-written", "the paper's method as written"),
+];
+
+/// The README's Experiments table: height, the direct height, shoulder width and the
+/// spheres by both measures for each of [`README_ROWS`] that was run (negative numbers
+/// with a minus sign, as the README's prose writes them).
+#[must_use]
+pub fn readme_table(s: &Summary) -> String {
+    let mut md = String::from(
+        "| condition | height bias | height MAE | height p95 | direct height MAE (people measured) \
+         | shoulder bias | shoulder MAE | shoulder p95 | spheres over the true joint's radius \
+         (worst mm; beyond 10 mm) | spheres crossing the body at their own centre (beyond 10 mm) |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let minus = |v: String| v.replace('-', "−");
+    let triple = |name: &str, q: Quantity| {
+        s.get(name, q).map_or("– | – | –".to_owned(), |x| {
+            format!(
+                "{} | {} | {}",
+                minus(mm(x.bias)),
+                mm_abs(x.mae),
+                mm_abs(x.p95_abs)
+            )
+        })
+    };
+    for (name, label) in README_ROWS {
+        if s.condition(name).is_none() {
+            continue;
+        }
+        let direct = s
+            .get(name, Quantity::Body(Measure::HeightDirect))
+            .map_or("– (0)".to_owned(), |x| {
+                format!("{} ({})", mm_abs(x.mae), x.n)
+            });
+        let spheres = s.spheres_pooled(name).map_or("– | –".to_owned(), |p| {
+            format!(
+                "{} ({}; {}) | {} ({})",
+                pct1(p.crossing_rate),
+                mm_abs(p.worst_crossing_mm),
+                p.far_outside,
+                pct1(p.at_centre_crossing_rate),
+                p.at_centre_far_outside
+            )
+        });
+        let _ = writeln!(
+            md,
+            "| {label} | {} | {direct} | {} | {spheres} |",
+            triple(name, Quantity::Body(Measure::Height)),
+            triple(name, Quantity::Body(Measure::ShoulderWidth)),
+        );
+    }
+    md
+}
+
+/// The line before the README's Experiments table, which `fitroom experiment --readme`
+/// rewrites up to [`README_TABLE_END`].
+pub const README_TABLE_BEGIN: &str = "<!-- fitroom experiment --readme: the table begins -->";
+/// The line after it.
+pub const README_TABLE_END: &str = "<!-- fitroom experiment --readme: the table ends -->";
+
+/// Why a README's table could not be replaced.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum ReadmeTableError {
+    #[error("no line `{0}`: the table's place must be marked by it and by `{README_TABLE_END}`")]
+    NoBegin(&'static str),
+    #[error("no line `{0}` after `{README_TABLE_BEGIN}`")]
+    NoEnd(&'static str),
+}
+
+/// `text` with the lines between [`README_TABLE_BEGIN`] and [`README_TABLE_END`]
+/// replaced by `table`; everything else, the markers included, as it was.
+pub fn replace_readme_table(text: &str, table: &str) -> Result<String, ReadmeTableError> {
+    let line_end = |at: usize| text[at..].find('\n').map_or(text.len(), |i| at + i + 1);
+    let begin = text
+        .find(README_TABLE_BEGIN)
+        .ok_or(ReadmeTableError::NoBegin(README_TABLE_BEGIN))?;
+    let body = line_end(begin);
+    let end = text[body..]
+        .find(README_TABLE_END)
+        .map(|i| body + i)
+        .ok_or(ReadmeTableError::NoEnd(README_TABLE_END))?;
+    let table = table.trim_end_matches('\n');
+    Ok(format!("{}{table}\n{}", &text[..body], &text[end..]))
+}
+
 /// The Markdown summary.
 #[must_use]
 pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
@@ -1313,6 +1445,62 @@ mod tests {
             frames_rejected: 0,
             frames_rendered: 30,
         }
+    }
+
+    #[test]
+    fn the_readme_table_replaces_only_the_lines_between_its_markers() {
+        let text = format!(
+            "# Title\n\ntext before\n{README_TABLE_BEGIN}\n| old |\n|---|\n| row |\n\
+             {README_TABLE_END}\ntext after\n"
+        );
+        let new = replace_readme_table(&text, "| new |\n|---|\n").unwrap();
+        assert_eq!(
+            new,
+            format!(
+                "# Title\n\ntext before\n{README_TABLE_BEGIN}\n| new |\n|---|\n\
+                 {README_TABLE_END}\ntext after\n"
+            )
+        );
+        // Replacing again gives the same text.
+        assert_eq!(replace_readme_table(&new, "| new |\n|---|").unwrap(), new);
+        assert_eq!(
+            replace_readme_table("no markers", ""),
+            Err(ReadmeTableError::NoBegin(README_TABLE_BEGIN))
+        );
+        assert_eq!(
+            replace_readme_table(&format!("{README_TABLE_BEGIN}\n| t |\n"), ""),
+            Err(ReadmeTableError::NoEnd(README_TABLE_END))
+        );
+    }
+
+    #[test]
+    fn the_readme_table_has_a_row_per_condition_run_with_minus_signs() {
+        let h = Quantity::Body(Measure::Height);
+        let records = vec![
+            record(1, h, Some(1690.0), Some(1700.0)),
+            record(3, h, Some(1796.0), Some(1800.0)),
+        ];
+        let s = Summary::of(&records, &[baseline()]);
+        let table = readme_table(&s);
+        let lines: Vec<&str> = table.lines().collect();
+        // The header, its rule and the one condition run.
+        assert_eq!(lines.len(), 3, "{table}");
+        assert!(lines[0].starts_with("| condition | height bias |"));
+        let row: Vec<&str> = lines[2].split(" | ").collect();
+        assert!(row[0].starts_with("| baseline: all faults"), "{}", lines[2]);
+        assert_eq!(&row[1..4], ["−7.0", "7.0", "10.0"], "{}", lines[2]);
+        // No direct height, shoulder width or spheres were measured.
+        assert_eq!(row[4], "– (0)");
+        assert_eq!(&row[5..8], ["–", "–", "–"]);
+        // Every row names a condition the experiment has, once.
+        let all = crate::conditions::all_conditions();
+        for (name, _) in README_ROWS {
+            assert!(all.iter().any(|c| c.name == name), "{name}");
+        }
+        let mut names: Vec<&str> = README_ROWS.iter().map(|(n, _)| *n).collect();
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), README_ROWS.len());
     }
 
     #[test]
