@@ -153,7 +153,7 @@ struct Scan<'a> {
     u: isize,
     v: isize,
     surface: bool,
-    /// What anatomy says of the joint's cross-section ([`JOINT_ANATOMY`]).
+    /// What anatomy says of the joint's cross-section ([`joint_anatomy`]).
     anatomy: JointAnatomy,
 }
 
