@@ -472,6 +472,13 @@ fn a_service_left_half_created_by_a_killed_restart_is_removed_at_the_next_restar
     assert_eq!(processor.len(), 1, "{processor:?}");
     signal(launcher.pid(), libc::SIGSTOP);
     signal(processor[0], libc::SIGKILL);
+    // Until the processor has ended its node is alive, and the cleanup keeps its
+    // services (the test once raced the kill here and found none removed).
+    eventually(
+        "the killed processor ended",
+        Duration::from_secs(10),
+        || has_ended(processor[0]),
+    );
     let _ = fitroom_transport::remove_dead_nodes(&isolation.ipc(), "fitroom");
     let left = static_configs();
     let mut half_created = Vec::new();

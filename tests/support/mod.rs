@@ -200,6 +200,19 @@ pub fn signal(pid: i32, sig: i32) {
     }
 }
 
+/// Whether process `pid` has ended: gone, or a zombie its parent has not reaped yet (its
+/// file descriptors, and with them its iceoryx2 node's liveness lock, are closed either
+/// way). `kill(2)` only sends a signal: the process may still run for a moment after it.
+pub fn has_ended(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        // "pid (comm) S ...": the state follows the last ')', as comm may hold one.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| matches!(rest.trim_start().chars().next(), Some('Z' | 'X'))),
+    }
+}
+
 /// The launcher, killed (with its children) when the guard drops.
 pub struct Launcher {
     pub child: Child,
