@@ -12,10 +12,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
 use std::time::Duration;
 
-use fitroom_producer::recording::RecordingWriter;
-use fitroom_producer::source::FrameSource;
 use fitroom_shared_types::FrameHeader;
-use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
+use fitroom_world::synthetic::SyntheticConfig;
 
 mod support;
 
@@ -68,25 +66,12 @@ fn run_launcher(
 
 /// A recording of `frames` frames of the synthetic sensor's default subject (always in
 /// view), each header passed through `edit` before it is written.
-fn synthetic_recording(dir: &Path, frames: u64, mut edit: impl FnMut(&mut FrameHeader)) {
-    let mut sensor = SyntheticSensor::new(SyntheticConfig {
+fn synthetic_recording(dir: &Path, frames: u64, edit: impl FnMut(&mut FrameHeader)) {
+    let script = SyntheticConfig {
         frame_limit: Some(frames),
         ..SyntheticConfig::default()
-    })
-    .unwrap();
-    let k = sensor.intrinsics();
-    let mut writer = RecordingWriter::create(dir, k, 1.0, 30).unwrap();
-    let mut header = FrameHeader::default();
-    let mut depth = vec![0u16; k.pixel_count()];
-    let mut labels = vec![0u8; k.pixel_count()];
-    while sensor
-        .next_frame(&mut header, &mut depth, &mut labels)
-        .unwrap()
-    {
-        edit(&mut header);
-        writer.write_frame(&header, &depth, &labels).unwrap();
-    }
-    assert_eq!(writer.finish().unwrap(), frames);
+    };
+    assert_eq!(write_synthetic_recording(dir, script, edit), frames);
 }
 
 fn replay_args(recording: &Path, output: Option<&Path>, isolation: &Isolation) -> Vec<String> {

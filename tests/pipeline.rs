@@ -13,12 +13,12 @@ use std::time::{Duration, Instant};
 
 use fitroom_consumer::{ConsumerConfig, SessionTracker};
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
-use fitroom_producer::recording::{RecordingReader, RecordingWriter};
+use fitroom_producer::recording::RecordingReader;
 use fitroom_producer::source::FrameSource;
 use fitroom_shared_types::services::{IpcConfig, ServiceNames};
 use fitroom_shared_types::{FrameHeader, FrameMeasurement, frame_payload_len};
 use fitroom_transport::{FRAMES, Ipc, ReaderRole, Transport};
-use fitroom_world::synthetic::{Shopper, SyntheticConfig, SyntheticSensor};
+use fitroom_world::synthetic::{Shopper, SyntheticConfig};
 use iceoryx2::prelude::*;
 
 mod support;
@@ -52,21 +52,10 @@ fn short_script() -> SyntheticConfig {
 fn replay_gives_the_contract_3_lines_the_libraries_compute_in_process() {
     let tmp = tempfile::tempdir().unwrap();
     let recording = tmp.path().join("recording");
-    {
-        let mut sensor = SyntheticSensor::new(short_script()).unwrap();
-        let k = sensor.intrinsics();
-        let mut writer = RecordingWriter::create(&recording, k, 1.0, 30).unwrap();
-        let mut header = FrameHeader::default();
-        let mut depth = vec![0u16; k.pixel_count()];
-        let mut labels = vec![0u8; k.pixel_count()];
-        while sensor
-            .next_frame(&mut header, &mut depth, &mut labels)
-            .unwrap()
-        {
-            writer.write_frame(&header, &depth, &labels).unwrap();
-        }
-        assert_eq!(writer.finish().unwrap(), 100);
-    }
+    assert_eq!(
+        write_synthetic_recording(&recording, short_script(), |_| {}),
+        100
+    );
 
     // In process: the same frames through the same libraries.
     let mut expected = Vec::new();
@@ -380,25 +369,11 @@ fn late_joining_simulator_gets_the_latest_parameters() {
 fn lossless_producer_is_slowed_but_never_frozen_by_a_reader_that_stopped_reading() {
     let tmp = tempfile::tempdir().unwrap();
     let recording = tmp.path().join("recording");
-    {
-        let script = SyntheticConfig {
-            frame_limit: Some(20),
-            ..SyntheticConfig::default()
-        };
-        let mut sensor = SyntheticSensor::new(script).unwrap();
-        let k = sensor.intrinsics();
-        let mut writer = RecordingWriter::create(&recording, k, 1.0, 30).unwrap();
-        let mut header = FrameHeader::default();
-        let mut depth = vec![0u16; k.pixel_count()];
-        let mut labels = vec![0u8; k.pixel_count()];
-        while sensor
-            .next_frame(&mut header, &mut depth, &mut labels)
-            .unwrap()
-        {
-            writer.write_frame(&header, &depth, &labels).unwrap();
-        }
-        assert_eq!(writer.finish().unwrap(), 20);
-    }
+    let script = SyntheticConfig {
+        frame_limit: Some(20),
+        ..SyntheticConfig::default()
+    };
+    assert_eq!(write_synthetic_recording(&recording, script, |_| {}), 20);
     let isolation = Isolation::new("frozen");
     let config = tmp.path().join("fitroom.toml");
     std::fs::write(&config, "[ipc]\nlossless-timeout-ms = 100\n").unwrap();

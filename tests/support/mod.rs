@@ -200,6 +200,30 @@ pub fn signal(pid: i32, sig: i32) {
     }
 }
 
+/// Records the synthetic sensor's `script` into the recording directory `dir` (contract
+/// 2), each frame's header passed through `edit` first; returns the frames written.
+pub fn write_synthetic_recording(
+    dir: &Path,
+    script: fitroom_world::synthetic::SyntheticConfig,
+    mut edit: impl FnMut(&mut fitroom_shared_types::FrameHeader),
+) -> u64 {
+    use fitroom_producer::source::FrameSource as _;
+    let mut sensor = fitroom_world::synthetic::SyntheticSensor::new(script).unwrap();
+    let k = sensor.intrinsics();
+    let mut writer = fitroom_producer::recording::RecordingWriter::create(dir, k, 1.0, 30).unwrap();
+    let mut header = fitroom_shared_types::FrameHeader::default();
+    let mut depth = vec![0u16; k.pixel_count()];
+    let mut labels = vec![0u8; k.pixel_count()];
+    while sensor
+        .next_frame(&mut header, &mut depth, &mut labels)
+        .unwrap()
+    {
+        edit(&mut header);
+        writer.write_frame(&header, &depth, &labels).unwrap();
+    }
+    writer.finish().unwrap()
+}
+
 /// Whether process `pid` has ended: gone, or a zombie its parent has not reaped yet (its
 /// file descriptors, and with them its iceoryx2 node's liveness lock, are closed either
 /// way). `kill(2)` only sends a signal: the process may still run for a moment after it.
