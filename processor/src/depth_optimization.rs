@@ -2713,8 +2713,9 @@ mod avx2 {
         (a0, a1)
     }
 
-    /// `B` blocks of 16 from `x`: `Σ_t tv[t] · rows[t][x + lane]`, tap by tap in order,
-    /// the `2B` registers' chains interleaved (they are independent).
+    /// `B` blocks of 16 from `x`: `Σ_t tv[t] · rows[t][x + lane]`, each pair of equal taps
+    /// taken once in the portable `mirrored_sum`'s order, the `2B` registers' chains
+    /// interleaved (they are independent).
     ///
     /// # Safety
     /// The lanes admitted by `m` (all `16·B` when `FULL`) from `x` must be readable from
@@ -2943,7 +2944,8 @@ mod avx2 {
 
     /// `B` blocks of 16 from `x` of the row pass: for each, `[a_lo, a_hi, b_lo, b_hi]`,
     /// `Σ_t tv[t] · rows.0[x + lane + t]` (and the same of `rows.1` when `NORMALIZED`),
-    /// tap by tap in order, the chains of the blocks interleaved.
+    /// each pair of equal taps taken once in the portable `mirrored_sum`'s order, the
+    /// chains of the blocks interleaved.
     ///
     /// # Safety
     /// The lanes admitted by `m` (all `16·B` when `FULL`) from `x + t` must be readable
