@@ -642,10 +642,13 @@ pub const README_TABLE_END: &str = "<!-- fitroom experiment --readme: the table 
 /// Why a README's table could not be replaced.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum ReadmeTableError {
-    #[error("no line `{0}`: the table's place must be marked by it and by `{README_TABLE_END}`")]
-    NoBegin(&'static str),
-    #[error("no line `{0}` after `{README_TABLE_BEGIN}`")]
-    NoEnd(&'static str),
+    #[error(
+        "no line `{README_TABLE_BEGIN}`: the table's place must be marked by it and by \
+         `{README_TABLE_END}`"
+    )]
+    NoBegin,
+    #[error("no line `{README_TABLE_END}` after `{README_TABLE_BEGIN}`")]
+    NoEnd,
 }
 
 /// `text` with the lines between [`README_TABLE_BEGIN`] and [`README_TABLE_END`]
@@ -654,12 +657,12 @@ pub fn replace_readme_table(text: &str, table: &str) -> Result<String, ReadmeTab
     let line_end = |at: usize| text[at..].find('\n').map_or(text.len(), |i| at + i + 1);
     let begin = text
         .find(README_TABLE_BEGIN)
-        .ok_or(ReadmeTableError::NoBegin(README_TABLE_BEGIN))?;
+        .ok_or(ReadmeTableError::NoBegin)?;
     let body = line_end(begin);
     let end = text[body..]
         .find(README_TABLE_END)
         .map(|i| body + i)
-        .ok_or(ReadmeTableError::NoEnd(README_TABLE_END))?;
+        .ok_or(ReadmeTableError::NoEnd)?;
     let table = table.trim_end_matches('\n');
     Ok(format!("{}{table}\n{}", &text[..body], &text[end..]))
 }
@@ -1465,11 +1468,11 @@ mod tests {
         assert_eq!(replace_readme_table(&new, "| new |\n|---|").unwrap(), new);
         assert_eq!(
             replace_readme_table("no markers", ""),
-            Err(ReadmeTableError::NoBegin(README_TABLE_BEGIN))
+            Err(ReadmeTableError::NoBegin)
         );
         assert_eq!(
             replace_readme_table(&format!("{README_TABLE_BEGIN}\n| t |\n"), ""),
-            Err(ReadmeTableError::NoEnd(README_TABLE_END))
+            Err(ReadmeTableError::NoEnd)
         );
     }
 
