@@ -17,6 +17,8 @@ pub mod anthropometry;
 pub mod body;
 pub mod faults;
 pub mod geometry;
+pub mod mesh;
+pub mod mesh_body;
 pub mod preview;
 pub mod render;
 pub mod source_config;
