@@ -9,7 +9,7 @@ use fitroom_producer::recording::RecordingWriter;
 use fitroom_producer::source::FrameSource;
 use fitroom_shared_types::{FrameHeader, SensorPreset};
 use fitroom_world::anthropometry::Sex;
-use fitroom_world::body::{Clothing, Pose};
+use fitroom_world::body::{BodyFamily, Clothing, Pose};
 use fitroom_world::faults::SensorFaults;
 use fitroom_world::preview::{self, PreviewFrame};
 use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
@@ -35,6 +35,11 @@ pub struct RecordArgs {
     /// 0-based row of the subject in that table (4,082 men, 1,986 women).
     #[arg(long, default_value_t = 0)]
     pub row: usize,
+    /// Which body: `primitive` (analytic solids built from every dimension of the ANSUR II
+    /// row) or `mesh` (MakeHuman's realistic body fitted to the row's sex, stature, mass
+    /// and muscularity, its truth measured on the mesh; a-pose only).
+    #[arg(long, value_enum, default_value_t = BodyFamily::Primitive)]
+    pub body: BodyFamily,
     /// Pose of the arms: a-pose (40°, calibration), t-pose, arms-down (hands on thighs).
     #[arg(long, value_enum, default_value_t = Pose::APose)]
     pub pose: Pose,
@@ -93,6 +98,7 @@ impl RecordArgs {
             wall_distance_mm: self.distance_mm + 1500.0,
             report_floor: self.floor,
             clothing: self.clothing,
+            body: self.body,
             sex: self.sex,
             row: self.row,
             pose: self.pose,

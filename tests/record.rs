@@ -12,7 +12,7 @@ use fitroom_producer::recording::RecordingReader;
 use fitroom_producer::source::FrameSource;
 use fitroom_shared_types::{FrameHeader, SensorPreset};
 use fitroom_world::anthropometry::{Sex, embedded_subject};
-use fitroom_world::body::{Clothing, Pose};
+use fitroom_world::body::{BodyFamily, Clothing, Pose};
 
 /// Width, height, colour type and bit depth from a PNG's IHDR chunk.
 fn png_header(path: &Path) -> (u32, u32, u8, u8) {
@@ -33,6 +33,7 @@ fn args(out: &Path) -> RecordArgs {
         out: out.to_owned(),
         sex: Sex::Male,
         row: 0,
+        body: BodyFamily::Primitive,
         pose: Pose::APose,
         preset: SensorPreset::KinectV1,
         distance_mm: 3000.0,

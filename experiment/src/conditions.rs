@@ -20,7 +20,7 @@ use fitroom_processor::{
 };
 use fitroom_shared_types::SensorPreset;
 use fitroom_world::anthropometry::Sex;
-use fitroom_world::body::{Clothing, Pose};
+use fitroom_world::body::{BodyFamily, Clothing, Pose};
 use fitroom_world::faults::SensorFaults;
 use fitroom_world::synthetic::{RenderMode, SyntheticConfig};
 
@@ -68,6 +68,8 @@ impl FaultSet {
 /// The sensor side of a condition.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct SensorSetting {
+    /// Which bodies: the primitive family or the realistic meshes.
+    pub body: BodyFamily,
     pub preset: SensorPreset,
     /// Camera to the subject's coronal plane, whole mm (an integer, so settings hash).
     pub distance_mm: u32,
@@ -96,6 +98,7 @@ impl SensorSetting {
     pub fn sensor_config(&self, sex: Sex, row: usize, seed: u64) -> SyntheticConfig {
         let distance_mm = self.distance_mm as f32;
         SyntheticConfig {
+            body: self.body,
             preset: self.preset,
             camera_height_mm: self.camera_height_mm as f32,
             camera_tilt_deg: self.camera_tilt_deg as f32,
@@ -291,6 +294,7 @@ pub fn baseline() -> Condition {
         factor: "baseline",
         level: "all faults, 3.0 m, kinect-v1, A-pose, fitted table, trimmed mean, 30 frames",
         sensor: SensorSetting {
+            body: BodyFamily::Primitive,
             preset: SensorPreset::KinectV1,
             distance_mm: 3000,
             pose: Pose::APose,
@@ -330,6 +334,12 @@ pub fn all_conditions() -> Vec<Condition> {
     };
     let mut out = vec![
         base.clone(),
+        with_sensor(
+            "mesh-baseline",
+            "body family",
+            "realistic bodies (MakeHuman meshes fitted to the row's sex, stature, mass, taper)",
+            &|s| s.body = BodyFamily::Mesh,
+        ),
         with_sensor(
             "image-exact",
             "sensor noise",

@@ -13,6 +13,7 @@
 //! segment lengths come from the height and arm-length columns.
 
 use std::f32::consts::TAU;
+use std::sync::Arc;
 
 use fitroom_shared_types::{JOINT_COUNT, Joint};
 use nalgebra::Matrix3;
@@ -20,6 +21,35 @@ use serde::{Deserialize, Serialize};
 
 use crate::anthropometry::AnsurSubject;
 use crate::geometry::{Primitive, Section, Vec3, distance_to_surface, signed_distance};
+use crate::mesh::TriMesh;
+use crate::mesh_body::{AcromionRule, MeshShape};
+
+/// Which family of bodies the synthetic sensor renders.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum BodyFamily {
+    /// A union of analytic primitives built from every dimension of the ANSUR II row
+    /// ([`Body::build`]).
+    #[default]
+    Primitive,
+    /// MakeHuman's realistic body mesh fitted to the row's sex, stature, mass and
+    /// muscularity ([`crate::mesh_body`]); its truth is measured on the mesh.
+    Mesh,
+}
+
+impl BodyFamily {
+    pub const ALL: [BodyFamily; 2] = [BodyFamily::Primitive, BodyFamily::Mesh];
+
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            BodyFamily::Primitive => "primitive",
+            BodyFamily::Mesh => "mesh",
+        }
+    }
+}
 
 /// The pose of the arms (legs stand straight, feet under the hips).
 #[derive(
@@ -50,7 +80,7 @@ impl Pose {
     }
 }
 
-/// Which part of the body a primitive belongs to.
+/// Which part of the body a primitive (or a mesh vertex) belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Part {
     Head,
@@ -80,6 +110,10 @@ pub struct Body {
     /// the user, but no part of the body (the truth, [`Body::contains`] and the
     /// collision radii ignore them). Empty for a bare body.
     pub cloth: Vec<Primitive>,
+    /// The surface of a realistic body ([`BodyFamily::Mesh`]; `primitives` is then
+    /// empty), and the clothing over it, if any.
+    pub mesh: Option<Arc<TriMesh>>,
+    pub cloth_mesh: Option<Arc<TriMesh>>,
 }
 
 /// Loose clothing over the body (the `clothing` table of `[source.synthetic]`).
@@ -462,6 +496,28 @@ impl Body {
             fingertips,
             arm_abduction_deg: abduction_deg,
             cloth: Vec::new(),
+            mesh: None,
+            cloth_mesh: None,
+        }
+    }
+
+    /// A realistic body ([`BodyFamily::Mesh`]) as [`crate::mesh_body`] posed it: its
+    /// joints where NiTE places them, the acromia by fitroom's truth rule.
+    #[must_use]
+    pub fn from_mesh(shape: &MeshShape) -> Body {
+        let joints = shape.joints();
+        let arm = joints[Joint::LeftElbow.index()] - joints[Joint::LeftShoulder.index()];
+        Body {
+            primitives: Vec::new(),
+            parts: Vec::new(),
+            joints,
+            vertex: shape.vertex(),
+            acromia: [0, 1].map(|side| shape.acromion(side, AcromionRule::TRUTH)),
+            fingertips: [0, 1].map(|side| shape.fingertip(side)),
+            arm_abduction_deg: arm.x.atan2(-arm.y).to_degrees(),
+            cloth: Vec::new(),
+            mesh: Some(Arc::new(shape.mesh.clone())),
+            cloth_mesh: None,
         }
     }
 
@@ -472,6 +528,9 @@ impl Body {
     #[must_use]
     pub fn dressed(mut self, subject: &AnsurSubject, clothing: &Clothing) -> Body {
         let d = clothing.offset_mm;
+        if let Some(mesh) = self.mesh.clone() {
+            return self.dressed_mesh(&mesh, clothing);
+        }
         if d > 0.0 {
             self.cloth = self
                 .primitives
@@ -503,6 +562,53 @@ impl Body {
         self
     }
 
+    /// A realistic body wearing `clothing`: the offset surface of its trunk, arms and
+    /// legs ([`TriMesh::grown`]), and a skirt sized to the mesh's own hips (from the hip
+    /// joints' height to the knees', as wide and deep as the hips' widest there).
+    fn dressed_mesh(mut self, mesh: &TriMesh, clothing: &Clothing) -> Body {
+        let d = clothing.offset_mm;
+        if d > 0.0 {
+            let grown = mesh.grown(d, |part| {
+                matches!(part, Part::Trunk | Part::Arm | Part::Leg)
+            });
+            self.cloth_mesh = Some(Arc::new(grown));
+        }
+        if clothing.skirt {
+            let top_y = 0.5
+                * (self.joints[Joint::LeftHip.index()].y + self.joints[Joint::RightHip.index()].y);
+            let hem_y = (0.5
+                * (self.joints[Joint::LeftKnee.index()].y
+                    + self.joints[Joint::RightKnee.index()].y))
+                .min(top_y - 50.0);
+            let (mut half_breadth, mut front, mut back) =
+                (0.0f32, f32::INFINITY, f32::NEG_INFINITY);
+            for (v, part) in mesh.vertices.iter().zip(&mesh.parts) {
+                if matches!(part, Part::Trunk | Part::Leg) && (hem_y..=top_y + 50.0).contains(&v.y)
+                {
+                    half_breadth = half_breadth.max(v.x.abs());
+                    front = front.min(v.z);
+                    back = back.max(v.z);
+                }
+            }
+            let ease = d + SKIRT_EASE_MM;
+            let flare = SKIRT_FLARE_DEG.to_radians().tan() * (top_y - hem_y);
+            let centre_z = 0.5 * (front + back);
+            let top = Section {
+                y: top_y,
+                half_breadth: half_breadth + ease,
+                half_depth: 0.5 * (back - front).max(0.0) + ease,
+            };
+            let hem = Section {
+                y: hem_y,
+                half_breadth: top.half_breadth + flare,
+                half_depth: top.half_depth + flare,
+            };
+            self.cloth
+                .push(Primitive::elliptic_frustum(0.0, centre_z, hem, top));
+        }
+        self
+    }
+
     /// The body after the motion `p ↦ m * p + offset` (sway, placement in front of the
     /// camera).
     #[must_use]
@@ -525,6 +631,14 @@ impl Body {
                 .iter()
                 .map(|p| p.transformed(m, offset))
                 .collect(),
+            mesh: self
+                .mesh
+                .as_ref()
+                .map(|t| Arc::new(t.transformed(m, offset))),
+            cloth_mesh: self
+                .cloth_mesh
+                .as_ref()
+                .map(|t| Arc::new(t.transformed(m, offset))),
         }
     }
 
@@ -532,6 +646,9 @@ impl Body {
     /// the nearest point of the body's surface (docs/contracts.md, "Ground truth").
     #[must_use]
     pub fn sphere_radii_mm(&self) -> [f32; JOINT_COUNT] {
+        if let Some(mesh) = &self.mesh {
+            return self.joints.map(|j| mesh.distance_to_surface(&j));
+        }
         self.joints
             .map(|j| distance_to_surface(&self.primitives, &j, SURFACE_DIRECTIONS))
     }
@@ -542,12 +659,18 @@ impl Body {
     /// body when that is positive.
     #[must_use]
     pub fn clearance_mm(&self, point: &Vec3) -> f32 {
+        if let Some(mesh) = &self.mesh {
+            return mesh.signed_distance(point);
+        }
         signed_distance(&self.primitives, point, SURFACE_DIRECTIONS)
     }
 
     /// True when `point` is inside the body.
     #[must_use]
     pub fn contains(&self, point: &Vec3) -> bool {
+        if let Some(mesh) = &self.mesh {
+            return mesh.contains(point);
+        }
         self.primitives.iter().any(|p| p.contains(point))
     }
 }

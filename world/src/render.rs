@@ -8,6 +8,10 @@
 //! coordinates. Floor and wall are planes perpendicular to the camera's Y–Z plane, so
 //! the background's depth depends on the image row alone.
 //!
+//! A realistic body's triangle mesh is rasterised: each triangle's pixels are those whose
+//! centre its projection covers, their depth the exact intersection of the pixel's ray
+//! with the triangle's plane.
+//!
 //! Each primitive is ray-cast only inside its screen-space bounding box, against a
 //! z-buffer that starts as the (precomputed) floor-and-wall background. A camera ray
 //! through pixel `(u, v)` has direction `((u − cx)/fx, (cy − v)/fy, 1)`, so its ray
@@ -20,6 +24,7 @@ use nalgebra::Matrix3;
 
 use crate::body::Body;
 use crate::geometry::Vec3;
+use crate::mesh::TriMesh;
 
 /// Where the camera stands relative to the floor, the subject and the back wall.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -206,6 +211,83 @@ impl Renderer {
                                 v1: v + 1,
                             });
                         }
+                    }
+                }
+            }
+        }
+        for mesh in [&body.mesh, &body.cloth_mesh].into_iter().flatten() {
+            covered = covered.union(self.rasterise(mesh, label, depth_mm, labels));
+        }
+        covered
+    }
+
+    /// Draws `mesh` (camera coordinates) into the z-buffer `depth_mm` with `label`.
+    fn rasterise(
+        &self,
+        mesh: &TriMesh,
+        label: u8,
+        depth_mm: &mut [u16],
+        labels: &mut [u8],
+    ) -> PixelBox {
+        let k = self.scene.intrinsics;
+        let width = k.width as usize;
+        let projected: Vec<Option<[f32; 2]>> = mesh
+            .vertices
+            .iter()
+            .map(|p| (p.z > 1.0).then(|| [k.cx + p.x * k.fx / p.z, k.cy - p.y * k.fy / p.z]))
+            .collect();
+        let edge = |a: [f32; 2], b: [f32; 2], p: [f32; 2]| {
+            (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+        };
+        let mut covered = PixelBox::default();
+        for t in &mesh.triangles {
+            let [Some(a), Some(b), Some(c)] = t.map(|i| projected[i as usize]) else {
+                continue;
+            };
+            let area = edge(a, b, c);
+            if area == 0.0 {
+                continue;
+            }
+            let clip = |x: f32, hi: u32| x.clamp(0.0, hi as f32) as u32;
+            let u0 = clip(a[0].min(b[0]).min(c[0]).ceil(), k.width);
+            let u1 = clip(a[0].max(b[0]).max(c[0]).floor() + 1.0, k.width);
+            let v0 = clip(a[1].min(b[1]).min(c[1]).ceil(), k.height);
+            let v1 = clip(a[1].max(b[1]).max(c[1]).floor() + 1.0, k.height);
+            if u0 >= u1 || v0 >= v1 {
+                continue;
+            }
+            let [pa, pb, pc] = mesh.corners(t);
+            let normal = (pb - pa).cross(&(pc - pa));
+            let plane = normal.dot(&pa);
+            for v in v0..v1 {
+                let row = v as usize * width;
+                for u in u0..u1 {
+                    let p = [u as f32, v as f32];
+                    let (w0, w1, w2) = (edge(b, c, p), edge(c, a, p), edge(a, b, p));
+                    let inside = if area > 0.0 {
+                        w0 >= 0.0 && w1 >= 0.0 && w2 >= 0.0
+                    } else {
+                        w0 <= 0.0 && w1 <= 0.0 && w2 <= 0.0
+                    };
+                    if !inside {
+                        continue;
+                    }
+                    let ray = Vec3::new(self.ray_x[u as usize], self.ray_y[v as usize], 1.0);
+                    let along = normal.dot(&ray);
+                    if along.abs() < f32::EPSILON {
+                        continue;
+                    }
+                    let z = plane / along;
+                    let i = row + u as usize;
+                    if z > 0.0 && z < f32::from(depth_mm[i]) {
+                        depth_mm[i] = depth_to_u16(z).max(1);
+                        labels[i] = label;
+                        covered = covered.union(PixelBox {
+                            u0: u,
+                            v0: v,
+                            u1: u + 1,
+                            v1: v + 1,
+                        });
                     }
                 }
             }

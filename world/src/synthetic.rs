@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use crate::anthropometry::{
     AnsurSubject, AnthropometryError, Sex, embedded_subject, load_embedded,
 };
-use crate::body::{Body, Clothing, Pose};
+use crate::body::{Body, BodyFamily, Clothing, Pose};
 use crate::faults::{FastRng, FaultModel, SensorFaults, Silhouette};
 use crate::geometry::Vec3;
 use crate::render::{Renderer, Scene};
@@ -87,6 +87,10 @@ pub struct SyntheticConfig {
     /// labels the cloth, the ground truth stays the body's.
     pub clothing: Clothing,
     pub fps: u32,
+    /// Which bodies are rendered: the primitive body built from every dimension of the
+    /// row, or MakeHuman's realistic mesh fitted to its sex, stature, mass and
+    /// muscularity (A-pose only; no breathing).
+    pub body: BodyFamily,
     /// The subject when `shoppers` is empty.
     pub sex: Sex,
     pub row: usize,
@@ -119,6 +123,7 @@ impl Default for SyntheticConfig {
             report_floor: false,
             clothing: Clothing::BARE,
             fps: 30,
+            body: BodyFamily::Primitive,
             sex: Sex::Male,
             row: 0,
             pose: Pose::APose,
@@ -185,6 +190,8 @@ pub const MAX_CYCLE_CACHE_PIXELS: u64 = 256 * 1024 * 1024;
 pub enum SyntheticError {
     #[error(transparent)]
     Anthropometry(#[from] AnthropometryError),
+    #[error(transparent)]
+    MeshModel(#[from] crate::mesh_body::MeshModelError),
     #[error("synthetic sensor: `{field}` {reason}")]
     InvalidConfig { field: &'static str, reason: String },
     /// A value of one shopper of the script (`shoppers[index]`).
@@ -201,7 +208,7 @@ impl SyntheticError {
     #[must_use]
     pub fn key(&self) -> Option<String> {
         match self {
-            SyntheticError::Anthropometry(_) => None,
+            SyntheticError::Anthropometry(_) | SyntheticError::MeshModel(_) => None,
             SyntheticError::InvalidConfig { field, .. } => Some((*field).to_owned()),
             SyntheticError::InvalidShopper { index, field, .. } => {
                 Some(format!("shoppers[{index}].{field}"))
@@ -214,6 +221,7 @@ impl SyntheticError {
     pub fn reason(&self) -> String {
         match self {
             SyntheticError::Anthropometry(e) => e.to_string(),
+            SyntheticError::MeshModel(e) => e.to_string(),
             SyntheticError::InvalidConfig { reason, .. }
             | SyntheticError::InvalidShopper { reason, .. } => reason.clone(),
         }
@@ -315,7 +323,14 @@ impl SyntheticConfig {
         if self.shoppers.is_empty() && self.subject_label == 0 {
             return Err(invalid("subject-label", "0 is the background label"));
         }
+        let mesh_pose = "the realistic bodies (body = \"mesh\") stand only in the a-pose";
+        if self.body == BodyFamily::Mesh && self.shoppers.is_empty() && self.pose != Pose::APose {
+            return Err(invalid("pose", mesh_pose));
+        }
         for (index, shopper) in self.shoppers.iter().enumerate() {
+            if self.body == BodyFamily::Mesh && shopper.pose != Pose::APose {
+                return Err(invalid_shopper(index, "pose", mesh_pose));
+            }
             if shopper.label == 0 {
                 return Err(invalid_shopper(index, "label", "0 is the background label"));
             }
@@ -441,10 +456,22 @@ impl SyntheticSensor {
         };
         for (i, person) in people.iter().enumerate() {
             let subject = embedded_subject(person.sex, person.row)?;
-            let abduction_deg = person.pose.arm_abduction_deg(&subject);
-            let rest_body = Body::build_with_abduction(&subject, abduction_deg, 0.0)
-                .dressed(&subject, &sensor.config.clothing);
-            let truth = truth_of(&subject, &rest_body);
+            let (abduction_deg, rest_body, truth) = match sensor.config.body {
+                BodyFamily::Primitive => {
+                    let abduction_deg = person.pose.arm_abduction_deg(&subject);
+                    let rest_body = Body::build_with_abduction(&subject, abduction_deg, 0.0)
+                        .dressed(&subject, &sensor.config.clothing);
+                    let truth = truth_of(&subject, &rest_body);
+                    (abduction_deg, rest_body, truth)
+                }
+                BodyFamily::Mesh => {
+                    let model = crate::mesh_body::BodyModel::embedded()?;
+                    let shape = model.posed(&model.phenotype_for(&subject));
+                    let rest_body =
+                        Body::from_mesh(&shape).dressed(&subject, &sensor.config.clothing);
+                    (rest_body.arm_abduction_deg, rest_body, shape.truth())
+                }
+            };
             let bias_mm = sensor.faults.joint_bias(&mut FastRng::for_stream(
                 sensor.config.seed,
                 0xB1A5_0000 + i as u64,
@@ -513,7 +540,10 @@ impl SyntheticSensor {
         let f = &self.config.faults;
         let phase = std::f32::consts::TAU * (frame % self.config.cycle_frames as u64) as f32
             / self.config.cycle_frames as f32;
-        let body = if f.breathing.enabled && f.breathing.amplitude != 0.0 {
+        let body = if f.breathing.enabled
+            && f.breathing.amplitude != 0.0
+            && self.config.body == BodyFamily::Primitive
+        {
             Body::build_with_abduction(
                 &s.subject,
                 s.abduction_deg,
@@ -741,6 +771,48 @@ mod tests {
             faults: SensorFaults::none(),
             ..SyntheticConfig::default()
         }
+    }
+
+    #[test]
+    fn a_realistic_body_is_rendered_where_its_mesh_is_and_its_truth_is_the_mesh_s() {
+        let config = SyntheticConfig {
+            body: BodyFamily::Mesh,
+            ..exact()
+        };
+        let mut s = SyntheticSensor::new(config).unwrap();
+        let (_, depth, labels) = frame_of(&mut s, 0);
+        let truth = *s.truth().unwrap();
+        let subject = embedded_subject(Sex::Male, 0).unwrap();
+        // Fitted to the row's stature, but its shoulders are the mesh's own.
+        assert!((truth.stature_mm - subject.stature_mm).abs() < 3.0);
+        let body = s.body_in_camera(0, 0).unwrap();
+        let k = s.config().preset.intrinsics();
+        let (mut drawn, mut nearer) = (0, 0);
+        for (i, (&d, &l)) in depth.iter().zip(&labels).enumerate() {
+            if l != 1 {
+                continue;
+            }
+            drawn += 1;
+            // Every subject pixel back-projects onto the mesh's surface.
+            let (u, v) = ((i % k.width as usize) as f32, (i / k.width as usize) as f32);
+            let p = Vec3::from(k.point_in_camera(u, v, f32::from(d)));
+            if i % 97 == 0 {
+                let off = body.clearance_mm(&p).abs();
+                assert!(off < 3.0, "pixel ({u}, {v}) is {off} mm off the surface");
+            }
+            nearer += usize::from(d < 3100);
+        }
+        assert!(drawn > 10_000, "{drawn}");
+        assert_eq!(nearer, drawn, "the whole body stands within 3.1 m");
+        // Only the a-pose: the mesh has no other pose.
+        let e = SyntheticSensor::new(SyntheticConfig {
+            body: BodyFamily::Mesh,
+            pose: Pose::TPose,
+            ..exact()
+        })
+        .err()
+        .unwrap();
+        assert!(e.to_string().contains("a-pose"), "{e}");
     }
 
     #[test]
