@@ -118,7 +118,10 @@ fn truth_agrees_with_the_ansur_row_and_the_rendered_silhouette() {
     let truth = reader.truth().unwrap().unwrap();
     let row = embedded_subject(Sex::Male, 0).unwrap();
     assert_eq!(truth.stature_mm, row.stature_mm);
-    assert!((truth.shoulder_width_mm - row.biacromial_breadth_mm).abs() < 1e-3);
+    // Contract 3's shoulder width is the surface acromia's, outside the row's palpated
+    // biacromial breadth.
+    let outside = truth.shoulder_width_mm - row.biacromial_breadth_mm;
+    assert!((0.0..30.0).contains(&outside), "{outside}");
     assert_eq!(truth.hip_height_mm, row.trochanterion_height_mm);
 
     let k = reader.intrinsics();

@@ -21,8 +21,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::anthropometry::AnsurSubject;
 use crate::geometry::{Primitive, Section, Vec3, distance_to_surface, signed_distance};
+use crate::landmarks::AcromionRule;
 use crate::mesh::TriMesh;
-use crate::mesh_body::{AcromionRule, MeshShape};
+use crate::mesh_body::MeshShape;
 
 /// Which family of bodies the synthetic sensor renders.
 #[derive(
@@ -101,7 +102,10 @@ pub struct Body {
     pub joints: [Vec3; JOINT_COUNT],
     /// The vertex (top of the head).
     pub vertex: Vec3,
-    /// Left and right acromion.
+    /// Left and right acromion the body was built with: the primitive body's bony
+    /// acromia (the shoulder girdle's tips, `biacromialbreadth` apart); a mesh's
+    /// surface acromia (it has no bones). The truth of either is on the surface
+    /// ([`Body::surface_acromion`], [`MeshShape::acromion`]).
     pub acromia: [Vec3; 2],
     /// Left and right fingertip (middle finger).
     pub fingertips: [Vec3; 2],
@@ -499,6 +503,63 @@ impl Body {
             mesh: None,
             cloth_mesh: None,
         }
+    }
+
+    /// The acromion of side `side` (0 = left, +x) of a primitive body by `rule`, on the
+    /// shoulder's frontal outline: the upper envelope of the neck, trunk and arm
+    /// primitives (not the head's or the hands'), sampled at 1 mm steps across by
+    /// vertical rays every 4 mm front to back, no lower than the glenohumeral centre and
+    /// from half-way between the midline and it out to
+    /// [`crate::landmarks::ACROMION_SEARCH_OUT_MM`] beyond it; then
+    /// [`crate::landmarks::acromion_on_envelope`]. The same rule as the realistic
+    /// bodies' ([`MeshShape::acromion`]). A mesh body's are its [`Body::acromia`].
+    #[must_use]
+    pub fn surface_acromion(&self, side: usize, rule: AcromionRule) -> Vec3 {
+        if self.mesh.is_some() {
+            return self.acromia[side.min(1)];
+        }
+        let sign = if side == 0 { 1.0f32 } else { -1.0 };
+        let shoulder = self.joints[if side == 0 {
+            Joint::LeftShoulder
+        } else {
+            Joint::RightShoulder
+        }
+        .index()];
+        let solids: Vec<Primitive> = self
+            .primitives
+            .iter()
+            .zip(&self.parts)
+            .filter(|(_, part)| matches!(part, Part::Neck | Part::Trunk | Part::Arm))
+            .map(|(p, _)| *p)
+            .collect();
+        let inner = 0.5 * sign * shoulder.x;
+        let outer = sign * shoulder.x + crate::landmarks::ACROMION_SEARCH_OUT_MM;
+        let top = self.vertex.y + 10.0;
+        let down = -Vec3::y();
+        let mut heights = Vec::new();
+        let mut o = inner;
+        while o <= outer {
+            let mut best = f32::NEG_INFINITY;
+            let mut z = shoulder.z - 200.0;
+            while z <= shoulder.z + 200.0 {
+                let t =
+                    crate::geometry::entry_distance(&solids, &Vec3::new(sign * o, top, z), &down);
+                let y = top - t;
+                if t.is_finite() && y >= shoulder.y {
+                    best = best.max(y);
+                }
+                z += 4.0;
+            }
+            heights.push(best);
+            o += 1.0;
+        }
+        let envelope = crate::landmarks::Envelope {
+            inner_mm: inner,
+            heights,
+        };
+        let (o, y) = crate::landmarks::acromion_on_envelope(&envelope, rule)
+            .unwrap_or((sign * shoulder.x, shoulder.y));
+        Vec3::new(sign * o, y, shoulder.z)
     }
 
     /// A realistic body ([`BodyFamily::Mesh`]) as [`crate::mesh_body`] posed it: its

@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::anthropometry::{AnsurSubject, Sex, load_embedded};
 use crate::body::Part;
 use crate::geometry::Vec3;
+use crate::landmarks::{ACROMION_SEARCH_OUT_MM, Envelope, acromion_on_envelope};
 use crate::mesh::TriMesh;
 
 /// The asset, embedded so the README's two commands need nothing else.
@@ -516,44 +517,7 @@ pub struct MeshShape {
     names: Vec<String>,
 }
 
-/// A rule by which the acromion is found on the surface ([`MeshShape::acromion`]): the
-/// surface point of the shoulder where the outward surface normal has turned
-/// `normal_from_up_deg` from straight up towards the side, i.e. the point a line sloping
-/// at that angle (down and out) touches from above-outside.
-///
-/// The acromion's lateral tip is where the flat top of the shoulder (the acromial
-/// process under the skin, normal pointing up) starts to round down over the deltoid
-/// (normal turning outward, horizontal at the deltoid's widest, some 40 mm further out
-/// and 60 mm lower). fitroom's truth takes the normal at 30° ([`AcromionRule::TRUTH`]),
-/// early in that turn; 20° and 45° bracket it (`AcromionRule::BRACKET`), and the
-/// experiment reports how far the truth moves between them.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AcromionRule {
-    pub normal_from_up_deg: f32,
-}
-
-impl AcromionRule {
-    /// fitroom's truth.
-    pub const TRUTH: AcromionRule = AcromionRule {
-        normal_from_up_deg: 30.0,
-    };
-    /// Two other reasonable rules, either side of the truth's.
-    pub const BRACKET: [AcromionRule; 2] = [
-        AcromionRule {
-            normal_from_up_deg: 20.0,
-        },
-        AcromionRule {
-            normal_from_up_deg: 45.0,
-        },
-    ];
-
-    fn slope_deg(self) -> f32 {
-        self.normal_from_up_deg
-    }
-}
-
-/// How far either side of the glenohumeral centre, across, the acromion is looked for.
-const ACROMION_SEARCH_MM: f32 = 70.0;
+pub use crate::landmarks::AcromionRule;
 
 impl MeshShape {
     /// A landmark by its MakeHuman name (`joint-l-shoulder`).
@@ -642,34 +606,74 @@ impl MeshShape {
         }
     }
 
-    /// The acromion of side `side` (0 = left, +x; 1 = right) by `rule`: among the
-    /// surface points of the trunk and the arm within [`ACROMION_SEARCH_MM`] across of
-    /// the glenohumeral centre and no lower than it, the one a line sloping at the rule's
-    /// angle touches from outside-above (the vertex maximising `out·sin + up·cos`).
+    /// The acromion of side `side` (0 = left, +x; 1 = right) by `rule`, on the
+    /// shoulder's frontal outline: the upper envelope, at 1 mm steps across, of the
+    /// surface of the neck, trunk and arm (no triangle with a head or hand vertex) no
+    /// lower than the glenohumeral centre, from half-way between the midline and that
+    /// centre out to [`ACROMION_SEARCH_OUT_MM`] beyond it. On it, the point where the
+    /// outline's slope is the rule's: first the outline point a line at that slope
+    /// touches from above-outside, then the point of that slope on the quadratic
+    /// least-squares fit to the outline within
+    /// [`crate::landmarks::ACROMION_FIT_HALF_SPAN_MM`] of it,
+    /// re-fitted about the new point until it stays put
+    /// ([`acromion_on_envelope`]). Its depth is the nearest vertex's.
     #[must_use]
     pub fn acromion(&self, side: usize, rule: AcromionRule) -> Vec3 {
-        let sign = if side == 0 { 1.0 } else { -1.0 };
+        let sign = if side == 0 { 1.0f32 } else { -1.0 };
         let shoulder = if side == 0 {
             self.at("joint-l-shoulder")
         } else {
             self.at("joint-r-shoulder")
         };
-        let (s, c) = rule.slope_deg().to_radians().sin_cos();
-        self.mesh
+        let inner = 0.5 * sign * shoulder.x;
+        let outer = sign * shoulder.x + ACROMION_SEARCH_OUT_MM;
+        let bins = (outer - inner).ceil().max(1.0) as usize + 1;
+        // envelope[i]: the highest surface point at outward distance inner + i mm.
+        let mut envelope = vec![f32::NEG_INFINITY; bins];
+        let parts = &self.mesh.parts;
+        for t in &self.mesh.triangles {
+            if t.iter()
+                .any(|&i| matches!(parts[i as usize], Part::Head | Part::Hand))
+            {
+                continue;
+            }
+            let corners = self.mesh.corners(t);
+            for e in 0..3 {
+                let (p, q) = (corners[e], corners[(e + 1) % 3]);
+                let (po, qo) = (sign * p.x, sign * q.x);
+                let (lo, hi) = (po.min(qo), po.max(qo));
+                if hi < inner || lo > outer || hi - lo < 1e-6 {
+                    continue;
+                }
+                let first = ((lo - inner).ceil().max(0.0)) as usize;
+                let last = ((hi - inner).floor() as usize).min(bins - 1);
+                for (i, slot) in envelope.iter_mut().enumerate().take(last + 1).skip(first) {
+                    let o = inner + i as f32;
+                    let y = p.y + (o - po) / (qo - po) * (q.y - p.y);
+                    if y >= shoulder.y && y > *slot {
+                        *slot = y;
+                    }
+                }
+            }
+        }
+        let envelope = Envelope {
+            inner_mm: inner,
+            heights: envelope,
+        };
+        let point =
+            acromion_on_envelope(&envelope, rule).unwrap_or((sign * shoulder.x, shoulder.y));
+        let (o, y) = point;
+        let x = sign * o;
+        let z = self
+            .mesh
             .vertices
             .iter()
-            .zip(&self.mesh.parts)
-            .filter(|(v, part)| {
-                matches!(part, Part::Trunk | Part::Arm)
-                    && (v.x - shoulder.x).abs() < ACROMION_SEARCH_MM
-                    && v.y >= shoulder.y
+            .min_by(|p, q| {
+                let d = |v: &Vec3| (v.x - x).powi(2) + (v.y - y).powi(2);
+                d(p).total_cmp(&d(q))
             })
-            .map(|(v, _)| *v)
-            .max_by(|a, b| {
-                let score = |v: &Vec3| sign * v.x * s + v.y * c;
-                score(a).total_cmp(&score(b))
-            })
-            .unwrap_or(shoulder)
+            .map_or(shoulder.z, |v| v.z);
+        Vec3::new(x, y, z)
     }
 
     /// The top of the head.

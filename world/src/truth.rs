@@ -3,7 +3,8 @@
 //! from the body the synthetic sensor renders.
 //!
 //! The dimensions come from the body geometry where the body defines them (stature =
-//! floor to vertex, shoulder width = the acromia's distance) and from the ANSUR II row
+//! floor to vertex, shoulder width = the distance of the acromia on the surface, by
+//! contract 3's rule: [`Body::surface_acromion`]) and from the ANSUR II row
 //! the body was built to (breadths, lengths, hip height, head height of
 //! [`AnsurSubject::head_height_mm`]). The collision radius of a joint is the distance
 //! from the joint centre to the nearest surface point of the posed body.
@@ -12,6 +13,7 @@ pub use fitroom_producer::truth::{SphereRadii, Truth};
 
 use crate::anthropometry::AnsurSubject;
 use crate::body::Body;
+use crate::landmarks::AcromionRule;
 
 /// The truth of `subject` built as `body` (body coordinates, at rest).
 #[must_use]
@@ -19,7 +21,9 @@ pub fn truth_of(subject: &AnsurSubject, body: &Body) -> Truth {
     let row = subject.truth();
     Truth {
         stature_mm: body.vertex.y,
-        shoulder_width_mm: (body.acromia[0] - body.acromia[1]).norm(),
+        shoulder_width_mm: (body.surface_acromion(0, AcromionRule::TRUTH)
+            - body.surface_acromion(1, AcromionRule::TRUTH))
+        .norm(),
         bideltoid_breadth_mm: row.bideltoid_breadth_mm,
         hip_breadth_mm: row.hip_breadth_mm,
         head_breadth_mm: row.head_breadth_mm,
@@ -67,6 +71,12 @@ mod tests {
         let back: Truth = serde_json::from_value(json).unwrap();
         assert_eq!(back, truth);
         assert_eq!(truth.stature_mm, 1776.0);
-        assert!((truth.shoulder_width_mm - 401.0).abs() < 1e-3);
+        // The surface acromia lie outside the row's palpated biacromial breadth (401).
+        let body = Body::build(&s, Pose::APose, 0.0);
+        let surface = (body.surface_acromion(0, AcromionRule::TRUTH)
+            - body.surface_acromion(1, AcromionRule::TRUTH))
+        .norm();
+        assert_eq!(truth.shoulder_width_mm, surface);
+        assert!((401.0..431.0).contains(&surface), "{surface}");
     }
 }
