@@ -46,13 +46,20 @@ use crate::proportions::ProportionTable;
 pub enum ShoulderWidthMethod {
     /// The 3-D distance between the two shoulder joints (biacromial-like).
     Joints,
+    /// From the body's surface: each acromion where the silhouette's upper outline turns
+    /// from the shoulder's top line into the upper arm (the outline point whose outward
+    /// normal has turned 30° from up, `crate::shoulders`), the shoulder joints only
+    /// saying which side is which and roughly where to look. A frame whose outline has
+    /// no such turn near a shoulder (a T-pose's arm continues the shoulder's line) falls
+    /// back to `contour`.
+    #[default]
+    Surface,
     /// From the body: each shoulder's deltoid, a round cap over the glenohumeral joint,
     /// located by a circle fitted to the shoulder's outer contour in the silhouette (its
     /// upper-lateral quarter, above where the arm leaves it), the shoulder joints only
     /// seeding the search; the acromia lie `shoulder-joint-to-acromion-mm` lateral to the
     /// two centres. A frame whose contour gives no credible circle (an arm raised over
     /// the shoulder, a T-pose's arm continuing the contour) falls back to `joints`.
-    #[default]
     Contour,
     /// The silhouette's width at the shoulder joints' row, back-projected at their depth
     /// (the deltoids are included: bideltoid-like).
@@ -237,7 +244,7 @@ pub struct BodyConfig {
 impl Default for BodyConfig {
     fn default() -> Self {
         Self {
-            shoulder_width: ShoulderWidthMethod::Contour,
+            shoulder_width: ShoulderWidthMethod::Surface,
             direct_depth: DirectDepth::Joints,
             floor: FloorMethod::Plane,
             shoulder_joint_to_acromion_mm: 20.0,
@@ -303,7 +310,7 @@ pub struct BodyInput<'a> {
 }
 
 impl BodyInput<'_> {
-    fn joint(&self, joint: Joint) -> Result<[f32; 3], NotMeasuredReason> {
+    pub(crate) fn joint(&self, joint: Joint) -> Result<[f32; 3], NotMeasuredReason> {
         let j = &self.joints[joint.index()];
         if j.is_tracked() {
             Ok(j.position_mm)
@@ -312,7 +319,7 @@ impl BodyInput<'_> {
         }
     }
 
-    fn pixel(&self, p: [f32; 3]) -> Result<[f32; 2], NotMeasuredReason> {
+    pub(crate) fn pixel(&self, p: [f32; 3]) -> Result<[f32; 2], NotMeasuredReason> {
         self.intrinsics
             .pixel_of(p)
             .filter(|uv| uv[0].is_finite() && uv[1].is_finite())
@@ -342,7 +349,7 @@ impl BodyInput<'_> {
         (self.intrinsics.cy - v_edge) * z_mm / self.intrinsics.fy
     }
 
-    fn is_subject(&self, u: isize, v: isize) -> bool {
+    pub(crate) fn is_subject(&self, u: isize, v: isize) -> bool {
         self.depth.is_subject(u, v)
     }
 }
@@ -917,14 +924,14 @@ const DELTOID_OUTLIER_PX: f64 = 3.0;
 
 /// Left and right seeds of the deltoids' search, and why one was stood in for (`None`:
 /// both are the tracker's).
-type ShoulderSeeds = ([f32; 3], [f32; 3], Option<NotMeasuredReason>);
+pub(crate) type ShoulderSeeds = ([f32; 3], [f32; 3], Option<NotMeasuredReason>);
 
 /// The shoulder joints as seeds of the deltoids' search, and why one was stood in for:
 /// a lost shoulder joint is the other mirrored across the neck joint in the camera's X
 /// (a seed only has to land within the search's reach of its cap, and the nine seeds of
 /// `deltoid_centre_robust` span a tracker's bias). `Err` when both shoulders, or one and
 /// the neck, are lost.
-fn shoulder_seeds(input: &BodyInput<'_>) -> Result<ShoulderSeeds, NotMeasuredReason> {
+pub(crate) fn shoulder_seeds(input: &BodyInput<'_>) -> Result<ShoulderSeeds, NotMeasuredReason> {
     let mirror = |other: [f32; 3]| -> Result<[f32; 3], NotMeasuredReason> {
         let neck = input.joint(Joint::Neck)?;
         Ok([2.0 * neck[0] - other[0], other[1], other[2]])
@@ -1288,7 +1295,7 @@ fn refine_circle(
 }
 
 /// Solves the 3 × 3 system `m · x = rhs` by Cramer's rule; `None` when singular.
-fn solve3(m: &[[f64; 3]; 3], rhs: &[f64; 3]) -> Option<[f64; 3]> {
+pub(crate) fn solve3(m: &[[f64; 3]; 3], rhs: &[f64; 3]) -> Option<[f64; 3]> {
     let det3 = |m: &[[f64; 3]; 3]| {
         m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
             - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
@@ -1361,6 +1368,19 @@ pub const fn height_term(measure: Measure) -> usize {
         Measure::ElbowFingertip => 3,
         Measure::WristFingertip => 4,
         _ => 0,
+    }
+}
+
+/// `shoulder-width = "contour"`: the deltoids' centres plus the acromion offsets, or the
+/// joints' distance plus the offsets when no credible circle is found.
+fn contour_width(input: &BodyInput<'_>, config: &BodyConfig) -> Result<f32, NotMeasuredReason> {
+    let (left, right, lost) = shoulder_seeds(input)?;
+    let offset = 2.0 * config.shoulder_joint_to_acromion_mm;
+    match (contour_shoulder_width(input, left, right), lost) {
+        (Some(width), _) => Ok(width + offset),
+        (None, None) => Ok(distance(left, right) + offset),
+        // A mirrored seed is no measure of the width.
+        (None, Some(reason)) => Err(reason),
     }
 }
 
@@ -1448,16 +1468,8 @@ pub fn measure_body(
         ShoulderWidthMethod::Silhouette => {
             silhouette_width(input, Joint::LeftShoulder, Joint::RightShoulder)
         }
-        ShoulderWidthMethod::Contour => (|| {
-            let (left, right, lost) = shoulder_seeds(input)?;
-            let offset = 2.0 * config.shoulder_joint_to_acromion_mm;
-            match (contour_shoulder_width(input, left, right), lost) {
-                (Some(width), _) => Ok(width + offset),
-                (None, None) => Ok(distance(left, right) + offset),
-                // A mirrored seed is no measure of the width.
-                (None, Some(reason)) => Err(reason),
-            }
-        })(),
+        ShoulderWidthMethod::Surface => crate::shoulders::surface_shoulder_width(input),
+        ShoulderWidthMethod::Contour => contour_width(input, config),
     };
     m[Measure::HipWidth.index()] = silhouette_width(input, Joint::LeftHip, Joint::RightHip);
     m[Measure::TorsoHeight.index()] = (|| {
@@ -1582,8 +1594,11 @@ mod tests {
         (frame, joints)
     }
 
+    /// The hand-made figures' shoulders are rectangles and discs: these tests pin the
+    /// contour method (`crate::shoulders` has the surface method's).
     fn config() -> BodyConfig {
         BodyConfig {
+            shoulder_width: ShoulderWidthMethod::Contour,
             hand_joint_past_wrist: 0.0,
             direct_depth: DirectDepth::Surface,
             combine: Combine::Mean,

@@ -20,6 +20,7 @@ pub mod depth_optimization;
 pub mod floor;
 pub mod frame_processor;
 pub mod proportions;
+pub mod shoulders;
 pub mod sphere_fitting;
 
 // Each stage's settings from their home beside the algorithm; the composition from

@@ -9,7 +9,14 @@ mod support;
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
 use fitroom_shared_types::{FrameMeasurement, Joint, Measure, NotMeasuredReason, SensorPreset};
 use fitroom_world::anthropometry::Sex;
-use fitroom_world::body::Pose;
+use fitroom_world::body::{Body, Pose};
+use fitroom_world::landmarks::AcromionRule;
+
+/// Contract 3's shoulder width of `body` (the surface acromia's distance).
+fn surface_width_mm(body: &Body) -> f32 {
+    (body.surface_acromion(0, AcromionRule::TRUTH) - body.surface_acromion(1, AcromionRule::TRUTH))
+        .norm()
+}
 
 fn measure(frame: &support::RenderedFrame, config: ProcessorConfig) -> FrameMeasurement {
     let mut processor = FrameProcessor::new(config).unwrap();
@@ -62,20 +69,22 @@ fn noise_free_a_pose_measures_are_close_to_the_truth() {
         let frame = support::render(sex, row, Pose::APose, SensorPreset::KinectV1, 3000.0);
         let out = measure(&frame, ProcessorConfig::default());
         let t = frame.subject.truth();
+        let width = surface_width_mm(&frame.body);
         let checks = [
             (Measure::HeightDirect, t.stature_mm, 12.0),
             (Measure::HeadHeight, t.head_height_mm, 12.0),
             (Measure::HeadWidth, t.head_breadth_mm, 12.0),
             (Measure::HipHeight, t.hip_height_mm, 12.0),
-            // From the deltoids' contour on one still frame, the caps ~10 px across:
-            // Female 10 is +9.1 mm, the others within 6 mm.
-            (Measure::ShoulderWidthDirect, t.shoulder_width_mm, 12.0),
+            // From the shoulders' outline on one still frame, against the surface
+            // acromia (contract 3's definition; the ANSUR row's palpated breadth lies
+            // 9–25 mm inside them on these primitive shoulders).
+            (Measure::ShoulderWidthDirect, width, 12.0),
             (Measure::HipWidth, t.hip_breadth_mm, 15.0),
             (Measure::ElbowFingertip, t.forearm_hand_length_mm, 20.0),
             (Measure::WristFingertip, t.hand_length_mm, 25.0),
             // The proportion estimates carry the population's spread.
             (Measure::Height, t.stature_mm, 80.0),
-            (Measure::ShoulderWidth, t.shoulder_width_mm, 40.0),
+            (Measure::ShoulderWidth, width, 40.0),
         ];
         for (measure, truth, tolerance) in checks {
             let got = out
@@ -94,12 +103,11 @@ fn noise_free_a_pose_measures_are_close_to_the_truth() {
 }
 
 /// Issue 10: "a 15 mm joint bias no longer moves the width". The tracker's shoulder
-/// joints only seed the deltoids' circles: moved by a tracker's bias (15 mm along X and
-/// Y, each shoulder its own way), the width of a still frame stays within 12 mm of the
-/// truth and within 10 mm of the exact joints' width. (One seed's fit used to slide onto
-/// the neck or the arm: Female 10 moved by up to 60 mm.)
+/// joints only say where to look for the acromia on the outline: moved by a tracker's
+/// bias (15 mm along X and Y, each shoulder its own way), the width of a still frame
+/// stays within 12 mm of the truth and within 10 mm of the exact joints' width.
 #[test]
-fn a_tracker_s_shoulder_bias_does_not_move_the_contour_width() {
+fn a_tracker_s_shoulder_bias_does_not_move_the_surface_width() {
     const BIAS_MM: f32 = 15.0;
     let biases = [
         ([BIAS_MM, BIAS_MM], [-BIAS_MM, BIAS_MM]),
@@ -109,7 +117,7 @@ fn a_tracker_s_shoulder_bias_does_not_move_the_contour_width() {
     ];
     for (sex, row) in SUBJECTS {
         let frame = support::render(sex, row, Pose::APose, SensorPreset::KinectV1, 3000.0);
-        let truth = frame.subject.truth().shoulder_width_mm;
+        let truth = surface_width_mm(&frame.body);
         let exact = measure(&frame, ProcessorConfig::default())
             .measure(Measure::ShoulderWidthDirect)
             .unwrap();

@@ -1,0 +1,294 @@
+//! Shoulder width from the body's surface (`shoulder-width = "surface"`): each acromion
+//! found on the silhouette's upper outline where the shoulder's top line turns into the
+//! upper arm, the tracker's shoulder joints used only to say which side is which and
+//! roughly where to look.
+//!
+//! The rule is anatomy's, not a model of a shoulder: the acromion's lateral tip is where
+//! the flat top of the shoulder starts to round down over the deltoid. On the outline
+//! that is the point where the outward normal has turned
+//! [`ACROMION_NORMAL_FROM_UP_DEG`] from straight up towards the side, i.e. the outline
+//! point a line sloping at that angle touches from above and outside: the outline point
+//! that maximises `out · sin θ + up · cos θ`. Nothing of a circle, a sphere or a fixed
+//! offset from a joint enters, so the width follows the surface, not the tracker.
+//!
+//! Per side:
+//! 1. the outline: for each image column between half-way from the head's centre column
+//!    to the shoulder joint's and [`SEARCH_OUT_MM`] beyond the joint, the top edge of
+//!    the first run of [`MIN_RUN_PX`] subject pixels below the search window's top
+//!    (columns whose run starts at the window's top, a head or a raised arm, are no
+//!    outline);
+//! 2. every column back-projected at one depth, the median of the surface's depth just
+//!    below the columns' edges (an edge pixel's own depth is the sensor's least
+//!    reliable);
+//! 3. the outline smoothed by quadratics fitted over [`FIT_HALF_SPAN_MM`] either side,
+//!    and the point where it bends outward and down (convex) with the rule's slope; of
+//!    several, the one the rule's line touches from outside. A point at either end of
+//!    the window means the outline has no such turn there (a T-pose's arm continues
+//!    the shoulder's line), and the frame's width is not measured (no fallback: a
+//!    width from the joints is the tracker's, not the body's).
+//!
+//! "Up" is the floor's normal when the frame has one (a tilted camera), else the
+//! camera's Y.
+//!
+//! Allocation-free: the outline lives on the stack, at most [`MAX_COLUMNS`] columns.
+
+use fitroom_shared_types::{FloorPlane, NotMeasuredReason};
+
+use crate::body_dimensions::{BodyInput, shoulder_seeds};
+
+/// How far the outward surface normal at the acromion has turned from straight up,
+/// degrees. fitroom's definition of the acromion on a surface (docs/contracts.md,
+/// contract 3's `shoulder_width_mm`), the same rule the realistic bodies' truth uses.
+pub const ACROMION_NORMAL_FROM_UP_DEG: f32 = 30.0;
+/// The window reaches this far beyond the shoulder joint, outward, mm.
+pub const SEARCH_OUT_MM: f32 = 110.0;
+/// The window's rows: from this far above the shoulder joint ...
+const SEARCH_UP_MM: f32 = 220.0;
+/// ... to this far below it, mm.
+const SEARCH_DOWN_MM: f32 = 160.0;
+/// A column's outline is the top of a run of at least this many subject pixels.
+pub const MIN_RUN_PX: usize = 3;
+/// Rows below the edge whose depth is the column's surface depth.
+const DEPTH_ROWS: std::ops::Range<isize> = 2..8;
+/// The quadratic through the outline about the tangent point spans this either side of
+/// it, mm.
+pub const FIT_HALF_SPAN_MM: f32 = 40.0;
+/// Columns of one side's outline, at most.
+pub const MAX_COLUMNS: usize = 192;
+
+/// The image-plane "up" (unit, camera X–Y): the floor normal's projection when known.
+fn up_direction(floor: Option<&FloorPlane>) -> [f32; 2] {
+    if let Some(f) = floor {
+        let [x, y, _] = f.normal;
+        let n = (x * x + y * y).sqrt();
+        if n > 0.5 && y > 0.0 {
+            return [x / n, y / n];
+        }
+    }
+    [0.0, 1.0]
+}
+
+/// The column of the head's centre: the mean of the middles of the silhouette's top
+/// eight rows (the head's crown; no joint involved).
+fn head_column(input: &BodyInput<'_>) -> Option<f32> {
+    let (top, bottom) = input.depth.row_range()?;
+    let (mut sum, mut n) = (0.0f32, 0u32);
+    for v in top..(top + 8).min(bottom + 1) {
+        if let Some((first, last)) = input.depth.row_extent(v) {
+            sum += 0.5 * (first + last) as f32;
+            n += 1;
+        }
+    }
+    (n > 0).then(|| sum / n as f32)
+}
+
+/// Surface depth of column `u` just below its edge row `v`: the median optimised depth of
+/// the subject pixels [`DEPTH_ROWS`] below it.
+fn surface_depth_mm(input: &BodyInput<'_>, u: isize, v: isize) -> Option<f32> {
+    let mut found = [0.0f32; DEPTH_ROWS.end as usize];
+    let mut n = 0usize;
+    for dv in DEPTH_ROWS {
+        let d = input.depth.depth_mm_at(u, v + dv);
+        if d > 0.0 {
+            found[n] = d;
+            n += 1;
+        }
+    }
+    let found = &mut found[..n];
+    found.sort_unstable_by(f32::total_cmp);
+    (n >= 3).then(|| found[n / 2])
+}
+
+/// The acromion of one side (camera coordinates, mm): `joint` is that side's tracked
+/// shoulder, `outward` +1 when the side lies towards larger columns.
+fn acromion(
+    input: &BodyInput<'_>,
+    joint: [f32; 3],
+    head_u: f32,
+    outward: f32,
+    up: [f32; 2],
+) -> Option<[f32; 3]> {
+    let k = input.intrinsics;
+    let [ju, jv] = input.pixel(joint).ok()?;
+    let z = joint[2];
+    let px_per_mm_u = k.fx / z;
+    let px_per_mm_v = k.fy / z;
+    // The window: half-way from the head's column to the joint's, out to SEARCH_OUT_MM
+    // beyond the joint.
+    let inner = head_u + 0.5 * (ju - head_u);
+    let outer = ju + outward * SEARCH_OUT_MM * px_per_mm_u;
+    let (u_first, u_last) = if outward > 0.0 {
+        (inner.ceil() as isize, outer.floor() as isize)
+    } else {
+        (outer.ceil() as isize, inner.floor() as isize)
+    };
+    let v_top = (jv - SEARCH_UP_MM * px_per_mm_v).floor().max(0.0) as isize;
+    let v_bottom = (jv + SEARCH_DOWN_MM * px_per_mm_v).ceil() as isize;
+    // Outward in the image plane: "up" turned a right angle towards the side.
+    let out = [outward * up[1], -outward * up[0]];
+
+    // The outline's edge rows, outward order (None: no outline in that column).
+    let mut edges = [None::<(isize, isize)>; MAX_COLUMNS];
+    let mut column_depths = [0.0f32; MAX_COLUMNS];
+    let mut depths = 0usize;
+    let columns = (u_last - u_first + 1).max(0) as usize;
+    let n = columns.min(MAX_COLUMNS);
+    for (i, slot) in edges.iter_mut().enumerate().take(n) {
+        let u = if outward > 0.0 {
+            u_first + i as isize
+        } else {
+            u_last - i as isize
+        };
+        let mut v = v_top;
+        while v <= v_bottom {
+            if (0..MIN_RUN_PX as isize).all(|dv| input.is_subject(u, v + dv)) {
+                break;
+            }
+            v += 1;
+        }
+        // A run from the window's top is a head or an arm over the shoulder, not the
+        // shoulder's outline.
+        if v > v_top && v <= v_bottom {
+            *slot = Some((u, v));
+            if let Some(d) = surface_depth_mm(input, u, v) {
+                column_depths[depths] = d;
+                depths += 1;
+            }
+        }
+    }
+    // One depth for the whole outline: the median of the columns' surface depths (an
+    // edge pixel's own depth is the sensor's least reliable, and the outline of a
+    // shoulder lies within a few cm of one depth).
+    if depths < 5 {
+        return None;
+    }
+    let column_depths = &mut column_depths[..depths];
+    column_depths.sort_unstable_by(f32::total_cmp);
+    let z = column_depths[depths / 2];
+    // Each column's outline point in camera coordinates (mm), at its top edge.
+    let mut outline = [None::<[f32; 3]>; MAX_COLUMNS];
+    for (point, edge) in outline.iter_mut().zip(&edges).take(n) {
+        *point = edge.map(|(u, v)| k.point_in_camera(u as f32, v as f32 - 0.5, z));
+    }
+    refine(&outline[..n], out, up, f64::from(z / k.fx))
+}
+
+/// Least-squares `h = a·o² + b·o + c` through `points` (out, up), if it is defined.
+fn fit_quadratic(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
+    if points.len() < 5 {
+        return None;
+    }
+    // Centred on the mean `o` for conditioning.
+    let mean = points.iter().map(|p| p.0).sum::<f64>() / points.len() as f64;
+    let mut m = [[0.0f64; 3]; 3];
+    let mut r = [0.0f64; 3];
+    for &(o, h) in points {
+        let x = o - mean;
+        let basis = [x * x, x, 1.0];
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] += basis[i] * basis[j];
+            }
+            r[i] += basis[i] * h;
+        }
+    }
+    let [a, b, c] = crate::body_dimensions::solve3(&m, &r)?;
+    // Back to `o` itself: a(o − m)² + b(o − m) + c.
+    Some((a, b - 2.0 * a * mean, a * mean * mean - b * mean + c))
+}
+
+/// The acromion on `outline`: where the outline, smoothed by quadratics fitted over
+/// [`FIT_HALF_SPAN_MM`] either side, has the rule's slope while it bends outward and
+/// down (convex). Each column's own fit says whether its slope passes the rule's near it
+/// (within the middle half of the fit's span); of those crossings the one a line at the rule's
+/// slope touches from above-outside is kept (a crossing at the neck's foot bends the
+/// other way and is never one), then re-fitted about its own point until it stays put.
+/// One column's edge is quantised to a pixel (5 mm at 3 m), so the tangent point of the
+/// raw outline wanders over the flat stretch of a gently rounded shoulder; the fitted
+/// curve's does not. `None` when no column crosses, or the point lies at the window's
+/// ends (a T-pose's arm continues the shoulder's line).
+fn refine(
+    outline: &[Option<[f32; 3]>],
+    out: [f32; 2],
+    up: [f32; 2],
+    column_mm: f64,
+) -> Option<[f32; 3]> {
+    let frame = |p: &[f32; 3]| {
+        (
+            f64::from(p[0] * out[0] + p[1] * out[1]),
+            f64::from(p[0] * up[0] + p[1] * up[1]),
+        )
+    };
+    let rule = f64::from(ACROMION_NORMAL_FROM_UP_DEG.to_radians());
+    let slope = -rule.tan();
+    let valid = || outline.iter().flatten().map(frame);
+    let lo = valid().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    let hi = valid().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+    // The slope point of the quadratic through the outline within the span about `centre`.
+    let slope_point = |centre: f64| -> Option<(f64, f64)> {
+        let mut points = [(0.0f64, 0.0f64); MAX_COLUMNS];
+        let mut n = 0;
+        for p in valid() {
+            if (p.0 - centre).abs() <= f64::from(FIT_HALF_SPAN_MM) {
+                points[n] = p;
+                n += 1;
+            }
+        }
+        let (a, b, c) = fit_quadratic(&points[..n])?;
+        // Convex: bending down and out.
+        if a >= 0.0 {
+            return None;
+        }
+        let o = (slope - b) / (2.0 * a);
+        Some((o, a * o * o + b * o + c))
+    };
+    let (sin, cos) = rule.sin_cos();
+    let mut best: Option<(f64, (f64, f64))> = None;
+    for (o_i, _) in valid() {
+        if let Some((o, h)) = slope_point(o_i)
+            && (o - o_i).abs() <= 0.5 * f64::from(FIT_HALF_SPAN_MM)
+        {
+            let score = o * sin + h * cos;
+            if best.is_none_or(|(s, _)| score > s) {
+                best = Some((score, (o, h)));
+            }
+        }
+    }
+    let (_, mut point) = best?;
+    for _ in 0..4 {
+        let next = slope_point(point.0)?;
+        let done = (next.0 - point.0).abs() < 0.1;
+        point = next;
+        if done {
+            break;
+        }
+    }
+    let (o, h) = point;
+    // At the window's ends the turn was not found inside it.
+    if o < lo + 2.0 * column_mm || o > hi - 2.0 * column_mm {
+        return None;
+    }
+    let z = outline.iter().flatten().next()?[2];
+    let (o, h) = (o as f32, h as f32);
+    Some([o * out[0] + h * up[0], o * out[1] + h * up[1], z])
+}
+
+/// Biacromial width from the surface: the distance between the two acromia. A lost
+/// shoulder joint is the other mirrored across the neck (it only has to say where to
+/// look); `Err(JointLost)` when that cannot be done, `Err(NoEstimate)` when either side's
+/// outline has no turn inside its window.
+pub fn surface_shoulder_width(input: &BodyInput<'_>) -> Result<f32, NotMeasuredReason> {
+    let (left, right, _) = shoulder_seeds(input)?;
+    let [lu, _] = input.pixel(left)?;
+    let [ru, _] = input.pixel(right)?;
+    let head_u = head_column(input).ok_or(NotMeasuredReason::NoSilhouette)?;
+    let up = up_direction(input.floor.as_ref());
+    let outward = if lu >= ru { 1.0 } else { -1.0 };
+    let found = |joint, outward| {
+        acromion(input, joint, head_u, outward, up).ok_or(NotMeasuredReason::NoEstimate)
+    };
+    let a = found(left, outward)?;
+    let b = found(right, -outward)?;
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    Ok((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
+}

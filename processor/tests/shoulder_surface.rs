@@ -1,0 +1,82 @@
+//! The surface shoulder width (`shoulder-width = "surface"`, the default) measures the
+//! body, not the tracker: on realistic bodies (`fitroom_world::mesh_body`), moving the
+//! two tracked shoulder joints 15 mm outwards or inwards each, with the images
+//! unchanged, leaves the width within 3 mm (issue 24), where the joints' own distance
+//! moves by the full 30 mm.
+
+#![allow(clippy::unwrap_used)]
+
+use fitroom_processor::body_dimensions::ShoulderWidthMethod;
+use fitroom_processor::{FrameProcessor, ProcessorConfig};
+use fitroom_shared_types::{
+    FrameHeader, FrameMeasurement, FrameView, Joint, Measure, SensorPreset, frame_payload_len,
+    split_frame_mut,
+};
+use fitroom_world::anthropometry::Sex;
+use fitroom_world::body::BodyFamily;
+use fitroom_world::faults::SensorFaults;
+use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
+
+/// One frame of `sex`/`row` as a realistic body, exact sensor, and its true width.
+fn frame(sex: Sex, row: usize) -> (FrameHeader, Vec<u16>, f32) {
+    let config = SyntheticConfig {
+        body: BodyFamily::Mesh,
+        sex,
+        row,
+        faults: SensorFaults::none(),
+        ..SyntheticConfig::default()
+    };
+    let mut sensor = SyntheticSensor::new(config).unwrap();
+    let k = SensorPreset::KinectV1.intrinsics();
+    let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
+    let mut header: FrameHeader = bytemuck::Zeroable::zeroed();
+    {
+        let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
+        assert!(sensor.render_frame(0, &mut header, depth, labels).unwrap());
+    }
+    (header, payload, sensor.truth().unwrap().shoulder_width_mm)
+}
+
+/// The direct shoulder width of the frame with each shoulder joint moved `out_mm`
+/// away from the other (negative: towards it).
+fn width(method: ShoulderWidthMethod, header: &FrameHeader, payload: &[u16], out_mm: f32) -> f32 {
+    let mut h = *header;
+    let (l, r) = (Joint::LeftShoulder.index(), Joint::RightShoulder.index());
+    let side = (h.joints[l].position_mm[0] - h.joints[r].position_mm[0]).signum();
+    h.joints[l].position_mm[0] += side * out_mm;
+    h.joints[r].position_mm[0] -= side * out_mm;
+    let mut config = ProcessorConfig::default();
+    config.body.shoulder_width = method;
+    let mut processor = FrameProcessor::new(config).unwrap();
+    let mut out = FrameMeasurement::empty(0, 0, 0);
+    processor.process(FrameView::new(&h, payload).unwrap(), &mut out);
+    out.measure(Measure::ShoulderWidthDirect).unwrap()
+}
+
+#[test]
+fn on_realistic_bodies_the_surface_width_does_not_follow_the_shoulder_joints() {
+    assert_eq!(
+        ProcessorConfig::default().body.shoulder_width,
+        ShoulderWidthMethod::Surface
+    );
+    for (sex, row) in [(Sex::Female, 11), (Sex::Male, 1), (Sex::Male, 1269)] {
+        let (header, payload, truth) = frame(sex, row);
+        let surface = |out_mm| width(ShoulderWidthMethod::Surface, &header, &payload, out_mm);
+        let at_rest = surface(0.0);
+        assert!(
+            (at_rest - truth).abs() < 10.0,
+            "{sex:?} {row}: {at_rest} mm against the true {truth} mm"
+        );
+        for out_mm in [15.0, -15.0] {
+            let moved = surface(out_mm);
+            assert!(
+                (moved - at_rest).abs() <= 3.0,
+                "{sex:?} {row}: joints {out_mm:+} mm each moved the width {at_rest} -> {moved}"
+            );
+        }
+        // The joints' own distance follows them mm for mm: the test can tell.
+        let joints = |out_mm| width(ShoulderWidthMethod::Joints, &header, &payload, out_mm);
+        let spread = joints(15.0) - joints(-15.0);
+        assert!((spread - 60.0).abs() < 1.0, "{spread}");
+    }
+}
