@@ -85,6 +85,9 @@ pub struct SensorSetting {
     pub clothing_offset_mm: u32,
     /// A knee-length skirt over the thighs.
     pub skirt: bool,
+    /// The tracker's shoulder joints moved this far outward each (negative: inward),
+    /// images unchanged: does the shoulder width follow the body or the joints?
+    pub shoulders_out_mm: i32,
 }
 
 /// Height of the camera above the floor (the synthetic sensor's default).
@@ -113,7 +116,11 @@ impl SensorSetting {
             row,
             pose: self.pose,
             seed,
-            faults: self.faults.faults(),
+            faults: {
+                let mut f = self.faults.faults();
+                f.joint_bias.shoulders_out_mm = self.shoulders_out_mm as f32;
+                f
+            },
             mode: RenderMode::Live,
             ..SyntheticConfig::default()
         }
@@ -122,7 +129,8 @@ impl SensorSetting {
 
 impl SensorSetting {
     /// The setting whose rendered images this one's are: the same with the floor not
-    /// reported and the tracker's faults on (`JointsExact` → `All`).
+    /// reported, the shoulder joints where the tracker put them and the tracker's faults
+    /// on (`JointsExact` → `All`).
     /// The synthetic sensor draws the image's faults and the joints' from separate
     /// streams, so only the frame header differs (its floor, its joints); the runner
     /// renders each image setting once and gives each of its settings its header.
@@ -135,6 +143,7 @@ impl SensorSetting {
         SensorSetting {
             floor_reported: false,
             faults,
+            shoulders_out_mm: 0,
             ..*self
         }
     }
@@ -304,6 +313,7 @@ pub fn baseline() -> Condition {
             floor_reported: false,
             clothing_offset_mm: 0,
             skirt: false,
+            shoulders_out_mm: 0,
         },
         processor: ProcessorSetting {
             proportions: Proportions::Ansur2Fitted,
@@ -339,6 +349,55 @@ pub fn all_conditions() -> Vec<Condition> {
             "body family",
             "realistic bodies (MakeHuman meshes fitted to the row's sex, stature, mass, taper)",
             &|s| s.body = BodyFamily::Mesh,
+        ),
+        with_sensor(
+            "shoulders-out-15mm",
+            "shoulder joints",
+            "both shoulder joints 15 mm outward (images unchanged)",
+            &|s| s.shoulders_out_mm = 15,
+        ),
+        with_sensor(
+            "shoulders-in-15mm",
+            "shoulder joints",
+            "both shoulder joints 15 mm inward (images unchanged)",
+            &|s| s.shoulders_out_mm = -15,
+        ),
+        with_sensor(
+            "mesh-shoulders-out-15mm",
+            "shoulder joints",
+            "realistic bodies, both shoulder joints 15 mm outward (images unchanged)",
+            &|s| {
+                s.body = BodyFamily::Mesh;
+                s.shoulders_out_mm = 15;
+            },
+        ),
+        with_sensor(
+            "mesh-shoulders-in-15mm",
+            "shoulder joints",
+            "realistic bodies, both shoulder joints 15 mm inward (images unchanged)",
+            &|s| {
+                s.body = BodyFamily::Mesh;
+                s.shoulders_out_mm = -15;
+            },
+        ),
+        with_sensor(
+            "mesh-distance-2.2m",
+            "body family",
+            "realistic bodies at 2.2 m (feet cut off)",
+            &|s| {
+                s.body = BodyFamily::Mesh;
+                s.distance_mm = 2200;
+            },
+        ),
+        with_sensor(
+            "mesh-kiosk-1.6m-20deg",
+            "body family",
+            "realistic bodies, camera 1.6 m up, 20° down",
+            &|s| {
+                s.body = BodyFamily::Mesh;
+                s.camera_height_mm = 1600;
+                s.camera_tilt_deg = 20;
+            },
         ),
         with_sensor(
             "image-exact",
@@ -615,6 +674,8 @@ mod tests {
             let s = &c.sensor;
             let b = &base.sensor;
             let changed = [
+                s.body != b.body,
+                s.shoulders_out_mm != b.shoulders_out_mm,
                 s.preset != b.preset,
                 s.distance_mm != b.distance_mm,
                 (s.camera_height_mm, s.camera_tilt_deg) != (b.camera_height_mm, b.camera_tilt_deg),
@@ -633,10 +694,12 @@ mod tests {
             if c.name == "paper-as-written" {
                 assert_eq!(changed, 3, "{}", c.name);
             } else if c.name == "kiosk-1.9m-20deg-2.2m"
+                || (c.name.starts_with("mesh-") && c.name != "mesh-baseline")
                 || c.name == "level-floor-2.5m"
                 || c.name == "camera-1.9m-installed"
             {
-                // Compared with the condition of the same camera (and distance).
+                // Compared with the condition of the same camera (and distance), or the
+                // same condition on the other body family.
                 assert_eq!(changed, 2, "{}", c.name);
             } else if c.name == "camera-1.0m" {
                 // The baseline's own camera under its camera-pose name: the same sensor,

@@ -534,10 +534,38 @@ fn shown(q: Quantity, v: f64) -> f64 {
 
 /// The conditions of the README's Experiments table, in its order, with the label each
 /// row shows (a condition the run did not include is left out).
-pub const README_ROWS: [(&str, &str); 27] = [
+pub const README_ROWS: [(&str, &str); 34] = [
     (
         "baseline",
         "baseline: all faults, 3.0 m, camera 1.0 m up and level, kinect-v1, A-pose, fitted table, trimmed mean, 30 frames",
+    ),
+    (
+        "mesh-baseline",
+        "realistic bodies (MakeHuman meshes), otherwise the baseline",
+    ),
+    (
+        "mesh-distance-2.2m",
+        "realistic bodies at 2.2 m (feet cut off)",
+    ),
+    (
+        "mesh-kiosk-1.6m-20deg",
+        "realistic bodies, camera 1.6 m up, 20° down",
+    ),
+    (
+        "shoulders-out-15mm",
+        "both shoulder joints 15 mm outward, images unchanged",
+    ),
+    (
+        "shoulders-in-15mm",
+        "both shoulder joints 15 mm inward, images unchanged",
+    ),
+    (
+        "mesh-shoulders-out-15mm",
+        "realistic bodies, shoulder joints 15 mm outward",
+    ),
+    (
+        "mesh-shoulders-in-15mm",
+        "realistic bodies, shoulder joints 15 mm inward",
     ),
     ("noise-off", "no sensor fault at all"),
     ("joints-exact", "joints exact (no jitter, bias, loss)"),

@@ -14,7 +14,7 @@ use bytemuck::Zeroable;
 use fitroom_consumer::{ConsumerConfig, SessionTracker, WindowConfig};
 use fitroom_processor::{FrameProcessor, ProportionTable};
 use fitroom_shared_types::{
-    FRAME_FLAG_FLOOR, FloorPlane, FrameHeader, FrameMeasurement, FrameView, JOINT_COUNT,
+    FRAME_FLAG_FLOOR, FloorPlane, FrameHeader, FrameMeasurement, FrameView, JOINT_COUNT, Joint,
     JointSample, SimulationParameters,
 };
 use fitroom_world::geometry::Vec3;
@@ -292,6 +292,11 @@ pub fn run_subject(
                         confidence: 1.0,
                     });
                 }
+                // The shoulder joints moved out (in), as the variant's own sensor would
+                // report them: the same shift on top of the image setting's joints.
+                let shift = (g.setting.shoulders_out_mm - image_setting.shoulders_out_mm) as f32;
+                header.joints[Joint::LeftShoulder.index()].position_mm[0] += shift;
+                header.joints[Joint::RightShoulder.index()].position_mm[0] -= shift;
                 let view = FrameView {
                     header: &header,
                     depth: &depth,

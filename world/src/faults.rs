@@ -16,7 +16,7 @@
 //! reaches ≥ 1,000 frames/s; the tables come from `rand_chacha`, so a seed reproduces a
 //! recording to the byte.
 
-use fitroom_shared_types::{JOINT_COUNT, JointSample};
+use fitroom_shared_types::{JOINT_COUNT, Joint, JointSample};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -135,12 +135,17 @@ impl Default for JointJitter {
 pub struct JointBias {
     pub enabled: bool,
     pub sigma_mm: f32,
+    /// Moves both shoulder joints this far outward along the camera's X (away from each
+    /// other; negative: inward), on top of the random offset and whether or not that is
+    /// enabled: the experiment's test that a width follows the body, not the joints.
+    pub shoulders_out_mm: f32,
 }
 impl Default for JointBias {
     fn default() -> Self {
         Self {
             enabled: true,
             sigma_mm: 15.0,
+            shoulders_out_mm: 0.0,
         }
     }
 }
@@ -620,13 +625,16 @@ impl FaultModel {
     #[must_use]
     pub fn joint_bias(&self, rng: &mut FastRng) -> [Vec3; JOINT_COUNT] {
         let b = &self.config.joint_bias;
-        std::array::from_fn(|_| {
+        let mut bias: [Vec3; JOINT_COUNT] = std::array::from_fn(|_| {
             if b.enabled {
                 Vec3::new(self.gauss(rng), self.gauss(rng), self.gauss(rng)) * b.sigma_mm
             } else {
                 Vec3::zeros()
             }
-        })
+        });
+        bias[Joint::LeftShoulder.index()].x += b.shoulders_out_mm;
+        bias[Joint::RightShoulder.index()].x -= b.shoulders_out_mm;
+        bias
     }
 
     /// The middleware's report of the true joints `joints_mm` (camera coordinates).
