@@ -48,8 +48,13 @@ const SEARCH_UP_MM: f32 = 220.0;
 const SEARCH_DOWN_MM: f32 = 160.0;
 /// A column's outline is the top of a run of at least this many subject pixels.
 pub const MIN_RUN_PX: usize = 3;
-/// Rows below the edge whose depth is the column's surface depth.
-const DEPTH_ROWS: std::ops::Range<isize> = 2..8;
+/// Rows from the edge down whose depth is the column's surface depth: the nearest to the
+/// edge, because the outline lies on the occluding contour, behind the visible front of
+/// a rounded shoulder by √(2ρh) at h below its top (ρ ≈ 50 mm, the upper arm's
+/// radius): ≈ 30 mm over these rows at 3 m, ≈ 45 mm over rows 2–8. Each mm of depth is
+/// 0.03 % of the width. (Rows 2–8 read both families' widths 4–9 mm narrow; these
+/// 2 mm narrow on the primitive bodies and 3.5 mm wide on the realistic ones.)
+const DEPTH_ROWS: std::ops::Range<isize> = 0..4;
 /// The quadratic through the outline about the tangent point spans this either side of
 /// it, mm.
 pub const FIT_HALF_SPAN_MM: f32 = 40.0;
