@@ -209,6 +209,15 @@ fn stages(c: &mut Criterion) {
         group.bench_function(format!("table1-body/{preset}"), |b| {
             b.iter(|| measure_body(black_box(&body), &config.body, &table))
         });
+        // The same with the shoulders' earlier method (the deltoids' circles), side by
+        // side with the default surface outline.
+        let contour = fitroom_processor::body_dimensions::BodyConfig {
+            shoulder_width: fitroom_processor::body_dimensions::ShoulderWidthMethod::Contour,
+            ..config.body
+        };
+        group.bench_function(format!("table1-body-contour/{preset}"), |b| {
+            b.iter(|| measure_body(black_box(&body), &contour, &table))
+        });
         for parallel in [false, true] {
             let mut processor = FrameProcessor::new(ProcessorConfig {
                 parallel,

@@ -111,6 +111,29 @@ fn depth_to_u16(depth_mm: f32) -> u16 {
     depth_mm.round().clamp(0.0, 65535.0) as u16
 }
 
+/// The z-buffer test and write of pixel `[u, v]` (index `i`) at depth `z_mm`: nearer
+/// than what `depth_mm` holds, it takes the depth and `label` and joins `covered`.
+fn plot(
+    depth_mm: &mut [u16],
+    labels: &mut [u8],
+    covered: &mut PixelBox,
+    [u, v]: [u32; 2],
+    i: usize,
+    z_mm: f32,
+    label: u8,
+) {
+    if z_mm > 0.0 && z_mm < f32::from(depth_mm[i]) {
+        depth_mm[i] = depth_to_u16(z_mm).max(1);
+        labels[i] = label;
+        *covered = covered.union(PixelBox {
+            u0: u,
+            v0: v,
+            u1: u + 1,
+            v1: v + 1,
+        });
+    }
+}
+
 impl Renderer {
     #[must_use]
     pub fn new(scene: Scene) -> Self {
@@ -201,16 +224,7 @@ impl Renderer {
                     let d = c0 * self.ray_x[u as usize] + row_dir;
                     if let Some((t_in, _)) = primitive.local_interval(&o, &d) {
                         let i = row + u as usize;
-                        if t_in > 0.0 && t_in < depth_mm[i] as f32 {
-                            depth_mm[i] = depth_to_u16(t_in).max(1);
-                            labels[i] = label;
-                            covered = covered.union(PixelBox {
-                                u0: u,
-                                v0: v,
-                                u1: u + 1,
-                                v1: v + 1,
-                            });
-                        }
+                        plot(depth_mm, labels, &mut covered, [u, v], i, t_in, label);
                     }
                 }
             }
@@ -279,16 +293,7 @@ impl Renderer {
                     }
                     let z = plane / along;
                     let i = row + u as usize;
-                    if z > 0.0 && z < f32::from(depth_mm[i]) {
-                        depth_mm[i] = depth_to_u16(z).max(1);
-                        labels[i] = label;
-                        covered = covered.union(PixelBox {
-                            u0: u,
-                            v0: v,
-                            u1: u + 1,
-                            v1: v + 1,
-                        });
-                    }
+                    plot(depth_mm, labels, &mut covered, [u, v], i, z, label);
                 }
             }
         }

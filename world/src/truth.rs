@@ -12,8 +12,29 @@
 pub use fitroom_producer::truth::{SphereRadii, Truth};
 
 use crate::anthropometry::AnsurSubject;
-use crate::body::Body;
+use crate::body::{Body, Pose};
 use crate::landmarks::AcromionRule;
+
+/// Contract 3's shoulder width of `subject` built as `body`: the surface acromia's
+/// distance, found with the arms in the A-pose whatever `body`'s pose (the rule needs
+/// the outline to turn from the shoulder into the arm, which a T-pose's arm does not; a
+/// person's shoulder width is the same in any pose). A mesh body stands only in the
+/// A-pose, so its own acromia are used.
+#[must_use]
+pub fn shoulder_width_mm(subject: &AnsurSubject, body: &Body) -> f32 {
+    let a_pose;
+    let reference = if body.mesh.is_some()
+        || body.arm_abduction_deg == Pose::APose.arm_abduction_deg(subject)
+    {
+        body
+    } else {
+        a_pose = Body::build(subject, Pose::APose, 0.0);
+        &a_pose
+    };
+    (reference.surface_acromion(0, AcromionRule::TRUTH)
+        - reference.surface_acromion(1, AcromionRule::TRUTH))
+    .norm()
+}
 
 /// The truth of `subject` built as `body` (body coordinates, at rest).
 #[must_use]
@@ -21,9 +42,7 @@ pub fn truth_of(subject: &AnsurSubject, body: &Body) -> Truth {
     let row = subject.truth();
     Truth {
         stature_mm: body.vertex.y,
-        shoulder_width_mm: (body.surface_acromion(0, AcromionRule::TRUTH)
-            - body.surface_acromion(1, AcromionRule::TRUTH))
-        .norm(),
+        shoulder_width_mm: shoulder_width_mm(subject, body),
         bideltoid_breadth_mm: row.bideltoid_breadth_mm,
         hip_breadth_mm: row.hip_breadth_mm,
         head_breadth_mm: row.head_breadth_mm,
@@ -39,7 +58,6 @@ pub fn truth_of(subject: &AnsurSubject, body: &Body) -> Truth {
 mod tests {
     use super::*;
     use crate::anthropometry::{Sex, embedded_subject};
-    use crate::body::Pose;
 
     #[test]
     fn truth_json_has_the_contract_keys_and_round_trips() {
@@ -78,5 +96,15 @@ mod tests {
         .norm();
         assert_eq!(truth.shoulder_width_mm, surface);
         assert!((401.0..431.0).contains(&surface), "{surface}");
+    }
+
+    #[test]
+    fn the_shoulder_width_is_the_person_s_in_any_pose() {
+        let s = embedded_subject(Sex::Female, 10).unwrap();
+        let a = truth_of(&s, &Body::build(&s, Pose::APose, 0.0)).shoulder_width_mm;
+        for pose in [Pose::TPose, Pose::ArmsDown] {
+            let t = truth_of(&s, &Body::build(&s, pose, 0.0)).shoulder_width_mm;
+            assert_eq!(t, a, "{pose:?}");
+        }
     }
 }
