@@ -68,13 +68,15 @@ fn quadratic_fit(points: &[(f32, f32)]) -> Option<(f32, f32, f32)> {
     ))
 }
 
-/// The acromion on `envelope` by `rule`, as (outward distance, height): first the outline
-/// point a line at the rule's slope touches from above-outside, then the point of that
-/// slope on the quadratic least-squares fit to the outline within
-/// [`ACROMION_FIT_HALF_SPAN_MM`] of it, re-fitted about the new point until it stays put
-/// (on a gently rounded shoulder the raw tangent point jumps between surface points tens
-/// of mm apart for sub-mm differences; the fitted curve's does not). `None` when the
-/// envelope is empty.
+/// The acromion on `envelope` by `rule`, as (outward distance, height): where the
+/// outline, smoothed by quadratic least-squares fits over [`ACROMION_FIT_HALF_SPAN_MM`]
+/// either side, bends outward and down (convex) with the rule's slope. Every 2 mm a
+/// local fit says whether its slope passes the rule's within the middle half of its
+/// span; of those crossings the one a line at the rule's slope touches from
+/// above-outside is kept (the neck's foot bends the other way and is never one), then
+/// re-fitted about its own point until it stays put. On a gently rounded shoulder the raw
+/// tangent point jumps between surface points tens of mm apart for sub-mm differences;
+/// the fitted curve's does not. `None` when no crossing is found.
 #[must_use]
 pub fn acromion_on_envelope(envelope: &Envelope, rule: AcromionRule) -> Option<(f32, f32)> {
     let h = &envelope.heights;
@@ -82,26 +84,37 @@ pub fn acromion_on_envelope(envelope: &Envelope, rule: AcromionRule) -> Option<(
     let angle = rule.normal_from_up_deg.to_radians();
     let slope = -angle.tan();
     let (s, c) = angle.sin_cos();
-    let best = (0..h.len())
-        .filter(|&i| h[i].is_finite())
-        .max_by(|&a, &b| (at(a) * s + h[a] * c).total_cmp(&(at(b) * s + h[b] * c)))?;
-    let (lo, hi) = (envelope.inner_mm, at(h.len().saturating_sub(1)));
-    let mut point = (at(best), h[best]);
-    for _ in 0..6 {
-        let centre = point.0;
+    let slope_point = |centre: f32| -> Option<(f32, f32)> {
         let samples: Vec<(f32, f32)> = (0..h.len())
             .map(|i| (at(i), h[i]))
             .filter(|(o, y)| y.is_finite() && (o - centre).abs() <= ACROMION_FIT_HALF_SPAN_MM)
             .collect();
-        let Some((a, b, c)) = quadratic_fit(&samples) else {
+        let (a, b, c) = quadratic_fit(&samples)?;
+        if a >= 0.0 {
+            return None;
+        }
+        let o = (slope - b) / (2.0 * a);
+        Some((o, a * o * o + b * o + c))
+    };
+    let mut best: Option<(f32, (f32, f32))> = None;
+    for i in (0..h.len()).step_by(2).filter(|&i| h[i].is_finite()) {
+        if let Some((o, y)) = slope_point(at(i))
+            && (o - at(i)).abs() <= 0.5 * ACROMION_FIT_HALF_SPAN_MM
+        {
+            let score = o * s + y * c;
+            if best.is_none_or(|(b, _)| score > b) {
+                best = Some((score, (o, y)));
+            }
+        }
+    }
+    let (_, mut point) = best?;
+    for _ in 0..6 {
+        let Some(next) = slope_point(point.0) else {
             break;
         };
-        if a >= 0.0 {
-            break;
-        }
-        let o = ((slope - b) / (2.0 * a)).clamp(lo, hi);
-        point = (o, a * o * o + b * o + c);
-        if (o - centre).abs() < 0.1 {
+        let done = (next.0 - point.0).abs() < 0.1;
+        point = next;
+        if done {
             break;
         }
     }

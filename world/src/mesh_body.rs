@@ -815,7 +815,14 @@ mod tests {
     #[test]
     fn a_fitted_mesh_has_the_person_s_stature_and_mass() {
         let m = BodyModel::embedded().unwrap();
-        for (sex, row) in [(Sex::Male, 0), (Sex::Female, 3), (Sex::Male, 17)] {
+        // Female 1057's outline once gave a 151 mm shoulder width (the tangent point
+        // slid to the window's inner end).
+        for (sex, row) in [
+            (Sex::Male, 0),
+            (Sex::Female, 3),
+            (Sex::Male, 17),
+            (Sex::Female, 1057),
+        ] {
             let s = embedded_subject(sex, row).unwrap();
             let p = m.phenotype_for(&s);
             let shape = m.posed(&p);
