@@ -6,7 +6,8 @@
 //! For every 30th held-out (odd) row of each sex (or PEOPLE_PER_SEX rows spread over the
 //! table): the mesh's stature and mass against the row's (the fit), its shoulder width by
 //! fitroom's rule (outline normal at 30° from up) against the row's palpated biacromial
-//! breadth, and the width by the bracketing rules (20°, 45°) against fitroom's.
+//! breadth, and the width by the bracketing rules (20°, 45°) against fitroom's. With
+//! `SHOW=1` in the environment it also lists each row.
 
 use fitroom_world::anthropometry::{Sex, load_embedded};
 use fitroom_world::mesh_body::{AcromionRule, BODY_DENSITY_KG_PER_MM3, BodyModel};
@@ -39,6 +40,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             stature.push(truth.stature_mm - s.stature_mm);
             mass.push(kg - s.weight_kg);
             width.push(truth.shoulder_width_mm - s.biacromial_breadth_mm);
+            if std::env::var_os("SHOW").is_some() {
+                println!(
+                    "  {} row {}: width {:.1}, row's biacromial {:.1}, phenotype {:?}",
+                    sex.name(),
+                    s.row,
+                    truth.shoulder_width_mm,
+                    s.biacromial_breadth_mm,
+                    model.phenotype_for(s)
+                );
+            }
             let by =
                 |rule: AcromionRule| (shape.acromion(0, rule) - shape.acromion(1, rule)).norm();
             let [r20, r45] = AcromionRule::BRACKET.map(by);

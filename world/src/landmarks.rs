@@ -37,7 +37,10 @@ impl AcromionRule {
     pub const TRUTH: AcromionRule = AcromionRule {
         normal_from_up_deg: 30.0,
     };
-    /// Two other reasonable rules, either side of the truth's.
+    /// Two other rules, either side of the truth's. On MakeHuman's bodies the 45° point
+    /// lies 50–65 mm wider in total, and the 20° rule finds no turn on most (their
+    /// trapezius is steeper than 20°): the acromion on a surface is a convention
+    /// (`examples/realistic_truth.rs` measures it).
     pub const BRACKET: [AcromionRule; 2] = [
         AcromionRule {
             normal_from_up_deg: 20.0,
