@@ -57,6 +57,19 @@ pub fn closest_point_on_triangle(p: &Vec3, a: &Vec3, b: &Vec3, c: &Vec3) -> Vec3
     a + ab * (vb * denom) + ac * (vc * denom)
 }
 
+/// The volume in mm³ enclosed by `triangles` over `vertices` (divergence theorem), for a
+/// surface not (yet) held as a [`TriMesh`].
+#[must_use]
+pub fn volume_mm3(vertices: &[Vec3], triangles: &[[u32; 3]]) -> f64 {
+    triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| vertices[i as usize].cast::<f64>());
+            a.dot(&b.cross(&c)) / 6.0
+        })
+        .sum()
+}
+
 impl TriMesh {
     /// The corners of triangle `t`.
     #[must_use]
@@ -134,13 +147,7 @@ impl TriMesh {
     /// The enclosed volume in mm³ (divergence theorem over the triangles).
     #[must_use]
     pub fn volume_mm3(&self) -> f64 {
-        self.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = self.corners(t).map(|v| v.cast::<f64>());
-                a.dot(&b.cross(&c)) / 6.0
-            })
-            .sum()
+        volume_mm3(&self.vertices, &self.triangles)
     }
 
     /// Area-weighted vertex normals (unit, pointing out).

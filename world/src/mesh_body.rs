@@ -363,16 +363,13 @@ impl BodyModel {
     /// The rest-pose body's stature (vertical extent) and mass at phenotype `p`.
     fn stature_and_mass(&self, p: &Phenotype) -> (f32, f32) {
         let (vertices, _) = self.blend(p);
-        let mesh = TriMesh {
-            vertices,
-            triangles: self.triangles.clone(),
-            parts: self.parts.clone(),
-        };
-        let (lo, hi) = mesh.bounds();
-        (
-            hi.y - lo.y,
-            (mesh.volume_mm3() * BODY_DENSITY_KG_PER_MM3) as f32,
-        )
+        let (lo, hi) = vertices
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v.y), hi.max(v.y))
+            });
+        let volume = crate::mesh::volume_mm3(&vertices, &self.triangles);
+        (hi - lo, (volume * BODY_DENSITY_KG_PER_MM3) as f32)
     }
 
     /// The phenotype of `subject`: MakeHuman's gender from the sex, muscle from the
