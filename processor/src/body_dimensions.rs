@@ -7,8 +7,9 @@
 //!   the head's centre; head width = widest silhouette run through the head joint's
 //!   column over the upper three quarters of the head;
 //! - body height, with a floor plane (the default, `FloorMethod::Plane`): the vertex's
-//!   height above the plane along its normal, the vertex found on the crown's tangent
-//!   ray (`crown_over_floor`); hip height = the hip joints' height above the plane.
+//!   height above the plane along its normal, the vertex found from the crown's tangent
+//!   ray and the head's own depth readings (`crate::crown`); hip height = the hip
+//!   joints' height above the plane.
 //!   Without one: top of head (highest subject pixel's upper edge) to the floor below
 //!   the feet or the lowest subject pixel's lower edge, back-projected (a level camera);
 //! - elbow–fingertip and wrist–fingertip: the fingertip is the furthest subject pixel
@@ -33,7 +34,6 @@ use fitroom_shared_types::{
 use serde::{Deserialize, Serialize};
 
 use crate::depth_optimization::OptimizedDepth;
-use crate::floor::depth_sigma_mm;
 use crate::proportions::ProportionTable;
 
 // Table 1's settings live here, beside the measurements they select, so that this module
@@ -96,13 +96,6 @@ pub enum FloorMethod {
     #[default]
     Plane,
 }
-
-/// Pixels whose depth lies within this of the head joint's are the head's (the head is
-/// ≈ 200 mm deep; a reading farther away is the room behind it).
-const HEAD_DEPTH_BAND_MM: f32 = 250.0;
-/// The crown's columns either side of the head joint over which the top edge is fitted:
-/// ±40 mm, about half the head's half-breadth, where the contour is still near its apex.
-const CROWN_HALF_SPAN_MM: f32 = 40.0;
 
 /// How eq. 7 combines the direct measure with the proportion-scaled ones.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -456,140 +449,6 @@ fn run_edges(input: &BodyInput<'_>, u: isize, v: isize) -> Option<(f32, f32)> {
     let left = (0..u).rev().find(|&i| !input.is_subject(i, v))?;
     let right = (u + 1..w).find(|&i| !input.is_subject(i, v))?;
     Some((left as f32 + 0.5, right as f32 - 0.5))
-}
-
-/// The top of the head over a floor plane: `(height of the vertex above the plane,
-/// the head's half-height)`.
-///
-/// In each column of the crown (±`CROWN_HALF_SPAN_MM` about the head joint) the head's
-/// pixels are followed upward from the joint's row, told from the room by their depth
-/// (the depth discontinuity, so a label that bleeds onto the wall or misses an edge
-/// pixel does not move the edge; an edge pixel with no reading but the subject's label
-/// is the head's; a mixed "flying" reading nearer than the wall behind it is too). A
-/// parabola through the columns' top edges gives the contour's apex to a fraction of a
-/// pixel. The ray through the apex is tangent to the skull, so the head's extent above
-/// its centre is the ray's distance from the head joint (exact for a sphere, whatever
-/// the ray's slope; the skull's curvature between the joint's depth and the contour is
-/// what a flat back-projection gets wrong), and the vertex is that far above the joint
-/// along the floor's normal.
-fn crown_over_floor(
-    input: &BodyInput<'_>,
-    raw: &RawFrame<'_>,
-    floor: &FloorPlane,
-    head: [f32; 3],
-) -> Result<(f32, f32), NotMeasuredReason> {
-    let k = input.intrinsics;
-    let (w, h) = (k.width as usize, k.height as usize);
-    if raw.depth.len() < w * h || raw.labels.len() < w * h {
-        return Err(NotMeasuredReason::NoSilhouette);
-    }
-    let [hu, hv] = input.pixel(head)?;
-    let (u0, v0) = (hu.round(), hv.round());
-    if v0 <= 0.0 {
-        return Err(NotMeasuredReason::HeadCutOff);
-    }
-    if u0 < 0.0 || u0 >= w as f32 || v0 >= h as f32 {
-        return Err(NotMeasuredReason::NoSilhouette);
-    }
-    let (u0, v0) = (u0 as usize, v0 as usize);
-    let depth_at = |u: usize, v: usize| f32::from(raw.depth[v * w + u]) * raw.depth_unit_mm;
-    let is_head = |u: usize, v: usize| {
-        let d = depth_at(u, v);
-        if d > 0.0 && (d - head[2]).abs() <= HEAD_DEPTH_BAND_MM {
-            return true;
-        }
-        if raw.labels[v * w + u] != raw.subject {
-            return false;
-        }
-        if d == 0.0 {
-            return true;
-        }
-        // Labelled the subject but far from the head: a flying pixel if it is nearer
-        // than the room above it, label bleed onto the room if it is the room.
-        v > 0 && {
-            let room = depth_at(u, v - 1);
-            room > 0.0 && d < room - 3.0 * depth_sigma_mm(room)
-        }
-    };
-    let span = (CROWN_HALF_SPAN_MM * k.fx / head[2]).round().max(2.0) as isize;
-    // Least squares of v_edge = a + b·x + c·x² over the crown's columns.
-    let mut sums = [0.0f64; 7]; // Σ1, Σx, Σx², Σx³, Σx⁴, Σy, Σxy (then Σx²y below)
-    let mut sxxy = 0.0f64;
-    let mut highest = f32::INFINITY;
-    for x in -span..=span {
-        let u = u0 as isize + x;
-        if u < 0 || u as usize >= w {
-            continue;
-        }
-        let u = u as usize;
-        if !is_head(u, v0) {
-            continue;
-        }
-        let mut v = v0;
-        while v > 0 && is_head(u, v - 1) {
-            v -= 1;
-        }
-        if v == 0 {
-            return Err(NotMeasuredReason::HeadCutOff);
-        }
-        let y = v as f64 - 0.5;
-        let xf = x as f64;
-        sums[0] += 1.0;
-        sums[1] += xf;
-        sums[2] += xf * xf;
-        sums[3] += xf * xf * xf;
-        sums[4] += xf * xf * xf * xf;
-        sums[5] += y;
-        sums[6] += xf * y;
-        sxxy += xf * xf * y;
-        highest = highest.min(y as f32);
-    }
-    if sums[0] < 3.0 {
-        return Err(NotMeasuredReason::NoSilhouette);
-    }
-    let [n, sx, sxx, sxxx, sxxxx, sy, sxy] = sums;
-    let m = [[n, sx, sxx], [sx, sxx, sxxx], [sxx, sxxx, sxxxx]];
-    let rhs = [sy, sxy, sxxy];
-    let det3 = |m: &[[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let det = det3(&m);
-    let apex = (det.abs() > 1e-9)
-        .then(|| {
-            let mut coef = [0.0f64; 3];
-            for (j, c) in coef.iter_mut().enumerate() {
-                let mut mj = m;
-                for (row, r) in mj.iter_mut().zip(rhs) {
-                    row[j] = r;
-                }
-                *c = det3(&mj) / det;
-            }
-            let [a, b, c] = coef;
-            // A crown is convex (its edge is highest in the middle): c > 0 in rows.
-            (c > 1e-6).then(|| {
-                let x = (-b / (2.0 * c)).clamp(-(span as f64), span as f64);
-                (x as f32, (a + b * x + c * x * x) as f32)
-            })
-        })
-        .flatten();
-    let (x, v_edge) = match apex {
-        // The parabola may not rise above the highest edge seen by more than a pixel.
-        Some((x, v)) if v >= highest - 1.0 => (x, v),
-        _ => (0.0, highest),
-    };
-    let u = u0 as f32 + x;
-    let ray = [(u - k.cx) / k.fx, (k.cy - v_edge) / k.fy, 1.0];
-    let rr: f32 = ray.iter().map(|c| c * c).sum();
-    let t = (0..3).map(|i| ray[i] * head[i]).sum::<f32>() / rr;
-    let q = ray.map(|c| c * t);
-    let off = [q[0] - head[0], q[1] - head[1], q[2] - head[2]];
-    if (0..3).map(|i| floor.normal[i] * off[i]).sum::<f32>() <= 0.0 {
-        return Err(NotMeasuredReason::NoSilhouette);
-    }
-    let half_height = (off[0] * off[0] + off[1] * off[1] + off[2] * off[2]).sqrt();
-    Ok((floor.height_mm(head) + half_height, half_height))
 }
 
 /// The two height terms that stand in for the direct one when the image's top cuts the
@@ -1404,7 +1263,7 @@ pub fn measure_body(
         (FloorMethod::Plane, Some(floor), Some(raw)) => {
             let crown = input
                 .joint(Joint::Head)
-                .and_then(|head| crown_over_floor(input, &raw, &floor, head));
+                .and_then(|head| crate::crown::crown_over_floor(input, &raw, &floor, head));
             m[Measure::HeightDirect.index()] = crown.map(|(height, _)| height);
             if crown.is_ok() {
                 m[Measure::HeadHeight.index()] = crown.map(|(_, half)| 2.0 * half);

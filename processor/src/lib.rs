@@ -16,6 +16,7 @@
 
 pub mod body_dimensions;
 pub mod config;
+mod crown;
 pub mod depth_optimization;
 pub mod floor;
 pub mod frame_processor;
