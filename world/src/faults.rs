@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Vec3;
 use crate::render::PixelBox;
+use crate::tracker_model::{self, PersonError};
 
 /// Depth noise σ(Z) = `coefficient_per_m` · Z², Z and σ in metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -113,28 +114,34 @@ impl Default for LabelErrors {
     }
 }
 
-/// Independent Gaussian error on every joint coordinate, every frame.
+/// The joints' error from frame to frame: by default a real tracker's
+/// ([`crate::tracker_model`]: a slow AR(1) wander with τ = 1 s and white jitter, per
+/// joint and axis as measured on Kinect v1 skeletons); with `sigma-mm`, independent
+/// Gaussian error of that SD on every joint coordinate, every frame, instead.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
 pub struct JointJitter {
     pub enabled: bool,
-    pub sigma_mm: f32,
+    pub sigma_mm: Option<f32>,
 }
 impl Default for JointJitter {
     fn default() -> Self {
         Self {
             enabled: true,
-            sigma_mm: 8.0,
+            sigma_mm: None,
         }
     }
 }
 
-/// A fixed Gaussian offset per joint and subject (the tracker's systematic error).
+/// The joints' error constant per subject (the tracker's systematic error): by default a
+/// real tracker's ([`crate::tracker_model`]: per-joint offsets with the measured
+/// left–right correlations and a shared width factor); with `sigma-mm`, an independent
+/// Gaussian offset of that SD on every joint coordinate instead.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
 pub struct JointBias {
     pub enabled: bool,
-    pub sigma_mm: f32,
+    pub sigma_mm: Option<f32>,
     /// Moves both shoulder joints this far outward along the camera's X (away from each
     /// other; negative: inward), on top of the random offset and whether or not that is
     /// enabled: the experiment's test that a width follows the body, not the joints.
@@ -144,7 +151,7 @@ impl Default for JointBias {
     fn default() -> Self {
         Self {
             enabled: true,
-            sigma_mm: 15.0,
+            sigma_mm: None,
             shoulders_out_mm: 0.0,
         }
     }
@@ -621,37 +628,63 @@ impl FaultModel {
         }
     }
 
-    /// A per-subject joint bias drawn from `rng` (zero when the fault is off).
+    /// A subject's constant joint error drawn from `rng` (zero when the fault is off),
+    /// with the experiment's outward shift of the shoulders on top.
     #[must_use]
-    pub fn joint_bias(&self, rng: &mut FastRng) -> [Vec3; JOINT_COUNT] {
+    pub fn joint_bias(&self, rng: &mut FastRng) -> PersonError {
         let b = &self.config.joint_bias;
-        let mut bias: [Vec3; JOINT_COUNT] = std::array::from_fn(|_| {
-            if b.enabled {
-                Vec3::new(self.gauss(rng), self.gauss(rng), self.gauss(rng)) * b.sigma_mm
-            } else {
-                Vec3::zeros()
-            }
-        });
-        bias[Joint::LeftShoulder.index()].x += b.shoulders_out_mm;
-        bias[Joint::RightShoulder.index()].x -= b.shoulders_out_mm;
-        bias
+        let mut person = match (b.enabled, b.sigma_mm) {
+            (false, _) => PersonError::zero(),
+            (true, None) => PersonError::draw(self, rng),
+            (true, Some(sigma)) => PersonError {
+                offset_mm: std::array::from_fn(|_| {
+                    Vec3::new(self.gauss(rng), self.gauss(rng), self.gauss(rng)) * sigma
+                }),
+                width_factor: 0.0,
+            },
+        };
+        for shoulder in [Joint::LeftShoulder, Joint::RightShoulder] {
+            person.offset_mm[shoulder.index()].x += b.shoulders_out_mm;
+        }
+        person
     }
 
-    /// The middleware's report of the true joints `joints_mm` (camera coordinates).
+    /// The joints' error of `frame` ((lateral, up, forward) per joint, mm): the measured
+    /// wander and jitter ([`tracker_model::frame_error`], from `seed` and the frame
+    /// alone), or white noise of `sigma-mm` from `rng`; zero when the fault is off.
+    #[must_use]
+    pub fn frame_joint_error(
+        &self,
+        rng: &mut FastRng,
+        seed: u64,
+        frame: u64,
+        fps: u32,
+    ) -> [Vec3; JOINT_COUNT] {
+        let j = &self.config.joint_jitter;
+        match (j.enabled, j.sigma_mm) {
+            (false, _) => [Vec3::zeros(); JOINT_COUNT],
+            (true, None) => tracker_model::frame_error(self, seed, frame, fps),
+            (true, Some(sigma)) => std::array::from_fn(|_| {
+                Vec3::new(self.gauss(rng), self.gauss(rng), self.gauss(rng)) * sigma
+            }),
+        }
+    }
+
+    /// The middleware's report of the true joints `joints_mm` (camera coordinates) with
+    /// the subject's constant error `person` and this frame's `frame_mm`; `rng` decides
+    /// which joints are lost.
     #[must_use]
     pub fn report_joints(
         &self,
         rng: &mut FastRng,
         joints_mm: &[Vec3; JOINT_COUNT],
-        bias: &[Vec3; JOINT_COUNT],
+        person: &PersonError,
+        frame_mm: &[Vec3; JOINT_COUNT],
     ) -> [JointSample; JOINT_COUNT] {
         let c = &self.config;
+        let reported = person.apply(joints_mm, frame_mm);
         std::array::from_fn(|j| {
-            let mut p = joints_mm[j] + bias[j];
-            if c.joint_jitter.enabled {
-                p += Vec3::new(self.gauss(rng), self.gauss(rng), self.gauss(rng))
-                    * c.joint_jitter.sigma_mm;
-            }
+            let p = reported[j];
             let lost = c.lost_joints.enabled && rng.next_f32() < c.lost_joints.probability;
             JointSample {
                 position_mm: [p.x, p.y, p.z],
@@ -713,7 +746,8 @@ mod tests {
         assert_eq!((depth, labels), (d0, l0));
         let bias = m.joint_bias(&mut FastRng::new(1));
         let truth = [Vec3::new(1.0, 2.0, 3.0); JOINT_COUNT];
-        let j = m.report_joints(&mut FastRng::new(2), &truth, &bias);
+        let frame = m.frame_joint_error(&mut FastRng::new(3), 4, 5, 30);
+        let j = m.report_joints(&mut FastRng::new(2), &truth, &bias, &frame);
         assert!(
             j.iter()
                 .all(|s| s.position_mm == [1.0, 2.0, 3.0] && s.confidence == 1.0)
@@ -837,18 +871,31 @@ mod tests {
         let truth = [Vec3::new(0.0, 0.0, 3000.0); JOINT_COUNT];
         let jitter = FaultModel::new(only(|c| c.joint_jitter.enabled = true), 1);
         let zero = [Vec3::zeros(); JOINT_COUNT];
-        let a = jitter.report_joints(&mut FastRng::new(1), &truth, &zero);
-        let b = jitter.report_joints(&mut FastRng::new(2), &truth, &zero);
+        let still = PersonError::zero();
+        let report = |m: &FaultModel, person: &PersonError, frame: u64| {
+            let e = m.frame_joint_error(&mut FastRng::new(frame), 11, frame, 30);
+            m.report_joints(&mut FastRng::new(1), &truth, person, &e)
+        };
+        let (a, b) = (report(&jitter, &still, 1), report(&jitter, &still, 2));
         assert_ne!(a, b);
+        // The measured hands' wander (15 mm) and jitter (≤ 14 mm) are the largest.
         assert!(
             a.iter()
-                .all(|s| (s.position_mm[2] - 3000.0).abs() < 8.0 * 6.0)
+                .all(|s| (s.position_mm[2] - 3000.0).abs() < 25.0 * 6.0)
         );
+        let iso = FaultModel::new(
+            only(|c| {
+                c.joint_jitter.enabled = true;
+                c.joint_jitter.sigma_mm = Some(8.0);
+            }),
+            1,
+        );
+        assert_ne!(report(&iso, &still, 1), report(&iso, &still, 2));
 
         let biased = FaultModel::new(only(|c| c.joint_bias.enabled = true), 1);
         let bias = biased.joint_bias(&mut FastRng::new(9));
-        let a = biased.report_joints(&mut FastRng::new(1), &truth, &bias);
-        let b = biased.report_joints(&mut FastRng::new(2), &truth, &bias);
+        let a = biased.report_joints(&mut FastRng::new(1), &truth, &bias, &zero);
+        let b = biased.report_joints(&mut FastRng::new(2), &truth, &bias, &zero);
         assert_eq!(a, b, "a bias is the same every frame");
         assert!(a.iter().any(|s| s.position_mm != [0.0, 0.0, 3000.0]));
 
@@ -859,7 +906,7 @@ mod tests {
             }),
             1,
         );
-        let r = lossy.report_joints(&mut FastRng::new(1), &truth, &zero);
+        let r = lossy.report_joints(&mut FastRng::new(1), &truth, &still, &zero);
         let lost = r.iter().filter(|s| s.confidence == 0.0).count();
         assert!(lost > 0 && lost < JOINT_COUNT, "{lost}");
     }

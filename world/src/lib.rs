@@ -24,6 +24,7 @@ pub mod preview;
 pub mod render;
 pub mod source_config;
 pub mod synthetic;
+pub mod tracker_model;
 pub mod truth;
 
 pub use source_config::{OpenSourceError, Rate, SourceConfig, SourceKind, open_source};

@@ -393,7 +393,7 @@ struct SubjectState {
     abduction_deg: f32,
     rest_body: Body,
     truth: Truth,
-    bias_mm: [Vec3; JOINT_COUNT],
+    bias_mm: crate::tracker_model::PersonError,
     cycle: Vec<CachedFrame>,
 }
 
@@ -693,10 +693,17 @@ impl SyntheticSensor {
                     );
                     body.joints
                 };
+                let frame_mm = self.faults.frame_joint_error(
+                    &mut joint_rng,
+                    FastRng::for_stream(self.config.seed, 0x57A1_0000 + i as u64).next_u64(),
+                    frame,
+                    self.config.fps,
+                );
                 header.joints = self.faults.report_joints(
                     &mut joint_rng,
                     &joints_mm,
                     &self.subjects[i].bias_mm,
+                    &frame_mm,
                 );
                 header.subject = u32::from(label);
                 self.last_true_joints_mm = Some(joints_mm);
