@@ -365,52 +365,71 @@ impl Scan<'_> {
             return (bound, radius);
         };
         let v = self.v as f32;
-        let x_of = |pu: isize, side: f32| {
-            let d = self.depth.depth_mm_at(pu, self.v);
-            k.point_in_camera(pu as f32 + 0.5 * side, v, d)[0]
-        };
-        let (x_left, x_right) = (x_of(left, -1.0), x_of(right, 1.0));
-        let (xc, a) = (0.5 * (x_left + x_right), 0.5 * (x_right - x_left));
-        if a.is_nan() || a <= 0.0 {
-            return (bound, radius);
-        }
-        // Least squares for (z_c, b) in z = z_c − b·s, s = √(1 − t²).
-        let (mut n, mut sum_s, mut sum_ss, mut sum_z, mut sum_sz) = (0.0f32, 0.0, 0.0, 0.0, 0.0);
-        for pu in left..=right {
-            let d = self.depth.depth_mm_at(pu, self.v);
-            let [x, _, z] = k.point_in_camera(pu as f32, v, d);
-            let t = (x - xc) / a;
-            if t.abs() > BACK_FIT_SPAN {
-                continue;
+        // The section for its edges back-projected at `edge_z` (`None`: each at its own
+        // reading): `(x_c, a, z_c, b)`.
+        let section = |edge_z: Option<f32>| -> Option<(f32, f32, f32, f32)> {
+            let x_of = |pu: isize, side: f32| {
+                let z = edge_z.unwrap_or_else(|| self.depth.depth_mm_at(pu, self.v));
+                k.point_in_camera(pu as f32 + 0.5 * side, v, z)[0]
+            };
+            let (x_left, x_right) = (x_of(left, -1.0), x_of(right, 1.0));
+            let (xc, a) = (0.5 * (x_left + x_right), 0.5 * (x_right - x_left));
+            if a.is_nan() || a <= 0.0 {
+                return None;
             }
-            let s = (1.0 - t * t).sqrt();
-            n += 1.0;
-            sum_s += s;
-            sum_ss += s * s;
-            sum_z += z;
-            sum_sz += s * z;
-        }
-        if n < 5.0 {
-            return (bound, radius);
-        }
-        let (zc, b) = if let Some(ratio) = self.anatomy.depth_per_breadth {
-            // b from anatomy; z_c by least squares: the mean of z + b·s.
-            let b = ratio * a;
-            ((sum_z + b * sum_s) / n, b)
+            // Least squares for (z_c, b) in z = z_c − b·s, s = √(1 − t²).
+            let (mut n, mut sum_s, mut sum_ss, mut sum_z, mut sum_sz) =
+                (0.0f32, 0.0, 0.0, 0.0, 0.0);
+            for pu in left..=right {
+                let d = self.depth.depth_mm_at(pu, self.v);
+                let [x, _, z] = k.point_in_camera(pu as f32, v, d);
+                let t = (x - xc) / a;
+                if t.abs() > BACK_FIT_SPAN {
+                    continue;
+                }
+                let s = (1.0 - t * t).sqrt();
+                n += 1.0;
+                sum_s += s;
+                sum_ss += s * s;
+                sum_z += z;
+                sum_sz += s * z;
+            }
+            if n < 5.0 {
+                return None;
+            }
+            let (zc, b) = if let Some(ratio) = self.anatomy.depth_per_breadth {
+                // b from anatomy; z_c by least squares: the mean of z + b·s.
+                let b = ratio * a;
+                ((sum_z + b * sum_s) / n, b)
+            } else {
+                let det = n * sum_ss - sum_s * sum_s;
+                if det.is_nan() || det.abs() <= f32::EPSILON * n * sum_ss {
+                    return None;
+                }
+                // Normal equations of [1, −s]·(z_c, b) = z.
+                (
+                    (sum_ss * sum_z - sum_s * sum_sz) / det,
+                    (sum_s * sum_z - n * sum_sz) / det,
+                )
+            };
+            (b > 0.0 && b <= 2.0 * a && zc.is_finite()).then_some((xc, a, zc, b))
+        };
+        // With anatomy's depth per breadth, the silhouette's edges are taken on the
+        // section's rim, at its centre's depth: first back-projected at the joint's
+        // (inside the section), then at the fitted centre's, never at the edge pixel's
+        // own reading, the steepest, most often mixed or flying reading of the row (one
+        // on the wall behind made a torso's half-width 22 mm too wide, its back 30 mm too
+        // deep, through b = ratio × a). The two-parameter fit, whose centre is
+        // ill-conditioned, keeps the edges' own readings.
+        let fitted = if self.anatomy.depth_per_breadth.is_some() {
+            section(Some(jz)).and_then(|(_, _, z_first, _)| section(Some(z_first)))
         } else {
-            let det = n * sum_ss - sum_s * sum_s;
-            if det.is_nan() || det.abs() <= f32::EPSILON * n * sum_ss {
-                return (bound, radius);
-            }
-            // Normal equations of [1, −s]·(z_c, b) = z.
-            (
-                (sum_ss * sum_z - sum_s * sum_sz) / det,
-                (sum_s * sum_z - n * sum_sz) / det,
-            )
+            section(None)
         };
-        if !(b > 0.0 && b <= 2.0 * a && zc.is_finite()) {
+        let Some((xc, a, zc, b)) = fitted else {
             return (bound, radius);
-        }
+        };
+        let (x_left, x_right) = (xc - a, xc + a);
         let (mut bound, mut radius) = (bound, radius);
         for i in 0..BACK_SAMPLES {
             let theta = std::f32::consts::PI * i as f32 / (BACK_SAMPLES - 1) as f32;
@@ -507,9 +526,9 @@ fn direction_of(du: f32, dv: f32, dz: f32) -> RadiusBound {
 /// row gave b from 86 to 204 mm within one second).
 pub const BACK_DEPTH_PER_BREADTH: [Option<f32>; JOINT_COUNT] = {
     let mut r = [None; JOINT_COUNT];
-    r[Joint::Torso.index()] = Some(0.7235);
-    r[Joint::LeftHip.index()] = Some(0.6094);
-    r[Joint::RightHip.index()] = Some(0.6094);
+    r[Joint::Torso.index()] = Some(0.6909);
+    r[Joint::LeftHip.index()] = Some(0.5821);
+    r[Joint::RightHip.index()] = Some(0.5821);
     r
 };
 
@@ -953,6 +972,59 @@ mod tests {
                 .unwrap();
             assert!((s.radius_mm - 50.0).abs() < 8.0, "seed {seed}: {s:?}");
         }
+    }
+
+    #[test]
+    fn a_flying_reading_at_the_section_s_edge_does_not_push_the_unseen_back_away() {
+        // The cylinder's edge pixels of the joint's row read the wall behind (3 m), as a
+        // mixed reading at a silhouette edge may. The half-width was back-projected at
+        // the edge pixel's own reading: 200 mm became ~540, b = ratio × a with it, and
+        // the back lay so far that the sphere kept r_z (150 mm) through the real back.
+        let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
+        let (w, h) = (61usize, 41usize);
+        let mut frame = TestFrame::new(w, h);
+        for v in 5..=35 {
+            let mut first = None;
+            let mut last = 0;
+            for u in 0..w {
+                let m = (u as f64 - 30.0) / 100.0;
+                let (qa, qb, qc) = (
+                    m * m / (a * a) + 1.0 / (b * b),
+                    -2.0 * zc / (b * b),
+                    zc * zc / (b * b) - 1.0,
+                );
+                let disc = qb * qb - 4.0 * qa * qc;
+                if disc < 0.0 {
+                    continue;
+                }
+                let z = (-qb - disc.sqrt()) / (2.0 * qa);
+                frame.depth[v * w + u] = z.round() as u16;
+                frame.labels[v * w + u] = 1;
+                first.get_or_insert(u);
+                last = u;
+            }
+            if v == 20 {
+                frame.depth[v * w + first.unwrap()] = 3000;
+                frame.depth[v * w + last] = 3000;
+            }
+        }
+        let k = CameraIntrinsics {
+            width: w as u32,
+            height: h as u32,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 30.0,
+            cy: 20.0,
+        };
+        let depth = frame.unfiltered();
+        let joint = joint_at(&k, 30.0, 20.0, 1150.0);
+        let anatomy = JointAnatomy {
+            depth_per_breadth: Some(0.5),
+            centre: None,
+        };
+        let s = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, anatomy)
+            .unwrap();
+        assert!((s.radius_mm - 50.0).abs() < 8.0, "{s:?}");
     }
 
     #[test]

@@ -204,9 +204,9 @@ fn the_trunk_s_depth_per_breadth_for_the_unseen_back_is_ansur_s_fitting_half() {
         (Joint::LeftHip, hips),
         (Joint::RightHip, hips),
     ] {
-        // The 5th percentile: the back bounds the radius, so it must hold for nearly
-        // every person.
-        let per_sex = per_sex_fitting_half(ratio, |v| quantile(v, 0.05));
+        // The 1st percentile: the back bounds the radius, so it must hold for all but
+        // the 1 % of people a sphere may cross.
+        let per_sex = per_sex_fitting_half(ratio, |v| quantile(v, 0.01));
         let fitted = 0.5 * (per_sex[0] + per_sex[1]);
         let constant = f64::from(BACK_DEPTH_PER_BREADTH[joint.index()].unwrap());
         assert!(
