@@ -14,12 +14,17 @@
 //! Per side:
 //! 1. the outline: for each image column between half-way from the head's centre column
 //!    to the shoulder joint's and [`SEARCH_OUT_MM`] beyond the joint, the top edge of
-//!    the first run of [`MIN_RUN_PX`] subject pixels below the search window's top
+//!    the first run of [`MIN_RUN_PX`] body pixels below the search window's top
 //!    (columns whose run starts at the window's top, a head or a raised arm, are no
-//!    outline);
-//! 2. every column back-projected at one depth, the median of the surface's depth just
-//!    below the columns' edges (an edge pixel's own depth is the sensor's least
-//!    reliable);
+//!    outline). A body pixel is told by its depth reading, within [`BODY_BAND_MM`] of
+//!    the shoulder joint's, or, without a reading, by the middleware's label: a label
+//!    that bleeds onto the room or misses an edge pixel does not move the outline (the
+//!    labels alone read the realistic bodies' widths 3 mm wide);
+//! 2. every column back-projected at one depth, the outline's own (the occluding
+//!    contour's, [`rim_depth_mm`]): the raw readings below the columns' edges fitted
+//!    as a surface receding from the camera towards the contour (an edge pixel's own
+//!    depth is the sensor's least reliable; the median of the readings just below the
+//!    edges, where that fit fails);
 //! 3. the outline smoothed by quadratics fitted over [`FIT_HALF_SPAN_MM`] either side,
 //!    and the point where it bends outward and down (convex) with the rule's slope; of
 //!    several, the one the rule's line touches from outside. A point at either end of
@@ -46,14 +51,14 @@ pub const SEARCH_OUT_MM: f32 = 110.0;
 const SEARCH_UP_MM: f32 = 220.0;
 /// ... to this far below it, mm.
 const SEARCH_DOWN_MM: f32 = 160.0;
-/// A column's outline is the top of a run of at least this many subject pixels.
+/// A column's outline is the top of a run of at least this many body pixels.
 pub const MIN_RUN_PX: usize = 3;
-/// Rows from the edge down whose depth is the column's surface depth: the nearest to the
-/// edge, because the outline lies on the occluding contour, behind the visible front of
-/// a rounded shoulder by √(2ρh) at h below its top (ρ ≈ 50 mm, the upper arm's
-/// radius): ≈ 30 mm over these rows at 3 m, ≈ 45 mm over rows 2–8. Each mm of depth is
-/// 0.03 % of the width. (Rows 2–8 read both families' widths 4–9 mm narrow; these
-/// 2 mm narrow on the primitive bodies and 3.5 mm wide on the realistic ones.)
+/// A reading within this of the shoulder joint's depth is the body's, mm: the shoulder's
+/// front lies ≈ 50 mm before the joint, its outline near the joint's depth; the room
+/// behind a shopper is farther (a kiosk needs ≥ 0.5 m of floor behind them).
+pub const BODY_BAND_MM: f32 = 200.0;
+/// Rows from the edge down whose median depth seeds the outline's depth (the band the rim
+/// fit reads within) and stands in for it where the fit fails.
 const DEPTH_ROWS: std::ops::Range<isize> = 0..4;
 /// The quadratic through the outline about the tangent point spans this either side of
 /// it, mm.
@@ -87,13 +92,19 @@ fn head_column(input: &BodyInput<'_>) -> Option<f32> {
     (n > 0).then(|| sum / n as f32)
 }
 
-/// Surface depth of column `u` just below its edge row `v`: the median optimised depth of
-/// the subject pixels [`DEPTH_ROWS`] below it.
-fn surface_depth_mm(input: &BodyInput<'_>, u: isize, v: isize) -> Option<f32> {
+/// Surface depth of column `u` just below its edge row `v`: the median depth of the body
+/// pixels [`DEPTH_ROWS`] below it (raw readings near `z_mm` when the raw frame is at
+/// hand, else the optimised depth).
+fn surface_depth_mm(input: &BodyInput<'_>, u: isize, v: isize, z_mm: f32) -> Option<f32> {
     let mut found = [0.0f32; DEPTH_ROWS.end as usize];
     let mut n = 0usize;
     for dv in DEPTH_ROWS {
-        let d = input.depth.depth_mm_at(u, v + dv);
+        let d = match input.raw {
+            Some(raw) => raw_reading_mm(input, &raw, u, v + dv)
+                .filter(|d| (d - z_mm).abs() <= BODY_BAND_MM)
+                .unwrap_or(0.0),
+            None => input.depth.depth_mm_at(u, v + dv),
+        };
         if d > 0.0 {
             found[n] = d;
             n += 1;
@@ -102,6 +113,89 @@ fn surface_depth_mm(input: &BodyInput<'_>, u: isize, v: isize) -> Option<f32> {
     let found = &mut found[..n];
     found.sort_unstable_by(f32::total_cmp);
     (n >= 3).then(|| found[n / 2])
+}
+
+/// The raw frame's depth reading at `(u, v)` (`None`: outside the image or no reading).
+fn raw_reading_mm(
+    input: &BodyInput<'_>,
+    raw: &crate::body_dimensions::RawFrame<'_>,
+    u: isize,
+    v: isize,
+) -> Option<f32> {
+    let (w, h) = (
+        input.intrinsics.width as isize,
+        input.intrinsics.height as isize,
+    );
+    if u < 0 || v < 0 || u >= w || v >= h {
+        return None;
+    }
+    let d = *raw.depth.get((v * w + u) as usize)?;
+    (d != 0).then(|| f32::from(d) * raw.depth_unit_mm)
+}
+
+/// The outline's depth (module docs, step 2): the raw readings down each column from its
+/// edge ([`RIM_ROWS`] rows) fitted by least squares as `z = z_rim − c·√h`, a surface of
+/// curvature radius ρ = c²/2 seen grazing at its contour (the outline), `h` the pixel
+/// centre's distance below the edge at depth `z0`. The rows just below the edge see the
+/// shoulder's front, nearer than its contour by √(2ρh); `z_rim` is the contour's depth,
+/// at which the outline's columns are back-projected. `None` without the raw frame,
+/// with fewer than 20 readings, or when the fit does not recede.
+fn rim_depth_mm(input: &BodyInput<'_>, edges: &[Option<(isize, isize)>], z0: f32) -> Option<f32> {
+    let raw = input.raw?;
+    let mm_per_row = z0 / input.intrinsics.fy;
+    let (mut n, mut sx, mut sxx, mut sy, mut sxy) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for &(u, v) in edges.iter().flatten() {
+        for k in 0..RIM_ROWS {
+            let Some(d) = raw_reading_mm(input, &raw, u, v + k) else {
+                continue;
+            };
+            if (d - z0).abs() > BODY_BAND_MM {
+                continue;
+            }
+            let x = f64::from(((k as f32 + 0.5) * mm_per_row).sqrt());
+            let y = f64::from(d);
+            n += 1.0;
+            sx += x;
+            sxx += x * x;
+            sy += y;
+            sxy += x * y;
+        }
+    }
+    let det = n * sxx - sx * sx;
+    if n < 20.0 || det <= 1e-6 * n * sxx {
+        return None;
+    }
+    let c = (sx * sy - n * sxy) / det;
+    let z_rim = (sy + c * sx) / n;
+    // Convex (the surface recedes below the edge), and the rim not beyond the band.
+    (c > 0.0 && (z_rim - f64::from(z0)).abs() <= f64::from(BODY_BAND_MM)).then_some(z_rim as f32)
+}
+
+/// Rows down each column the rim fit reads.
+const RIM_ROWS: isize = 8;
+
+/// Whether pixel `(u, v)` is the body's (module docs, step 1): by its raw depth reading
+/// near `z_mm`, or by its label where it has none; by the optimised depth's subject mask
+/// when the raw frame is not at hand.
+fn is_body(input: &BodyInput<'_>, u: isize, v: isize, z_mm: f32) -> bool {
+    let Some(raw) = input.raw else {
+        return input.is_subject(u, v);
+    };
+    let (w, h) = (
+        input.intrinsics.width as isize,
+        input.intrinsics.height as isize,
+    );
+    if u < 0 || v < 0 || u >= w || v >= h {
+        return false;
+    }
+    let i = (v * w + u) as usize;
+    let (Some(&d), Some(&label)) = (raw.depth.get(i), raw.labels.get(i)) else {
+        return false;
+    };
+    if d == 0 {
+        return label == raw.subject;
+    }
+    (f32::from(d) * raw.depth_unit_mm - z_mm).abs() <= BODY_BAND_MM
 }
 
 /// The acromion of one side (camera coordinates, mm): `joint` is that side's tracked
@@ -146,7 +240,7 @@ fn acromion(
         };
         let mut v = v_top;
         while v <= v_bottom {
-            if (0..MIN_RUN_PX as isize).all(|dv| input.is_subject(u, v + dv)) {
+            if (0..MIN_RUN_PX as isize).all(|dv| is_body(input, u, v + dv, z)) {
                 break;
             }
             v += 1;
@@ -155,7 +249,7 @@ fn acromion(
         // shoulder's outline.
         if v > v_top && v <= v_bottom {
             *slot = Some((u, v));
-            if let Some(d) = surface_depth_mm(input, u, v) {
+            if let Some(d) = surface_depth_mm(input, u, v, z) {
                 column_depths[depths] = d;
                 depths += 1;
             }
@@ -170,6 +264,8 @@ fn acromion(
     let column_depths = &mut column_depths[..depths];
     column_depths.sort_unstable_by(f32::total_cmp);
     let z = column_depths[depths / 2];
+    // The outline lies on the occluding contour, behind the surface just below it.
+    let z = rim_depth_mm(input, &edges[..n], z).unwrap_or(z);
     // Each column's outline point in camera coordinates (mm), at its top edge.
     let mut outline = [None::<[f32; 3]>; MAX_COLUMNS];
     for (point, edge) in outline.iter_mut().zip(&edges).take(n) {

@@ -80,3 +80,51 @@ fn on_realistic_bodies_the_surface_width_does_not_follow_the_shoulder_joints() {
         assert!((spread - 60.0).abs() < 1.0, "{spread}");
     }
 }
+
+/// The median direct width over `frames` frames of `sex`/`row` (realistic body) with
+/// `faults`.
+fn median_width(sex: Sex, row: usize, faults: SensorFaults, frames: u64) -> f32 {
+    let config = SyntheticConfig {
+        body: BodyFamily::Mesh,
+        sex,
+        row,
+        faults,
+        ..SyntheticConfig::default()
+    };
+    let mut sensor = SyntheticSensor::new(config).unwrap();
+    let k = SensorPreset::KinectV1.intrinsics();
+    let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
+    let mut processor = FrameProcessor::new(ProcessorConfig::default()).unwrap();
+    let mut out = FrameMeasurement::empty(0, 0, 0);
+    let mut widths = Vec::new();
+    for frame in 0..frames {
+        let mut header: FrameHeader = bytemuck::Zeroable::zeroed();
+        {
+            let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
+            assert!(sensor.render_frame(frame, &mut header, depth, labels).unwrap());
+        }
+        processor.process(FrameView::new(&header, &payload).unwrap(), &mut out);
+        widths.extend(out.measure(Measure::ShoulderWidthDirect).ok());
+    }
+    assert!(widths.len() as u64 >= frames / 2, "{widths:?}");
+    widths.sort_by(f32::total_cmp);
+    widths[widths.len() / 2]
+}
+
+#[test]
+fn the_middleware_s_label_errors_do_not_widen_the_surface_width() {
+    // Labels that bleed onto the room or miss edge pixels (the sensor model's 20 % per
+    // edge pixel, two rings) used to widen the realistic bodies' width by 3–5 mm: the
+    // outline was the label mask's and its depth the filtered depth along it. The
+    // outline and its depth now come from the depth readings.
+    for (sex, row) in [(Sex::Female, 11), (Sex::Male, 1269)] {
+        let exact = median_width(sex, row, SensorFaults::none(), 1);
+        let mut labels_only = SensorFaults::none();
+        labels_only.label_errors.enabled = true;
+        let labelled = median_width(sex, row, labels_only, 9);
+        assert!(
+            (labelled - exact).abs() <= 1.5,
+            "{sex:?} {row}: exact {exact:.1} mm, with label errors {labelled:.1} mm"
+        );
+    }
+}
