@@ -2,6 +2,8 @@
 //! against the portable ones bit for bit, and the filter's behaviour on small frames.
 //! `TestFrame` is shared with the other stages' tests.
 
+use super::kernels::KernelSet;
+use super::stats::SubjectStats;
 use super::*;
 use proptest::prelude::*;
 
@@ -93,8 +95,7 @@ fn reference(input: &DepthInput<'_>, taps: &[f32], s: &FilterSettings) -> Vec<f6
             let (mut a, mut b) = (0.0, 0.0);
             for dv in -r..=r {
                 for du in -r..=r {
-                    let k =
-                        f64::from(taps[(dv + r) as usize]) * f64::from(taps[(du + r) as usize]);
+                    let k = f64::from(taps[(dv + r) as usize]) * f64::from(taps[(du + r) as usize]);
                     let (x, y) = (u + du, v + dv);
                     let inside = x >= 0 && y >= 0 && x < w as isize && y < h as isize;
                     let j = if inside {
@@ -420,13 +421,12 @@ fn subject_stats_agree_on_every_instruction_set() {
             }
             let input = frame.input();
             let mut expected_extents = vec![None; h];
-            let expected = subject_stats(&input, 0, h, Simd::Baseline, &mut expected_extents);
+            let expected = subject_stats(&input, 0, h, KernelSet::BASELINE, &mut expected_extents);
             for set in InstructionSet::available() {
-                let simd = Simd::from_set(set).unwrap();
+                let simd = KernelSet::from_set(set).unwrap();
                 let mut extents = vec![Some((7, 7)); h];
                 let got = subject_stats(&input, 0, h, simd, &mut extents);
-                let key =
-                    |s: SubjectStats| (s.count, s.sum, s.u_min, s.u_max, s.v_min, s.v_max);
+                let key = |s: SubjectStats| (s.count, s.sum, s.u_min, s.u_max, s.v_min, s.v_max);
                 assert_eq!(
                     key(got),
                     key(expected),
