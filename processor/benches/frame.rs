@@ -74,7 +74,8 @@ fn gaussian(c: &mut Criterion) {
                 })
             });
             // The same filter on each instruction set the CPU has (the default above is
-            // the widest), at the kinect-v1 size only to keep the run short.
+            // the one `GaussianKernel::new` measured fastest), at the kinect-v1 size only
+            // to keep the run short.
             if preset != SensorPreset::KinectV1 {
                 continue;
             }

@@ -22,8 +22,9 @@ pub enum KernelError {
 impl GaussianKernel {
     /// Taps `exp(-i² / 2σ²)` for `i` in `-r..=r` (`size = 2r + 1`), normalised to sum 1.
     ///
-    /// The kernel runs on the widest instruction set this CPU has (`dispatch.rs`);
-    /// [`GaussianKernel::with_instruction_set`] overrides the choice.
+    /// The kernel runs on the fastest instruction set this CPU has, measured once per
+    /// process when the first kernel is built (well under a millisecond per candidate,
+    /// see `dispatch.rs`); [`GaussianKernel::with_instruction_set`] overrides the choice.
     pub fn new(size: usize, sigma_px: f32) -> Result<Self, KernelError> {
         if size.is_multiple_of(2) || size > MAX_KERNEL_SIZE {
             return Err(KernelError::Size(size));
@@ -54,7 +55,7 @@ impl GaussianKernel {
     }
 
     /// The kernel on instruction set `set`, or `None` when this CPU lacks it (for tests
-    /// and benchmarks of every path; [`GaussianKernel::new`] picks the widest).
+    /// and benchmarks of every path; [`GaussianKernel::new`] picks the fastest).
     #[must_use]
     pub fn with_instruction_set(mut self, set: InstructionSet) -> Option<Self> {
         self.simd = KernelSet::from_set(set)?;

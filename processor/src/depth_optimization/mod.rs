@@ -31,8 +31,8 @@
 //!
 //! The kernels (`kernels/`) exist for several instruction sets ([`InstructionSet`]):
 //! AVX-512 or AVX2 kernels written with intrinsics, or the portable kernels (the
-//! baseline). A new [`GaussianKernel`] runs on the widest set this CPU has
-//! (`dispatch.rs`). Every path is tested against the same f64 reference, and
+//! baseline). A new [`GaussianKernel`] runs on the fastest set this CPU has, measured once
+//! per process (`dispatch.rs`). Every path is tested against the same f64 reference, and
 //! the AVX2 kernels also against the portable ones with fused multiply-adds, bit for bit.
 //!
 //! The result lives in reused buffers of [`OptimizedDepth`]: after the first frame of a
@@ -40,8 +40,8 @@
 //!
 //! The parts, each depending only on those listed before it: `kernels` (the per-set
 //! code, all of the filter's `unsafe`), `settings`, `frame` (the types the passes share),
-//! `stats` (pass 1), `streaming` and `planes` (passes 2 and 3), `dispatch` (the choice
-//! of kernel set), `gaussian` ([`GaussianKernel`]), and this file, the API.
+//! `stats` (pass 1), `streaming` and `planes` (passes 2 and 3), `dispatch` (the measured
+//! choice of kernel set), `gaussian` ([`GaussianKernel`]), and this file, the API.
 
 mod dispatch;
 mod frame;
