@@ -35,8 +35,9 @@ pub struct Summary {
     pub estimates: Vec<Vec<(usize, f64)>>,
     /// `[condition]`: fraction of the people whose window completed.
     pub window_rate: Vec<f64>,
-    /// Baseline height and shoulder-width statistics per sex: (sex, height, width).
-    pub by_sex: Vec<(&'static str, ErrorStats, ErrorStats)>,
+    /// Baseline height and shoulder-width statistics per body family and sex: (the
+    /// family's baseline condition, sex, height, width).
+    pub by_sex: Vec<(&'static str, &'static str, ErrorStats, ErrorStats)>,
     /// Half the smallest step between neighbouring sizes of the garment catalogue:
     /// (shoulder width, height), mm.
     pub half_size_step_mm: (f64, f64),
@@ -180,7 +181,10 @@ impl Summary {
             })
             .collect();
         let mut by_sex = Vec::new();
-        if let Some(base) = conditions.iter().position(|c| c.name == "baseline") {
+        for (base, base_name) in ["baseline", "mesh-baseline"]
+            .iter()
+            .filter_map(|name| Some((conditions.iter().position(|c| c.name == *name)?, *name)))
+        {
             for sex in [
                 fitroom_world::anthropometry::Sex::Female,
                 fitroom_world::anthropometry::Sex::Male,
@@ -199,6 +203,7 @@ impl Summary {
                     ErrorStats::of(&e, m)
                 };
                 by_sex.push((
+                    base_name,
                     sex.name(),
                     of(Quantity::Body(Measure::Height)),
                     of(Quantity::Body(Measure::ShoulderWidth)),
@@ -693,6 +698,38 @@ pub fn replace_readme_table(text: &str, table: &str) -> Result<String, ReadmeTab
         .ok_or(ReadmeTableError::NoEnd)?;
     let table = table.trim_end_matches('\n');
     Ok(format!("{}{table}\n{}", &text[..body], &text[end..]))
+}
+
+/// Whether the shoulder width follows the body or the tracker, per body family: the
+/// width's bias with both shoulder joints moved 15 mm outward against 15 mm inward
+/// (images unchanged), over the 60 mm by which that moves the joints' spread.
+fn joint_sensitivity_markdown(md: &mut String, s: &Summary) {
+    let width = Quantity::Body(Measure::ShoulderWidth);
+    let rows: Vec<_> = [("primitive", ""), ("realistic", "mesh-")]
+        .iter()
+        .filter_map(|(family, prefix)| {
+            let out = s.get(&format!("{prefix}shoulders-out-15mm"), width)?;
+            let inward = s.get(&format!("{prefix}shoulders-in-15mm"), width)?;
+            Some((*family, out.bias - inward.bias))
+        })
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "Shoulder width against the tracker's shoulder joints (both moved 15 mm outward, \
+         then 15 mm inward, images unchanged: 60 mm of joint spread between the two):\n"
+    );
+    let _ = writeln!(
+        md,
+        "| body family | width out − in | per mm of joint spread |"
+    );
+    let _ = writeln!(md, "|---|---|---|");
+    for (family, change) in rows {
+        let _ = writeln!(md, "| {family} | {} | {:.3} |", mm(change), change / 60.0);
+    }
+    let _ = writeln!(md);
 }
 
 /// The Markdown summary.
@@ -1238,26 +1275,28 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
     }
     let _ = writeln!(md);
     if !s.by_sex.is_empty() {
-        let _ = writeln!(md, "Baseline by sex:\n");
+        let _ = writeln!(md, "Baseline by body family and sex:\n");
         let _ = writeln!(
             md,
-            "| sex | height bias | MAE | p95 | shoulder bias | MAE | p95 |"
+            "| condition | sex | height bias | MAE | p95 | shoulder bias | MAE | p95 | shoulder SD |"
         );
-        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
-        for (sex, h, w) in &s.by_sex {
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+        for (condition, sex, h, w) in &s.by_sex {
             let _ = writeln!(
                 md,
-                "| {sex} | {} | {} | {} | {} | {} | {} |",
+                "| {condition} | {sex} | {} | {} | {} | {} | {} | {} | {} |",
                 mm(h.bias),
                 mm_abs(h.mae),
                 mm_abs(h.p95_abs),
                 mm(w.bias),
                 mm_abs(w.mae),
-                mm_abs(w.p95_abs)
+                mm_abs(w.p95_abs),
+                mm_abs(w.sd)
             );
         }
         let _ = writeln!(md);
     }
+    joint_sensitivity_markdown(&mut md, s);
 
     // ---- spheres per condition
     let _ = writeln!(
