@@ -1022,8 +1022,8 @@ mod tests {
             depth_per_breadth: Some(0.5),
             centre: None,
         };
-        let s = fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, anatomy)
-            .unwrap();
+        let s =
+            fit_sphere_with(&depth, &k, &joint, SphereMethod::SurfaceDistance, anatomy).unwrap();
         assert!((s.radius_mm - 50.0).abs() < 8.0, "{s:?}");
     }
 

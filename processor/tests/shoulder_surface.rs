@@ -101,7 +101,11 @@ fn median_width(sex: Sex, row: usize, faults: SensorFaults, frames: u64) -> f32 
         let mut header: FrameHeader = bytemuck::Zeroable::zeroed();
         {
             let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
-            assert!(sensor.render_frame(frame, &mut header, depth, labels).unwrap());
+            assert!(
+                sensor
+                    .render_frame(frame, &mut header, depth, labels)
+                    .unwrap()
+            );
         }
         processor.process(FrameView::new(&header, &payload).unwrap(), &mut out);
         widths.extend(out.measure(Measure::ShoulderWidthDirect).ok());
