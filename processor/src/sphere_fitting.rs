@@ -898,7 +898,13 @@ mod tests {
     /// A vertical elliptic cylinder seen from the front, ray-cast into a 61 × 41 frame
     /// (f = 100 px, centre (30, 20)): semi-axes 200 mm across and 100 mm deep, centre
     /// 1100 mm deep, so its back is at 1200 mm; `noise_mm` is added to each reading.
-    fn elliptic_cylinder(mut noise_mm: impl FnMut() -> f64) -> (OptimizedDepth, CameraIntrinsics) {
+    fn elliptic_cylinder(noise_mm: impl FnMut() -> f64) -> (OptimizedDepth, CameraIntrinsics) {
+        let (frame, k) = elliptic_cylinder_frame(noise_mm);
+        (frame.unfiltered(), k)
+    }
+
+    /// [`elliptic_cylinder`]'s frame before optimisation.
+    fn elliptic_cylinder_frame(mut noise_mm: impl FnMut() -> f64) -> (TestFrame, CameraIntrinsics) {
         let (w, h) = (61usize, 41usize);
         let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
         let mut frame = TestFrame::new(w, h);
@@ -928,7 +934,7 @@ mod tests {
             cx: 30.0,
             cy: 20.0,
         };
-        (frame.unfiltered(), k)
+        (frame, k)
     }
 
     #[test]
@@ -980,42 +986,13 @@ mod tests {
         // mixed reading at a silhouette edge may. The half-width was back-projected at
         // the edge pixel's own reading: 200 mm became ~540, b = ratio × a with it, and
         // the back lay so far that the sphere kept r_z (150 mm) through the real back.
-        let (a, b, zc) = (200.0f64, 100.0f64, 1100.0f64);
-        let (w, h) = (61usize, 41usize);
-        let mut frame = TestFrame::new(w, h);
-        for v in 5..=35 {
-            let mut first = None;
-            let mut last = 0;
-            for u in 0..w {
-                let m = (u as f64 - 30.0) / 100.0;
-                let (qa, qb, qc) = (
-                    m * m / (a * a) + 1.0 / (b * b),
-                    -2.0 * zc / (b * b),
-                    zc * zc / (b * b) - 1.0,
-                );
-                let disc = qb * qb - 4.0 * qa * qc;
-                if disc < 0.0 {
-                    continue;
-                }
-                let z = (-qb - disc.sqrt()) / (2.0 * qa);
-                frame.depth[v * w + u] = z.round() as u16;
-                frame.labels[v * w + u] = 1;
-                first.get_or_insert(u);
-                last = u;
-            }
-            if v == 20 {
-                frame.depth[v * w + first.unwrap()] = 3000;
-                frame.depth[v * w + last] = 3000;
-            }
-        }
-        let k = CameraIntrinsics {
-            width: w as u32,
-            height: h as u32,
-            fx: 100.0,
-            fy: 100.0,
-            cx: 30.0,
-            cy: 20.0,
-        };
+        let (mut frame, k) = elliptic_cylinder_frame(|| 0.0);
+        let w = k.width as usize;
+        let row = 20 * w;
+        let first = (0..w).find(|&u| frame.labels[row + u] == 1).unwrap();
+        let last = (0..w).rev().find(|&u| frame.labels[row + u] == 1).unwrap();
+        frame.depth[row + first] = 3000;
+        frame.depth[row + last] = 3000;
         let depth = frame.unfiltered();
         let joint = joint_at(&k, 30.0, 20.0, 1150.0);
         let anatomy = JointAnatomy {

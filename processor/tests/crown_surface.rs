@@ -6,15 +6,14 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod support;
+
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
-use fitroom_shared_types::{
-    FrameHeader, FrameMeasurement, FrameView, Joint, Measure, SensorPreset, frame_payload_len,
-    split_frame_mut,
-};
+use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, Joint, Measure};
 use fitroom_world::anthropometry::Sex;
 use fitroom_world::body::BodyFamily;
 use fitroom_world::faults::SensorFaults;
-use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
+use fitroom_world::synthetic::SyntheticConfig;
 
 /// One exact frame of `sex`/`row` of `body`, and the true stature.
 fn frame(body: BodyFamily, sex: Sex, row: usize) -> (FrameHeader, Vec<u16>, f32) {
@@ -25,14 +24,7 @@ fn frame(body: BodyFamily, sex: Sex, row: usize) -> (FrameHeader, Vec<u16>, f32)
         faults: SensorFaults::none(),
         ..SyntheticConfig::default()
     };
-    let mut sensor = SyntheticSensor::new(config).unwrap();
-    let k = SensorPreset::KinectV1.intrinsics();
-    let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
-    let mut header: FrameHeader = bytemuck::Zeroable::zeroed();
-    {
-        let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
-        assert!(sensor.render_frame(0, &mut header, depth, labels).unwrap());
-    }
+    let (header, payload, sensor) = support::synthetic_frame(config, 0);
     (header, payload, sensor.truth().unwrap().stature_mm)
 }
 

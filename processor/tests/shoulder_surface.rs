@@ -6,6 +6,8 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod support;
+
 use fitroom_processor::body_dimensions::ShoulderWidthMethod;
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
 use fitroom_shared_types::{
@@ -26,14 +28,7 @@ fn frame(sex: Sex, row: usize) -> (FrameHeader, Vec<u16>, f32) {
         faults: SensorFaults::none(),
         ..SyntheticConfig::default()
     };
-    let mut sensor = SyntheticSensor::new(config).unwrap();
-    let k = SensorPreset::KinectV1.intrinsics();
-    let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
-    let mut header: FrameHeader = bytemuck::Zeroable::zeroed();
-    {
-        let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
-        assert!(sensor.render_frame(0, &mut header, depth, labels).unwrap());
-    }
+    let (header, payload, sensor) = support::synthetic_frame(config, 0);
     (header, payload, sensor.truth().unwrap().shoulder_width_mm)
 }
 

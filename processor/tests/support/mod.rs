@@ -124,3 +124,28 @@ pub fn sensor_cycle() -> Vec<(FrameHeader, Vec<u16>)> {
         })
         .collect()
 }
+
+/// Frame `frame` of the synthetic sensor `config` describes (Kinect v1), and the sensor
+/// (for its truth and its later frames).
+pub fn synthetic_frame(
+    config: fitroom_world::synthetic::SyntheticConfig,
+    frame: u64,
+) -> (
+    FrameHeader,
+    Vec<u16>,
+    fitroom_world::synthetic::SyntheticSensor,
+) {
+    let mut sensor = fitroom_world::synthetic::SyntheticSensor::new(config).unwrap();
+    let k = SensorPreset::KinectV1.intrinsics();
+    let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
+    let mut header = FrameHeader::zeroed();
+    {
+        let (depth, labels) = split_frame_mut(&mut payload, k.width, k.height).unwrap();
+        assert!(
+            sensor
+                .render_frame(frame, &mut header, depth, labels)
+                .unwrap()
+        );
+    }
+    (header, payload, sensor)
+}
