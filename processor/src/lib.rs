@@ -21,6 +21,7 @@ pub mod depth_optimization;
 pub mod floor;
 pub mod frame_processor;
 pub mod proportions;
+mod shoulder_contour;
 pub mod shoulders;
 pub mod sphere_fitting;
 

@@ -39,7 +39,8 @@
 
 use fitroom_shared_types::{FloorPlane, NotMeasuredReason};
 
-use crate::body_dimensions::{BodyInput, shoulder_seeds};
+use crate::body_dimensions::BodyInput;
+use crate::shoulder_contour::{shoulder_seeds, solve3};
 
 /// How far the outward surface normal at the acromion has turned from straight up,
 /// degrees. fitroom's definition of the acromion on a surface (docs/contracts.md,
@@ -293,7 +294,7 @@ fn fit_quadratic(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
             r[i] += basis[i] * h;
         }
     }
-    let [a, b, c] = crate::body_dimensions::solve3(&m, &r)?;
+    let [a, b, c] = solve3(&m, &r)?;
     // Back to `o` itself: a(o − m)² + b(o − m) + c.
     Some((a, b - 2.0 * a * mean, a * mean * mean - b * mean + c))
 }
