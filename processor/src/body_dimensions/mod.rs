@@ -822,43 +822,126 @@ pub fn measure_body(
     m[Measure::HeadHeight.index()] = head_height;
     m[Measure::HeadWidth.index()] = head_width;
 
-    // The crown-cut terms and the image top's lower bound on the vertex (floor plane only).
-    let mut crown_cut = false;
-    let mut cut_terms = [Err(NotMeasuredReason::NoEstimate); 2];
-    let mut top_bound_mm = None;
+    let heights = height_measures(input, config, ex);
+    m[Measure::HeightDirect.index()] = heights.direct;
+    m[Measure::HipHeight.index()] = heights.hip;
+    if let Some(head_height_mm) = heights.crown_head_height_mm {
+        m[Measure::HeadHeight.index()] = Ok(head_height_mm);
+    }
+
+    let (elbow_fingertip, wrist_fingertip) = arm_means(input, config);
+    m[Measure::ElbowFingertip.index()] = elbow_fingertip;
+    m[Measure::WristFingertip.index()] = wrist_fingertip;
+
+    m[Measure::ShoulderWidthDirect.index()] = direct_shoulder_width(input, config);
+    m[Measure::HipWidth.index()] = silhouette_width(input, Joint::LeftHip, Joint::RightHip);
+    m[Measure::TorsoHeight.index()] = torso_height(input);
+
+    for measure in Measure::ALL {
+        if !matches!(measure, Measure::Height | Measure::ShoulderWidth) {
+            m[measure.index()] = plausible(measure, m[measure.index()]);
+        }
+    }
+
+    // Eq. 6–7 read the measures above (made plausible), never each other's result.
+    let height = combined_height(&m, config, proportions, &heights.crown_cut);
+    let shoulder_width = combined_shoulder_width(&m, config, proportions);
+    m[Measure::Height.index()] = plausible(Measure::Height, height);
+    m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, shoulder_width);
+    m
+}
+
+/// What eq. 7 needs to know of the image's top (floor plane only): whether it cut the
+/// crown off, the two crown-cut terms (`crown_cut_terms`) that then stand in for the
+/// direct height, and the top row's lower bound on the vertex (`top_row_height_mm`).
+#[derive(Clone, Copy, Debug)]
+struct CrownCut {
+    cut: bool,
+    terms: [Result<f32, NotMeasuredReason>; 2],
+    top_bound_mm: Option<f32>,
+}
+
+impl CrownCut {
+    /// No floor plane: no crown-cut terms, no bound.
+    const NONE: Self = Self {
+        cut: false,
+        terms: [Err(NotMeasuredReason::NoEstimate); 2],
+        top_bound_mm: None,
+    };
+}
+
+/// The measures read against the floor, kept apart from the rest because the floor
+/// decides how they are made.
+#[derive(Clone, Copy, Debug)]
+struct HeightMeasures {
+    /// `Measure::HeightDirect`.
+    direct: Result<f32, NotMeasuredReason>,
+    /// `Measure::HipHeight`.
+    hip: Result<f32, NotMeasuredReason>,
+    /// The crown's head height (twice its half height), where the floor plane found the
+    /// crown: it replaces the silhouette's, which reads the face in front of the head.
+    crown_head_height_mm: Option<f32>,
+    crown_cut: CrownCut,
+}
+
+/// The direct body height and the hip height over the floor: the floor plane's (the
+/// crown found on the tangent ray, `crate::crown`), with the crown-cut terms and bound
+/// where the image's top cuts the crown off; without a plane, the level camera's floor.
+fn height_measures(
+    input: &BodyInput<'_>,
+    config: &BodyConfig,
+    ex: Result<Extremes, NotMeasuredReason>,
+) -> HeightMeasures {
     match (config.floor, input.floor, input.raw) {
         (FloorMethod::Plane, Some(floor), Some(raw)) => {
             let crown = input
                 .joint(Joint::Head)
                 .and_then(|head| crate::crown::crown_over_floor(input, &raw, &floor, head));
-            m[Measure::HeightDirect.index()] = crown.map(|(height, _)| height);
-            if crown.is_ok() {
-                m[Measure::HeadHeight.index()] = crown.map(|(_, half)| 2.0 * half);
-            }
-            m[Measure::HipHeight.index()] = input
-                .mean_joint(&[Joint::LeftHip, Joint::RightHip])
-                .map(|hips| floor.height_mm(hips));
             let top_cut = ex.as_ref().is_ok_and(|ex| ex.top_row == 0);
-            crown_cut =
+            let cut =
                 matches!(crown, Err(NotMeasuredReason::HeadCutOff)) || (crown.is_err() && top_cut);
-            cut_terms = crown_cut_terms(input, &floor, config);
-            if crown_cut && top_cut {
-                top_bound_mm = top_row_height_mm(input, &floor);
+            HeightMeasures {
+                direct: crown.map(|(height, _)| height),
+                hip: input
+                    .mean_joint(&[Joint::LeftHip, Joint::RightHip])
+                    .map(|hips| floor.height_mm(hips)),
+                crown_head_height_mm: crown.ok().map(|(_, half)| 2.0 * half),
+                crown_cut: CrownCut {
+                    cut,
+                    terms: crown_cut_terms(input, &floor, config),
+                    top_bound_mm: if cut && top_cut {
+                        top_row_height_mm(input, &floor)
+                    } else {
+                        None
+                    },
+                },
             }
         }
         // No floor plane (none in view, or every candidate refused by `floor`): the
         // level-camera floor, the background just below the feet; where that is not in
         // view either, no direct height or hip height, and eq. 7 combines only the
         // proportion terms of eq. 6 (head height, arms), which need no floor.
-        _ => {
-            m[Measure::HeightDirect.index()] = ex.and_then(|ex| Ok(ex.top_y_mm? - ex.floor_y_mm?));
-            m[Measure::HipHeight.index()] = ex.and_then(|ex| {
+        _ => HeightMeasures {
+            direct: ex.and_then(|ex| Ok(ex.top_y_mm? - ex.floor_y_mm?)),
+            hip: ex.and_then(|ex| {
                 let hips = input.mean_joint(&[Joint::LeftHip, Joint::RightHip])?;
                 Ok(hips[1] - ex.floor_y_mm?)
-            });
-        }
+            }),
+            crown_head_height_mm: None,
+            crown_cut: CrownCut::NONE,
+        },
     }
+}
 
+/// Elbow–fingertip and wrist–fingertip: each the mean over the arms that were measured,
+/// or, when neither was, the more telling of their reasons.
+fn arm_means(
+    input: &BodyInput<'_>,
+    config: &BodyConfig,
+) -> (
+    Result<f32, NotMeasuredReason>,
+    Result<f32, NotMeasuredReason>,
+) {
     let left = arm_measures(input, Joint::LeftElbow, Joint::LeftHand, config);
     let right = arm_measures(input, Joint::RightElbow, Joint::RightHand, config);
     let arms = [left, right];
@@ -881,41 +964,55 @@ pub fn measure_body(
                 .unwrap_or(NotMeasuredReason::NoEstimate))
         }
     };
-    m[Measure::ElbowFingertip.index()] = arm_mean(|a| a.0);
-    m[Measure::WristFingertip.index()] = arm_mean(|a| a.1);
+    (arm_mean(|a| a.0), arm_mean(|a| a.1))
+}
 
-    m[Measure::ShoulderWidthDirect.index()] = match config.shoulder_width {
-        ShoulderWidthMethod::Joints => (|| {
-            Ok(distance(
-                input.joint(Joint::LeftShoulder)?,
-                input.joint(Joint::RightShoulder)?,
-            ) + 2.0 * config.shoulder_joint_to_acromion_mm)
-        })(),
+/// The direct shoulder width by `shoulder-width`'s method.
+fn direct_shoulder_width(
+    input: &BodyInput<'_>,
+    config: &BodyConfig,
+) -> Result<f32, NotMeasuredReason> {
+    match config.shoulder_width {
+        ShoulderWidthMethod::Joints => Ok(distance(
+            input.joint(Joint::LeftShoulder)?,
+            input.joint(Joint::RightShoulder)?,
+        ) + 2.0 * config.shoulder_joint_to_acromion_mm),
         ShoulderWidthMethod::Silhouette => {
             silhouette_width(input, Joint::LeftShoulder, Joint::RightShoulder)
         }
         ShoulderWidthMethod::Surface => crate::shoulders::surface_shoulder_width(input),
         ShoulderWidthMethod::Contour => contour_width(input, config.shoulder_joint_to_acromion_mm),
-    };
-    m[Measure::HipWidth.index()] = silhouette_width(input, Joint::LeftHip, Joint::RightHip);
-    m[Measure::TorsoHeight.index()] = (|| {
-        let neck = input.joint(Joint::Neck)?;
-        let hips = input.mean_joint(&[Joint::LeftHip, Joint::RightHip])?;
-        Ok(distance(neck, hips))
-    })();
-
-    for measure in Measure::ALL {
-        if !matches!(measure, Measure::Height | Measure::ShoulderWidth) {
-            m[measure.index()] = plausible(measure, m[measure.index()]);
-        }
     }
+}
 
-    // Eq. 6–7: the direct measure and every proportion-scaled one that was made.
-    let sigma = |residual: Option<f32>, direct: f32, fitted: f32| match config.combine {
+/// Torso height: neck joint to the hips' mean.
+fn torso_height(input: &BodyInput<'_>) -> Result<f32, NotMeasuredReason> {
+    let neck = input.joint(Joint::Neck)?;
+    let hips = input.mean_joint(&[Joint::LeftHip, Joint::RightHip])?;
+    Ok(distance(neck, hips))
+}
+
+/// One term's sigma in eq. 7 under `combine`: 1 for the plain mean; the proportion's
+/// residual (the direct sigma for the direct term) for inverse variance; the term's
+/// fitted whole error for `fitted`.
+fn term_sigma(combine: Combine, residual: Option<f32>, direct: f32, fitted: f32) -> f32 {
+    match combine {
         Combine::Mean => 1.0,
         Combine::InverseVariance => residual.unwrap_or(direct),
         Combine::Fitted => fitted,
-    };
+    }
+}
+
+/// Eq. 6–7 for body height: the direct measure and every proportion-scaled one that was
+/// made (the measures in `m` already plausible), with the crown-cut terms where the
+/// crown is cut; or the single term `height-from` names.
+fn combined_height(
+    m: &Measures,
+    config: &BodyConfig,
+    proportions: &ProportionTable,
+    crown_cut: &CrownCut,
+) -> Result<f32, NotMeasuredReason> {
+    let sigma = |residual, direct, fitted| term_sigma(config.combine, residual, direct, fitted);
     let hs = config.height_direct_sigma_mm;
     let ht = &config.height_term_sigma_mm;
     let cs = &config.crown_cut_sigma_mm;
@@ -931,11 +1028,32 @@ pub fn measure_body(
     }
     // The crown-cut terms stand in for the direct measure only where the crown is cut:
     // where it is in view, the direct measure is far better (σ 3.6 mm against 20–30).
-    if crown_cut {
-        for (i, term) in cut_terms.iter().enumerate() {
+    if crown_cut.cut {
+        for (i, term) in crown_cut.terms.iter().enumerate() {
             heights[5 + i] = (*term, sigma(Some(cs[i]), hs, cs[i]));
         }
     }
+    match config.height_from {
+        HeightFrom::Combined => combine(&heights).map(|h| match crown_cut.top_bound_mm {
+            // The vertex is the body's highest point: above any body point the image's
+            // top row shows.
+            Some(bound) => h.max(bound),
+            None => h,
+        }),
+        HeightFrom::HeadJoint => crown_cut.terms[0],
+        HeightFrom::Shoulders => crown_cut.terms[1],
+    }
+}
+
+/// Eq. 6–7 for shoulder width: the direct measure and the head-width term, the latter
+/// only standing in for a direct width that was not made when `shoulder-head-width-term`
+/// is `fallback` under `combine = "fitted"`.
+fn combined_shoulder_width(
+    m: &Measures,
+    config: &BodyConfig,
+    proportions: &ProportionTable,
+) -> Result<f32, NotMeasuredReason> {
+    let sigma = |residual, direct, fitted| term_sigma(config.combine, residual, direct, fitted);
     let ws = config.shoulder_width_direct_sigma_mm;
     let wt = &config.shoulder_term_sigma_mm;
     let mut widths = [(Err(NotMeasuredReason::NoEstimate), 1.0); 2];
@@ -957,19 +1075,7 @@ pub fn measure_body(
             sigma(residual, ws, wt[1]),
         );
     }
-    let height = match config.height_from {
-        HeightFrom::Combined => combine(&heights).map(|h| match top_bound_mm {
-            // The vertex is the body's highest point: above any body point the image's
-            // top row shows.
-            Some(bound) => h.max(bound),
-            None => h,
-        }),
-        HeightFrom::HeadJoint => cut_terms[0],
-        HeightFrom::Shoulders => cut_terms[1],
-    };
-    m[Measure::Height.index()] = plausible(Measure::Height, height);
-    m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, combine(&widths));
-    m
+    combine(&widths)
 }
 
 #[cfg(test)]
