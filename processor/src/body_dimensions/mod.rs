@@ -14,10 +14,13 @@
 //!   the feet or the lowest subject pixel's lower edge, back-projected (a level camera);
 //! - elbow–fingertip and wrist–fingertip: the fingertip is the furthest subject pixel
 //!   along the forearm (elbow → hand) direction;
-//! - shoulder width (biacromial): between the deltoids' centres, circles fitted to the
+//! - shoulder width (biacromial): from the silhouette's upper outline, where the
+//!   shoulder's top line turns into the upper arm (`ShoulderWidthMethod::Surface`, the
+//!   default, `crate::shoulders`); between the deltoids' centres, circles fitted to the
 //!   shoulders' outer contour in the silhouette with the shoulder joints only as seeds,
-//!   plus the acromion's 20 mm beyond each (`ShoulderWidthMethod::Contour`); or between
-//!   the shoulder joints, or across the silhouette at their row;
+//!   plus the acromion's 20 mm beyond each (`ShoulderWidthMethod::Contour`,
+//!   `crate::shoulder_contour`); or between the shoulder joints, or across the
+//!   silhouette at their row;
 //!   hip width across the silhouette at the hip joints' row; torso height neck → mid-hip.
 //!
 //! A measure that cannot be made this frame (joint lost, head or feet cut off by the
@@ -35,6 +38,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::depth_optimization::OptimizedDepth;
 use crate::proportions::ProportionTable;
+use crate::shoulder_contour::{contour_width, distance};
 
 // Table 1's settings live here, beside the measurements they select, so that this module
 // depends only on the stages below it; `config` composes them into the processor's
@@ -751,430 +755,6 @@ fn limb_clear_of_body(
     Err(NotMeasuredReason::LimbOverBody)
 }
 
-fn distance(a: [f32; 3], b: [f32; 3]) -> f32 {
-    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
-}
-
-/// The deltoid's plausible radius, mm (ANSUR II's half bideltoid minus half biacromial
-/// breadth plus the 20 mm acromion offset spans ≈ 40–90 mm).
-const DELTOID_RADIUS_MM: (f32, f32) = (25.0, 130.0);
-/// How far the fitted deltoid centre may lie from the shoulder joint that seeded it, mm
-/// (four times the tracker's per-coordinate bias of ≈ 15 mm).
-const DELTOID_SEED_REACH_MM: f32 = 60.0;
-/// A row whose run from the seed column reaches farther than this is an arm held out
-/// sideways, not the shoulder's cap, mm.
-const DELTOID_MAX_REACH_MM: f32 = 160.0;
-/// The seeds of `deltoid_centre_robust` lie this far from the shoulder joint along the
-/// camera's X and Y, mm (about the tracker's per-coordinate joint bias).
-const DELTOID_SEED_STEP_MM: f32 = 16.0;
-/// The seeds of `deltoid_centre_robust`: a 3 × 3 grid.
-const DELTOID_SEEDS: usize = 9;
-/// At least this many of the seeds must give a credible circle.
-const DELTOID_MIN_FITS: usize = 3;
-/// How many times the arc is re-taken about the last fit's centre.
-const DELTOID_FIT_ROUNDS: usize = 6;
-/// At most this many contour points enter one circle fit (kept on the stack).
-const MAX_CONTOUR_POINTS: usize = 256;
-/// The circle must fit the contour within this RMS distance, pixels.
-const DELTOID_FIT_RMS_PX: f64 = 2.0;
-/// Contour points farther than this from the algebraic circle are outliers, pixels.
-const DELTOID_OUTLIER_PX: f64 = 3.0;
-
-/// Left and right seeds of the deltoids' search, and why one was stood in for (`None`:
-/// both are the tracker's).
-pub(crate) type ShoulderSeeds = ([f32; 3], [f32; 3], Option<NotMeasuredReason>);
-
-/// The shoulder joints as seeds of the deltoids' search, and why one was stood in for:
-/// a lost shoulder joint is the other mirrored across the neck joint in the camera's X
-/// (a seed only has to land within the search's reach of its cap, and the nine seeds of
-/// `deltoid_centre_robust` span a tracker's bias). `Err` when both shoulders, or one and
-/// the neck, are lost.
-pub(crate) fn shoulder_seeds(input: &BodyInput<'_>) -> Result<ShoulderSeeds, NotMeasuredReason> {
-    let mirror = |other: [f32; 3]| -> Result<[f32; 3], NotMeasuredReason> {
-        let neck = input.joint(Joint::Neck)?;
-        Ok([2.0 * neck[0] - other[0], other[1], other[2]])
-    };
-    match (
-        input.joint(Joint::LeftShoulder),
-        input.joint(Joint::RightShoulder),
-    ) {
-        (Ok(left), Ok(right)) => Ok((left, right, None)),
-        (Ok(left), Err(lost)) => Ok((left, mirror(left).map_err(|_| lost)?, Some(lost))),
-        (Err(lost), Ok(right)) => Ok((mirror(right).map_err(|_| lost)?, right, Some(lost))),
-        (Err(lost), Err(_)) => Err(lost),
-    }
-}
-
-/// Biacromial width from the body: the distance between the two deltoids' centres
-/// (`deltoid_centre_px`), back-projected at the shoulders' mean depth; `None` when either
-/// shoulder's contour gives no credible circle.
-fn contour_shoulder_width(input: &BodyInput<'_>, left: [f32; 3], right: [f32; 3]) -> Option<f32> {
-    let z = 0.5 * (left[2] + right[2]);
-    if !(z.is_finite() && z > 0.0) {
-        return None;
-    }
-    let [lu, _] = input.pixel(left).ok()?;
-    let [ru, _] = input.pixel(right).ok()?;
-    // Outward = away from the other shoulder in the image.
-    let outward = if lu >= ru { 1.0 } else { -1.0 };
-    let a = deltoid_centre_robust(input, left, z, outward)?;
-    let b = deltoid_centre_robust(input, right, z, -outward)?;
-    // The centres' depth from the surface, not the joints (whose bias would scale the
-    // width): the cap's front lies one radius before its centre.
-    let k = input.intrinsics;
-    let z = match (centre_depth_mm(input, a), centre_depth_mm(input, b)) {
-        (Some(za), Some(zb)) => 0.5 * (za + zb),
-        _ => z,
-    };
-    let pa = k.point_in_camera(a[0], a[1], z);
-    let pb = k.point_in_camera(b[0], b[1], z);
-    Some(distance(pa, pb))
-}
-
-/// The deltoid's centre and radius (pixels) that the fits from several seeds agree on:
-/// the per-coordinate median of the credible fits started from the shoulder joint and
-/// the points `DELTOID_SEED_STEP_MM` about it (a 3 × 3 grid in the camera's X–Y plane),
-/// or `None` when fewer than `DELTOID_MIN_FITS` of them give a credible circle.
-///
-/// At kiosk distances a deltoid is ~10 px across, so one fit's result depends on which
-/// pixels its first arc takes — that is, on the seed — and a tracker's ~15 mm joint bias
-/// moves it by tens of mm. Fits from seeds spread over that bias that converge on the
-/// same cap outvote those that slide onto the neck or the arm.
-fn deltoid_centre_robust(
-    input: &BodyInput<'_>,
-    seed: [f32; 3],
-    z_mm: f32,
-    outward: f32,
-) -> Option<[f32; 3]> {
-    let steps = [-DELTOID_SEED_STEP_MM, 0.0, DELTOID_SEED_STEP_MM];
-    let mut fits = [[0.0f32; 3]; DELTOID_SEEDS];
-    let mut n = 0usize;
-    let mut memo = ArcMemo::new();
-    // The fits' contour points, one buffer for all seeds (each round writes the points
-    // it reads).
-    let mut points = [(0.0f64, 0.0f64); MAX_CONTOUR_POINTS];
-    for dx in steps {
-        for dy in steps {
-            let start = [seed[0] + dx, seed[1] + dy, seed[2]];
-            if let Some(c) =
-                deltoid_centre_px(input, start, seed, z_mm, outward, &mut memo, &mut points)
-                && let Some(slot) = fits.get_mut(n)
-            {
-                *slot = c;
-                n += 1;
-            }
-        }
-    }
-    if n < DELTOID_MIN_FITS {
-        return None;
-    }
-    let mut centre = [0.0f32; 3];
-    for (i, out) in centre.iter_mut().enumerate() {
-        let mut values = [0.0f32; DELTOID_SEEDS];
-        for (v, fit) in values.iter_mut().zip(&fits[..n]) {
-            *v = fit[i];
-        }
-        let values = &mut values[..n];
-        values.sort_unstable_by(f32::total_cmp);
-        *out = if n % 2 == 1 {
-            values[n / 2]
-        } else {
-            0.5 * (values[n / 2 - 1] + values[n / 2])
-        };
-    }
-    Some(centre)
-}
-
-/// The pixels one round of `deltoid_centre_px` samples are fixed by the rounded centre
-/// and the radius's rounded ranges; rounds (of any seed) that sample the same pixels
-/// give the same circle, so it is fitted once per frame and shoulder.
-type ArcKey = [isize; 6];
-
-/// A round's circle (centre x, centre y, radius, RMS), or `None` when it found none.
-type ArcFit = Option<(f64, f64, f64, f64)>;
-
-/// The circles fitted so far to one shoulder in one frame, by the pixels sampled.
-struct ArcMemo {
-    entries: [(ArcKey, ArcFit); ARC_MEMO_SIZE],
-    len: usize,
-}
-
-/// How many distinct arcs one shoulder's fits remember (every round of every seed).
-const ARC_MEMO_SIZE: usize = DELTOID_SEEDS * DELTOID_FIT_ROUNDS;
-
-impl ArcMemo {
-    fn new() -> Self {
-        Self {
-            entries: [([0; 6], None); ARC_MEMO_SIZE],
-            len: 0,
-        }
-    }
-
-    fn get(&self, key: &ArcKey) -> Option<ArcFit> {
-        self.entries[..self.len]
-            .iter()
-            .find(|(k, _)| k == key)
-            .map(|(_, fit)| *fit)
-    }
-
-    fn insert(&mut self, key: ArcKey, fit: ArcFit) {
-        if let Some(slot) = self.entries.get_mut(self.len) {
-            *slot = (key, fit);
-            self.len += 1;
-        }
-    }
-}
-
-/// The depth of a deltoid's centre `[u, v, radius]` (pixels): the mean optimised depth
-/// of the 3 × 3 pixels about it (the cap's front) plus the radius at that depth.
-fn centre_depth_mm(input: &BodyInput<'_>, c: [f32; 3]) -> Option<f32> {
-    let (u, v) = (c[0].round() as isize, c[1].round() as isize);
-    let (mut sum, mut n) = (0.0f32, 0u32);
-    for dv in -1..=1 {
-        for du in -1..=1 {
-            let d = input.depth.depth_mm_at(u + du, v + dv);
-            if d > 0.0 {
-                sum += d;
-                n += 1;
-            }
-        }
-    }
-    let front = (n >= 5).then(|| sum / n as f32)?;
-    let shrink = 1.0 - c[2] / input.intrinsics.fx;
-    (shrink > 0.5).then(|| front / shrink)
-}
-
-/// The centre and radius (pixels) of the circle fitted to one shoulder's outer contour,
-/// started at `start` and credible only within `DELTOID_SEED_REACH_MM` of its shoulder
-/// joint `seed`; `outward` is +1 when the shoulder's lateral side lies to larger
-/// columns. `memo` holds the arcs already fitted in this frame for this shoulder.
-///
-/// The cap's upper-lateral arc is sampled both ways — the top edge of each column from
-/// the centre outward (where the contour is flat) and the lateral edge of each row
-/// 6°–72° above the centre (where it is steep) — and an algebraic (Kåsa) circle fitted
-/// to it; the arc is then re-taken about the new centre (`DELTOID_FIT_ROUNDS`). Lower down an
-/// abducted arm's outer edge leaves the cap, and medially the clavicles' line meets it,
-/// so neither is used. A uniformly grown or shrunk silhouette (label bleed, eroded
-/// edges) moves the radius, not the centre.
-fn deltoid_centre_px(
-    input: &BodyInput<'_>,
-    start: [f32; 3],
-    seed: [f32; 3],
-    z_mm: f32,
-    outward: f32,
-    memo: &mut ArcMemo,
-    points: &mut [(f64, f64); MAX_CONTOUR_POINTS],
-) -> Option<[f32; 3]> {
-    let k = input.intrinsics;
-    let px_per_mm = k.fx / z_mm;
-    let [su, sv] = input.pixel(seed).ok()?;
-    let [start_u, start_v] = input.pixel(start).ok()?;
-    let (w, h) = (
-        input.depth.image_width() as isize,
-        input.depth.image_height() as isize,
-    );
-    let max_reach = (DELTOID_MAX_REACH_MM * px_per_mm).ceil() as isize;
-    let step = if outward > 0.0 { 1isize } else { -1 };
-    let (mut cu, mut cv, mut r) = (start_u, start_v, 60.0 * px_per_mm);
-    let mut fit = None;
-    for _ in 0..DELTOID_FIT_ROUNDS {
-        let mut n = 0usize;
-        let mut push = |p: (f64, f64)| {
-            if let Some(slot) = points.get_mut(n) {
-                *slot = p;
-                n += 1;
-            }
-        };
-        let (cu_i, cv_i) = (cu.round() as isize, cv.round() as isize);
-        // Columns from just medial of the centre outward: the top edge, where the cap is
-        // flat (≈ 100° to 40° above the lateral horizontal).
-        let (du0, du1) = ((-0.1 * r).round() as isize, (0.75 * r).round() as isize);
-        let ceiling = cv_i - (2.0 * r).ceil() as isize - 2;
-        // Rows 6° to 72° above the centre: the lateral edge, where the cap is steep.
-        let (dv0, dv1) = ((0.1 * r).round() as isize, (0.95 * r).round() as isize);
-        let key = [cu_i, cv_i, du0, du1, dv0, dv1];
-        if let Some(known) = memo.get(&key) {
-            // Another seed (or this one, a round ago) sampled these very pixels: the
-            // circle is known, and if it leads back here the fit has converged.
-            let Some((a, b, radius, rms)) = known else {
-                break;
-            };
-            let same = (a as f32, b as f32, radius as f32) == (cu, cv, r);
-            (cu, cv, r) = (a as f32, b as f32, radius as f32);
-            fit = Some(rms);
-            if same {
-                break;
-            }
-            continue;
-        }
-        for du in du0..=du1 {
-            let u = cu_i + step * du;
-            if u < 0 || u >= w || !input.is_subject(u, cv_i) {
-                continue;
-            }
-            let mut v = cv_i;
-            while v > ceiling && v > 0 && input.is_subject(u, v - 1) {
-                v -= 1;
-            }
-            if v > ceiling && v > 0 {
-                push((u as f64, v as f64 - 0.5));
-            }
-        }
-        // Lower rows are left out: an abducted arm's outer edge leaves the cap there
-        // (≈ 20° below the horizontal in an A-pose). A T-pose's arm leaves it ≈ 45° above;
-        // the rows below that run on along the arm past `DELTOID_MAX_REACH_MM` and are
-        // dropped.
-        for dv in dv0..=dv1 {
-            let v = cv_i - dv;
-            if v <= 0 || v >= h || !input.is_subject(cu_i, v) {
-                continue;
-            }
-            let mut u = cu_i;
-            let mut reach = 0;
-            while reach <= max_reach && input.is_subject(u + step, v) {
-                u += step;
-                reach += 1;
-            }
-            if reach <= max_reach && u + step >= 0 && u + step < w {
-                push((u as f64 + 0.5 * step as f64, v as f64));
-            }
-        }
-        // The algebraic fit's centre slides toward a short arc; the geometric one does
-        // not. Points off the circle by more than `DELTOID_OUTLIER_PX` (a bled or eroded
-        // edge pixel) are left out of it. A round that finds no circle keeps the last.
-        let circle = kasa_circle(&points[..n], (f64::from(cu), f64::from(cv)))
-            .and_then(|circle| refine_circle(&mut points[..n], circle));
-        memo.insert(key, circle);
-        let Some((a, b, radius, rms)) = circle else {
-            break;
-        };
-        (cu, cv, r) = (a as f32, b as f32, radius as f32);
-        fit = Some(rms);
-    }
-    let r_mm = r / px_per_mm;
-    let off_mm = ((cu - su).powi(2) + (cv - sv).powi(2)).sqrt() / px_per_mm;
-    (fit? <= DELTOID_FIT_RMS_PX
-        && r_mm >= DELTOID_RADIUS_MM.0
-        && r_mm <= DELTOID_RADIUS_MM.1
-        && off_mm <= DELTOID_SEED_REACH_MM)
-        .then_some([cu, cv, r])
-}
-
-/// Least-squares circle `x² + y² + A·x + B·y + C = 0` through `points` (coordinates
-/// taken about `origin` for conditioning): `(centre x, centre y, radius, RMS distance
-/// of the points from the circle)`, or `None` for fewer than six points or a
-/// degenerate set.
-fn kasa_circle(points: &[(f64, f64)], origin: (f64, f64)) -> Option<(f64, f64, f64, f64)> {
-    if points.len() < 6 {
-        return None;
-    }
-    let mut m = [[0.0f64; 3]; 3];
-    let mut rhs = [0.0f64; 3];
-    for &(x, y) in points {
-        let (x, y) = (x - origin.0, y - origin.1);
-        let row = [x, y, 1.0];
-        let z = -(x * x + y * y);
-        for i in 0..3 {
-            for j in 0..3 {
-                m[i][j] += row[i] * row[j];
-            }
-            rhs[i] += row[i] * z;
-        }
-    }
-    let [a, b, c] = solve3(&m, &rhs)?;
-    let (x0, y0) = (-a / 2.0, -b / 2.0);
-    let r2 = x0 * x0 + y0 * y0 - c;
-    if !(r2.is_finite() && r2 > 0.0) {
-        return None;
-    }
-    let r = r2.sqrt();
-    let ss: f64 = points
-        .iter()
-        .map(|&(x, y)| {
-            let d = ((x - origin.0 - x0).powi(2) + (y - origin.1 - y0).powi(2)).sqrt() - r;
-            d * d
-        })
-        .sum();
-    Some((
-        x0 + origin.0,
-        y0 + origin.1,
-        r,
-        (ss / points.len() as f64).sqrt(),
-    ))
-}
-
-/// Gauss–Newton refinement of `circle` (centre x, centre y, radius) minimising the
-/// points' distances from it, after dropping (reordering `points`) those farther than
-/// `DELTOID_OUTLIER_PX` from the starting circle: `(centre x, centre y, radius, RMS
-/// distance)` over the kept points, or `None` when fewer than six or under three
-/// fifths of them remain.
-fn refine_circle(
-    points: &mut [(f64, f64)],
-    circle: (f64, f64, f64, f64),
-) -> Option<(f64, f64, f64, f64)> {
-    let (mut a, mut b, mut r, _) = circle;
-    let dist = |p: &(f64, f64), a: f64, b: f64| ((p.0 - a).powi(2) + (p.1 - b).powi(2)).sqrt();
-    let mut n = 0usize;
-    for i in 0..points.len() {
-        if (dist(&points[i], a, b) - r).abs() <= DELTOID_OUTLIER_PX {
-            points.swap(i, n);
-            n += 1;
-        }
-    }
-    if n < 6 || 5 * n < 3 * points.len() {
-        return None;
-    }
-    let kept = &points[..n];
-    if kept.is_empty() {
-        return None;
-    }
-    for _ in 0..8 {
-        let mut jtj = [[0.0f64; 3]; 3];
-        let mut jtr = [0.0f64; 3];
-        for p in kept {
-            let d = dist(p, a, b).max(1e-9);
-            let jac = [-(p.0 - a) / d, -(p.1 - b) / d, -1.0];
-            let res = d - r;
-            for i in 0..3 {
-                for j in 0..3 {
-                    jtj[i][j] += jac[i] * jac[j];
-                }
-                jtr[i] -= jac[i] * res;
-            }
-        }
-        let [da, db, dr] = solve3(&jtj, &jtr)?;
-        (a, b, r) = (a + da, b + db, r + dr);
-        if da.abs() + db.abs() + dr.abs() < 1e-4 {
-            break;
-        }
-    }
-    let ss: f64 = kept.iter().map(|p| (dist(p, a, b) - r).powi(2)).sum();
-    (r.is_finite() && r > 0.0).then(|| (a, b, r, (ss / kept.len() as f64).sqrt()))
-}
-
-/// Solves the 3 × 3 system `m · x = rhs` by Cramer's rule; `None` when singular.
-pub(crate) fn solve3(m: &[[f64; 3]; 3], rhs: &[f64; 3]) -> Option<[f64; 3]> {
-    let det3 = |m: &[[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let det = det3(m);
-    if !(det.is_finite() && det.abs() > 1e-9) {
-        return None;
-    }
-    let mut x = [0.0f64; 3];
-    for (j, c) in x.iter_mut().enumerate() {
-        let mut mj = *m;
-        for (row, r) in mj.iter_mut().zip(rhs) {
-            row[j] = *r;
-        }
-        *c = det3(&mj) / det;
-    }
-    Some(x)
-}
-
 /// Width of the silhouette run through the midpoint of two joints, at their row and
 /// depth.
 fn silhouette_width(input: &BodyInput<'_>, a: Joint, b: Joint) -> Result<f32, NotMeasuredReason> {
@@ -1230,19 +810,6 @@ pub const fn height_term(measure: Measure) -> usize {
     }
 }
 
-/// `shoulder-width = "contour"`: the deltoids' centres plus the acromion offsets, or the
-/// joints' distance plus the offsets when no credible circle is found.
-fn contour_width(input: &BodyInput<'_>, config: &BodyConfig) -> Result<f32, NotMeasuredReason> {
-    let (left, right, lost) = shoulder_seeds(input)?;
-    let offset = 2.0 * config.shoulder_joint_to_acromion_mm;
-    match (contour_shoulder_width(input, left, right), lost) {
-        (Some(width), _) => Ok(width + offset),
-        (None, None) => Ok(distance(left, right) + offset),
-        // A mirrored seed is no measure of the width.
-        (None, Some(reason)) => Err(reason),
-    }
-}
-
 /// Measures Table 1 on one optimised frame and combines them by eq. 6–7.
 pub fn measure_body(
     input: &BodyInput<'_>,
@@ -1255,43 +822,126 @@ pub fn measure_body(
     m[Measure::HeadHeight.index()] = head_height;
     m[Measure::HeadWidth.index()] = head_width;
 
-    // The crown-cut terms and the image top's lower bound on the vertex (floor plane only).
-    let mut crown_cut = false;
-    let mut cut_terms = [Err(NotMeasuredReason::NoEstimate); 2];
-    let mut top_bound_mm = None;
+    let heights = height_measures(input, config, ex);
+    m[Measure::HeightDirect.index()] = heights.direct;
+    m[Measure::HipHeight.index()] = heights.hip;
+    if let Some(head_height_mm) = heights.crown_head_height_mm {
+        m[Measure::HeadHeight.index()] = Ok(head_height_mm);
+    }
+
+    let (elbow_fingertip, wrist_fingertip) = arm_means(input, config);
+    m[Measure::ElbowFingertip.index()] = elbow_fingertip;
+    m[Measure::WristFingertip.index()] = wrist_fingertip;
+
+    m[Measure::ShoulderWidthDirect.index()] = direct_shoulder_width(input, config);
+    m[Measure::HipWidth.index()] = silhouette_width(input, Joint::LeftHip, Joint::RightHip);
+    m[Measure::TorsoHeight.index()] = torso_height(input);
+
+    for measure in Measure::ALL {
+        if !matches!(measure, Measure::Height | Measure::ShoulderWidth) {
+            m[measure.index()] = plausible(measure, m[measure.index()]);
+        }
+    }
+
+    // Eq. 6–7 read the measures above (made plausible), never each other's result.
+    let height = combined_height(&m, config, proportions, &heights.crown_cut);
+    let shoulder_width = combined_shoulder_width(&m, config, proportions);
+    m[Measure::Height.index()] = plausible(Measure::Height, height);
+    m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, shoulder_width);
+    m
+}
+
+/// What eq. 7 needs to know of the image's top (floor plane only): whether it cut the
+/// crown off, the two crown-cut terms (`crown_cut_terms`) that then stand in for the
+/// direct height, and the top row's lower bound on the vertex (`top_row_height_mm`).
+#[derive(Clone, Copy, Debug)]
+struct CrownCut {
+    cut: bool,
+    terms: [Result<f32, NotMeasuredReason>; 2],
+    top_bound_mm: Option<f32>,
+}
+
+impl CrownCut {
+    /// No floor plane: no crown-cut terms, no bound.
+    const NONE: Self = Self {
+        cut: false,
+        terms: [Err(NotMeasuredReason::NoEstimate); 2],
+        top_bound_mm: None,
+    };
+}
+
+/// The measures read against the floor, kept apart from the rest because the floor
+/// decides how they are made.
+#[derive(Clone, Copy, Debug)]
+struct HeightMeasures {
+    /// `Measure::HeightDirect`.
+    direct: Result<f32, NotMeasuredReason>,
+    /// `Measure::HipHeight`.
+    hip: Result<f32, NotMeasuredReason>,
+    /// The crown's head height (twice its half height), where the floor plane found the
+    /// crown: it replaces the silhouette's, which reads the face in front of the head.
+    crown_head_height_mm: Option<f32>,
+    crown_cut: CrownCut,
+}
+
+/// The direct body height and the hip height over the floor: the floor plane's (the
+/// crown found on the tangent ray, `crate::crown`), with the crown-cut terms and bound
+/// where the image's top cuts the crown off; without a plane, the level camera's floor.
+fn height_measures(
+    input: &BodyInput<'_>,
+    config: &BodyConfig,
+    ex: Result<Extremes, NotMeasuredReason>,
+) -> HeightMeasures {
     match (config.floor, input.floor, input.raw) {
         (FloorMethod::Plane, Some(floor), Some(raw)) => {
             let crown = input
                 .joint(Joint::Head)
                 .and_then(|head| crate::crown::crown_over_floor(input, &raw, &floor, head));
-            m[Measure::HeightDirect.index()] = crown.map(|(height, _)| height);
-            if crown.is_ok() {
-                m[Measure::HeadHeight.index()] = crown.map(|(_, half)| 2.0 * half);
-            }
-            m[Measure::HipHeight.index()] = input
-                .mean_joint(&[Joint::LeftHip, Joint::RightHip])
-                .map(|hips| floor.height_mm(hips));
             let top_cut = ex.as_ref().is_ok_and(|ex| ex.top_row == 0);
-            crown_cut =
+            let cut =
                 matches!(crown, Err(NotMeasuredReason::HeadCutOff)) || (crown.is_err() && top_cut);
-            cut_terms = crown_cut_terms(input, &floor, config);
-            if crown_cut && top_cut {
-                top_bound_mm = top_row_height_mm(input, &floor);
+            HeightMeasures {
+                direct: crown.map(|(height, _)| height),
+                hip: input
+                    .mean_joint(&[Joint::LeftHip, Joint::RightHip])
+                    .map(|hips| floor.height_mm(hips)),
+                crown_head_height_mm: crown.ok().map(|(_, half)| 2.0 * half),
+                crown_cut: CrownCut {
+                    cut,
+                    terms: crown_cut_terms(input, &floor, config),
+                    top_bound_mm: if cut && top_cut {
+                        top_row_height_mm(input, &floor)
+                    } else {
+                        None
+                    },
+                },
             }
         }
         // No floor plane (none in view, or every candidate refused by `floor`): the
         // level-camera floor, the background just below the feet; where that is not in
         // view either, no direct height or hip height, and eq. 7 combines only the
         // proportion terms of eq. 6 (head height, arms), which need no floor.
-        _ => {
-            m[Measure::HeightDirect.index()] = ex.and_then(|ex| Ok(ex.top_y_mm? - ex.floor_y_mm?));
-            m[Measure::HipHeight.index()] = ex.and_then(|ex| {
+        _ => HeightMeasures {
+            direct: ex.and_then(|ex| Ok(ex.top_y_mm? - ex.floor_y_mm?)),
+            hip: ex.and_then(|ex| {
                 let hips = input.mean_joint(&[Joint::LeftHip, Joint::RightHip])?;
                 Ok(hips[1] - ex.floor_y_mm?)
-            });
-        }
+            }),
+            crown_head_height_mm: None,
+            crown_cut: CrownCut::NONE,
+        },
     }
+}
 
+/// Elbow–fingertip and wrist–fingertip: each the mean over the arms that were measured,
+/// or, when neither was, the more telling of their reasons.
+fn arm_means(
+    input: &BodyInput<'_>,
+    config: &BodyConfig,
+) -> (
+    Result<f32, NotMeasuredReason>,
+    Result<f32, NotMeasuredReason>,
+) {
     let left = arm_measures(input, Joint::LeftElbow, Joint::LeftHand, config);
     let right = arm_measures(input, Joint::RightElbow, Joint::RightHand, config);
     let arms = [left, right];
@@ -1314,41 +964,55 @@ pub fn measure_body(
                 .unwrap_or(NotMeasuredReason::NoEstimate))
         }
     };
-    m[Measure::ElbowFingertip.index()] = arm_mean(|a| a.0);
-    m[Measure::WristFingertip.index()] = arm_mean(|a| a.1);
+    (arm_mean(|a| a.0), arm_mean(|a| a.1))
+}
 
-    m[Measure::ShoulderWidthDirect.index()] = match config.shoulder_width {
-        ShoulderWidthMethod::Joints => (|| {
-            Ok(distance(
-                input.joint(Joint::LeftShoulder)?,
-                input.joint(Joint::RightShoulder)?,
-            ) + 2.0 * config.shoulder_joint_to_acromion_mm)
-        })(),
+/// The direct shoulder width by `shoulder-width`'s method.
+fn direct_shoulder_width(
+    input: &BodyInput<'_>,
+    config: &BodyConfig,
+) -> Result<f32, NotMeasuredReason> {
+    match config.shoulder_width {
+        ShoulderWidthMethod::Joints => Ok(distance(
+            input.joint(Joint::LeftShoulder)?,
+            input.joint(Joint::RightShoulder)?,
+        ) + 2.0 * config.shoulder_joint_to_acromion_mm),
         ShoulderWidthMethod::Silhouette => {
             silhouette_width(input, Joint::LeftShoulder, Joint::RightShoulder)
         }
         ShoulderWidthMethod::Surface => crate::shoulders::surface_shoulder_width(input),
-        ShoulderWidthMethod::Contour => contour_width(input, config),
-    };
-    m[Measure::HipWidth.index()] = silhouette_width(input, Joint::LeftHip, Joint::RightHip);
-    m[Measure::TorsoHeight.index()] = (|| {
-        let neck = input.joint(Joint::Neck)?;
-        let hips = input.mean_joint(&[Joint::LeftHip, Joint::RightHip])?;
-        Ok(distance(neck, hips))
-    })();
-
-    for measure in Measure::ALL {
-        if !matches!(measure, Measure::Height | Measure::ShoulderWidth) {
-            m[measure.index()] = plausible(measure, m[measure.index()]);
-        }
+        ShoulderWidthMethod::Contour => contour_width(input, config.shoulder_joint_to_acromion_mm),
     }
+}
 
-    // Eq. 6–7: the direct measure and every proportion-scaled one that was made.
-    let sigma = |residual: Option<f32>, direct: f32, fitted: f32| match config.combine {
+/// Torso height: neck joint to the hips' mean.
+fn torso_height(input: &BodyInput<'_>) -> Result<f32, NotMeasuredReason> {
+    let neck = input.joint(Joint::Neck)?;
+    let hips = input.mean_joint(&[Joint::LeftHip, Joint::RightHip])?;
+    Ok(distance(neck, hips))
+}
+
+/// One term's sigma in eq. 7 under `combine`: 1 for the plain mean; the proportion's
+/// residual (the direct sigma for the direct term) for inverse variance; the term's
+/// fitted whole error for `fitted`.
+fn term_sigma(combine: Combine, residual: Option<f32>, direct: f32, fitted: f32) -> f32 {
+    match combine {
         Combine::Mean => 1.0,
         Combine::InverseVariance => residual.unwrap_or(direct),
         Combine::Fitted => fitted,
-    };
+    }
+}
+
+/// Eq. 6–7 for body height: the direct measure and every proportion-scaled one that was
+/// made (the measures in `m` already plausible), with the crown-cut terms where the
+/// crown is cut; or the single term `height-from` names.
+fn combined_height(
+    m: &Measures,
+    config: &BodyConfig,
+    proportions: &ProportionTable,
+    crown_cut: &CrownCut,
+) -> Result<f32, NotMeasuredReason> {
+    let sigma = |residual, direct, fitted| term_sigma(config.combine, residual, direct, fitted);
     let hs = config.height_direct_sigma_mm;
     let ht = &config.height_term_sigma_mm;
     let cs = &config.crown_cut_sigma_mm;
@@ -1364,11 +1028,32 @@ pub fn measure_body(
     }
     // The crown-cut terms stand in for the direct measure only where the crown is cut:
     // where it is in view, the direct measure is far better (σ 3.6 mm against 20–30).
-    if crown_cut {
-        for (i, term) in cut_terms.iter().enumerate() {
+    if crown_cut.cut {
+        for (i, term) in crown_cut.terms.iter().enumerate() {
             heights[5 + i] = (*term, sigma(Some(cs[i]), hs, cs[i]));
         }
     }
+    match config.height_from {
+        HeightFrom::Combined => combine(&heights).map(|h| match crown_cut.top_bound_mm {
+            // The vertex is the body's highest point: above any body point the image's
+            // top row shows.
+            Some(bound) => h.max(bound),
+            None => h,
+        }),
+        HeightFrom::HeadJoint => crown_cut.terms[0],
+        HeightFrom::Shoulders => crown_cut.terms[1],
+    }
+}
+
+/// Eq. 6–7 for shoulder width: the direct measure and the head-width term, the latter
+/// only standing in for a direct width that was not made when `shoulder-head-width-term`
+/// is `fallback` under `combine = "fitted"`.
+fn combined_shoulder_width(
+    m: &Measures,
+    config: &BodyConfig,
+    proportions: &ProportionTable,
+) -> Result<f32, NotMeasuredReason> {
+    let sigma = |residual, direct, fitted| term_sigma(config.combine, residual, direct, fitted);
     let ws = config.shoulder_width_direct_sigma_mm;
     let wt = &config.shoulder_term_sigma_mm;
     let mut widths = [(Err(NotMeasuredReason::NoEstimate), 1.0); 2];
@@ -1390,495 +1075,8 @@ pub fn measure_body(
             sigma(residual, ws, wt[1]),
         );
     }
-    let height = match config.height_from {
-        HeightFrom::Combined => combine(&heights).map(|h| match top_bound_mm {
-            // The vertex is the body's highest point: above any body point the image's
-            // top row shows.
-            Some(bound) => h.max(bound),
-            None => h,
-        }),
-        HeightFrom::HeadJoint => cut_terms[0],
-        HeightFrom::Shoulders => cut_terms[1],
-    };
-    m[Measure::Height.index()] = plausible(Measure::Height, height);
-    m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, combine(&widths));
-    m
+    combine(&widths)
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::depth_optimization::tests::TestFrame;
-
-    const Z: f32 = 2000.0;
-    /// mm per pixel at Z.
-    const MM_PER_PX: f32 = Z / 250.0;
-
-    fn intrinsics() -> CameraIntrinsics {
-        CameraIntrinsics {
-            width: 100,
-            height: 200,
-            fx: 250.0,
-            fy: 250.0,
-            cx: 49.5,
-            cy: 99.5,
-        }
-    }
-
-    /// A box "body" (columns 40..=59, rows 20..=179) with a separate left arm (columns
-    /// 70..=72, rows 60..=130), everything at 2000 mm.
-    fn figure() -> (TestFrame, [JointSample; JOINT_COUNT]) {
-        let mut frame = TestFrame::new(100, 200);
-        frame.rect(40, 59, 20, 179, 2000);
-        frame.rect(70, 72, 60, 130, 2000);
-        let k = intrinsics();
-        let mut joints = [JointSample::default(); JOINT_COUNT];
-        let mut put = |j: Joint, u: f32, v: f32| {
-            joints[j.index()] = JointSample {
-                position_mm: k.point_in_camera(u, v, Z),
-                confidence: 1.0,
-            };
-        };
-        put(Joint::Head, 50.0, 30.0);
-        put(Joint::Neck, 50.0, 40.0);
-        put(Joint::LeftShoulder, 60.0, 40.0);
-        put(Joint::RightShoulder, 40.0, 40.0);
-        put(Joint::Torso, 50.0, 80.0);
-        put(Joint::LeftHip, 45.0, 120.0);
-        put(Joint::RightHip, 55.0, 120.0);
-        put(Joint::LeftElbow, 71.0, 80.0);
-        put(Joint::LeftHand, 71.0, 120.0);
-        put(Joint::LeftFoot, 45.0, 175.0);
-        put(Joint::RightFoot, 55.0, 175.0);
-        (frame, joints)
-    }
-
-    /// The hand-made figures' shoulders are rectangles and discs: these tests pin the
-    /// contour method (`crate::shoulders` has the surface method's).
-    fn config() -> BodyConfig {
-        BodyConfig {
-            shoulder_width: ShoulderWidthMethod::Contour,
-            hand_joint_past_wrist: 0.0,
-            direct_depth: DirectDepth::Surface,
-            combine: Combine::Mean,
-            ..BodyConfig::default()
-        }
-    }
-
-    fn measure(frame: &TestFrame, joints: &[JointSample; JOINT_COUNT]) -> Measures {
-        let depth = frame.unfiltered();
-        let k = intrinsics();
-        let input = BodyInput {
-            depth: &depth,
-            intrinsics: &k,
-            joints,
-            raw: None,
-            floor: None,
-        };
-        measure_body(&input, &config(), &ProportionTable::paper_canon().unwrap())
-    }
-
-    fn close(m: &Measures, measure: Measure, expected: f32) {
-        let got = m[measure.index()].unwrap_or_else(|e| panic!("{measure}: {e}"));
-        assert!(
-            (got - expected).abs() < 0.05,
-            "{measure}: {got}, expected {expected}"
-        );
-    }
-
-    #[test]
-    fn measures_a_hand_made_figure_in_mm() {
-        let (frame, joints) = figure();
-        let m = measure(&frame, &joints);
-        // Rows 20..=179: edges at 19.5 and 179.5.
-        close(&m, Measure::HeightDirect, 160.0 * MM_PER_PX);
-        // Head joint 10.5 px below the top edge.
-        close(&m, Measure::HeadHeight, 2.0 * 10.5 * MM_PER_PX);
-        close(&m, Measure::HeadWidth, 20.0 * MM_PER_PX);
-        close(&m, Measure::HipHeight, 59.5 * MM_PER_PX);
-        // Elbow (row 80) to the arm's end edge (130.5) plus the arm's half-width 1.5 px.
-        close(&m, Measure::ElbowFingertip, (50.5 + 1.5) * MM_PER_PX);
-        close(&m, Measure::WristFingertip, 10.5 * MM_PER_PX);
-        close(&m, Measure::ShoulderWidthDirect, 20.0 * MM_PER_PX + 40.0);
-        close(&m, Measure::HipWidth, 20.0 * MM_PER_PX);
-        close(&m, Measure::TorsoHeight, 80.0 * MM_PER_PX);
-        // Eq. 6–7 with the 7-head canon.
-        let heights = [
-            160.0 * MM_PER_PX,
-            7.0 * 21.0 * MM_PER_PX,
-            1.75 * 59.5 * MM_PER_PX,
-            3.5 * 52.0 * MM_PER_PX,
-            7.0 * 10.5 * MM_PER_PX,
-        ];
-        close(&m, Measure::Height, heights.iter().sum::<f32>() / 5.0);
-        close(
-            &m,
-            Measure::ShoulderWidth,
-            (20.0 * MM_PER_PX + 40.0 + 3.0 * 20.0 * MM_PER_PX) / 2.0,
-        );
-    }
-
-    /// A torso with a shoulder line and two round deltoid caps (spheres) of radius 12 px
-    /// centred at columns 70 and 130 of row 60 (at 2000 mm), in a 200 × 200 image; shoulder
-    /// joints `bias_px` off the caps' centres.
-    fn shoulders(bias_px: [f32; 2]) -> (TestFrame, CameraIntrinsics, [JointSample; JOINT_COUNT]) {
-        let mut frame = TestFrame::new(200, 200);
-        frame.rect(85, 115, 40, 55, 2000); // neck
-        frame.rect(72, 128, 52, 70, 2000); // clavicles' line
-        frame.rect(78, 122, 60, 190, 2000); // torso
-        for cu in [70i32, 130] {
-            for v in 40..80i32 {
-                for u in cu - 14..=cu + 14 {
-                    let d2 = (u - cu).pow(2) + (v - 60).pow(2);
-                    if d2 <= 144 {
-                        // A sphere's front, its centre at Z.
-                        let front = Z - (144.0 - d2 as f32).sqrt() * MM_PER_PX;
-                        frame.depth[v as usize * 200 + u as usize] = front.round() as u16;
-                        frame.labels[v as usize * 200 + u as usize] = 1;
-                    }
-                }
-            }
-        }
-        let k = CameraIntrinsics {
-            width: 200,
-            height: 200,
-            fx: 250.0,
-            fy: 250.0,
-            cx: 99.5,
-            cy: 99.5,
-        };
-        let mut joints = [JointSample::default(); JOINT_COUNT];
-        let mut put = |j: Joint, u: f32, v: f32| {
-            joints[j.index()] = JointSample {
-                position_mm: k.point_in_camera(u, v, Z),
-                confidence: 1.0,
-            };
-        };
-        put(Joint::LeftShoulder, 130.0 + bias_px[0], 60.0 + bias_px[1]);
-        put(Joint::RightShoulder, 70.0 - bias_px[0], 60.0 - bias_px[1]);
-        (frame, k, joints)
-    }
-
-    fn shoulder_width(
-        frame: &TestFrame,
-        k: &CameraIntrinsics,
-        joints: &[JointSample; JOINT_COUNT],
-    ) -> f32 {
-        let depth = frame.unfiltered();
-        let input = BodyInput {
-            depth: &depth,
-            intrinsics: k,
-            joints,
-            raw: None,
-            floor: None,
-        };
-        let config = BodyConfig {
-            shoulder_width: ShoulderWidthMethod::Contour,
-            ..config()
-        };
-        let m = measure_body(&input, &config, &ProportionTable::paper_canon().unwrap());
-        m[Measure::ShoulderWidthDirect.index()].unwrap()
-    }
-
-    #[test]
-    fn shoulder_width_comes_from_the_deltoids_not_the_joints() {
-        // The caps' centres are 60 px apart; each acromion 20 mm beyond.
-        let expected = 60.0 * MM_PER_PX + 40.0;
-        for bias in [[0.0, 0.0], [3.0, -2.5], [-3.0, 2.0]] {
-            let (frame, k, joints) = shoulders(bias);
-            let got = shoulder_width(&frame, &k, &joints);
-            // Half a pixel each side: the caps are drawn in whole pixels.
-            assert!(
-                (got - expected).abs() < MM_PER_PX,
-                "joints {bias:?} px off: {got} mm, expected {expected}"
-            );
-        }
-    }
-
-    #[test]
-    fn a_lost_shoulder_joint_is_seeded_from_the_other_across_the_neck() {
-        let expected = 60.0 * MM_PER_PX + 40.0;
-        let (frame, k, mut joints) = shoulders([3.0, -2.0]);
-        joints[Joint::RightShoulder.index()].confidence = 0.0;
-        let depth = frame.unfiltered();
-        let width = |joints: &[JointSample; JOINT_COUNT]| {
-            let input = BodyInput {
-                depth: &depth,
-                intrinsics: &k,
-                joints,
-                raw: None,
-                floor: None,
-            };
-            measure_body(&input, &config(), &ProportionTable::paper_canon().unwrap())
-                [Measure::ShoulderWidthDirect.index()]
-        };
-        // No neck to mirror across: not measured.
-        assert_eq!(width(&joints), Err(NotMeasuredReason::JointLost));
-        joints[Joint::Neck.index()] = JointSample {
-            position_mm: k.point_in_camera(101.0, 47.0, Z),
-            confidence: 1.0,
-        };
-        let got = width(&joints).unwrap();
-        assert!(
-            (got - expected).abs() < MM_PER_PX,
-            "{got} mm, expected {expected}"
-        );
-    }
-
-    #[test]
-    fn shoulders_with_no_round_cap_fall_back_to_the_joints() {
-        // Arms held out sideways along the shoulder line: the contour is no cap.
-        let (mut frame, k, joints) = shoulders([4.0, 0.0]);
-        frame.rect(5, 195, 46, 74, 2000);
-        let got = shoulder_width(&frame, &k, &joints);
-        let expected = 68.0 * MM_PER_PX + 40.0;
-        assert!(
-            (got - expected).abs() < 0.01,
-            "{got} mm, expected {expected}"
-        );
-    }
-
-    #[test]
-    fn head_cut_off_by_the_image_top_is_kept_out_of_the_mean() {
-        let (mut frame, joints) = figure();
-        frame.rect(40, 59, 0, 19, 2000);
-        let m = measure(&frame, &joints);
-        assert_eq!(
-            m[Measure::HeightDirect.index()],
-            Err(NotMeasuredReason::HeadCutOff)
-        );
-        assert_eq!(
-            m[Measure::HeadHeight.index()],
-            Err(NotMeasuredReason::HeadCutOff)
-        );
-        // Height is still estimated, from hip height and the arm alone.
-        let expected = (1.75 * 59.5 + 3.5 * 52.0 + 7.0 * 10.5) * MM_PER_PX / 3.0;
-        close(&m, Measure::Height, expected);
-    }
-
-    /// The floor 640 mm below the camera (level): the box figure's bottom edge (row
-    /// 179.5 at 2000 mm) stands on it.
-    const FLOOR: FloorPlane = FloorPlane {
-        point_mm: [0.0, -640.0, 0.0],
-        normal: [0.0, 1.0, 0.0],
-    };
-
-    /// Height above `FLOOR` of image row `v` at `Z`.
-    fn row_height_mm(v: f32) -> f32 {
-        (99.5 - v) * MM_PER_PX + 640.0
-    }
-
-    /// The box figure over `FLOOR`, its raw frame and the plane passed in, by `config`.
-    fn measure_over_floor(
-        frame: &TestFrame,
-        joints: &[JointSample; JOINT_COUNT],
-        config: &BodyConfig,
-    ) -> Measures {
-        let depth = frame.unfiltered();
-        let k = intrinsics();
-        let input = BodyInput {
-            depth: &depth,
-            intrinsics: &k,
-            joints,
-            raw: Some(RawFrame {
-                depth: &frame.depth,
-                labels: &frame.labels,
-                subject: 1,
-                depth_unit_mm: 1.0,
-            }),
-            floor: Some(FLOOR),
-        };
-        measure_body(&input, config, &ProportionTable::ansur2_fitted().unwrap())
-    }
-
-    fn put(joints: &mut [JointSample; JOINT_COUNT], joint: Joint, u: f32, v: f32) {
-        joints[joint.index()] = JointSample {
-            position_mm: intrinsics().point_in_camera(u, v, Z),
-            confidence: 1.0,
-        };
-    }
-
-    /// Only these joints tracked (the rest lost), so that one term is all eq. 7 has.
-    fn only(joints: &mut [JointSample; JOINT_COUNT], keep: &[Joint]) {
-        for j in Joint::ALL {
-            if !keep.contains(&j) {
-                joints[j.index()].confidence = 0.0;
-            }
-        }
-    }
-
-    #[test]
-    fn crown_cut_with_the_head_joint_in_view_is_the_head_joint_plus_half_a_head() {
-        let (mut frame, mut joints) = figure();
-        frame.rect(40, 59, 0, 19, 2000); // the crown runs off the image's top
-        let config = BodyConfig::default();
-        // The head joint 5 rows below the top: half a head above it is above the top row.
-        put(&mut joints, Joint::Head, 50.0, 5.0);
-        only(&mut joints, &[Joint::Head]);
-        let m = measure_over_floor(&frame, &joints, &config);
-        assert_eq!(
-            m[Measure::HeightDirect.index()],
-            Err(NotMeasuredReason::HeadCutOff)
-        );
-        close(
-            &m,
-            Measure::Height,
-            row_height_mm(5.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
-        );
-        // The head joint 30 rows down: head joint + half a head is below what the top row
-        // shows, and the vertex is at least that high.
-        put(&mut joints, Joint::Head, 50.0, 30.0);
-        let m = measure_over_floor(&frame, &joints, &config);
-        assert!(row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM < row_height_mm(0.0));
-        close(&m, Measure::Height, row_height_mm(0.0));
-        // Alone (`height-from`), the term is reported as it is.
-        let alone = BodyConfig {
-            height_from: HeightFrom::HeadJoint,
-            ..BodyConfig::default()
-        };
-        let m = measure_over_floor(&frame, &joints, &alone);
-        close(
-            &m,
-            Measure::Height,
-            row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
-        );
-    }
-
-    #[test]
-    fn head_out_of_view_gives_height_from_the_shoulders() {
-        let (mut frame, mut joints) = figure();
-        frame.rect(40, 59, 0, 19, 2000);
-        // The head joint above the image, the shoulders 30 rows down.
-        put(&mut joints, Joint::Head, 50.0, -10.0);
-        put(&mut joints, Joint::LeftShoulder, 58.0, 30.0);
-        put(&mut joints, Joint::RightShoulder, 42.0, 30.0);
-        only(
-            &mut joints,
-            &[Joint::Head, Joint::LeftShoulder, Joint::RightShoulder],
-        );
-        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
-        let expected = FITTED_STATURE_PER_ACROMIAL_HEIGHT
-            * (row_height_mm(30.0) + FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM);
-        assert!(expected > row_height_mm(0.0));
-        close(&m, Measure::Height, expected);
-        // A shoulder off the silhouette (a tracker's guess outside the body) is not used.
-        put(&mut joints, Joint::LeftShoulder, 80.0, 30.0);
-        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
-        close(&m, Measure::Height, expected);
-        put(&mut joints, Joint::RightShoulder, 20.0, 30.0);
-        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
-        assert_eq!(
-            m[Measure::Height.index()],
-            Err(NotMeasuredReason::NoEstimate)
-        );
-    }
-
-    #[test]
-    fn crown_in_view_leaves_the_crown_cut_terms_out() {
-        let (frame, joints) = figure();
-        let m = measure_over_floor(&frame, &joints, &BodyConfig::default());
-        // Were the crown-cut terms in eq. 7, near-zero sigmas would make them the height.
-        let heavy = BodyConfig {
-            crown_cut_sigma_mm: [0.01, 0.01],
-            ..BodyConfig::default()
-        };
-        let h = measure_over_floor(&frame, &joints, &heavy);
-        assert!(m[Measure::HeightDirect.index()].is_ok());
-        assert_eq!(m[Measure::Height.index()], h[Measure::Height.index()]);
-        // They are made all the same (for `height-from`).
-        let alone = BodyConfig {
-            height_from: HeightFrom::HeadJoint,
-            ..BodyConfig::default()
-        };
-        let a = measure_over_floor(&frame, &joints, &alone);
-        close(
-            &a,
-            Measure::Height,
-            row_height_mm(30.0) + FITTED_HEAD_JOINT_TO_VERTEX_MM,
-        );
-        assert!(
-            (a[Measure::Height.index()].unwrap() - m[Measure::Height.index()].unwrap()).abs() > 1.0
-        );
-    }
-
-    #[test]
-    fn feet_cut_off_by_the_image_bottom_are_flagged() {
-        let (mut frame, joints) = figure();
-        frame.rect(40, 59, 180, 199, 2000);
-        let m = measure(&frame, &joints);
-        assert_eq!(
-            m[Measure::HeightDirect.index()],
-            Err(NotMeasuredReason::FeetCutOff)
-        );
-        assert_eq!(
-            m[Measure::HipHeight.index()],
-            Err(NotMeasuredReason::FeetCutOff)
-        );
-        assert!(m[Measure::HeadHeight.index()].is_ok());
-    }
-
-    #[test]
-    fn arm_over_the_torso_is_limb_over_body() {
-        let (frame, mut joints) = figure();
-        let k = intrinsics();
-        for (j, u, v) in [
-            (Joint::LeftElbow, 57.0, 90.0),
-            (Joint::LeftHand, 57.0, 120.0),
-        ] {
-            joints[j.index()].position_mm = k.point_in_camera(u, v, Z);
-        }
-        let m = measure(&frame, &joints);
-        assert_eq!(
-            m[Measure::ElbowFingertip.index()],
-            Err(NotMeasuredReason::LimbOverBody)
-        );
-        assert_eq!(
-            m[Measure::WristFingertip.index()],
-            Err(NotMeasuredReason::LimbOverBody)
-        );
-        assert!(m[Measure::Height.index()].is_ok());
-    }
-
-    #[test]
-    fn lost_joints_give_joint_lost_and_no_estimate() {
-        let (frame, mut joints) = figure();
-        for j in &mut joints {
-            j.confidence = 0.0;
-        }
-        let m = measure(&frame, &joints);
-        assert_eq!(
-            m[Measure::HeadHeight.index()],
-            Err(NotMeasuredReason::JointLost)
-        );
-        assert_eq!(
-            m[Measure::HipHeight.index()],
-            Err(NotMeasuredReason::JointLost)
-        );
-        assert_eq!(
-            m[Measure::ShoulderWidthDirect.index()],
-            Err(NotMeasuredReason::JointLost)
-        );
-        assert_eq!(
-            m[Measure::ShoulderWidth.index()],
-            Err(NotMeasuredReason::NoEstimate)
-        );
-        // The direct height needs no joint.
-        close(&m, Measure::HeightDirect, 160.0 * MM_PER_PX);
-    }
-
-    #[test]
-    fn implausible_values_are_rejected() {
-        let (mut frame, joints) = figure();
-        // A 20 px tall "body" at 2 m is 160 mm: not a person.
-        frame = {
-            let mut f = TestFrame::new(frame.width, frame.height);
-            f.rect(40, 59, 100, 119, 2000);
-            f
-        };
-        let m = measure(&frame, &joints);
-        assert_eq!(
-            m[Measure::HeightDirect.index()],
-            Err(NotMeasuredReason::Implausible)
-        );
-    }
-}
+mod tests;
