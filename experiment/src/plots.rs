@@ -13,6 +13,7 @@ use anyhow::{Context, anyhow};
 use fitroom_shared_types::Measure;
 use fitroom_world::anthropometry::Sex;
 use plotters::prelude::*;
+use plotters::coord::types::RangedCoordf64;
 use plotters::style::FontStyle;
 
 use crate::quantities::Quantity;
@@ -85,6 +86,28 @@ fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     }
 }
 
+/// A chart of `png`'s drawing area with f64 axes, as every plot here builds it.
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The (x, y, sex) points in the sex's colour with a legend entry per sex: one function
+/// so that every scatter plot shows women and men alike.
+fn scatter_by_sex(chart: &mut Chart<'_, '_>, points: &[(f64, f64, Sex)]) -> anyhow::Result<()> {
+    for (sex, colour) in [(Sex::Female, FEMALE), (Sex::Male, MALE)] {
+        chart
+            .draw_series(
+                points
+                    .iter()
+                    .filter(|p| p.2 == sex)
+                    .map(|p| Circle::new((p.0, p.1), 3, colour.mix(0.7).filled())),
+            )
+            .map_err(e)?
+            .label(sex.name())
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+    }
+    Ok(())
+}
+
 fn estimated_vs_true(path: &Path, data: &[(f64, f64, Sex)], title: &str) -> anyhow::Result<()> {
     png(path, |root| {
         let (lo, hi) = range(data.iter().flat_map(|d| [d.0, d.1]), 0.05);
@@ -110,17 +133,9 @@ fn estimated_vs_true(path: &Path, data: &[(f64, f64, Sex)], title: &str) -> anyh
             .map_err(e)?
             .label("estimate = truth")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
-        for (sex, colour) in [(Sex::Female, FEMALE), (Sex::Male, MALE)] {
-            chart
-                .draw_series(
-                    data.iter()
-                        .filter(|d| d.2 == sex)
-                        .map(|d| Circle::new((d.1, d.0), 3, colour.mix(0.7).filled())),
-                )
-                .map_err(e)?
-                .label(sex.name())
-                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
-        }
+        // Truth along x, the estimate up.
+        let points: Vec<(f64, f64, Sex)> = data.iter().map(|d| (d.1, d.0, d.2)).collect();
+        scatter_by_sex(&mut chart, &points)?;
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperLeft)
@@ -202,18 +217,7 @@ fn bland_altman(
                 "limits of agreement {lo_a:+.1} / {hi_a:+.1} mm (bias ± 1.96 SD)"
             ))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], grey.stroke_width(2)));
-        for (sex, colour) in [(Sex::Female, FEMALE), (Sex::Male, MALE)] {
-            chart
-                .draw_series(
-                    points
-                        .iter()
-                        .filter(|p| p.2 == sex)
-                        .map(|p| Circle::new((p.0, p.1), 3, colour.mix(0.7).filled())),
-                )
-                .map_err(e)?
-                .label(sex.name())
-                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
-        }
+        scatter_by_sex(&mut chart, &points)?;
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
