@@ -1,0 +1,815 @@
+//! The Markdown summary, `summary.md`, in a module of its own for its length.
+
+use std::fmt::Write as _;
+
+use fitroom_consumer::ConsumerConfig;
+use fitroom_shared_types::{Joint, Measure};
+
+use super::{ConditionInfo, MIN_PEOPLE_FOR_A_VERDICT, Summary, mm, mm_abs, pct, pct1, shown};
+use crate::quantities::{HEIGHT_PARTS, Kind, Mesh, Quantity};
+
+/// Facts about the run for the summary's header.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunInfo {
+    pub people: usize,
+    pub female: usize,
+    pub seed: u64,
+    pub elapsed_s: f64,
+    pub threads: usize,
+    pub command: String,
+    /// (file name, caption) of each plot drawn.
+    pub plots: Vec<(String, String)>,
+}
+
+/// Whether the shoulder width follows the body or the tracker, per body family: the
+/// width's bias with both shoulder joints moved 15 mm outward against 15 mm inward
+/// (images unchanged), over the 60 mm by which that moves the joints' spread.
+fn joint_sensitivity_markdown(md: &mut String, s: &Summary) {
+    let width = Quantity::Body(Measure::ShoulderWidth);
+    let rows: Vec<_> = [("primitive", ""), ("realistic", "mesh-")]
+        .iter()
+        .filter_map(|(family, prefix)| {
+            let out = s.get(&format!("{prefix}shoulders-out-15mm"), width)?;
+            let inward = s.get(&format!("{prefix}shoulders-in-15mm"), width)?;
+            Some((*family, out.bias - inward.bias))
+        })
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "Shoulder width against the tracker's shoulder joints (both moved 15 mm outward, \
+         then 15 mm inward, images unchanged: 60 mm of joint spread between the two):\n"
+    );
+    let _ = writeln!(
+        md,
+        "| body family | width out − in | per mm of joint spread |"
+    );
+    let _ = writeln!(md, "|---|---|---|");
+    for (family, change) in rows {
+        let _ = writeln!(md, "| {family} | {} | {:.3} |", mm(change), change / 60.0);
+    }
+    let _ = writeln!(md);
+}
+
+/// The Markdown summary.
+#[must_use]
+pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
+    let mut md = String::new();
+    let base = "baseline";
+    let height = Quantity::Body(Measure::Height);
+    let width = Quantity::Body(Measure::ShoulderWidth);
+    let _ = writeln!(
+        md,
+        "# How well fitroom measures people: accuracy against ground truth\n"
+    );
+    let _ = writeln!(
+        md,
+        "{} held-out ANSUR II people ({} women, {} men; odd table rows, which the fitted \
+         proportion table never saw) rendered by the synthetic depth sensor, measured by the \
+         processing library and averaged by the consumer library under {} condition{}. \
+         Seed {}; {:.0} s on {} threads.\n",
+        info.people,
+        info.female,
+        info.people - info.female,
+        s.conditions.len(),
+        if s.conditions.len() == 1 { "" } else { "s" },
+        info.seed,
+        info.elapsed_s,
+        info.threads
+    );
+    let _ = writeln!(md, "Regenerate: `{}`\n", info.command);
+    let _ = writeln!(
+        md,
+        "Every row of `results.csv` is one person × condition × quantity (estimate, truth, \
+         error = estimate − truth); `summary.csv` holds the statistics below for every \
+         quantity. Errors are in mm (scale factors: in percent of the factor). Bias = mean \
+         error, MAE = mean |error|, p95 = 95th percentile of |error|, worst = the error of \
+         largest magnitude.\n"
+    );
+
+    // ---- findings in brief
+    let _ = writeln!(md, "## Findings in brief\n");
+    let (half_w, half_h) = s.half_size_step_mm;
+    let _ = writeln!(
+        md,
+        "A shop picks a size from height and shoulder width. Neighbouring sizes of the \
+         garment catalogue are {:.0} mm apart in shoulder width and {:.0} mm in height, so an \
+         error below half of that ({half_w:.1} mm, {half_h:.1} mm) cannot move a shopper by a \
+         whole size.\n",
+        2.0 * half_w,
+        2.0 * half_h
+    );
+    for (q, half, what) in [
+        (height, half_h, "Body height"),
+        (width, half_w, "Shoulder width"),
+    ] {
+        if let Some(b) = s.get(base, q) {
+            let verdict = if b.n < MIN_PEOPLE_FOR_A_VERDICT {
+                format!(
+                    "too few people ({}) to say whether it is good enough to choose a size \
+                     (a verdict needs {MIN_PEOPLE_FOR_A_VERDICT}; run without --quick)",
+                    b.n
+                )
+            } else if b.p95_abs < half {
+                "good enough to choose a size for 95 % of people".to_owned()
+            } else if b.mae < half {
+                "right on average, but not for every person: the 95th-percentile error exceeds half a size step".to_owned()
+            } else {
+                "not good enough to choose a size: the typical error exceeds half a size step"
+                    .to_owned()
+            };
+            let _ = writeln!(
+                md,
+                "- **{what}** (baseline): bias {} mm, MAE {} mm, p95 {} mm, worst {} mm, \
+                 measured for {} of people — {verdict}.",
+                mm(b.bias),
+                mm_abs(b.mae),
+                mm_abs(b.p95_abs),
+                mm(b.worst),
+                pct(b.coverage())
+            );
+        }
+    }
+    if let Some((agree, n)) = s
+        .condition(base)
+        .and_then(|c| s.size_agreement.get(c).copied())
+        && n > 0
+    {
+        let _ = writeln!(
+            md,
+            "- **Garment size** (baseline, {}): the recommended size is the size the true \
+             height and shoulder width call for for {agree} of {n} people ({}).",
+            ConsumerConfig::default().garment,
+            pct(agree as f64 / n as f64)
+        );
+    }
+    // Good and poor measures by relative error.
+    let bi = s.condition(base);
+    if let Some(bi) = bi {
+        let mut good = Vec::new();
+        let mut poor = Vec::new();
+        for (q, quantity) in s.quantities.iter().enumerate() {
+            if quantity.kind() != Kind::BodyMm {
+                continue;
+            }
+            let st = &s.stats[bi][q];
+            let mean_truth = s.estimates[bi][q].1 - st.bias;
+            if st.n == 0 || !mean_truth.is_finite() || mean_truth <= 0.0 {
+                continue;
+            }
+            let rel = st.mae / mean_truth;
+            let item = format!("`{}` ({:.1} %)", quantity.name(), 100.0 * rel);
+            if rel < 0.03 {
+                good.push(item);
+            } else if rel >= 0.08 {
+                poor.push(item);
+            }
+        }
+        if !good.is_empty() {
+            let _ = writeln!(
+                md,
+                "- Good (MAE under 3 % of the true value): {}.",
+                good.join(", ")
+            );
+        }
+        if !poor.is_empty() {
+            let _ = writeln!(
+                md,
+                "- Poor (MAE 8 % of the true value or more): {}.",
+                poor.join(", ")
+            );
+        }
+    }
+    // The 7-head canon: first the tables on true dimensions, then as measured.
+    let canon_rows: Vec<String> = s
+        .table_bias
+        .iter()
+        .filter(|(t, _, _)| t == fitroom_processor::proportions::PAPER_CANON)
+        .map(|(_, what, st)| {
+            format!(
+                "`{what}` bias {} mm (MAE {} mm)",
+                mm(st.bias),
+                mm_abs(st.mae)
+            )
+        })
+        .collect();
+    let fitted_rows: Vec<String> = s
+        .table_bias
+        .iter()
+        .filter(|(t, _, _)| t == fitroom_processor::proportions::ANSUR2_FITTED)
+        .map(|(_, what, st)| format!("`{what}` {} mm ({} mm)", mm(st.bias), mm_abs(st.mae)))
+        .collect();
+    if !canon_rows.is_empty() {
+        let _ = writeln!(
+            md,
+            "- **The paper's 7-head canon is biased for real adults**, before any sensor error: \
+             applied to the held-out people's TRUE dimensions, {}. The table fitted to the \
+             other half of ANSUR II: {}.",
+            canon_rows.join("; "),
+            fitted_rows.join("; ")
+        );
+    }
+    if s.condition("paper-canon").is_some() {
+        let mut parts = Vec::new();
+        for part in HEIGHT_PARTS {
+            let q = Quantity::HeightFrom(part);
+            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(base, q)) {
+                parts.push(format!(
+                    "from {}: {} mm (canon) vs {} mm (fitted)",
+                    part.key(),
+                    mm(c.bias),
+                    mm(f.bias)
+                ));
+            }
+        }
+        let qw = Quantity::ShoulderWidthFrom(Measure::HeadWidth);
+        if let (Some(c), Some(f)) = (s.get("paper-canon", qw), s.get(base, qw)) {
+            parts.push(format!(
+                "shoulder width from head width: {} mm vs {} mm",
+                mm(c.bias),
+                mm(f.bias)
+            ));
+        }
+        let _ = writeln!(
+            md,
+            "  On the MEASURED parts (baseline sensor) the single-part estimates are biased \
+             by both the ratio and the part's measurement error: {}.",
+            parts.join("; ")
+        );
+        for (q, what) in [(height, "height"), (width, "shoulder width")] {
+            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(base, q)) {
+                let _ = writeln!(
+                    md,
+                    "  The optimised {what} (eq. 7's combination) with the canon: bias {} mm, \
+                     MAE {} mm; with the fitted table: {} mm, {} mm.",
+                    mm(c.bias),
+                    mm_abs(c.mae),
+                    mm(f.bias),
+                    mm_abs(f.mae)
+                );
+            }
+        }
+    }
+    // The canon's optimised height can beat the fitted table's by errors cancelling.
+    if let (Some(c), Some(f)) = (s.get("paper-canon", height), s.get(base, height))
+        && c.mae < f.mae
+    {
+        let direct = s.get(base, Quantity::Body(Measure::HeightDirect));
+        let part_bias: Vec<String> = HEIGHT_PARTS
+            .iter()
+            .filter_map(|&p| {
+                let st = s.get(base, Quantity::Body(p))?;
+                Some(format!("{} {} mm", p.key(), mm(st.bias)))
+            })
+            .collect();
+        let _ = writeln!(
+            md,
+            "  The canon's smaller height error is errors cancelling, not a better table: its \
+             ratios are wrong on true dimensions (above), and they happen to offset the \
+             measured parts' own biases ({}){}.",
+            part_bias.join(", "),
+            direct
+                .map(|d| format!(" and the direct height's {} mm", mm(d.bias)))
+                .unwrap_or_default()
+        );
+    }
+    // Eq. 7's combination against the direct measure alone.
+    for (combined, direct, what) in [
+        (height, Measure::HeightDirect, "height"),
+        (width, Measure::ShoulderWidthDirect, "shoulder width"),
+    ] {
+        if let (Some(c), Some(d)) = (s.get(base, combined), s.get(base, Quantity::Body(direct))) {
+            // Within half the printed 0.1 mm the two are the same to the reader.
+            let verdict = if (d.mae - c.mae).abs() < 0.05 {
+                "the combination equals the direct measure alone (within 0.05 mm)"
+            } else if d.mae < c.mae {
+                "the proportion estimates eq. 7 mixes in make it WORSE than the direct measure alone"
+            } else {
+                "the combination beats the direct measure alone"
+            };
+            let _ = writeln!(
+                md,
+                "- Eq. 7 for {what}: combined MAE {} mm (bias {}), direct `{}` MAE {} mm (bias {}): {verdict}.",
+                mm_abs(c.mae),
+                mm(c.bias),
+                direct.key(),
+                mm_abs(d.mae),
+                mm(d.bias)
+            );
+        }
+    }
+    // Conditions under which the primary dimensions get clearly worse.
+    if let (Some(bh), Some(bw)) = (s.get(base, height), s.get(base, width)) {
+        let mut worse = Vec::new();
+        for info in s.conditions.iter().filter(|c| c.name != base) {
+            for (q, b, what) in [(height, bh, "height"), (width, bw, "shoulder width")] {
+                if let Some(x) = s.get(info.name, q)
+                    && x.mae > 1.5 * b.mae
+                    && x.mae > b.mae + 3.0
+                {
+                    let direct = match q {
+                        Quantity::Body(Measure::Height) => Some(Measure::HeightDirect),
+                        Quantity::Body(Measure::ShoulderWidth) => {
+                            Some(Measure::ShoulderWidthDirect)
+                        }
+                        _ => None,
+                    };
+                    let coverage = direct
+                        .and_then(|d| {
+                            let c = s.condition(info.name)?;
+                            let qi = s.quantities.iter().position(|y| *y == Quantity::Body(d))?;
+                            Some(s.stats[c][qi].coverage())
+                        })
+                        .map(|c| format!(", its direct measure made for {} of people", pct(c)))
+                        .unwrap_or_default();
+                    worse.push(format!(
+                        "{what} at `{}` ({}): MAE {} mm vs {} mm{coverage}",
+                        info.name,
+                        info.level,
+                        mm_abs(x.mae),
+                        mm_abs(b.mae)
+                    ));
+                }
+            }
+        }
+        if !worse.is_empty() {
+            let _ = writeln!(
+                md,
+                "- **Where it is not good** (MAE 1.5 × the baseline's or more): {}.",
+                worse.join("; ")
+            );
+        }
+    }
+    if let (Some(p), Some(b)) = (s.get("paper-as-written", height), s.get(base, height)) {
+        let pw = s.get("paper-as-written", width);
+        let bw = s.get(base, width);
+        let _ = writeln!(
+            md,
+            "- The paper's method as written (Alg. 1–4 literally, the canon, the plain mean) \
+             measures height with bias {} mm / MAE {} mm{}; fitroom's baseline: {} mm / {} mm{}.",
+            mm(p.bias),
+            mm_abs(p.mae),
+            pw.map(|w| format!(
+                " and shoulder width with {} mm / {} mm",
+                mm(w.bias),
+                mm_abs(w.mae)
+            ))
+            .unwrap_or_default(),
+            mm(b.bias),
+            mm_abs(b.mae),
+            bw.map(|w| format!(" and {} mm / {} mm", mm(w.bias), mm_abs(w.mae)))
+                .unwrap_or_default(),
+        );
+    }
+    if let Some(sp) = s.spheres_pooled(base) {
+        let _ = writeln!(
+            md,
+            "- **Collision spheres** (baseline, all 15 joints pooled): radius MAE {} mm; {} of \
+             the radii exceed the true joint's distance to the surface (the sphere would reach \
+             outside the true body about the true joint), by {} mm on average and {} mm at \
+             worst; {} of {} by more than {} mm. At their own centres (the tracker's joints), \
+             {} of the spheres reach outside the true body, {} by more than {} mm (worst {} \
+             mm); with exact joints none does (condition `joints-exact`), so that is the \
+             tracker's joint offsets, which move a centre nearer the surface than the radius \
+             fitted about it allows for.",
+            mm_abs(sp.mae),
+            pct1(sp.crossing_rate),
+            mm_abs(sp.crossing_mean_mm),
+            mm_abs(sp.worst_crossing_mm),
+            sp.far_outside,
+            sp.n,
+            crate::stats::FAR_OUTSIDE_MM,
+            pct1(sp.at_centre_crossing_rate),
+            sp.at_centre_far_outside,
+            crate::stats::FAR_OUTSIDE_MM,
+            mm_abs(sp.at_centre_worst_mm),
+        );
+        if let Some(bi) = bi {
+            let mut joints: Vec<(Joint, f64)> = Joint::ALL
+                .iter()
+                .filter_map(|&j| {
+                    let q = s
+                        .quantities
+                        .iter()
+                        .position(|x| *x == Quantity::SphereRadius(j))?;
+                    let st = &s.stats[bi][q];
+                    (st.n > 0 && st.positive_rate > 0.0).then_some((j, st.positive_rate))
+                })
+                .collect();
+            joints.sort_by(|a, b| b.1.total_cmp(&a.1));
+            let worst: Vec<String> = joints
+                .iter()
+                .take(3)
+                .map(|(j, r)| format!("{j} ({})", pct1(*r)))
+                .collect();
+            if worst.is_empty() {
+                let _ = writeln!(md, "  No joint's sphere crosses.");
+            } else {
+                let _ = writeln!(md, "  Most often crossing: {}.", worst.join(", "));
+            }
+        }
+    }
+    // Error decomposition.
+    let decomposition = |q: Quantity| -> Option<String> {
+        let b = s.get(base, q)?;
+        let img = s.get("image-exact", q)?;
+        let joints = s.get("joints-exact", q)?;
+        let none = s.get("noise-off", q)?;
+        let b2 = b.rmse * b.rmse;
+        if b2 <= 0.0 {
+            return None;
+        }
+        let change = |x: f64| format!("{:+.0} %", 100.0 * (x * x / b2 - 1.0));
+        Some(format!(
+            "RMSE {} mm; exact joints change its square by {}, an exact depth image by {}, and \
+             {} of it remains with no fault at all (RMSE {} mm, bias {} mm: the silhouette's \
+             pixel resolution and the method's own modelling error)",
+            mm_abs(b.rmse),
+            change(joints.rmse),
+            change(img.rmse),
+            pct(none.rmse * none.rmse / b2),
+            mm_abs(none.rmse),
+            mm(none.bias)
+        ))
+    };
+    let mut parts = Vec::new();
+    for (q, what) in [(height, "height"), (width, "shoulder width")] {
+        if let Some(d) = decomposition(q) {
+            parts.push(format!("{what}: {d}"));
+        }
+    }
+    if !parts.is_empty() {
+        let _ = writeln!(
+            md,
+            "- **What the remaining error is made of** (mean squared error against the \
+             baseline; the shares need not add to 100 %, the faults interact): {}.",
+            parts.join("; ")
+        );
+    }
+    // Loose clothing: no target, what it costs against the bare baseline.
+    let clothed: Vec<&ConditionInfo> = s
+        .conditions
+        .iter()
+        .filter(|c| c.factor == "clothing")
+        .collect();
+    if !clothed.is_empty() {
+        let cost = |name: &str| -> Vec<String> {
+            let mut parts = Vec::new();
+            for (q, what) in [(height, "height"), (width, "shoulder width")] {
+                if let (Some(x), Some(b)) = (s.get(name, q), s.get(base, q)) {
+                    parts.push(format!(
+                        "{what} bias {} mm, MAE {} mm ({} mm bare)",
+                        mm(x.bias),
+                        mm_abs(x.mae),
+                        mm_abs(b.mae)
+                    ));
+                }
+            }
+            if let (Some(x), Some(b)) = (s.spheres_pooled(name), s.spheres_pooled(base)) {
+                parts.push(format!(
+                    "sphere radii MAE {} mm ({} mm bare), {} of spheres crossing the body's \
+                     true surface ({} bare)",
+                    mm_abs(x.mae),
+                    mm_abs(b.mae),
+                    pct(x.crossing_rate),
+                    pct(b.crossing_rate)
+                ));
+            }
+            parts
+        };
+        let lines: Vec<String> = clothed
+            .iter()
+            .map(|c| format!("`{}` ({}): {}", c.name, c.level, cost(c.name).join(", ")))
+            .collect();
+        let _ = writeln!(
+            md,
+            "- **Loose clothing** (no accuracy target; the sensor sees the cloth, the truth is \
+             the body under it, so every error below is what the clothes cost): {}.",
+            lines.join("; ")
+        );
+    }
+    // Temporal averaging.
+    let frames: Vec<(&str, u32)> = [("frames-1", 1), ("frames-10", 10), (base, 30)]
+        .into_iter()
+        .filter(|(n, _)| s.condition(n).is_some())
+        .collect();
+    if frames.len() > 1 {
+        let line = |q: Quantity| -> String {
+            frames
+                .iter()
+                .filter_map(|(n, f)| Some(format!("{} mm at {f}", mm_abs(s.get(n, q)?.mae))))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let sph: Vec<String> = frames
+            .iter()
+            .filter_map(|(n, f)| Some(format!("{} mm at {f}", mm_abs(s.spheres_pooled(n)?.mae))))
+            .collect();
+        let _ = writeln!(
+            md,
+            "- **Temporal averaging** (MAE by frames per window): height {}; shoulder width {}; \
+             sphere radii {}.",
+            line(height),
+            line(width),
+            sph.join(", ")
+        );
+    }
+    if let (Some(m), Some(r)) = (s.get("mean", height), s.get(base, height)) {
+        let md_ = s.get("median", height);
+        let _ = writeln!(
+            md,
+            "- Plain mean vs robust averaging: height MAE {} mm (mean) vs {} mm (trimmed mean){}.",
+            mm_abs(m.mae),
+            mm_abs(r.mae),
+            md_.map(|x| format!(", {} mm (median)", mm_abs(x.mae)))
+                .unwrap_or_default()
+        );
+    }
+    // Estimates only.
+    if let Some(bi) = bi {
+        let only: Vec<String> = s
+            .quantities
+            .iter()
+            .enumerate()
+            .filter(|(q, _)| s.stats[bi][*q].n == 0 && s.stats[bi][*q].missing == 0)
+            .filter(|(q, _)| s.estimates[bi][*q].0 > 0)
+            .map(|(q, quantity)| {
+                format!(
+                    "`{}` (mean estimate {} mm over {} people)",
+                    quantity.name(),
+                    mm_abs(s.estimates[bi][q].1),
+                    s.estimates[bi][q].0
+                )
+            })
+            .collect();
+        if !only.is_empty() {
+            let _ = writeln!(
+                md,
+                "- Without ground truth (contract 2 defines no truth for it), so estimates only: {}.",
+                only.join(", ")
+            );
+        }
+    }
+    let _ = writeln!(md);
+
+    // ---- plots
+    if !info.plots.is_empty() {
+        let _ = writeln!(md, "## Plots\n");
+        for (file, caption) in &info.plots {
+            let _ = writeln!(md, "![{caption}]({file})\n\n*{caption}*\n");
+        }
+    }
+
+    // ---- per-condition tables of the primary dimensions
+    let _ = writeln!(md, "## Height and shoulder width under each condition\n");
+    let _ = writeln!(
+        md,
+        "| condition | factor: level | windows | height bias | MAE | p95 | worst | n | shoulder bias | MAE | p95 | worst | n |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (c, info) in s.conditions.iter().enumerate() {
+        let cell = |q: Quantity| {
+            s.get(info.name, q)
+                .map_or("– | – | – | – | 0".to_owned(), |x| {
+                    format!(
+                        "{} | {} | {} | {} | {}",
+                        mm(x.bias),
+                        mm_abs(x.mae),
+                        mm_abs(x.p95_abs),
+                        mm(x.worst),
+                        x.n
+                    )
+                })
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {}: {} | {} | {} | {} |",
+            info.name,
+            info.factor,
+            info.level,
+            pct(s.window_rate[c]),
+            cell(height),
+            cell(width)
+        );
+    }
+    let _ = writeln!(md);
+    if !s.by_sex.is_empty() {
+        let _ = writeln!(md, "Baseline by body family and sex:\n");
+        let _ = writeln!(
+            md,
+            "| condition | sex | height bias | MAE | p95 | shoulder bias | MAE | p95 | shoulder SD |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+        for (condition, sex, h, w) in &s.by_sex {
+            let _ = writeln!(
+                md,
+                "| {condition} | {sex} | {} | {} | {} | {} | {} | {} | {} |",
+                mm(h.bias),
+                mm_abs(h.mae),
+                mm_abs(h.p95_abs),
+                mm(w.bias),
+                mm_abs(w.mae),
+                mm_abs(w.p95_abs),
+                mm_abs(w.sd)
+            );
+        }
+        let _ = writeln!(md);
+    }
+    joint_sensitivity_markdown(&mut md, s);
+
+    // ---- spheres per condition
+    let _ = writeln!(
+        md,
+        "## Collision spheres under each condition (15 joints pooled)\n"
+    );
+    let _ = writeln!(
+        md,
+        "Radius MAE and RMSE compare each radius with the true joint's radius (the distance \
+         from the true joint centre to the nearest surface point, contract 2's \
+         `sphere_radius_mm`); a sphere crosses the true surface when its radius exceeds it \
+         (crossing, mean / worst crossing, beyond 10 mm). \"At own centre\" puts each sphere \
+         where it is published, at the tracker's joint averaged over the window, in the true \
+         bare body of the window's middle frame: it crosses when its radius exceeds that \
+         centre's clearance (distance to the nearest surface point, negative outside).\n"
+    );
+    let _ = writeln!(
+        md,
+        "| condition | radius MAE | RMSE | crossing | mean crossing | worst crossing | beyond 10 mm | at own centre: crossing | beyond 10 mm | worst | spheres | no sphere |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for info in &s.conditions {
+        if let Some(p) = s.spheres_pooled(info.name) {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                info.name,
+                mm_abs(p.mae),
+                mm_abs(p.rmse),
+                pct1(p.crossing_rate),
+                mm_abs(p.crossing_mean_mm),
+                mm_abs(p.worst_crossing_mm),
+                p.far_outside,
+                pct1(p.at_centre_crossing_rate),
+                p.at_centre_far_outside,
+                mm_abs(p.at_centre_worst_mm),
+                p.n,
+                p.missing
+            );
+        }
+    }
+    let _ = writeln!(md);
+
+    // ---- baseline, every quantity
+    if let Some(bi) = bi {
+        let _ = writeln!(md, "## Baseline: every quantity\n");
+        let _ = writeln!(
+            md,
+            "| quantity | n | missing | bias | MAE | RMSE | p95 | worst | > truth | mean excess |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+        for (q, quantity) in s.quantities.iter().enumerate() {
+            let st = &s.stats[bi][q];
+            if st.n == 0 && st.missing == 0 {
+                continue;
+            }
+            let v = |x: f64| shown(*quantity, x);
+            let _ = writeln!(
+                md,
+                "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                quantity.name(),
+                st.n,
+                st.missing,
+                mm(v(st.bias)),
+                mm_abs(v(st.mae)),
+                mm_abs(v(st.rmse)),
+                mm_abs(v(st.p95_abs)),
+                mm(v(st.worst)),
+                pct(st.positive_rate),
+                mm_abs(v(st.positive_mean))
+            );
+        }
+        let _ = writeln!(md);
+    }
+
+    // ---- body measures per condition (MAE)
+    let _ = writeln!(
+        md,
+        "## Mean absolute error of every body measure, by condition (mm)\n"
+    );
+    let body: Vec<(usize, Quantity)> = s
+        .quantities
+        .iter()
+        .enumerate()
+        .filter(|(_, q)| matches!(q.kind(), Kind::BodyMm | Kind::ProportionMm))
+        .map(|(i, q)| (i, *q))
+        .collect();
+    let _ = write!(md, "| quantity |");
+    for info in &s.conditions {
+        let _ = write!(md, " {} |", info.name);
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|".repeat(s.conditions.len()));
+    for (q, quantity) in &body {
+        if s.stats.iter().all(|row| row[*q].n == 0) {
+            continue;
+        }
+        let _ = write!(md, "| `{}` |", quantity.name());
+        for c in 0..s.conditions.len() {
+            let st = &s.stats[c][*q];
+            let _ = write!(
+                md,
+                " {} |",
+                if st.n > 0 {
+                    format!("{} ({})", mm_abs(st.mae), mm(st.bias))
+                } else {
+                    "–".to_owned()
+                }
+            );
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(
+        md,
+        "\nEach cell: MAE (bias). `height_from_*` / `shoulder_width_from_*` are eq. 6's single-part estimates (the condition's ratio × the measured part).\n"
+    );
+
+    // ---- scale factors
+    let scale: Vec<Quantity> = [Mesh::Avatar, Mesh::Garment]
+        .into_iter()
+        .flat_map(|m| [Quantity::Scale(m, 0), Quantity::Scale(m, 1)])
+        .collect();
+    let _ = writeln!(md, "## Scale factors (Alg. 3), error in percent\n");
+    let _ = writeln!(
+        md,
+        "z follows x (docs/contracts.md, reading 4), so only x and y are shown.\n"
+    );
+    let _ = write!(md, "| condition |");
+    for q in &scale {
+        let _ = write!(md, " `{}` bias | MAE |", q.name());
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|---|".repeat(scale.len()));
+    for info in &s.conditions {
+        let _ = write!(md, "| {} |", info.name);
+        for q in &scale {
+            match s.get(info.name, *q) {
+                Some(st) => {
+                    let _ = write!(
+                        md,
+                        " {:+.2} | {:.2} |",
+                        shown(*q, st.bias),
+                        shown(*q, st.mae)
+                    );
+                }
+                None => {
+                    let _ = write!(md, " – | – |");
+                }
+            }
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(md);
+
+    if !s.table_bias.is_empty() {
+        let _ = writeln!(
+            md,
+            "## Proportion tables on the held-out people's true dimensions\n"
+        );
+        let _ = writeln!(
+            md,
+            "Ratio × true part − true primary dimension (no sensor involved), mm.\n"
+        );
+        let _ = writeln!(md, "| table | estimate | bias | MAE | p95 | worst |");
+        let _ = writeln!(md, "|---|---|---|---|---|---|");
+        for (table, what, st) in &s.table_bias {
+            let _ = writeln!(
+                md,
+                "| {table} | `{what}` | {} | {} | {} | {} |",
+                mm(st.bias),
+                mm_abs(st.mae),
+                mm_abs(st.p95_abs),
+                mm(st.worst)
+            );
+        }
+        let _ = writeln!(md);
+    }
+
+    let _ = writeln!(md, "## Caveats\n");
+    let _ = writeln!(
+        md,
+        "- The people are real (ANSUR II rows) but the sensor is a model: analytic body \
+         primitives, the Kinect v1 noise of Khoshelham & Elberink, a simulated tracker whose \
+         joint jitter (σ 8 mm) and per-person bias (σ 15 mm) are assumptions. A real \
+         middleware's joint error is what the `joints-exact` row shows the method is most \
+         sensitive to, and it should be measured on real recordings.\n\
+         - Truth of head height (vertex to chin) is derived from ANSUR's tragion and \
+         sellion–menton measures (`AnsurSubject::head_height_mm`); stature and biacromial \
+         breadth come from the rendered body itself.\n\
+         - A person whose window never completed (every frame rejected) or whose measure was \
+         never made counts as missing, not as an error: read `n` and `missing` beside every \
+         error.\n"
+    );
+    md
+}
