@@ -12,8 +12,8 @@ use std::sync::OnceLock;
 use anyhow::{Context, anyhow};
 use fitroom_shared_types::Measure;
 use fitroom_world::anthropometry::Sex;
-use plotters::prelude::*;
 use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::quantities::Quantity;
