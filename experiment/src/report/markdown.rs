@@ -1,4 +1,5 @@
-//! The Markdown summary, `summary.md`, in a module of its own for its length.
+//! The Markdown summary, `summary.md`: one function per section, called in the order the
+//! summary prints them, so that a section can be read, changed and tested alone.
 
 use std::fmt::Write as _;
 
@@ -7,6 +8,12 @@ use fitroom_shared_types::{Joint, Measure};
 
 use super::{ConditionInfo, MIN_PEOPLE_FOR_A_VERDICT, Summary, mm, mm_abs, pct, pct1, shown};
 use crate::quantities::{HEIGHT_PARTS, Kind, Mesh, Quantity};
+
+/// The condition every other is compared with.
+const BASE: &str = "baseline";
+/// The two dimensions a shop chooses a size by.
+const HEIGHT: Quantity = Quantity::Body(Measure::Height);
+const WIDTH: Quantity = Quantity::Body(Measure::ShoulderWidth);
 
 /// Facts about the run for the summary's header.
 #[derive(Clone, Debug, PartialEq)]
@@ -21,45 +28,44 @@ pub struct RunInfo {
     pub plots: Vec<(String, String)>,
 }
 
-/// Whether the shoulder width follows the body or the tracker, per body family: the
-/// width's bias with both shoulder joints moved 15 mm outward against 15 mm inward
-/// (images unchanged), over the 60 mm by which that moves the joints' spread.
-fn joint_sensitivity_markdown(md: &mut String, s: &Summary) {
-    let width = Quantity::Body(Measure::ShoulderWidth);
-    let rows: Vec<_> = [("primitive", ""), ("realistic", "mesh-")]
-        .iter()
-        .filter_map(|(family, prefix)| {
-            let out = s.get(&format!("{prefix}shoulders-out-15mm"), width)?;
-            let inward = s.get(&format!("{prefix}shoulders-in-15mm"), width)?;
-            Some((*family, out.bias - inward.bias))
-        })
-        .collect();
-    if rows.is_empty() {
-        return;
-    }
-    let _ = writeln!(
-        md,
-        "Shoulder width against the tracker's shoulder joints (both moved 15 mm outward, \
-         then 15 mm inward, images unchanged: 60 mm of joint spread between the two):\n"
-    );
-    let _ = writeln!(
-        md,
-        "| body family | width out − in | per mm of joint spread |"
-    );
-    let _ = writeln!(md, "|---|---|---|");
-    for (family, change) in rows {
-        let _ = writeln!(md, "| {family} | {} | {:.3} |", mm(change), change / 60.0);
-    }
-    let _ = writeln!(md);
-}
-
 /// The Markdown summary.
 #[must_use]
 pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
     let mut md = String::new();
-    let base = "baseline";
-    let height = Quantity::Body(Measure::Height);
-    let width = Quantity::Body(Measure::ShoulderWidth);
+    header(&mut md, s, info);
+    findings(&mut md, s);
+    plots(&mut md, info);
+    primary_dimensions(&mut md, s);
+    spheres(&mut md, s);
+    baseline_every_quantity(&mut md, s);
+    body_measures(&mut md, s);
+    scale_factors(&mut md, s);
+    proportion_tables(&mut md, s);
+    caveats(&mut md);
+    md
+}
+
+/// The findings in brief: every judgement the summary makes, in words, before the tables
+/// it is drawn from.
+fn findings(md: &mut String, s: &Summary) {
+    let _ = writeln!(md, "## Findings in brief\n");
+    findings_size(md, s);
+    findings_good_and_poor(md, s);
+    findings_canon(md, s);
+    findings_combination(md, s);
+    findings_where_not_good(md, s);
+    findings_paper_as_written(md, s);
+    findings_spheres(md, s);
+    findings_decomposition(md, s);
+    findings_clothing(md, s);
+    findings_averaging(md, s);
+    findings_estimates_only(md, s);
+    let _ = writeln!(md);
+}
+
+/// The title, what was run and how to rerun it, and how to read the numbers, so the
+/// summary stands alone beside the CSV files it describes.
+fn header(md: &mut String, s: &Summary, info: &RunInfo) {
     let _ = writeln!(
         md,
         "# How well fitroom measures people: accuracy against ground truth\n"
@@ -88,9 +94,11 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
          error, MAE = mean |error|, p95 = 95th percentile of |error|, worst = the error of \
          largest magnitude.\n"
     );
+}
 
-    // ---- findings in brief
-    let _ = writeln!(md, "## Findings in brief\n");
+/// What decides a shopper's size, and whether the baseline's height and shoulder width
+/// are good enough for it: the question the findings answer first.
+fn findings_size(md: &mut String, s: &Summary) {
     let (half_w, half_h) = s.half_size_step_mm;
     let _ = writeln!(
         md,
@@ -102,10 +110,10 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         2.0 * half_h
     );
     for (q, half, what) in [
-        (height, half_h, "Body height"),
-        (width, half_w, "Shoulder width"),
+        (HEIGHT, half_h, "Body height"),
+        (WIDTH, half_w, "Shoulder width"),
     ] {
-        if let Some(b) = s.get(base, q) {
+        if let Some(b) = s.get(BASE, q) {
             let verdict = if b.n < MIN_PEOPLE_FOR_A_VERDICT {
                 format!(
                     "too few people ({}) to say whether it is good enough to choose a size \
@@ -133,7 +141,7 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         }
     }
     if let Some((agree, n)) = s
-        .condition(base)
+        .condition(BASE)
         .and_then(|c| s.size_agreement.get(c).copied())
         && n > 0
     {
@@ -145,9 +153,12 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             pct(agree as f64 / n as f64)
         );
     }
-    // Good and poor measures by relative error.
-    let bi = s.condition(base);
-    if let Some(bi) = bi {
+}
+
+/// The body measures the baseline measures well and poorly, relative to their size, so
+/// small and large measures are judged alike.
+fn findings_good_and_poor(md: &mut String, s: &Summary) {
+    if let Some(bi) = s.condition(BASE) {
         let mut good = Vec::new();
         let mut poor = Vec::new();
         for (q, quantity) in s.quantities.iter().enumerate() {
@@ -182,7 +193,12 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             );
         }
     }
-    // The 7-head canon: first the tables on true dimensions, then as measured.
+}
+
+/// The paper's 7-head canon against the fitted table, first on true dimensions (the
+/// ratios' own error) and then as measured, so a smaller measured error is not taken
+/// for a better table.
+fn findings_canon(md: &mut String, s: &Summary) {
     let canon_rows: Vec<String> = s
         .table_bias
         .iter()
@@ -215,7 +231,7 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         let mut parts = Vec::new();
         for part in HEIGHT_PARTS {
             let q = Quantity::HeightFrom(part);
-            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(base, q)) {
+            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(BASE, q)) {
                 parts.push(format!(
                     "from {}: {} mm (canon) vs {} mm (fitted)",
                     part.key(),
@@ -225,7 +241,7 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             }
         }
         let qw = Quantity::ShoulderWidthFrom(Measure::HeadWidth);
-        if let (Some(c), Some(f)) = (s.get("paper-canon", qw), s.get(base, qw)) {
+        if let (Some(c), Some(f)) = (s.get("paper-canon", qw), s.get(BASE, qw)) {
             parts.push(format!(
                 "shoulder width from head width: {} mm vs {} mm",
                 mm(c.bias),
@@ -238,8 +254,8 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
              by both the ratio and the part's measurement error: {}.",
             parts.join("; ")
         );
-        for (q, what) in [(height, "height"), (width, "shoulder width")] {
-            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(base, q)) {
+        for (q, what) in [(HEIGHT, "height"), (WIDTH, "shoulder width")] {
+            if let (Some(c), Some(f)) = (s.get("paper-canon", q), s.get(BASE, q)) {
                 let _ = writeln!(
                     md,
                     "  The optimised {what} (eq. 7's combination) with the canon: bias {} mm, \
@@ -253,14 +269,14 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         }
     }
     // The canon's optimised height can beat the fitted table's by errors cancelling.
-    if let (Some(c), Some(f)) = (s.get("paper-canon", height), s.get(base, height))
+    if let (Some(c), Some(f)) = (s.get("paper-canon", HEIGHT), s.get(BASE, HEIGHT))
         && c.mae < f.mae
     {
-        let direct = s.get(base, Quantity::Body(Measure::HeightDirect));
+        let direct = s.get(BASE, Quantity::Body(Measure::HeightDirect));
         let part_bias: Vec<String> = HEIGHT_PARTS
             .iter()
             .filter_map(|&p| {
-                let st = s.get(base, Quantity::Body(p))?;
+                let st = s.get(BASE, Quantity::Body(p))?;
                 Some(format!("{} {} mm", p.key(), mm(st.bias)))
             })
             .collect();
@@ -275,12 +291,15 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
                 .unwrap_or_default()
         );
     }
-    // Eq. 7's combination against the direct measure alone.
+}
+
+/// Whether eq. 7's combination earns its place against the direct measure alone.
+fn findings_combination(md: &mut String, s: &Summary) {
     for (combined, direct, what) in [
-        (height, Measure::HeightDirect, "height"),
-        (width, Measure::ShoulderWidthDirect, "shoulder width"),
+        (HEIGHT, Measure::HeightDirect, "height"),
+        (WIDTH, Measure::ShoulderWidthDirect, "shoulder width"),
     ] {
-        if let (Some(c), Some(d)) = (s.get(base, combined), s.get(base, Quantity::Body(direct))) {
+        if let (Some(c), Some(d)) = (s.get(BASE, combined), s.get(BASE, Quantity::Body(direct))) {
             // Within half the printed 0.1 mm the two are the same to the reader.
             let verdict = if (d.mae - c.mae).abs() < 0.05 {
                 "the combination equals the direct measure alone (within 0.05 mm)"
@@ -300,11 +319,15 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             );
         }
     }
-    // Conditions under which the primary dimensions get clearly worse.
-    if let (Some(bh), Some(bw)) = (s.get(base, height), s.get(base, width)) {
+}
+
+/// The conditions under which the primary dimensions get clearly worse than at the
+/// baseline, so the reader learns where not to rely on them.
+fn findings_where_not_good(md: &mut String, s: &Summary) {
+    if let (Some(bh), Some(bw)) = (s.get(BASE, HEIGHT), s.get(BASE, WIDTH)) {
         let mut worse = Vec::new();
-        for info in s.conditions.iter().filter(|c| c.name != base) {
-            for (q, b, what) in [(height, bh, "height"), (width, bw, "shoulder width")] {
+        for info in s.conditions.iter().filter(|c| c.name != BASE) {
+            for (q, b, what) in [(HEIGHT, bh, "height"), (WIDTH, bw, "shoulder width")] {
                 if let Some(x) = s.get(info.name, q)
                     && x.mae > 1.5 * b.mae
                     && x.mae > b.mae + 3.0
@@ -342,9 +365,13 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             );
         }
     }
-    if let (Some(p), Some(b)) = (s.get("paper-as-written", height), s.get(base, height)) {
-        let pw = s.get("paper-as-written", width);
-        let bw = s.get(base, width);
+}
+
+/// The paper's method as written against fitroom's baseline: what the changes bought.
+fn findings_paper_as_written(md: &mut String, s: &Summary) {
+    if let (Some(p), Some(b)) = (s.get("paper-as-written", HEIGHT), s.get(BASE, HEIGHT)) {
+        let pw = s.get("paper-as-written", WIDTH);
+        let bw = s.get(BASE, WIDTH);
         let _ = writeln!(
             md,
             "- The paper's method as written (Alg. 1–4 literally, the canon, the plain mean) \
@@ -363,7 +390,12 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
                 .unwrap_or_default(),
         );
     }
-    if let Some(sp) = s.spheres_pooled(base) {
+}
+
+/// The collision spheres at the baseline: how often and how far they reach outside the
+/// true body, and at which joints, since a sphere outside the body is a missed collision.
+fn findings_spheres(md: &mut String, s: &Summary) {
+    if let Some(sp) = s.spheres_pooled(BASE) {
         let _ = writeln!(
             md,
             "- **Collision spheres** (baseline, all 15 joints pooled): radius MAE {} mm; {} of \
@@ -386,7 +418,7 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             crate::stats::FAR_OUTSIDE_MM,
             mm_abs(sp.at_centre_worst_mm),
         );
-        if let Some(bi) = bi {
+        if let Some(bi) = s.condition(BASE) {
             let mut joints: Vec<(Joint, f64)> = Joint::ALL
                 .iter()
                 .filter_map(|&j| {
@@ -411,9 +443,13 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             }
         }
     }
-    // Error decomposition.
+}
+
+/// What the baseline's remaining error is made of: each fault removed in turn, so the
+/// reader knows which fault to fix first.
+fn findings_decomposition(md: &mut String, s: &Summary) {
     let decomposition = |q: Quantity| -> Option<String> {
-        let b = s.get(base, q)?;
+        let b = s.get(BASE, q)?;
         let img = s.get("image-exact", q)?;
         let joints = s.get("joints-exact", q)?;
         let none = s.get("noise-off", q)?;
@@ -435,7 +471,7 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         ))
     };
     let mut parts = Vec::new();
-    for (q, what) in [(height, "height"), (width, "shoulder width")] {
+    for (q, what) in [(HEIGHT, "height"), (WIDTH, "shoulder width")] {
         if let Some(d) = decomposition(q) {
             parts.push(format!("{what}: {d}"));
         }
@@ -448,7 +484,11 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             parts.join("; ")
         );
     }
-    // Loose clothing: no target, what it costs against the bare baseline.
+}
+
+/// What loose clothing costs against the bare baseline; it has no target, so it is
+/// stated, not judged.
+fn findings_clothing(md: &mut String, s: &Summary) {
     let clothed: Vec<&ConditionInfo> = s
         .conditions
         .iter()
@@ -457,8 +497,8 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
     if !clothed.is_empty() {
         let cost = |name: &str| -> Vec<String> {
             let mut parts = Vec::new();
-            for (q, what) in [(height, "height"), (width, "shoulder width")] {
-                if let (Some(x), Some(b)) = (s.get(name, q), s.get(base, q)) {
+            for (q, what) in [(HEIGHT, "height"), (WIDTH, "shoulder width")] {
+                if let (Some(x), Some(b)) = (s.get(name, q), s.get(BASE, q)) {
                     parts.push(format!(
                         "{what} bias {} mm, MAE {} mm ({} mm bare)",
                         mm(x.bias),
@@ -467,7 +507,7 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
                     ));
                 }
             }
-            if let (Some(x), Some(b)) = (s.spheres_pooled(name), s.spheres_pooled(base)) {
+            if let (Some(x), Some(b)) = (s.spheres_pooled(name), s.spheres_pooled(BASE)) {
                 parts.push(format!(
                     "sphere radii MAE {} mm ({} mm bare), {} of spheres crossing the body's \
                      true surface ({} bare)",
@@ -490,8 +530,11 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             lines.join("; ")
         );
     }
-    // Temporal averaging.
-    let frames: Vec<(&str, u32)> = [("frames-1", 1), ("frames-10", 10), (base, 30)]
+}
+
+/// What averaging over frames, and robust averaging over the plain mean, buys.
+fn findings_averaging(md: &mut String, s: &Summary) {
+    let frames: Vec<(&str, u32)> = [("frames-1", 1), ("frames-10", 10), (BASE, 30)]
         .into_iter()
         .filter(|(n, _)| s.condition(n).is_some())
         .collect();
@@ -511,13 +554,13 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             md,
             "- **Temporal averaging** (MAE by frames per window): height {}; shoulder width {}; \
              sphere radii {}.",
-            line(height),
-            line(width),
+            line(HEIGHT),
+            line(WIDTH),
             sph.join(", ")
         );
     }
-    if let (Some(m), Some(r)) = (s.get("mean", height), s.get(base, height)) {
-        let md_ = s.get("median", height);
+    if let (Some(m), Some(r)) = (s.get("mean", HEIGHT), s.get(BASE, HEIGHT)) {
+        let md_ = s.get("median", HEIGHT);
         let _ = writeln!(
             md,
             "- Plain mean vs robust averaging: height MAE {} mm (mean) vs {} mm (trimmed mean){}.",
@@ -527,8 +570,12 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
                 .unwrap_or_default()
         );
     }
-    // Estimates only.
-    if let Some(bi) = bi {
+}
+
+/// The quantities that have estimates but no truth, so their absence from the error
+/// tables is not read as a failure.
+fn findings_estimates_only(md: &mut String, s: &Summary) {
+    if let Some(bi) = s.condition(BASE) {
         let only: Vec<String> = s
             .quantities
             .iter()
@@ -552,17 +599,22 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             );
         }
     }
-    let _ = writeln!(md);
+}
 
-    // ---- plots
+/// The plots drawn, each with its caption.
+fn plots(md: &mut String, info: &RunInfo) {
     if !info.plots.is_empty() {
         let _ = writeln!(md, "## Plots\n");
         for (file, caption) in &info.plots {
             let _ = writeln!(md, "![{caption}]({file})\n\n*{caption}*\n");
         }
     }
+}
 
-    // ---- per-condition tables of the primary dimensions
+/// Height and shoulder width under every condition, the baseline by body family and
+/// sex, and the width's dependence on the tracker's joints: the primary dimensions in
+/// full.
+fn primary_dimensions(md: &mut String, s: &Summary) {
     let _ = writeln!(md, "## Height and shoulder width under each condition\n");
     let _ = writeln!(
         md,
@@ -590,8 +642,8 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
             info.factor,
             info.level,
             pct(s.window_rate[c]),
-            cell(height),
-            cell(width)
+            cell(HEIGHT),
+            cell(WIDTH)
         );
     }
     let _ = writeln!(md);
@@ -617,9 +669,11 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         }
         let _ = writeln!(md);
     }
-    joint_sensitivity_markdown(&mut md, s);
+    joint_sensitivity(md, s);
+}
 
-    // ---- spheres per condition
+/// The collision spheres under every condition, pooled over the 15 joints.
+fn spheres(md: &mut String, s: &Summary) {
     let _ = writeln!(
         md,
         "## Collision spheres under each condition (15 joints pooled)\n"
@@ -660,9 +714,12 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         }
     }
     let _ = writeln!(md);
+}
 
-    // ---- baseline, every quantity
-    if let Some(bi) = bi {
+/// Every quantity at the baseline, for the reader who wants more than the primary
+/// dimensions.
+fn baseline_every_quantity(md: &mut String, s: &Summary) {
+    if let Some(bi) = s.condition(BASE) {
         let _ = writeln!(md, "## Baseline: every quantity\n");
         let _ = writeln!(
             md,
@@ -692,8 +749,10 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         }
         let _ = writeln!(md);
     }
+}
 
-    // ---- body measures per condition (MAE)
+/// Every body measure's MAE and bias under every condition, one column per condition.
+fn body_measures(md: &mut String, s: &Summary) {
     let _ = writeln!(
         md,
         "## Mean absolute error of every body measure, by condition (mm)\n"
@@ -734,8 +793,10 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         md,
         "\nEach cell: MAE (bias). `height_from_*` / `shoulder_width_from_*` are eq. 6's single-part estimates (the condition's ratio × the measured part).\n"
     );
+}
 
-    // ---- scale factors
+/// The avatar's and garment's scale factors (Alg. 3) under every condition.
+fn scale_factors(md: &mut String, s: &Summary) {
     let scale: Vec<Quantity> = [Mesh::Avatar, Mesh::Garment]
         .into_iter()
         .flat_map(|m| [Quantity::Scale(m, 0), Quantity::Scale(m, 1)])
@@ -771,7 +832,10 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         let _ = writeln!(md);
     }
     let _ = writeln!(md);
+}
 
+/// Each proportion table's own error on the true dimensions, with no sensor involved.
+fn proportion_tables(md: &mut String, s: &Summary) {
     if !s.table_bias.is_empty() {
         let _ = writeln!(
             md,
@@ -795,7 +859,10 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
         }
         let _ = writeln!(md);
     }
+}
 
+/// What the experiment cannot show, so no number above is read as more than it is.
+fn caveats(md: &mut String) {
     let _ = writeln!(md, "## Caveats\n");
     let _ = writeln!(
         md,
@@ -811,5 +878,35 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
          never made counts as missing, not as an error: read `n` and `missing` beside every \
          error.\n"
     );
-    md
+}
+/// Whether the shoulder width follows the body or the tracker, per body family: the
+/// width's bias with both shoulder joints moved 15 mm outward against 15 mm inward
+/// (images unchanged), over the 60 mm by which that moves the joints' spread.
+fn joint_sensitivity(md: &mut String, s: &Summary) {
+    let width = Quantity::Body(Measure::ShoulderWidth);
+    let rows: Vec<_> = [("primitive", ""), ("realistic", "mesh-")]
+        .iter()
+        .filter_map(|(family, prefix)| {
+            let out = s.get(&format!("{prefix}shoulders-out-15mm"), width)?;
+            let inward = s.get(&format!("{prefix}shoulders-in-15mm"), width)?;
+            Some((*family, out.bias - inward.bias))
+        })
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "Shoulder width against the tracker's shoulder joints (both moved 15 mm outward, \
+         then 15 mm inward, images unchanged: 60 mm of joint spread between the two):\n"
+    );
+    let _ = writeln!(
+        md,
+        "| body family | width out − in | per mm of joint spread |"
+    );
+    let _ = writeln!(md, "|---|---|---|");
+    for (family, change) in rows {
+        let _ = writeln!(md, "| {family} | {} | {:.3} |", mm(change), change / 60.0);
+    }
+    let _ = writeln!(md);
 }
