@@ -23,6 +23,7 @@ use fitroom_world::synthetic::SyntheticSensor;
 use crate::conditions::{Condition, ConsumerSetting, ProcessorSetting, SensorSetting};
 use crate::quantities::{Quantity, References};
 use crate::subjects::{SubjectRef, subject_seed};
+use fitroom_producer::truth::Truth;
 
 /// A frame budget: a window that has not completed after this many frames per used
 /// frame (rejected frames do not count toward a window) gets no estimate.
@@ -145,7 +146,6 @@ pub fn run_subject(
     references: &References,
 ) -> Result<Vec<Record>, RunError> {
     let seed = subject_seed(experiment_seed, subject);
-    let quantities = Quantity::all();
     let mut records: Vec<Option<Vec<Record>>> = vec![None; conditions.len()];
     // One render per image: settings that differ only in what the header carries (the
     // reported floor, exact joints) share their frames, each variant getting its header.
@@ -178,193 +178,226 @@ pub fn run_subject(
             continue;
         };
         let subject_id = sensor.truths().first().map_or(0, |(_, s, _)| s.subject_id);
-        let (floor_point_mm, floor_normal) = sensor.floor_in_camera();
+        let mut groups = variants
+            .into_iter()
+            .map(|variant| variant_lanes(conditions, variant))
+            .collect::<Result<Vec<_>, _>>()?;
+        feed_frames(&mut sensor, &mut groups, image_setting, subject, first)?;
+        window_records(
+            &sensor,
+            &groups,
+            (subject, subject_id),
+            &truth,
+            references,
+            &mut records,
+        );
+    }
+    Ok(records.into_iter().flatten().flatten().collect())
+}
 
-        // Per variant: its processors (one per processor setting) and lanes.
-        let mut groups = Vec::with_capacity(variants.len());
-        for variant in variants {
-            let group: Vec<usize> = (0..conditions.len())
-                .filter(|&i| conditions[i].sensor == variant)
-                .collect();
-            let mut processor_settings: Vec<ProcessorSetting> = Vec::new();
-            for &i in &group {
-                if !processor_settings.contains(&conditions[i].processor) {
-                    processor_settings.push(conditions[i].processor);
-                }
+/// The processors (one per processor setting) and lanes (one per condition) of the
+/// conditions whose sensor setting is `variant`.
+fn variant_lanes(conditions: &[Condition], variant: SensorSetting) -> Result<Variant, RunError> {
+    let group: Vec<usize> = (0..conditions.len())
+        .filter(|&i| conditions[i].sensor == variant)
+        .collect();
+    let mut processor_settings: Vec<ProcessorSetting> = Vec::new();
+    for &i in &group {
+        if !processor_settings.contains(&conditions[i].processor) {
+            processor_settings.push(conditions[i].processor);
+        }
+    }
+    let mut processors = Vec::with_capacity(processor_settings.len());
+    let mut tables: Vec<ProportionTable> = Vec::with_capacity(processor_settings.len());
+    for p in &processor_settings {
+        let condition = conditions[group[0]].name;
+        let processor =
+            FrameProcessor::new(p.processor_config()).map_err(|source| RunError::Processor {
+                condition,
+                cause: source,
+            })?;
+        tables.push(processor.proportions().clone());
+        processors.push(processor);
+    }
+    let mut lanes = Vec::with_capacity(group.len());
+    for &i in &group {
+        let c = &conditions[i];
+        let tracker = SessionTracker::new(consumer_config(&c.consumer)).map_err(|source| {
+            RunError::Consumer {
+                condition: c.name,
+                cause: source,
             }
-            let mut processors = Vec::with_capacity(processor_settings.len());
-            let mut tables: Vec<ProportionTable> = Vec::with_capacity(processor_settings.len());
-            for p in &processor_settings {
-                let condition = conditions[group[0]].name;
-                let processor = FrameProcessor::new(p.processor_config()).map_err(|source| {
-                    RunError::Processor {
-                        condition,
-                        cause: source,
-                    }
-                })?;
-                tables.push(processor.proportions().clone());
-                processors.push(processor);
+        })?;
+        lanes.push(Lane {
+            condition: i,
+            processor: processor_settings
+                .iter()
+                .position(|p| *p == c.processor)
+                .unwrap_or(0),
+            tracker,
+            window: None,
+            window_frame: 0,
+            frames: c.consumer.frames,
+        });
+    }
+    Ok(Variant {
+        setting: variant,
+        processors,
+        tables,
+        lanes,
+        rendered: 0,
+    })
+}
+
+/// Renders the frames of `image_setting` and feeds each variant its own header of them
+/// until every lane's window completed, the sensor ran out of frames or the frame budget
+/// is spent; `subject` and `first` (the image setting's first condition) name errors.
+fn feed_frames(
+    sensor: &mut SyntheticSensor,
+    groups: &mut [Variant],
+    image_setting: SensorSetting,
+    subject: SubjectRef,
+    first: &'static str,
+) -> Result<(), RunError> {
+    let (floor_point_mm, floor_normal) = sensor.floor_in_camera();
+    let budget = u64::from(
+        groups
+            .iter()
+            .flat_map(|g| &g.lanes)
+            .map(|l| l.frames)
+            .max()
+            .unwrap_or(1)
+            .saturating_mul(FRAME_BUDGET_FACTOR),
+    );
+    let k = sensor.config().preset.intrinsics();
+    let mut rendered_header = FrameHeader::zeroed();
+    let mut depth = vec![0u16; k.pixel_count()];
+    let mut labels = vec![0u8; k.pixel_count()];
+    let mut measurement = FrameMeasurement::zeroed();
+    for frame in 0..budget {
+        if groups
+            .iter()
+            .all(|g| g.lanes.iter().all(|l| l.window.is_some()))
+        {
+            break;
+        }
+        let produced = sensor
+            .render_frame(frame, &mut rendered_header, &mut depth, &mut labels)
+            .map_err(|source| RunError::Render {
+                subject,
+                condition: first,
+                frame,
+                cause: source,
+            })?;
+        if !produced {
+            break;
+        }
+        rendered_header.frame_id = frame;
+        let true_joints_mm = sensor.last_true_joints_mm();
+        for g in groups.iter_mut() {
+            if g.lanes.iter().all(|l| l.window.is_some()) {
+                continue;
             }
-            let mut lanes = Vec::with_capacity(group.len());
-            for &i in &group {
-                let c = &conditions[i];
-                let tracker =
-                    SessionTracker::new(consumer_config(&c.consumer)).map_err(|source| {
-                        RunError::Consumer {
-                            condition: c.name,
-                            cause: source,
-                        }
-                    })?;
-                lanes.push(Lane {
-                    condition: i,
-                    processor: processor_settings
-                        .iter()
-                        .position(|p| *p == c.processor)
-                        .unwrap_or(0),
-                    tracker,
-                    window: None,
-                    window_frame: 0,
-                    frames: c.consumer.frames,
+            g.rendered += 1;
+            let mut header = rendered_header;
+            if g.setting.floor_reported {
+                header.floor = FloorPlane {
+                    point_mm: floor_point_mm,
+                    normal: floor_normal,
+                };
+                header.flags |= FRAME_FLAG_FLOOR;
+            }
+            if g.setting.faults != image_setting.faults
+                && let Some(joints_mm) = true_joints_mm
+            {
+                // The tracker without its faults reports the true joints.
+                header.joints = joints_mm.map(|position_mm| JointSample {
+                    position_mm,
+                    confidence: 1.0,
                 });
             }
-            groups.push(Variant {
-                setting: variant,
-                processors,
-                tables,
-                lanes,
-                rendered: 0,
-            });
-        }
-
-        let budget = u64::from(
-            groups
-                .iter()
-                .flat_map(|g| &g.lanes)
-                .map(|l| l.frames)
-                .max()
-                .unwrap_or(1)
-                .saturating_mul(FRAME_BUDGET_FACTOR),
-        );
-        let k = sensor.config().preset.intrinsics();
-        let mut rendered_header = FrameHeader::zeroed();
-        let mut depth = vec![0u16; k.pixel_count()];
-        let mut labels = vec![0u8; k.pixel_count()];
-        let mut measurement = FrameMeasurement::zeroed();
-        for frame in 0..budget {
-            if groups
-                .iter()
-                .all(|g| g.lanes.iter().all(|l| l.window.is_some()))
-            {
-                break;
-            }
-            let produced = sensor
-                .render_frame(frame, &mut rendered_header, &mut depth, &mut labels)
-                .map_err(|source| RunError::Render {
-                    subject,
-                    condition: first,
-                    frame,
-                    cause: source,
-                })?;
-            if !produced {
-                break;
-            }
-            rendered_header.frame_id = frame;
-            let true_joints_mm = sensor.last_true_joints_mm();
-            for g in &mut groups {
-                if g.lanes.iter().all(|l| l.window.is_some()) {
+            // The shoulder joints moved out (in), as the variant's own sensor would
+            // report them: the same shift on top of the image setting's joints.
+            let shift = (g.setting.shoulders_out_mm - image_setting.shoulders_out_mm) as f32;
+            header.joints[Joint::LeftShoulder.index()].position_mm[0] += shift;
+            header.joints[Joint::RightShoulder.index()].position_mm[0] -= shift;
+            let view = FrameView {
+                header: &header,
+                depth: &depth,
+                labels: &labels,
+            };
+            for (p, processor) in g.processors.iter_mut().enumerate() {
+                if g.lanes
+                    .iter()
+                    .all(|l| l.processor != p || l.window.is_some())
+                {
                     continue;
                 }
-                g.rendered += 1;
-                let mut header = rendered_header;
-                if g.setting.floor_reported {
-                    header.floor = FloorPlane {
-                        point_mm: floor_point_mm,
-                        normal: floor_normal,
-                    };
-                    header.flags |= FRAME_FLAG_FLOOR;
-                }
-                if g.setting.faults != image_setting.faults
-                    && let Some(joints_mm) = true_joints_mm
+                processor.process(view, &mut measurement);
+                for lane in g
+                    .lanes
+                    .iter_mut()
+                    .filter(|l| l.processor == p && l.window.is_none())
                 {
-                    // The tracker without its faults reports the true joints.
-                    header.joints = joints_mm.map(|position_mm| JointSample {
-                        position_mm,
-                        confidence: 1.0,
-                    });
+                    lane.window = lane.tracker.push(&measurement).into_iter().next();
+                    lane.window_frame = frame;
                 }
-                // The shoulder joints moved out (in), as the variant's own sensor would
-                // report them: the same shift on top of the image setting's joints.
-                let shift = (g.setting.shoulders_out_mm - image_setting.shoulders_out_mm) as f32;
-                header.joints[Joint::LeftShoulder.index()].position_mm[0] += shift;
-                header.joints[Joint::RightShoulder.index()].position_mm[0] -= shift;
-                let view = FrameView {
-                    header: &header,
-                    depth: &depth,
-                    labels: &labels,
-                };
-                for (p, processor) in g.processors.iter_mut().enumerate() {
-                    if g.lanes
-                        .iter()
-                        .all(|l| l.processor != p || l.window.is_some())
-                    {
-                        continue;
-                    }
-                    processor.process(view, &mut measurement);
-                    for lane in g
-                        .lanes
-                        .iter_mut()
-                        .filter(|l| l.processor == p && l.window.is_none())
-                    {
-                        lane.window = lane.tracker.push(&measurement).into_iter().next();
-                        lane.window_frame = frame;
-                    }
-                }
-            }
-        }
-
-        // Conditions that differ only in the estimator often publish the same spheres in
-        // the same frames: their clearances are computed once.
-        let mut clearances = ClearanceCache::default();
-        for g in &groups {
-            for lane in &g.lanes {
-                let table = &g.tables[lane.processor];
-                let (frames_used, frames_rejected) = lane
-                    .window
-                    .map_or((0, lane.tracker.stats().frames_rejected as u32), |w| {
-                        (w.frames_used, w.frames_rejected)
-                    });
-                let clearances = lane
-                    .window
-                    .as_ref()
-                    .map(|w| clearances.get(&sensor, w, lane.window_frame));
-                records[lane.condition] = Some(
-                    quantities
-                        .iter()
-                        .map(|&quantity| Record {
-                            subject,
-                            subject_id,
-                            condition: lane.condition,
-                            quantity,
-                            estimate: lane
-                                .window
-                                .as_ref()
-                                .and_then(|w| quantity.estimate(w, table, references)),
-                            truth: match quantity {
-                                Quantity::SphereClearance(j) => {
-                                    clearances.and_then(|c| c[j.index()])
-                                }
-                                _ => quantity.truth(&truth, references),
-                            },
-                            frames_used,
-                            frames_rejected,
-                            frames_rendered: g.rendered,
-                        })
-                        .collect(),
-                );
             }
         }
     }
-    Ok(records.into_iter().flatten().flatten().collect())
+    Ok(())
+}
+
+/// Each lane's records, every quantity of its window beside its truth, into
+/// `records[condition]`.
+fn window_records(
+    sensor: &SyntheticSensor,
+    groups: &[Variant],
+    (subject, subject_id): (SubjectRef, u32),
+    truth: &Truth,
+    references: &References,
+    records: &mut [Option<Vec<Record>>],
+) {
+    let quantities = Quantity::all();
+    // Conditions that differ only in the estimator often publish the same spheres in
+    // the same frames: their clearances are computed once.
+    let mut clearances = ClearanceCache::default();
+    for g in groups {
+        for lane in &g.lanes {
+            let table = &g.tables[lane.processor];
+            let (frames_used, frames_rejected) = lane
+                .window
+                .map_or((0, lane.tracker.stats().frames_rejected as u32), |w| {
+                    (w.frames_used, w.frames_rejected)
+                });
+            let clearances = lane
+                .window
+                .as_ref()
+                .map(|w| clearances.get(sensor, w, lane.window_frame));
+            records[lane.condition] = Some(
+                quantities
+                    .iter()
+                    .map(|&quantity| Record {
+                        subject,
+                        subject_id,
+                        condition: lane.condition,
+                        quantity,
+                        estimate: lane
+                            .window
+                            .as_ref()
+                            .and_then(|w| quantity.estimate(w, table, references)),
+                        truth: match quantity {
+                            Quantity::SphereClearance(j) => clearances.and_then(|c| c[j.index()]),
+                            _ => quantity.truth(truth, references),
+                        },
+                        frames_used,
+                        frames_rejected,
+                        frames_rendered: g.rendered,
+                    })
+                    .collect(),
+            );
+        }
+    }
 }
 
 /// The clearance (signed distance to the true bare body's surface, mm; negative outside)
