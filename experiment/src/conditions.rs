@@ -330,39 +330,70 @@ pub fn baseline() -> Condition {
 #[must_use]
 pub fn all_conditions() -> Vec<Condition> {
     let base = baseline();
-    // The baseline with one factor changed by `f`, named.
-    let variant = |name, factor, level, f: &dyn Fn(&mut Condition)| {
-        let mut c = base.clone();
-        c.name = name;
-        c.factor = factor;
-        c.level = level;
-        f(&mut c);
-        c
-    };
-    let with_sensor = |name, factor, level, f: &dyn Fn(&mut SensorSetting)| {
-        variant(name, factor, level, &|c| f(&mut c.sensor))
-    };
-    let mut out = vec![
-        base.clone(),
+    let mut out = vec![base.clone()];
+    out.extend(body_conditions(&base));
+    out.extend(noise_and_distance_conditions(&base));
+    out.extend(camera_conditions(&base));
+    out.extend(scene_conditions(&base));
+    out.extend(method_conditions(&base));
+    out
+}
+
+/// `base` with one factor changed by `f`, named: every condition but the baseline is one,
+/// so that it differs from the baseline in nothing else.
+fn variant(
+    base: &Condition,
+    name: &'static str,
+    factor: &'static str,
+    level: &'static str,
+    f: &dyn Fn(&mut Condition),
+) -> Condition {
+    let mut c = base.clone();
+    c.name = name;
+    c.factor = factor;
+    c.level = level;
+    f(&mut c);
+    c
+}
+
+/// A [`variant`] of the sensor setting alone.
+fn with_sensor(
+    base: &Condition,
+    name: &'static str,
+    factor: &'static str,
+    level: &'static str,
+    f: &dyn Fn(&mut SensorSetting),
+) -> Condition {
+    variant(base, name, factor, level, &|c| f(&mut c.sensor))
+}
+
+/// The realistic bodies and the tracker's shoulder joints moved: what the body and the
+/// joints, not the sensor, do to the measures.
+fn body_conditions(base: &Condition) -> Vec<Condition> {
+    vec![
         with_sensor(
+            base,
             "mesh-baseline",
             "body family",
             "realistic bodies (MakeHuman meshes fitted to the row's sex, stature, mass, taper)",
             &|s| s.body = BodyFamily::Mesh,
         ),
         with_sensor(
+            base,
             "shoulders-out-15mm",
             "shoulder joints",
             "both shoulder joints 15 mm outward (images unchanged)",
             &|s| s.shoulders_out_mm = 15,
         ),
         with_sensor(
+            base,
             "shoulders-in-15mm",
             "shoulder joints",
             "both shoulder joints 15 mm inward (images unchanged)",
             &|s| s.shoulders_out_mm = -15,
         ),
         with_sensor(
+            base,
             "mesh-shoulders-out-15mm",
             "shoulder joints",
             "realistic bodies, both shoulder joints 15 mm outward (images unchanged)",
@@ -372,6 +403,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "mesh-shoulders-in-15mm",
             "shoulder joints",
             "realistic bodies, both shoulder joints 15 mm inward (images unchanged)",
@@ -381,6 +413,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "mesh-distance-2.2m",
             "body family",
             "realistic bodies at 2.2 m (feet cut off)",
@@ -390,6 +423,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "mesh-kiosk-1.6m-20deg",
             "body family",
             "realistic bodies, camera 1.6 m up, 20° down",
@@ -399,37 +433,65 @@ pub fn all_conditions() -> Vec<Condition> {
                 s.camera_tilt_deg = 20;
             },
         ),
+    ]
+}
+
+/// The sensor's faults removed, and the shopper nearer or farther.
+fn noise_and_distance_conditions(base: &Condition) -> Vec<Condition> {
+    vec![
         with_sensor(
+            base,
             "image-exact",
             "sensor noise",
             "depth image exact (no noise, quantisation, dropout, flying pixels, label errors)",
             &|s| s.faults = FaultSet::ImageExact,
         ),
         with_sensor(
+            base,
             "joints-exact",
             "sensor noise",
             "joints exact (no jitter, bias or loss)",
             &|s| s.faults = FaultSet::JointsExact,
         ),
         with_sensor(
+            base,
             "noise-off",
             "sensor noise",
             "no fault at all (exact image, exact joints, still body)",
             &|s| s.faults = FaultSet::None,
         ),
-        with_sensor("distance-2.0m", "distance", "2.0 m (feet cut off)", &|s| {
-            s.distance_mm = 2000;
-        }),
-        with_sensor("distance-2.2m", "distance", "2.2 m (feet cut off)", &|s| {
-            s.distance_mm = 2200;
-        }),
-        with_sensor("distance-2.5m", "distance", "2.5 m", &|s| {
+        with_sensor(
+            base,
+            "distance-2.0m",
+            "distance",
+            "2.0 m (feet cut off)",
+            &|s| {
+                s.distance_mm = 2000;
+            },
+        ),
+        with_sensor(
+            base,
+            "distance-2.2m",
+            "distance",
+            "2.2 m (feet cut off)",
+            &|s| {
+                s.distance_mm = 2200;
+            },
+        ),
+        with_sensor(base, "distance-2.5m", "distance", "2.5 m", &|s| {
             s.distance_mm = 2500;
         }),
-        with_sensor("distance-3.5m", "distance", "3.5 m", &|s| {
+        with_sensor(base, "distance-3.5m", "distance", "3.5 m", &|s| {
             s.distance_mm = 3500;
         }),
+    ]
+}
+
+/// The camera higher, and tilted down as a kiosk mounts it.
+fn camera_conditions(base: &Condition) -> Vec<Condition> {
+    vec![
         with_sensor(
+            base,
             "camera-1.0m",
             "camera pose",
             "1.0 m up, level (the baseline's camera, named for the camera-height series)",
@@ -438,13 +500,26 @@ pub fn all_conditions() -> Vec<Condition> {
                 s.camera_tilt_deg = 0;
             },
         ),
-        with_sensor("camera-1.6m", "camera pose", "1.6 m up, level", &|s| {
-            s.camera_height_mm = 1600;
-        }),
-        with_sensor("camera-1.9m", "camera pose", "1.9 m up, level", &|s| {
-            s.camera_height_mm = 1900;
-        }),
         with_sensor(
+            base,
+            "camera-1.6m",
+            "camera pose",
+            "1.6 m up, level",
+            &|s| {
+                s.camera_height_mm = 1600;
+            },
+        ),
+        with_sensor(
+            base,
+            "camera-1.9m",
+            "camera pose",
+            "1.9 m up, level",
+            &|s| {
+                s.camera_height_mm = 1900;
+            },
+        ),
+        with_sensor(
+            base,
             "kiosk-1.0m-10deg",
             "camera pose",
             "1.0 m up, 10° down (a low kiosk; the head may leave the top of the view)",
@@ -454,6 +529,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "kiosk-1.6m-10deg",
             "camera pose",
             "1.6 m up, 10° down",
@@ -463,6 +539,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "kiosk-1.6m-20deg",
             "camera pose",
             "1.6 m up, 20° down",
@@ -472,6 +549,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "kiosk-1.2m-5deg",
             "camera pose",
             "1.2 m up, 5° down (the low, nearly level end of a kiosk's mounts)",
@@ -481,6 +559,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "kiosk-1.9m-5deg",
             "camera pose",
             "1.9 m up, 5° down (the high, nearly level end of a kiosk's mounts)",
@@ -490,6 +569,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "kiosk-1.9m-10deg",
             "camera pose",
             "1.9 m up, 10° down",
@@ -499,6 +579,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "kiosk-1.9m-20deg",
             "camera pose",
             "1.9 m up, 20° down",
@@ -508,6 +589,7 @@ pub fn all_conditions() -> Vec<Condition> {
             },
         ),
         with_sensor(
+            base,
             "kiosk-1.9m-20deg-2.2m",
             "camera pose and distance",
             "1.9 m up, 20° down, 2.2 m: a small fitting corner",
@@ -517,13 +599,21 @@ pub fn all_conditions() -> Vec<Condition> {
                 s.distance_mm = 2200;
             },
         ),
+    ]
+}
+
+/// The floor reported, clothing, another sensor and other poses.
+fn scene_conditions(base: &Condition) -> Vec<Condition> {
+    vec![
         with_sensor(
+            base,
             "floor-reported",
             "floor",
             "the recording carries the floor (NiTE2-style)",
             &|s| s.floor_reported = true,
         ),
         with_sensor(
+            base,
             "clothing-10mm",
             "clothing",
             "loose clothes: an offset surface 10 mm outside the skin on trunk, arms and legs \
@@ -531,26 +621,34 @@ pub fn all_conditions() -> Vec<Condition> {
             &|s| s.clothing_offset_mm = 10,
         ),
         with_sensor(
+            base,
             "clothing-30mm",
             "clothing",
             "loose clothes: an offset surface 30 mm outside the skin on trunk, arms and legs",
             &|s| s.clothing_offset_mm = 30,
         ),
         with_sensor(
+            base,
             "skirt",
             "clothing",
             "a knee-length skirt flaring 12° from the hips, hiding the thighs and the gap \
              between them",
             &|s| s.skirt = true,
         ),
-        with_sensor("azure-nfov", "sensor", "azure-nfov preset", &|s| {
+        with_sensor(base, "azure-nfov", "sensor", "azure-nfov preset", &|s| {
             s.preset = SensorPreset::AzureNfov;
         }),
-        with_sensor("t-pose", "pose", "T-pose", &|s| s.pose = Pose::TPose),
-        with_sensor("arms-down", "pose", "arms down", &|s| {
+        with_sensor(base, "t-pose", "pose", "T-pose", &|s| s.pose = Pose::TPose),
+        with_sensor(base, "arms-down", "pose", "arms down", &|s| {
             s.pose = Pose::ArmsDown;
         }),
-    ];
+    ]
+}
+
+/// The processor's and consumer's settings: floor method, combination, proportions,
+/// averaging, frames per window and the paper's method as written.
+fn method_conditions(base: &Condition) -> Vec<Condition> {
+    let mut out = Vec::new();
     for (name, distance_mm) in [("level-floor", 3000), ("level-floor-2.5m", 2500)] {
         let mut level = base.clone();
         level.name = name;
@@ -568,6 +666,7 @@ pub fn all_conditions() -> Vec<Condition> {
     // add at the shopper (10 mm too high a camera puts the floor 10 mm low; 0.2° too
     // little tilt puts it 3000 mm · tan 0.2° = 10.5 mm lower still, 3 m ahead).
     out.push(variant(
+        base,
         "camera-1.9m-installed",
         "floor",
         "1.9 m up, level, no floor in view: the floor placed from the installation's \
@@ -582,6 +681,7 @@ pub fn all_conditions() -> Vec<Condition> {
         },
     ));
     out.push(variant(
+        base,
         "table-weights",
         "combination",
         "issue 6's eq. 7 weights: the table's population residuals",
@@ -601,11 +701,12 @@ pub fn all_conditions() -> Vec<Condition> {
             Method::ShouldersTerm,
         ),
     ] {
-        out.push(variant(name, "combination", level, &|c| {
+        out.push(variant(base, name, "combination", level, &|c| {
             c.processor.method = method;
         }));
     }
     out.push(variant(
+        base,
         "paper-canon",
         "proportions",
         "the paper's 7-head canon",
@@ -619,7 +720,7 @@ pub fn all_conditions() -> Vec<Condition> {
         ),
         ("median", "median", AveragingSetting::Median),
     ] {
-        out.push(variant(name, "averaging", level, &|c| {
+        out.push(variant(base, name, "averaging", level, &|c| {
             c.consumer.averaging = averaging;
         }));
     }
@@ -627,11 +728,11 @@ pub fn all_conditions() -> Vec<Condition> {
         ("frames-1", "1 frame per window", 1),
         ("frames-10", "10 frames per window", 10),
     ] {
-        out.push(variant(name, "frames per window", level, &|c| {
+        out.push(variant(base, name, "frames per window", level, &|c| {
             c.consumer.frames = frames;
         }));
     }
-    let mut paper = base;
+    let mut paper = base.clone();
     paper.name = "paper-as-written";
     paper.factor = "method";
     paper.level = "the paper's method as written: Alg. 1-4 literal, 7-head canon, plain mean";
