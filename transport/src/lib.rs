@@ -48,12 +48,13 @@ pub use hops::{
     STATUS_PROCESSOR, STATUS_PRODUCER, status_hop_of,
 };
 pub use node::{
-    DeadNodeCleanup, HopPorts, Transport, check_prefix_files, clean_up_dead_nodes, iceoryx2_config,
+    DeadNodeCleanup, Transport, check_prefix_files, clean_up_dead_nodes, iceoryx2_config,
     remove_broken_services, remove_dead_nodes, remove_prefix_management_file,
     remove_unsized_segments, validate_ipc,
 };
 pub use ports::{
-    Attachable, HopHeader, HopPayload, HopReader, HopWriter, KnownReaders, Publish, ReaderRole,
+    Attachable, HopHeader, HopPayload, HopPorts, HopReader, HopWriter, KnownReaders, Publish,
+    ReaderRole,
 };
 
 /// The iceoryx2 service types a node can run on.

@@ -8,7 +8,7 @@ use iceoryx2::prelude::{CallbackProgression, FileName, NodeName, SemanticString,
 
 use crate::error::TransportError;
 use crate::hops::Hop;
-use crate::ports::{HopPayload, HopReader, HopWriter, ReaderRole};
+use crate::ports::{HopPayload, HopPorts, HopReader, HopWriter, ReaderRole};
 use crate::{Ipc, Service};
 
 /// The name every fitroom node starts with (dead-node cleanup touches only these).
@@ -398,13 +398,6 @@ pub fn check_prefix_files(ipc: &IpcConfig) -> Result<(), TransportError> {
         }
     }
     Ok(())
-}
-
-/// A hop's writers and readers now: `None` while its service does not exist.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct HopPorts {
-    pub writers: usize,
-    pub readers: usize,
 }
 
 /// A process's node and the service names of its pipeline.

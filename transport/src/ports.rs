@@ -721,12 +721,22 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> Attachable<S> for HopRead
     }
 }
 
-/// How many writers and readers `hop` has (see [`crate::Transport::ports_of`]).
+/// How many writers and readers a hop has now ([`crate::Transport::ports_of`]; the
+/// kiosk's readiness probe). Declared here, beside [`ports_of`] that fills it, so this
+/// module needs nothing of the node's.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HopPorts {
+    pub writers: usize,
+    pub readers: usize,
+}
+
+/// How many writers and readers `hop` has (see [`crate::Transport::ports_of`]); `None`
+/// while its service does not exist.
 pub(crate) fn ports_of<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
     node: &Node<S>,
     names: &ServiceNames,
     hop: Hop<P, H>,
-) -> Result<Option<crate::node::HopPorts>, TransportError> {
+) -> Result<Option<HopPorts>, TransportError> {
     use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
     let name = (hop.decl.service)(names);
     let builder = node
@@ -736,7 +746,7 @@ pub(crate) fn ports_of<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
     match P::open_existing(builder) {
         Ok(factory) => {
             let dynamic = factory.dynamic_config();
-            Ok(Some(crate::node::HopPorts {
+            Ok(Some(HopPorts {
                 writers: dynamic.number_of_publishers(),
                 readers: dynamic.number_of_subscribers(),
             }))
