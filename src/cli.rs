@@ -18,11 +18,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use fitroom_shared_types::services::IpcConfig;
 use fitroom_transport::cli::IpcArgs;
 
 use crate::config::FitroomConfig;
 use crate::demo;
+use crate::ipc::{SHUTDOWN_GRACE, effective_ipc};
 use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, child_args};
 
 #[derive(Parser, Debug)]
@@ -178,17 +178,6 @@ pub fn main() -> ExitCode {
 fn report_launcher(error: &anyhow::Error) {
     tracing::error!("{error:#}");
 }
-
-/// The effective `[ipc]` of a configuration with the command line applied.
-pub(crate) fn effective_ipc(
-    config: &FitroomConfig,
-    overrides: &IpcArgs,
-) -> anyhow::Result<IpcConfig> {
-    overrides.apply(config.ipc.clone())
-}
-
-/// How long the children get to stop after SIGTERM before SIGKILL.
-pub(crate) const SHUTDOWN_GRACE: Duration = Duration::from_millis(900);
 
 fn replay(
     dir: &Path,

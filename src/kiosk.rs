@@ -15,8 +15,8 @@ use fitroom_transport::cli::{IpcArgs, SchedArgs};
 use fitroom_transport::status::{ChildState, StatusWriter, Supervision, unix_ms_now};
 use fitroom_transport::{FRAMES, Ipc, MEASUREMENTS, SIMULATION_PARAMETERS, Transport};
 
-use crate::cli::{SHUTDOWN_GRACE, effective_ipc};
 use crate::config::FitroomConfig;
+use crate::ipc::{SHUTDOWN_GRACE, effective_ipc};
 use crate::supervisor::{ChildSpec, Event, Role, Supervisor, child_args, describe};
 use fitroom_world::SourceKind;
 

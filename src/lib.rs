@@ -6,6 +6,7 @@ mod cli;
 pub mod config;
 pub mod demo;
 pub mod instance_lock;
+mod ipc;
 pub mod kiosk;
 pub mod nodes;
 pub mod record;

@@ -23,8 +23,8 @@ use fitroom_transport::status::{ProcessCounters, Supervision, unix_ms_now};
 use fitroom_transport::{HopReader, Ipc, ReaderRole, Transport, status_hop_of};
 use serde::Serialize;
 
-use crate::cli::effective_ipc;
 use crate::config::FitroomConfig;
+use crate::ipc::effective_ipc;
 
 /// Options of `fitroom status`.
 #[derive(clap::Args, Debug, Clone, Default)]
