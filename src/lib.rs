@@ -10,6 +10,7 @@ mod ipc;
 pub mod kiosk;
 pub mod nodes;
 pub mod record;
+mod replay;
 pub mod sd_notify;
 pub mod status;
 pub mod supervisor;
