@@ -22,7 +22,8 @@ use fitroom_world::synthetic::{SyntheticConfig, SyntheticSensor};
 
 use fitroom_transport::cli::IpcArgs;
 
-use crate::supervisor::{ChildSpec, Event, Role, Supervisor, child_args, describe};
+use crate::ipc::SHUTDOWN_GRACE;
+use crate::supervisor::{ChildSpec, Event, Role, Supervisor, describe};
 
 /// Options of `fitroom demo`.
 #[derive(clap::Args, Debug, Clone)]
@@ -104,9 +105,6 @@ pub fn run(args: &DemoArgs, verbose: bool) -> anyhow::Result<()> {
         service_root: format!("fitroom-demo-{}", std::process::id()),
         ..IpcConfig::default()
     })?;
-    let mut common = child_args(None, &ipc);
-    common.push("--log-level".into());
-    common.push(if verbose { "info" } else { "warn" }.into());
     let per_shopper: Vec<String> = script
         .shoppers
         .iter()
@@ -123,22 +121,24 @@ pub fn run(args: &DemoArgs, verbose: bool) -> anyhow::Result<()> {
         script_frames as f64 / f64::from(script.fps.max(1)),
         script.fps
     );
-    let mut supervisor = Supervisor::new(common, ipc.clone())?;
+    let log_level: [OsString; 2] = [
+        "--log-level".into(),
+        if verbose { "info" } else { "warn" }.into(),
+    ];
+    let mut supervisor = Supervisor::for_pipeline(None, &ipc, log_level)?;
     // The producer's default source is this script (repeating); the demo plays it once.
-    for (role, extra) in [
-        (Role::Consumer, Vec::<OsString>::new()),
-        (Role::Processor, Vec::new()),
-        (
+    // The launcher reads the consumer's contract-3 lines itself.
+    supervisor.spawn_all([
+        ChildSpec {
+            capture_stdout: true,
+            ..ChildSpec::new(Role::Consumer, Vec::new())
+        },
+        ChildSpec::new(Role::Processor, Vec::new()),
+        ChildSpec::new(
             Role::Producer,
             vec!["--max-frames".into(), script_frames.to_string().into()],
         ),
-    ] {
-        supervisor.spawn(ChildSpec {
-            role,
-            args: extra,
-            capture_stdout: role == Role::Consumer,
-        })?;
-    }
+    ])?;
     let started = Instant::now();
     let deadline = started + Duration::from_secs(args.timeout_s);
     let mut lines: Vec<String> = Vec::new();
@@ -211,7 +211,7 @@ pub fn run(args: &DemoArgs, verbose: bool) -> anyhow::Result<()> {
             Event::Terminate => break Err(anyhow::anyhow!("interrupted")),
         }
     };
-    supervisor.shutdown(Duration::from_millis(900));
+    supervisor.shutdown(SHUTDOWN_GRACE);
     outcome?;
     let elapsed = started.elapsed();
     if let Some(path) = &args.output {

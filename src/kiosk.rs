@@ -17,7 +17,7 @@ use fitroom_transport::{FRAMES, Ipc, MEASUREMENTS, SIMULATION_PARAMETERS, Transp
 
 use crate::config::FitroomConfig;
 use crate::ipc::{SHUTDOWN_GRACE, effective_ipc};
-use crate::supervisor::{ChildSpec, Event, Role, Supervisor, child_args, describe};
+use crate::supervisor::{ChildSpec, Event, Role, Supervisor, describe};
 use fitroom_world::SourceKind;
 
 /// Options of `fitroom run`.
@@ -109,9 +109,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     // Checked here, so a bad override fails before any process runs.
     let scheduling = args.sched.resolve(config.scheduling.clone(), true)?;
-    let mut common = child_args(args.config.as_deref(), &ipc);
-    common.extend(args.sched.to_args(scheduling.is_some()));
-    let mut supervisor = Supervisor::new(common, ipc.clone())?;
+    let mut supervisor = Supervisor::for_pipeline(
+        args.config.as_deref(),
+        &ipc,
+        args.sched.to_args(scheduling.is_some()),
+    )?;
     let mut consumer_args: Vec<OsString> = Vec::new();
     if let Some(path) = &args.output {
         consumer_args.push("--output".into());
@@ -134,13 +136,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             args.push(dir.join(format!("{role}.json")).into());
         }
     }
-    for (role, args) in roles {
-        supervisor.spawn(ChildSpec {
-            role,
-            args,
-            capture_stdout: false,
-        })?;
-    }
+    supervisor.spawn_all(
+        roles
+            .into_iter()
+            .map(|(role, args)| ChildSpec::new(role, args)),
+    )?;
     if external {
         tracing::info!(
             frames = ipc.service_names().frames(),

@@ -16,7 +16,7 @@ use fitroom_transport::cli::IpcArgs;
 
 use crate::config::FitroomConfig;
 use crate::ipc::{SHUTDOWN_GRACE, effective_ipc};
-use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success, child_args};
+use crate::supervisor::{ChildSpec, Event, Role, Supervisor, check_success};
 
 /// Options of `fitroom replay`.
 #[derive(clap::Args, Debug, Clone)]
@@ -184,7 +184,7 @@ fn play(
     written: &Path,
     timeout: Duration,
 ) -> anyhow::Result<(anyhow::Result<()>, Vec<(Role, ExitStatus)>)> {
-    let mut supervisor = Supervisor::new(child_args(config_path, ipc), ipc.clone())?;
+    let mut supervisor = Supervisor::for_pipeline(config_path, ipc, [])?;
     let consumer_args: Vec<OsString> = vec![
         "--lossless".into(),
         "--exit-on-end-of-stream".into(),
@@ -199,17 +199,11 @@ fn play(
         "--recording".into(),
         dir.into(),
     ];
-    for (role, args) in [
-        (Role::Consumer, consumer_args),
-        (Role::Processor, processor_args),
-        (Role::Producer, producer_args),
-    ] {
-        supervisor.spawn(ChildSpec {
-            role,
-            args,
-            capture_stdout: false,
-        })?;
-    }
+    supervisor.spawn_all([
+        ChildSpec::new(Role::Consumer, consumer_args),
+        ChildSpec::new(Role::Processor, processor_args),
+        ChildSpec::new(Role::Producer, producer_args),
+    ])?;
     let deadline = Instant::now() + timeout;
     let outcome = loop {
         match supervisor.next_event(Some(deadline)) {

@@ -56,6 +56,19 @@ pub struct ChildSpec {
     pub capture_stdout: bool,
 }
 
+impl ChildSpec {
+    /// A child whose stdout is the launcher's own (the kiosk's and the replay's children,
+    /// and the demo's but the consumer).
+    #[must_use]
+    pub fn new(role: Role, args: Vec<OsString>) -> Self {
+        Self {
+            role,
+            args,
+            capture_stdout: false,
+        }
+    }
+}
+
 /// What woke the launcher.
 #[derive(Debug)]
 pub enum Event {
@@ -181,6 +194,21 @@ impl Supervisor {
         Ok(supervisor)
     }
 
+    /// The supervisor of the pipeline at `ipc`, as every launcher command sets it up: each
+    /// child gets [`child_args`] (the configuration file and the `[ipc]` location, so the
+    /// three meet), then `extra_common` (the demo's log level, the kiosk's scheduling).
+    /// Written once so the demo, the kiosk and the replay cannot start their children
+    /// differently by accident.
+    pub fn for_pipeline(
+        config: Option<&Path>,
+        ipc: &IpcConfig,
+        extra_common: impl IntoIterator<Item = OsString>,
+    ) -> anyhow::Result<Self> {
+        let mut common = child_args(config, ipc);
+        common.extend(extra_common);
+        Self::new(common, ipc.clone())
+    }
+
     /// Removes the pipeline's half-created services
     /// ([`fitroom_transport::remove_broken_services`]), saying which and after what.
     fn remove_broken_services(&self, after: &str) -> Result<(), fitroom_transport::TransportError> {
@@ -211,6 +239,19 @@ impl Supervisor {
             restarts: 0,
             recent_restarts: VecDeque::new(),
         });
+        Ok(())
+    }
+
+    /// Starts `children` in the order given (the launcher's commands start the readers
+    /// first: consumer, processor, then the producer) and keeps them supervised; stops at
+    /// the first that cannot be started.
+    pub fn spawn_all(
+        &mut self,
+        children: impl IntoIterator<Item = ChildSpec>,
+    ) -> anyhow::Result<()> {
+        for spec in children {
+            self.spawn(spec)?;
+        }
         Ok(())
     }
 
