@@ -1,7 +1,7 @@
 //! What the launcher's commands share about the pipeline's `[ipc]` and its children's
-//! lifetime. It lives below the command line ([`crate::cli`]) and the commands
-//! ([`crate::kiosk`], [`crate::status`], the replay, the demo), so each command can use it
-//! without importing the dispatcher that calls it.
+//! lifetime. It sits below the command line (`cli.rs`) and the commands (the kiosk, the
+//! status view, the replay, the demo), so a command uses it without importing the
+//! dispatcher that calls it; it imports only the configuration.
 
 use std::time::Duration;
 
