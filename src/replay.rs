@@ -44,7 +44,7 @@ pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     let timeout = Duration::from_secs(args.timeout_s);
     let (config, ipc) = preflight(dir, config_path, &args.ipc)?;
     let (written, relay) = consumer_output(output)?;
-    let (outcome, statuses) = play(dir, config_path, &ipc, &written, timeout)?;
+    let Played { outcome, statuses } = play(dir, config_path, &ipc, &written, timeout)?;
     if let Some(relay) = &relay {
         // Whatever the consumer wrote reaches its destination, also after a failure.
         let copied = relay.deliver(output);
@@ -174,16 +174,22 @@ fn consumer_output(output: Option<&Path>) -> anyhow::Result<(PathBuf, Option<Rel
     })
 }
 
+/// How a replay's processes went: the replay's outcome, and how each process ended.
+struct Played {
+    outcome: anyhow::Result<()>,
+    statuses: Vec<(Role, ExitStatus)>,
+}
+
 /// Runs the three processes over the recording until the consumer is done (or one
-/// fails, or `timeout`), then stops what still runs. Returns how the replay went and
-/// how each process ended; fails only when the processes could not be started.
+/// fails, or `timeout`), then stops what still runs; fails only when the processes could
+/// not be started.
 fn play(
     dir: &Path,
     config_path: Option<&Path>,
     ipc: &IpcConfig,
     written: &Path,
     timeout: Duration,
-) -> anyhow::Result<(anyhow::Result<()>, Vec<(Role, ExitStatus)>)> {
+) -> anyhow::Result<Played> {
     let mut supervisor = Supervisor::for_pipeline(config_path, ipc, [])?;
     let consumer_args: Vec<OsString> = vec![
         "--lossless".into(),
@@ -225,7 +231,7 @@ fn play(
     // The producer and processor exit on their own after the end of stream; anything
     // still running is stopped.
     let statuses = supervisor.shutdown(SHUTDOWN_GRACE);
-    Ok((outcome, statuses))
+    Ok(Played { outcome, statuses })
 }
 
 /// With ground truth, the comparison the demo prints: on stdout when the lines went to a
