@@ -273,9 +273,6 @@ fn label(v: &str) -> String {
 pub fn prometheus_text(s: &KioskStatus) -> String {
     use std::fmt::Write as _;
     let mut out = String::new();
-    let family = |out: &mut String, name: &str, kind: &str, help: &str| {
-        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}");
-    };
     family(
         &mut out,
         "fitroom_kiosk_running",
@@ -350,13 +347,29 @@ pub fn prometheus_text(s: &KioskStatus) -> String {
             let _ = writeln!(out, "{name}{{role=\"{role}\"}} {}", value(c));
         }
     }
+    write_labelled_counts(&mut out, &with_counters);
+    if let Some((role, c)) = with_counters.iter().find(|(r, _)| *r == "consumer") {
+        write_consumer_session(&mut out, role, c);
+    }
+    out
+}
+
+/// A metric family's `# HELP` and `# TYPE` lines.
+fn family(out: &mut String, name: &str, kind: &str, help: &str) {
+    use std::fmt::Write as _;
+    let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}");
+}
+
+/// The families labelled by cause, reason or hop: drops, rejects, latency quantiles.
+fn write_labelled_counts(out: &mut String, with_counters: &[(&str, &ProcessCounters)]) {
+    use std::fmt::Write as _;
     family(
-        &mut out,
+        out,
         "fitroom_drops_total",
         "counter",
         "Frames dropped, by cause.",
     );
-    for (role, c) in &with_counters {
+    for (role, c) in with_counters {
         for (cause, n) in &c.drops {
             let _ = writeln!(
                 out,
@@ -366,12 +379,12 @@ pub fn prometheus_text(s: &KioskStatus) -> String {
         }
     }
     family(
-        &mut out,
+        out,
         "fitroom_rejects_total",
         "counter",
         "Frames rejected, by reason.",
     );
-    for (role, c) in &with_counters {
+    for (role, c) in with_counters {
         for (reason, n) in &c.rejects {
             let _ = writeln!(
                 out,
@@ -381,12 +394,12 @@ pub fn prometheus_text(s: &KioskStatus) -> String {
         }
     }
     family(
-        &mut out,
+        out,
         "fitroom_latency_microseconds",
         "gauge",
         "Latency of a hop over the run: quantile 0.5, 0.99 and 1 (the maximum).",
     );
-    for (role, c) in &with_counters {
+    for (role, c) in with_counters {
         for (hop, l) in &c.latency {
             for (q, v) in [
                 ("0.5", l.run.p50_us),
@@ -401,48 +414,50 @@ pub fn prometheus_text(s: &KioskStatus) -> String {
             }
         }
     }
-    if let Some((role, c)) = with_counters.iter().find(|(r, _)| *r == "consumer") {
-        if let Some(session) = c.session {
-            family(
-                &mut out,
-                "fitroom_session",
-                "gauge",
-                "The open session's number.",
-            );
-            let _ = writeln!(out, "fitroom_session{{role=\"{role}\"}} {session}");
-        }
-        if let Some(w) = &c.last_window {
-            family(
-                &mut out,
-                "fitroom_last_window_timestamp_seconds",
-                "gauge",
-                "When the last window was emitted (Unix time).",
-            );
-            let _ = writeln!(
-                out,
-                "fitroom_last_window_timestamp_seconds{{role=\"{role}\"}} {}",
-                w.emitted_unix_ms as f64 / 1000.0
-            );
-            for (name, help, v) in [
-                (
-                    "fitroom_last_window_height_mm",
-                    "The last window's body height.",
-                    w.height_mm,
-                ),
-                (
-                    "fitroom_last_window_shoulder_width_mm",
-                    "The last window's shoulder width.",
-                    w.shoulder_width_mm,
-                ),
-            ] {
-                if let Some(v) = v {
-                    family(&mut out, name, "gauge", help);
-                    let _ = writeln!(out, "{name}{{role=\"{role}\"}} {v}");
-                }
+}
+
+/// The consumer's open session and its last window.
+fn write_consumer_session(out: &mut String, role: &str, c: &ProcessCounters) {
+    use std::fmt::Write as _;
+    if let Some(session) = c.session {
+        family(
+            out,
+            "fitroom_session",
+            "gauge",
+            "The open session's number.",
+        );
+        let _ = writeln!(out, "fitroom_session{{role=\"{role}\"}} {session}");
+    }
+    if let Some(w) = &c.last_window {
+        family(
+            out,
+            "fitroom_last_window_timestamp_seconds",
+            "gauge",
+            "When the last window was emitted (Unix time).",
+        );
+        let _ = writeln!(
+            out,
+            "fitroom_last_window_timestamp_seconds{{role=\"{role}\"}} {}",
+            w.emitted_unix_ms as f64 / 1000.0
+        );
+        for (name, help, v) in [
+            (
+                "fitroom_last_window_height_mm",
+                "The last window's body height.",
+                w.height_mm,
+            ),
+            (
+                "fitroom_last_window_shoulder_width_mm",
+                "The last window's shoulder width.",
+                w.shoulder_width_mm,
+            ),
+        ] {
+            if let Some(v) = v {
+                family(out, name, "gauge", help);
+                let _ = writeln!(out, "{name}{{role=\"{role}\"}} {v}");
             }
         }
     }
-    out
 }
 
 /// The status services' readers; a reader keeps the last document it received.
