@@ -27,7 +27,7 @@
 use fitroom_shared_types::{CameraIntrinsics, FloorPlane, NotMeasuredReason};
 
 use crate::body_dimensions::{BodyInput, RawFrame};
-use crate::floor::depth_sigma_mm;
+use crate::floor::{cross, depth_sigma_mm, dot};
 
 /// Pixels whose depth lies within this of the head joint's are the head's (the head is
 /// ≈ 200 mm deep; a reading farther away is the room behind it).
@@ -107,7 +107,7 @@ pub(crate) fn crown_over_floor(
         (CROWN_HALF_SPAN_MM * k.fx / head[2]).round().max(2.0) as isize,
     )?;
     let ray = [(apex.u - k.cx) / k.fx, (k.cy - apex.v_edge) / k.fy, 1.0];
-    let rr: f32 = ray.iter().map(|c| c * c).sum();
+    let rr = dot(ray, ray);
 
     // The head joint's distance from the ray, in the plane of the ray and the floor's
     // normal (a joint off to one side of the apex column is not a taller head).
@@ -124,7 +124,7 @@ pub(crate) fn crown_over_floor(
     }
     let half_height = dot(off, off).sqrt();
 
-    let Some(rim) = rim_depth_mm(&head_map, &apex, head[2], k) else {
+    let Some(rim) = rim_depth_mm(&head_map, &apex, ray, head[2], k) else {
         return Ok((floor.height_mm(head) + half_height, half_height));
     };
     // The crown's radius side to side: the apex's curvature (rows per column² → mm at
@@ -327,6 +327,7 @@ impl Slice {
 fn rim_depth_mm(
     map: &HeadMap<'_>,
     apex: &Apex,
+    ray: [f32; 3],
     head_depth_mm: f32,
     k: &CameraIntrinsics,
 ) -> Option<Rim> {
@@ -334,7 +335,6 @@ fn rim_depth_mm(
     let first_row = (apex.v_edge + 0.5).ceil().max(0.0) as usize + 1;
     let rows = ((RIM_SLICE_SPAN_MM * k.fy / head_depth_mm).round() as usize).max(1);
     let step = rows.div_ceil(MAX_SLICES);
-    let ray = [(apex.u - k.cx) / k.fx, (k.cy - apex.v_edge) / k.fy, 1.0];
     let rr = dot(ray, ray);
     let u_mid = apex.u.round();
     if u_mid < 0.0 || u_mid as usize >= map.width {
@@ -441,16 +441,4 @@ fn fit_rim(slices: &[Slice]) -> Option<f32> {
     }
     // The profile must bend (a flat slice says nothing of where its rim lies).
     (den > 1e-3 * n).then(|| (num / den) as f32)
-}
-
-fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }

@@ -101,9 +101,7 @@ fn surface_depth_mm(input: &BodyInput<'_>, u: isize, v: isize, z_mm: f32) -> Opt
     let mut n = 0usize;
     for dv in DEPTH_ROWS {
         let d = match input.raw {
-            Some(raw) => raw_reading_mm(input, &raw, u, v + dv)
-                .filter(|d| (d - z_mm).abs() <= BODY_BAND_MM)
-                .unwrap_or(0.0),
+            Some(raw) => body_reading_mm(input, &raw, u, v + dv, z_mm).unwrap_or(0.0),
             None => input.depth.depth_mm_at(u, v + dv),
         };
         if d > 0.0 {
@@ -116,13 +114,14 @@ fn surface_depth_mm(input: &BodyInput<'_>, u: isize, v: isize, z_mm: f32) -> Opt
     (n >= 3).then(|| found[n / 2])
 }
 
-/// The raw frame's depth reading at `(u, v)` (`None`: outside the image or no reading).
-fn raw_reading_mm(
+/// The raw frame's depth (in its units, 0 = no reading) and label at `(u, v)`; `None`
+/// outside the image.
+fn raw_pixel(
     input: &BodyInput<'_>,
     raw: &crate::body_dimensions::RawFrame<'_>,
     u: isize,
     v: isize,
-) -> Option<f32> {
+) -> Option<(u16, u8)> {
     let (w, h) = (
         input.intrinsics.width as isize,
         input.intrinsics.height as isize,
@@ -130,8 +129,22 @@ fn raw_reading_mm(
     if u < 0 || v < 0 || u >= w || v >= h {
         return None;
     }
-    let d = *raw.depth.get((v * w + u) as usize)?;
-    (d != 0).then(|| f32::from(d) * raw.depth_unit_mm)
+    let i = (v * w + u) as usize;
+    Some((*raw.depth.get(i)?, raw.labels.get(i).copied().unwrap_or(0)))
+}
+
+/// The raw reading at `(u, v)` in mm, if it has one within [`BODY_BAND_MM`] of `z_mm`
+/// (the body's, not the room's).
+fn body_reading_mm(
+    input: &BodyInput<'_>,
+    raw: &crate::body_dimensions::RawFrame<'_>,
+    u: isize,
+    v: isize,
+    z_mm: f32,
+) -> Option<f32> {
+    let (d, _) = raw_pixel(input, raw, u, v)?;
+    let d = f32::from(d) * raw.depth_unit_mm;
+    (d > 0.0 && (d - z_mm).abs() <= BODY_BAND_MM).then_some(d)
 }
 
 /// The outline's depth (module docs, step 2): the raw readings down each column from its
@@ -147,12 +160,9 @@ fn rim_depth_mm(input: &BodyInput<'_>, edges: &[Option<(isize, isize)>], z0: f32
     let (mut n, mut sx, mut sxx, mut sy, mut sxy) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for &(u, v) in edges.iter().flatten() {
         for k in 0..RIM_ROWS {
-            let Some(d) = raw_reading_mm(input, &raw, u, v + k) else {
+            let Some(d) = body_reading_mm(input, &raw, u, v + k, z0) else {
                 continue;
             };
-            if (d - z0).abs() > BODY_BAND_MM {
-                continue;
-            }
             let x = f64::from(((k as f32 + 0.5) * mm_per_row).sqrt());
             let y = f64::from(d);
             n += 1.0;
@@ -182,21 +192,11 @@ fn is_body(input: &BodyInput<'_>, u: isize, v: isize, z_mm: f32) -> bool {
     let Some(raw) = input.raw else {
         return input.is_subject(u, v);
     };
-    let (w, h) = (
-        input.intrinsics.width as isize,
-        input.intrinsics.height as isize,
-    );
-    if u < 0 || v < 0 || u >= w || v >= h {
-        return false;
+    match raw_pixel(input, &raw, u, v) {
+        None => false,
+        Some((0, label)) => label == raw.subject,
+        Some((d, _)) => (f32::from(d) * raw.depth_unit_mm - z_mm).abs() <= BODY_BAND_MM,
     }
-    let i = (v * w + u) as usize;
-    let (Some(&d), Some(&label)) = (raw.depth.get(i), raw.labels.get(i)) else {
-        return false;
-    };
-    if d == 0 {
-        return label == raw.subject;
-    }
-    (f32::from(d) * raw.depth_unit_mm - z_mm).abs() <= BODY_BAND_MM
 }
 
 /// The acromion of one side (camera coordinates, mm): `joint` is that side's tracked
