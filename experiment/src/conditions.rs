@@ -414,6 +414,26 @@ fn body_conditions(base: &Condition) -> Vec<Condition> {
         ),
         with_sensor(
             base,
+            "mesh-joints-exact",
+            "sensor noise",
+            "realistic bodies, joints exact (no jitter, bias or loss)",
+            &|s| {
+                s.body = BodyFamily::Mesh;
+                s.faults = FaultSet::JointsExact;
+            },
+        ),
+        with_sensor(
+            base,
+            "mesh-noise-off",
+            "sensor noise",
+            "realistic bodies, no fault at all (exact image, exact joints, still body)",
+            &|s| {
+                s.body = BodyFamily::Mesh;
+                s.faults = FaultSet::None;
+            },
+        ),
+        with_sensor(
+            base,
             "mesh-distance-2.2m",
             "body family",
             "realistic bodies at 2.2 m (feet cut off)",
