@@ -20,11 +20,15 @@
 //!    the shoulder joint's, or, without a reading, by the middleware's label: a label
 //!    that bleeds onto the room or misses an edge pixel does not move the outline (the
 //!    labels alone read the realistic bodies' widths 3 mm wide);
-//! 2. every column back-projected at one depth, the outline's own (the occluding
-//!    contour's, [`rim_depth_mm`]): the raw readings below the columns' edges fitted
-//!    as a surface receding from the camera towards the contour (an edge pixel's own
-//!    depth is the sensor's least reliable; the median of the readings just below the
-//!    edges, where that fit fails);
+//! 2. every column's top edge placed where its ray meets the room's vertical plane across
+//!    the body at the outline's own depth (the occluding contour's, [`rim_depth_mm`]):
+//!    the raw readings below the columns' edges fitted as a surface receding from the
+//!    camera towards the contour (an edge pixel's own depth is the sensor's least
+//!    reliable; the median of the readings just below the edges, where that fit fails).
+//!    The depth is fitted twice: over the whole window, then over the columns within
+//!    [`FIT_HALF_SPAN_MM`] of the acromion the first pass found, whose contour is the one
+//!    that matters (on the realistic bodies it lies 7–14 mm nearer the camera than the
+//!    window's, and a column back-projected Δz off its depth moves sideways by x·Δz/z);
 //! 3. the outline smoothed by quadratics fitted over [`FIT_HALF_SPAN_MM`] either side,
 //!    and the point where it bends outward and down (convex) with the rule's slope; of
 //!    several, the one the rule's line touches from outside. A point at either end of
@@ -33,13 +37,16 @@
 //!    width from the joints is the tracker's, not the body's).
 //!
 //! "Up" is the floor's normal when the frame has one (a tilted camera), else the
-//! camera's Y.
+//! camera's Y, and the outline is measured in the room's frontal plane ([`BodyFrame`]):
+//! with the image plane's heights, a camera pitched 20° down flattened every slope by
+//! cos 20° and read the realistic bodies 6–8 mm narrow.
 //!
 //! Allocation-free: the outline lives on the stack, at most [`MAX_COLUMNS`] columns.
 
 use fitroom_shared_types::{FloorPlane, NotMeasuredReason};
 
 use crate::body_dimensions::BodyInput;
+use crate::floor::{cross, dot};
 use crate::shoulder_contour::{shoulder_seeds, solve3};
 
 /// How far the outward surface normal at the acromion has turned from straight up,
@@ -67,16 +74,50 @@ pub const FIT_HALF_SPAN_MM: f32 = 40.0;
 /// Columns of one side's outline, at most.
 pub const MAX_COLUMNS: usize = 192;
 
-/// The image-plane "up" (unit, camera X–Y): the floor normal's projection when known.
-fn up_direction(floor: Option<&FloorPlane>) -> [f32; 2] {
-    if let Some(f) = floor {
-        let [x, y, _] = f.normal;
-        let n = (x * x + y * y).sqrt();
-        if n > 0.5 && y > 0.0 {
-            return [x / n, y / n];
+/// The body's frame in camera coordinates: `up` (unit) is the floor's normal when the
+/// frame has one (a tilted camera), else the camera's Y; `forward` (unit) is the optical
+/// axis with its `up` component removed, horizontal in the room. The outline is measured
+/// in the room's vertical plane across `forward` (the frontal plane, where the truth's
+/// envelope lies), not in the image plane: under a camera pitched 20° down the image
+/// plane's heights are the room's × cos 20°, and every slope on the outline is
+/// flattened with them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct BodyFrame {
+    up: [f32; 3],
+    forward: [f32; 3],
+}
+
+impl BodyFrame {
+    fn of(floor: Option<&FloorPlane>) -> Self {
+        let level = BodyFrame {
+            up: [0.0, 1.0, 0.0],
+            forward: [0.0, 0.0, 1.0],
+        };
+        let Some(f) = floor else {
+            return level;
+        };
+        let n = f.normal;
+        let norm = dot(n, n).sqrt();
+        if !(norm.is_finite() && norm > 0.0) || n[1] / norm < 0.5 {
+            return level;
+        }
+        let up = n.map(|c| c / norm);
+        // The optical axis (0, 0, 1) less its component along `up`.
+        let f = [-up[2] * up[0], -up[2] * up[1], 1.0 - up[2] * up[2]];
+        let fn_ = dot(f, f).sqrt();
+        if fn_ <= 1e-3 {
+            return level;
+        }
+        BodyFrame {
+            up,
+            forward: f.map(|c| c / fn_),
         }
     }
-    [0.0, 1.0]
+
+    /// Across the body, towards the camera's +X side: `up × forward`.
+    fn lateral(&self) -> [f32; 3] {
+        cross(self.up, self.forward)
+    }
 }
 
 /// The column of the head's centre: the mean of the middles of the silhouette's top
@@ -206,7 +247,7 @@ fn acromion(
     joint: [f32; 3],
     head_u: f32,
     outward: f32,
-    up: [f32; 2],
+    frame: BodyFrame,
 ) -> Option<[f32; 3]> {
     let k = input.intrinsics;
     let [ju, jv] = input.pixel(joint).ok()?;
@@ -224,8 +265,8 @@ fn acromion(
     };
     let v_top = (jv - SEARCH_UP_MM * px_per_mm_v).floor().max(0.0) as isize;
     let v_bottom = (jv + SEARCH_DOWN_MM * px_per_mm_v).ceil() as isize;
-    // Outward in the image plane: "up" turned a right angle towards the side.
-    let out = [outward * up[1], -outward * up[0]];
+    // Outward: across the body, towards the side.
+    let out = frame.lateral().map(|c| outward * c);
 
     // The outline's edge rows, outward order (None: no outline in that column).
     let mut edges = [None::<(isize, isize)>; MAX_COLUMNS];
@@ -265,14 +306,52 @@ fn acromion(
     let column_depths = &mut column_depths[..depths];
     column_depths.sort_unstable_by(f32::total_cmp);
     let z = column_depths[depths / 2];
-    // The outline lies on the occluding contour, behind the surface just below it.
-    let z = rim_depth_mm(input, &edges[..n], z).unwrap_or(z);
-    // Each column's outline point in camera coordinates (mm), at its top edge.
+    // The outline lies on the occluding contour, behind the surface just below it: first
+    // the whole window's, then the acromion's own neighbourhood's (the trapezius' ridge
+    // lies farther back than the deltoid's front, and a column back-projected at a depth
+    // Δz off its own moves sideways by x·Δz/z: 1 mm per 15 mm at the shoulder's 200 mm
+    // from the optical axis and 3 m).
+    let z_window = rim_depth_mm(input, &edges[..n], z).unwrap_or(z);
+    let column_mm = f64::from(z_window / k.fx);
+    let at_depth =
+        |z_rim: f32, fitted: &[Option<(isize, isize)>], outline: &mut [Option<[f32; 3]>]| {
+            // The room's vertical plane across `forward` through the fitted edges' mean
+            // pixel at the rim's depth (not the joint's: under a pitched camera a point 50 mm
+            // lower at the same camera depth lies 17 mm farther along `forward`); each
+            // column's top edge where its ray meets that plane.
+            let (mut su, mut sv, mut count) = (0.0f32, 0.0f32, 0.0f32);
+            for &(u, v) in fitted.iter().flatten() {
+                su += u as f32;
+                sv += v as f32;
+                count += 1.0;
+            }
+            let (mu, mv) = if count > 0.0 {
+                (su / count, sv / count)
+            } else {
+                (ju, jv)
+            };
+            let plane = dot(k.point_in_camera(mu, mv, z_rim), frame.forward);
+            for (point, edge) in outline.iter_mut().zip(&edges).take(n) {
+                *point = edge.and_then(|(u, v)| {
+                    let ray = k.point_in_camera(u as f32, v as f32 - 0.5, 1.0);
+                    let along = dot(ray, frame.forward);
+                    (along > 0.0).then(|| ray.map(|c| c * plane / along))
+                });
+            }
+        };
     let mut outline = [None::<[f32; 3]>; MAX_COLUMNS];
-    for (point, edge) in outline.iter_mut().zip(&edges).take(n) {
-        *point = edge.map(|(u, v)| k.point_in_camera(u as f32, v as f32 - 0.5, z));
+    at_depth(z_window, &edges[..n], &mut outline[..n]);
+    let first = refine(&outline[..n], out, frame, column_mm)?;
+    let near = |o: f64| (o - first.o).abs() <= f64::from(FIT_HALF_SPAN_MM);
+    let mut local = [None::<(isize, isize)>; MAX_COLUMNS];
+    for ((slot, edge), point) in local.iter_mut().zip(&edges).zip(&outline).take(n) {
+        *slot = edge.filter(|_| point.is_some_and(|p| near(f64::from(dot(p, out)))));
     }
-    refine(&outline[..n], out, up, f64::from(z / k.fx))
+    let Some(z_local) = rim_depth_mm(input, &local[..n], z_window) else {
+        return Some(first.point);
+    };
+    at_depth(z_local, &local[..n], &mut outline[..n]);
+    refine(&outline[..n], out, frame, column_mm).map(|found| found.point)
 }
 
 /// Least-squares `h = a·o² + b·o + c` through `points` (out, up), if it is defined.
@@ -311,19 +390,15 @@ fn fit_quadratic(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
 /// ends (a T-pose's arm continues the shoulder's line).
 fn refine(
     outline: &[Option<[f32; 3]>],
-    out: [f32; 2],
-    up: [f32; 2],
+    out: [f32; 3],
+    frame: BodyFrame,
     column_mm: f64,
-) -> Option<[f32; 3]> {
-    let frame = |p: &[f32; 3]| {
-        (
-            f64::from(p[0] * out[0] + p[1] * out[1]),
-            f64::from(p[0] * up[0] + p[1] * up[1]),
-        )
-    };
+) -> Option<Found> {
+    let up = frame.up;
+    let coordinates = |p: &[f32; 3]| (f64::from(dot(*p, out)), f64::from(dot(*p, up)));
     let rule = f64::from(ACROMION_NORMAL_FROM_UP_DEG.to_radians());
     let slope = -rule.tan();
-    let valid = || outline.iter().flatten().map(frame);
+    let valid = || outline.iter().flatten().map(coordinates);
     let lo = valid().map(|p| p.0).fold(f64::INFINITY, f64::min);
     let hi = valid().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
     // The slope point of the quadratic through the outline within the span about `centre`.
@@ -370,9 +445,17 @@ fn refine(
     if o < lo + 2.0 * column_mm || o > hi - 2.0 * column_mm {
         return None;
     }
-    let z = outline.iter().flatten().next()?[2];
-    let (o, h) = (o as f32, h as f32);
-    Some([o * out[0] + h * up[0], o * out[1] + h * up[1], z])
+    // The outline's plane, across `forward`.
+    let depth = dot(*outline.iter().flatten().next()?, frame.forward);
+    let (of, hf) = (o as f32, h as f32);
+    let point = core::array::from_fn(|i| of * out[i] + hf * up[i] + depth * frame.forward[i]);
+    Some(Found { o, point })
+}
+
+/// An acromion [`refine`] found: its outward coordinate and its point (camera, mm).
+struct Found {
+    o: f64,
+    point: [f32; 3],
 }
 
 /// Biacromial width from the surface: the distance between the two acromia. A lost
@@ -384,10 +467,10 @@ pub fn surface_shoulder_width(input: &BodyInput<'_>) -> Result<f32, NotMeasuredR
     let [lu, _] = input.pixel(left)?;
     let [ru, _] = input.pixel(right)?;
     let head_u = head_column(input).ok_or(NotMeasuredReason::NoSilhouette)?;
-    let up = up_direction(input.floor.as_ref());
+    let frame = BodyFrame::of(input.floor.as_ref());
     let outward = if lu >= ru { 1.0 } else { -1.0 };
     let found = |joint, outward| {
-        acromion(input, joint, head_u, outward, up).ok_or(NotMeasuredReason::NoEstimate)
+        acromion(input, joint, head_u, outward, frame).ok_or(NotMeasuredReason::NoEstimate)
     };
     let a = found(left, outward)?;
     let b = found(right, -outward)?;

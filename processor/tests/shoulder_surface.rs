@@ -86,6 +86,11 @@ fn median_width(sex: Sex, row: usize, faults: SensorFaults, frames: u64) -> f32 
         faults,
         ..SyntheticConfig::default()
     };
+    median_width_of(config, frames)
+}
+
+/// The median direct width over `frames` frames of the synthetic sensor `config` makes.
+fn median_width_of(config: SyntheticConfig, frames: u64) -> f32 {
     let mut sensor = SyntheticSensor::new(config).unwrap();
     let k = SensorPreset::KinectV1.intrinsics();
     let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
@@ -124,6 +129,45 @@ fn the_middleware_s_label_errors_do_not_widen_the_surface_width() {
         assert!(
             (labelled - exact).abs() <= 1.5,
             "{sex:?} {row}: exact {exact:.1} mm, with label errors {labelled:.1} mm"
+        );
+    }
+}
+
+/// The median direct width over nine frames of `sex`/`row` (realistic body, swaying,
+/// the image otherwise exact) seen by a camera `height_mm` up and pitched `tilt_deg`
+/// down, the floor's plane in the frame.
+fn width_from_camera(sex: Sex, row: usize, height_mm: f32, tilt_deg: f32) -> f32 {
+    let mut faults = SensorFaults::none();
+    faults.sway.enabled = true;
+    median_width_of(
+        SyntheticConfig {
+            body: BodyFamily::Mesh,
+            sex,
+            row,
+            faults,
+            camera_height_mm: height_mm,
+            camera_tilt_deg: tilt_deg,
+            report_floor: true,
+            ..SyntheticConfig::default()
+        },
+        9,
+    )
+}
+
+#[test]
+fn a_camera_pitched_down_reads_the_width_a_level_one_does() {
+    // Both cameras 1.6 m up see the shoulders along the same rays; only the image plane
+    // turns. Measured in the image plane, the outline's heights were the room's × cos 20°
+    // and every slope flatter, and the outline was placed at the joint's ray's depth
+    // along the optical axis, 17 mm off the room's vertical at the outline: the first of
+    // these people read 386.2 mm level and 377.7 mm pitched. In the room's
+    // frontal plane through the outline's own rim they agree.
+    for (sex, row) in [(Sex::Female, 11), (Sex::Male, 1), (Sex::Male, 1269)] {
+        let level = width_from_camera(sex, row, 1600.0, 0.0);
+        let pitched = width_from_camera(sex, row, 1600.0, 20.0);
+        assert!(
+            (pitched - level).abs() <= 2.5,
+            "{sex:?} {row}: level {level:.1} mm, pitched 20° down {pitched:.1} mm"
         );
     }
 }
