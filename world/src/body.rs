@@ -215,6 +215,238 @@ impl Builder {
         self.parts.push(part);
         self.primitives.push(primitive);
     }
+
+    /// The head (an ellipsoid whose top is the vertex at exactly `stature`) and the neck;
+    /// sets the head and neck joints and returns the neck's base.
+    fn head_and_neck(
+        &mut self,
+        s: &AnsurSubject,
+        f: &Frame,
+        joints: &mut [Vec3; JOINT_COUNT],
+    ) -> Vec3 {
+        let b = self;
+        let set =
+            |joints: &mut [Vec3; JOINT_COUNT], joint: Joint, p: Vec3| joints[joint.index()] = p;
+        let head_center = Vec3::new(0.0, s.stature_mm - 0.5 * f.head_height, 0.0);
+        b.push(
+            Part::Head,
+            Primitive::aligned_ellipsoid(
+                head_center,
+                [
+                    0.5 * s.head_breadth_mm,
+                    0.5 * f.head_height,
+                    0.5 * s.head_length_mm,
+                ],
+            ),
+        );
+        set(joints, Joint::Head, head_center);
+
+        // Neck: from its base (between cervicale and suprasternale) up into the head.
+        let neck_y = 0.5 * (s.cervicale_height_mm + s.suprasternale_height_mm);
+        let neck_base = Vec3::new(0.0, neck_y, 0.0);
+        let chin_y = s.stature_mm - f.head_height;
+        b.push(
+            Part::Neck,
+            Primitive::round_cone(
+                neck_base,
+                radius_of(s.neck_circumference_base_mm),
+                Vec3::new(0.0, chin_y + 0.25 * f.head_height, 0.0),
+                radius_of(s.neck_circumference_mm),
+            ),
+        );
+        set(joints, Joint::Neck, neck_base);
+
+        neck_base
+    }
+
+    /// The shoulder girdle, a horizontal capsule whose lateral tips are the acromia
+    /// (returned, left then right).
+    fn shoulder_girdle(&mut self, s: &AnsurSubject, f: &Frame) -> [Vec3; 2] {
+        let b = self;
+        let acromion_x = 0.5 * s.biacromial_breadth_mm;
+        let girdle_end = acromion_x - f.girdle_radius;
+        b.push(
+            Part::Trunk,
+            Primitive::round_cone(
+                Vec3::new(-girdle_end, f.girdle_y, 0.0),
+                f.girdle_radius,
+                Vec3::new(girdle_end, f.girdle_y, 0.0),
+                f.girdle_radius,
+            ),
+        );
+        [
+            Vec3::new(acromion_x, f.girdle_y, 0.0),
+            Vec3::new(-acromion_x, f.girdle_y, 0.0),
+        ]
+    }
+
+    /// The trunk: elliptic frusta between the measured levels, the chest grown by
+    /// `breathing`.
+    fn trunk(&mut self, s: &AnsurSubject, f: &Frame, breathing: f32) {
+        let b = self;
+        let chest = 1.0 + breathing;
+        let chest_wide = 1.0 + 0.5 * breathing;
+        let mut levels = [
+            (
+                s.crotch_height_mm,
+                0.46 * s.hip_breadth_mm,
+                0.45 * s.buttock_depth_mm,
+            ),
+            (
+                s.trochanterion_height_mm,
+                0.5 * s.hip_breadth_mm,
+                0.5 * s.buttock_depth_mm,
+            ),
+            (
+                s.waist_height_omphalion_mm,
+                0.5 * s.waist_breadth_mm,
+                0.5 * s.waist_depth_mm,
+            ),
+            (
+                s.chest_height_mm,
+                0.5 * s.chest_breadth_mm * chest_wide,
+                0.5 * s.chest_depth_mm * chest,
+            ),
+            (
+                s.axilla_height_mm,
+                0.5 * s.chest_breadth_mm * chest_wide,
+                0.47 * s.chest_depth_mm * chest,
+            ),
+            (
+                f.girdle_y,
+                0.43 * s.chest_breadth_mm,
+                0.38 * s.chest_depth_mm,
+            ),
+        ];
+        // Keep the levels in order for the odd row whose landmarks nearly coincide.
+        for i in 1..levels.len() {
+            levels[i].0 = levels[i].0.max(levels[i - 1].0 + 1.0);
+        }
+        for pair in levels.windows(2) {
+            let section = |(y, half_breadth, half_depth): (f32, f32, f32)| Section {
+                y,
+                half_breadth,
+                half_depth,
+            };
+            b.push(
+                Part::Trunk,
+                Primitive::elliptic_frustum(0.0, 0.0, section(pair[0]), section(pair[1])),
+            );
+        }
+    }
+
+    /// The arms, in the frontal plane at `abduction_deg`; sets their joints and returns
+    /// the fingertips (left, right).
+    fn arms(
+        &mut self,
+        s: &AnsurSubject,
+        f: &Frame,
+        abduction_deg: f32,
+        joints: &mut [Vec3; JOINT_COUNT],
+    ) -> [Vec3; 2] {
+        let b = self;
+        let set =
+            |joints: &mut [Vec3; JOINT_COUNT], joint: Joint, p: Vec3| joints[joint.index()] = p;
+        let theta = abduction_deg.to_radians();
+        let mut fingertips = [Vec3::zeros(); 2];
+        for (side, sign) in [(0usize, 1.0f32), (1, -1.0)] {
+            let (shoulder_j, elbow_j, hand_j) = if side == 0 {
+                (Joint::LeftShoulder, Joint::LeftElbow, Joint::LeftHand)
+            } else {
+                (Joint::RightShoulder, Joint::RightElbow, Joint::RightHand)
+            };
+            let shoulder = Vec3::new(sign * f.shoulder_x, f.girdle_y, 0.0);
+            let dir = Vec3::new(sign * theta.sin(), -theta.cos(), 0.0);
+            let elbow = shoulder + dir * f.upper_arm_length;
+            let wrist = elbow + dir * f.forearm_length;
+            let fingertip = wrist + dir * s.hand_length_mm;
+            b.push(
+                Part::Arm,
+                Primitive::aligned_ellipsoid(shoulder, [f.deltoid_radius; 3]),
+            );
+            b.push(
+                Part::Arm,
+                Primitive::round_cone(shoulder, f.upper_arm_radius, elbow, f.elbow_radius),
+            );
+            b.push(
+                Part::Arm,
+                Primitive::round_cone(elbow, f.forearm_radius, wrist, f.wrist_radius),
+            );
+            // Hand: palm facing the body, breadth front-to-back.
+            let across = Vec3::new(theta.cos(), sign * theta.sin(), 0.0);
+            b.push(
+                Part::Hand,
+                Primitive::ellipsoid(
+                    wrist + dir * (0.5 * s.hand_length_mm),
+                    [dir, across.normalize(), Vec3::z()],
+                    [
+                        0.5 * s.hand_length_mm,
+                        0.16 * s.hand_breadth_mm,
+                        0.5 * s.hand_breadth_mm,
+                    ],
+                ),
+            );
+            set(joints, shoulder_j, shoulder);
+            set(joints, elbow_j, elbow);
+            set(joints, hand_j, wrist + dir * (0.5 * s.palm_length_mm));
+            fingertips[side] = fingertip;
+        }
+
+        fingertips
+    }
+
+    /// The legs, straight, feet under the hip joints; sets their joints.
+    fn legs(&mut self, s: &AnsurSubject, f: &Frame, joints: &mut [Vec3; JOINT_COUNT]) {
+        let b = self;
+        let set =
+            |joints: &mut [Vec3; JOINT_COUNT], joint: Joint, p: Vec3| joints[joint.index()] = p;
+        let thigh_radius =
+            radius_of(s.thigh_circumference_mm).min(0.5 * s.hip_breadth_mm - f.hip_x);
+        let knee_radius = 0.85 * radius_of(s.lower_thigh_circumference_mm);
+        let calf_radius = radius_of(s.calf_circumference_mm);
+        let ankle_radius = 0.8 * radius_of(s.ankle_circumference_mm);
+        let knee_y = s.lateral_femoral_epicondyle_height_mm;
+        let ankle_y = s.lateral_malleolus_height_mm;
+        let calf_y = knee_y - 0.3 * (knee_y - ankle_y);
+        for (sign, hip_j, knee_j, foot_j) in [
+            (1.0f32, Joint::LeftHip, Joint::LeftKnee, Joint::LeftFoot),
+            (-1.0, Joint::RightHip, Joint::RightKnee, Joint::RightFoot),
+        ] {
+            let x = sign * f.hip_x;
+            let hip = Vec3::new(x, s.trochanterion_height_mm, 0.0);
+            let thigh_top = Vec3::new(x, s.crotch_height_mm, 0.0);
+            let knee = Vec3::new(x, knee_y, 0.0);
+            let calf = Vec3::new(x, calf_y, 0.0);
+            let ankle = Vec3::new(x, ankle_y, 0.0);
+            b.push(
+                Part::Leg,
+                Primitive::round_cone(thigh_top, thigh_radius, knee, knee_radius),
+            );
+            b.push(
+                Part::Leg,
+                Primitive::round_cone(knee, knee_radius, calf, calf_radius),
+            );
+            b.push(
+                Part::Leg,
+                Primitive::round_cone(calf, calf_radius, ankle, ankle_radius),
+            );
+            // Foot: sole on the floor, heel a quarter of its length behind the ankle.
+            b.push(
+                Part::Foot,
+                Primitive::aligned_ellipsoid(
+                    Vec3::new(x, 0.5 * ankle_y, -0.25 * s.foot_length_mm),
+                    [
+                        0.5 * s.foot_breadth_horizontal_mm,
+                        0.5 * ankle_y,
+                        0.5 * s.foot_length_mm,
+                    ],
+                ),
+            );
+            set(joints, hip_j, hip);
+            set(joints, knee_j, knee);
+            set(joints, foot_j, ankle);
+        }
+    }
 }
 
 fn radius_of(circumference_mm: f32) -> f32 {
@@ -292,204 +524,15 @@ impl Body {
             parts: Vec::with_capacity(32),
         };
         let mut joints = [Vec3::zeros(); JOINT_COUNT];
-        let set =
-            |joints: &mut [Vec3; JOINT_COUNT], joint: Joint, p: Vec3| joints[joint.index()] = p;
-
-        // Head: an ellipsoid whose top is the vertex at exactly `stature`.
-        let head_center = Vec3::new(0.0, s.stature_mm - 0.5 * f.head_height, 0.0);
-        b.push(
-            Part::Head,
-            Primitive::aligned_ellipsoid(
-                head_center,
-                [
-                    0.5 * s.head_breadth_mm,
-                    0.5 * f.head_height,
-                    0.5 * s.head_length_mm,
-                ],
-            ),
-        );
-        set(&mut joints, Joint::Head, head_center);
-
-        // Neck: from its base (between cervicale and suprasternale) up into the head.
-        let neck_y = 0.5 * (s.cervicale_height_mm + s.suprasternale_height_mm);
-        let neck_base = Vec3::new(0.0, neck_y, 0.0);
-        let chin_y = s.stature_mm - f.head_height;
-        b.push(
-            Part::Neck,
-            Primitive::round_cone(
-                neck_base,
-                radius_of(s.neck_circumference_base_mm),
-                Vec3::new(0.0, chin_y + 0.25 * f.head_height, 0.0),
-                radius_of(s.neck_circumference_mm),
-            ),
-        );
-        set(&mut joints, Joint::Neck, neck_base);
-
-        // Shoulder girdle: a horizontal capsule whose lateral tips are the acromia.
-        let acromion_x = 0.5 * s.biacromial_breadth_mm;
-        let girdle_end = acromion_x - f.girdle_radius;
-        b.push(
-            Part::Trunk,
-            Primitive::round_cone(
-                Vec3::new(-girdle_end, f.girdle_y, 0.0),
-                f.girdle_radius,
-                Vec3::new(girdle_end, f.girdle_y, 0.0),
-                f.girdle_radius,
-            ),
-        );
-        let acromia = [
-            Vec3::new(acromion_x, f.girdle_y, 0.0),
-            Vec3::new(-acromion_x, f.girdle_y, 0.0),
-        ];
-
-        // Trunk: elliptic frusta between the measured levels.
-        let chest = 1.0 + breathing;
-        let chest_wide = 1.0 + 0.5 * breathing;
-        let mut levels = [
-            (
-                s.crotch_height_mm,
-                0.46 * s.hip_breadth_mm,
-                0.45 * s.buttock_depth_mm,
-            ),
-            (
-                s.trochanterion_height_mm,
-                0.5 * s.hip_breadth_mm,
-                0.5 * s.buttock_depth_mm,
-            ),
-            (
-                s.waist_height_omphalion_mm,
-                0.5 * s.waist_breadth_mm,
-                0.5 * s.waist_depth_mm,
-            ),
-            (
-                s.chest_height_mm,
-                0.5 * s.chest_breadth_mm * chest_wide,
-                0.5 * s.chest_depth_mm * chest,
-            ),
-            (
-                s.axilla_height_mm,
-                0.5 * s.chest_breadth_mm * chest_wide,
-                0.47 * s.chest_depth_mm * chest,
-            ),
-            (
-                f.girdle_y,
-                0.43 * s.chest_breadth_mm,
-                0.38 * s.chest_depth_mm,
-            ),
-        ];
-        // Keep the levels in order for the odd row whose landmarks nearly coincide.
-        for i in 1..levels.len() {
-            levels[i].0 = levels[i].0.max(levels[i - 1].0 + 1.0);
-        }
-        for pair in levels.windows(2) {
-            let section = |(y, half_breadth, half_depth): (f32, f32, f32)| Section {
-                y,
-                half_breadth,
-                half_depth,
-            };
-            b.push(
-                Part::Trunk,
-                Primitive::elliptic_frustum(0.0, 0.0, section(pair[0]), section(pair[1])),
-            );
-        }
-
-        // Arms, in the frontal plane.
-        let theta = abduction_deg.to_radians();
-        let mut fingertips = [Vec3::zeros(); 2];
-        for (side, sign) in [(0usize, 1.0f32), (1, -1.0)] {
-            let (shoulder_j, elbow_j, hand_j) = if side == 0 {
-                (Joint::LeftShoulder, Joint::LeftElbow, Joint::LeftHand)
-            } else {
-                (Joint::RightShoulder, Joint::RightElbow, Joint::RightHand)
-            };
-            let shoulder = Vec3::new(sign * f.shoulder_x, f.girdle_y, 0.0);
-            let dir = Vec3::new(sign * theta.sin(), -theta.cos(), 0.0);
-            let elbow = shoulder + dir * f.upper_arm_length;
-            let wrist = elbow + dir * f.forearm_length;
-            let fingertip = wrist + dir * s.hand_length_mm;
-            b.push(
-                Part::Arm,
-                Primitive::aligned_ellipsoid(shoulder, [f.deltoid_radius; 3]),
-            );
-            b.push(
-                Part::Arm,
-                Primitive::round_cone(shoulder, f.upper_arm_radius, elbow, f.elbow_radius),
-            );
-            b.push(
-                Part::Arm,
-                Primitive::round_cone(elbow, f.forearm_radius, wrist, f.wrist_radius),
-            );
-            // Hand: palm facing the body, breadth front-to-back.
-            let across = Vec3::new(theta.cos(), sign * theta.sin(), 0.0);
-            b.push(
-                Part::Hand,
-                Primitive::ellipsoid(
-                    wrist + dir * (0.5 * s.hand_length_mm),
-                    [dir, across.normalize(), Vec3::z()],
-                    [
-                        0.5 * s.hand_length_mm,
-                        0.16 * s.hand_breadth_mm,
-                        0.5 * s.hand_breadth_mm,
-                    ],
-                ),
-            );
-            set(&mut joints, shoulder_j, shoulder);
-            set(&mut joints, elbow_j, elbow);
-            set(&mut joints, hand_j, wrist + dir * (0.5 * s.palm_length_mm));
-            fingertips[side] = fingertip;
-        }
-
-        // Legs: straight, feet under the hip joints.
-        let thigh_radius =
-            radius_of(s.thigh_circumference_mm).min(0.5 * s.hip_breadth_mm - f.hip_x);
-        let knee_radius = 0.85 * radius_of(s.lower_thigh_circumference_mm);
-        let calf_radius = radius_of(s.calf_circumference_mm);
-        let ankle_radius = 0.8 * radius_of(s.ankle_circumference_mm);
-        let knee_y = s.lateral_femoral_epicondyle_height_mm;
-        let ankle_y = s.lateral_malleolus_height_mm;
-        let calf_y = knee_y - 0.3 * (knee_y - ankle_y);
-        for (sign, hip_j, knee_j, foot_j) in [
-            (1.0f32, Joint::LeftHip, Joint::LeftKnee, Joint::LeftFoot),
-            (-1.0, Joint::RightHip, Joint::RightKnee, Joint::RightFoot),
-        ] {
-            let x = sign * f.hip_x;
-            let hip = Vec3::new(x, s.trochanterion_height_mm, 0.0);
-            let thigh_top = Vec3::new(x, s.crotch_height_mm, 0.0);
-            let knee = Vec3::new(x, knee_y, 0.0);
-            let calf = Vec3::new(x, calf_y, 0.0);
-            let ankle = Vec3::new(x, ankle_y, 0.0);
-            b.push(
-                Part::Leg,
-                Primitive::round_cone(thigh_top, thigh_radius, knee, knee_radius),
-            );
-            b.push(
-                Part::Leg,
-                Primitive::round_cone(knee, knee_radius, calf, calf_radius),
-            );
-            b.push(
-                Part::Leg,
-                Primitive::round_cone(calf, calf_radius, ankle, ankle_radius),
-            );
-            // Foot: sole on the floor, heel a quarter of its length behind the ankle.
-            b.push(
-                Part::Foot,
-                Primitive::aligned_ellipsoid(
-                    Vec3::new(x, 0.5 * ankle_y, -0.25 * s.foot_length_mm),
-                    [
-                        0.5 * s.foot_breadth_horizontal_mm,
-                        0.5 * ankle_y,
-                        0.5 * s.foot_length_mm,
-                    ],
-                ),
-            );
-            set(&mut joints, hip_j, hip);
-            set(&mut joints, knee_j, knee);
-            set(&mut joints, foot_j, ankle);
-        }
+        let neck_base = b.head_and_neck(s, &f, &mut joints);
+        let acromia = b.shoulder_girdle(s, &f);
+        b.trunk(s, &f, breathing);
+        let fingertips = b.arms(s, &f, abduction_deg, &mut joints);
+        b.legs(s, &f, &mut joints);
 
         // Torso joint: mid-trunk, halfway between the neck and the hip centres.
         let hips_mid = 0.5 * (joints[Joint::LeftHip.index()] + joints[Joint::RightHip.index()]);
-        set(&mut joints, Joint::Torso, 0.5 * (neck_base + hips_mid));
+        joints[Joint::Torso.index()] = 0.5 * (neck_base + hips_mid);
 
         Body {
             primitives: b.primitives,
