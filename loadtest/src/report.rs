@@ -201,8 +201,16 @@ impl Report {
     #[must_use]
     pub fn table(&self) -> String {
         let mut t = String::new();
+        self.settings_lines(&mut t);
+        self.frame_lines(&mut t);
+        self.latency_lines(&mut t);
+        self.resource_lines(&mut t);
+        t
+    }
+
+    /// The table's head: what was offered, on what machine, under what load.
+    fn settings_lines(&self, t: &mut String) {
         let s = &self.settings;
-        let f = &self.frames;
         let _ = writeln!(
             t,
             "fitroom load test: {} ({}×{}, {} KiB/frame), {}, {} delivery, {:.0} s ({:.0} s warm-up)",
@@ -233,6 +241,11 @@ impl Report {
         );
         let _ = writeln!(t, "scheduling of the three processes: {}", s.scheduling);
         let _ = writeln!(t);
+    }
+
+    /// The frames' fate, process by process.
+    fn frame_lines(&self, t: &mut String) {
+        let f = &self.frames;
         let _ = writeln!(t, "frames");
         let rows = [
             ("offered (produced)", f.offered),
@@ -268,6 +281,10 @@ impl Report {
                 .map_or_else(|| "-".to_owned(), |v| format!("{v:.1}"))
         );
         let _ = writeln!(t);
+    }
+
+    /// Latency percentiles, end to end and per stage.
+    fn latency_lines(&self, t: &mut String) {
         let _ = writeln!(
             t,
             "latency (after warm-up)               count        p50        p99      p99.9        max"
@@ -322,6 +339,10 @@ impl Report {
             }
         }
         let _ = writeln!(t);
+    }
+
+    /// CPU, memory and shared memory per process.
+    fn resource_lines(&self, t: &mut String) {
         let _ = writeln!(
             t,
             "resources          CPU s  % core (steady)  peak RSS  RSS after warm-up → last (growth)  private RSS (growth)"
@@ -357,7 +378,6 @@ impl Report {
             "  shared memory: {} files in /dev/shm, {:.1} MiB reserved, {:.1} MiB allocated",
             r.shared_memory.files, r.shared_memory.size_mib, r.shared_memory.allocated_mib
         );
-        t
     }
 }
 
