@@ -34,6 +34,10 @@ pub struct DemoArgs {
     /// Also writes the contract-3 JSON lines (one per window) to this file.
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// Also writes every window as a binary glTF scene, DIR/<session>-<window>.glb: the
+    /// collision spheres and capsules and the scaled avatar (docs/contracts.md).
+    #[arg(long, value_name = "DIR")]
+    pub gltf: Option<PathBuf>,
     /// Where the demo's pipeline lives (default: a service root of its own, so a kiosk is
     /// not disturbed).
     #[command(flatten)]
@@ -45,6 +49,7 @@ impl Default for DemoArgs {
         Self {
             timeout_s: 50,
             output: None,
+            gltf: None,
             ipc: IpcArgs::default(),
         }
     }
@@ -126,12 +131,16 @@ pub fn run(args: &DemoArgs, verbose: bool) -> anyhow::Result<()> {
         if verbose { "info" } else { "warn" }.into(),
     ];
     let mut supervisor = Supervisor::for_pipeline(None, &ipc, log_level)?;
+    let consumer_args: Vec<OsString> = match &args.gltf {
+        Some(dir) => vec!["--gltf".into(), dir.into()],
+        None => Vec::new(),
+    };
     // The producer's default source is this script (repeating); the demo plays it once.
     // The launcher reads the consumer's contract-3 lines itself.
     supervisor.spawn_all([
         ChildSpec {
             capture_stdout: true,
-            ..ChildSpec::new(Role::Consumer, Vec::new())
+            ..ChildSpec::new(Role::Consumer, consumer_args)
         },
         ChildSpec::new(Role::Processor, Vec::new()),
         ChildSpec::new(
@@ -249,6 +258,13 @@ pub fn run(args: &DemoArgs, verbose: bool) -> anyhow::Result<()> {
             None => "`fitroom demo --output FILE` also writes them as JSON lines".to_owned(),
         }
     )?;
+    if let Some(dir) = &args.gltf {
+        writeln!(
+            out,
+            "Each window as a glTF scene (spheres, capsules, the scaled avatar): {}/<session>-<window>.glb.",
+            dir.display()
+        )?;
+    }
     out.flush()?;
     Ok(())
 }

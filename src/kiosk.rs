@@ -29,6 +29,10 @@ pub struct RunArgs {
     /// Appends the contract-3 JSON lines to this file (default: stdout).
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// Also writes every window as a binary glTF scene, DIR/<session>-<window>.glb (about
+    /// 0.6 MB a window: 2 GB an hour while a shopper stands in front of the kiosk).
+    #[arg(long, value_name = "DIR")]
+    pub gltf: Option<PathBuf>,
     /// Gives up (exit 1) when one process was restarted more than this many times within
     /// 60 s, so a service manager (systemd's Restart=) takes over. Without it the kiosk
     /// keeps restarting and reports the restart storm loudly.
@@ -118,6 +122,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     if let Some(path) = &args.output {
         consumer_args.push("--output".into());
         consumer_args.push(path.into());
+    }
+    if let Some(dir) = &args.gltf {
+        consumer_args.push("--gltf".into());
+        consumer_args.push(dir.into());
     }
     // An external source: another program publishes the frames, so no producer runs.
     let external = config.source.kind == SourceKind::External;

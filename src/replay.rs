@@ -26,6 +26,10 @@ pub(crate) struct ReplayArgs {
     /// Writes the contract-3 JSON lines to this file (default: stdout).
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// Also writes every window as a binary glTF scene, DIR/<session>-<window>.glb: the
+    /// collision spheres and capsules and the scaled avatar (docs/contracts.md).
+    #[arg(long, value_name = "DIR")]
+    pub gltf: Option<PathBuf>,
     /// Configuration file (its `[source]` is ignored).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -44,7 +48,14 @@ pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
     let timeout = Duration::from_secs(args.timeout_s);
     let (config, ipc) = preflight(dir, config_path, &args.ipc)?;
     let (written, relay) = consumer_output(output)?;
-    let Played { outcome, statuses } = play(dir, config_path, &ipc, &written, timeout)?;
+    let Played { outcome, statuses } = play(
+        dir,
+        config_path,
+        &ipc,
+        &written,
+        args.gltf.as_deref(),
+        timeout,
+    )?;
     if let Some(relay) = &relay {
         // Whatever the consumer wrote reaches its destination, also after a failure.
         let copied = relay.deliver(output);
@@ -188,15 +199,20 @@ fn play(
     config_path: Option<&Path>,
     ipc: &IpcConfig,
     written: &Path,
+    gltf: Option<&Path>,
     timeout: Duration,
 ) -> anyhow::Result<Played> {
     let mut supervisor = Supervisor::for_pipeline(config_path, ipc, [])?;
-    let consumer_args: Vec<OsString> = vec![
+    let mut consumer_args: Vec<OsString> = vec![
         "--lossless".into(),
         "--exit-on-end-of-stream".into(),
         "--output".into(),
         written.to_owned().into(),
     ];
+    if let Some(dir) = gltf {
+        consumer_args.push("--gltf".into());
+        consumer_args.push(dir.into());
+    }
     let processor_args: Vec<OsString> = vec!["--lossless".into(), "--exit-on-end-of-stream".into()];
     let producer_args: Vec<OsString> = vec![
         "--lossless".into(),

@@ -27,6 +27,7 @@ use fitroom_transport::{
     Transport, Wakers,
 };
 
+use super::gltf::GltfOutput;
 use super::output::ParametersOutput;
 
 /// Command-line arguments of `fitroom consumer`.
@@ -40,6 +41,10 @@ pub struct ConsumerArgs {
     /// Exits 0 at the first end of stream, after flushing the output.
     #[arg(long)]
     pub exit_on_end_of_stream: bool,
+    /// Also writes every window as a binary glTF scene, DIR/<session>-<window>.glb
+    /// (spheres, capsules and the scaled avatar; docs/contracts.md).
+    #[arg(long, value_name = "DIR")]
+    pub gltf: Option<PathBuf>,
 }
 
 impl fitroom_transport::cli::LogLevel for ConsumerArgs {
@@ -53,6 +58,7 @@ impl fitroom_transport::cli::LogLevel for ConsumerArgs {
 pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
     let options = args.common.run_options()?;
     let config: ConsumerConfig = args.common.section("consumer")?;
+    let avatar = config.avatar.reference();
     let mut tracker = SessionTracker::new(config).context("in [consumer]")?;
     let ipc = args.common.ipc()?;
     let output = match &args.output {
@@ -65,12 +71,22 @@ pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
         }
         None => ParametersOutput::stdout(),
     };
+    let gltf = match &args.gltf {
+        Some(dir) => Some(GltfOutput::start(
+            dir,
+            avatar.height_mm,
+            avatar.shoulder_width_mm,
+            ipc.lossless,
+        )?),
+        None => None,
+    };
     let transport = Transport::<Ipc>::open(&ipc, "fitroom-consumer")?;
     run_with_counters(
         &transport,
         args.exit_on_end_of_stream,
         tracker,
         output,
+        gltf,
         &options,
     )
 }
@@ -87,17 +103,19 @@ pub fn run<S: NodeService>(
         exit_on_end_of_stream,
         tracker,
         output,
+        None,
         &RunOptions::default(),
     )
 }
 
-/// [`run`], with the counters also written to `--stats-json` and `[scheduling]` applied
-/// once the ports are open.
+/// [`run`], with the counters also written to `--stats-json`, `[scheduling]` applied
+/// once the ports are open, and with `--gltf` a glTF file per window.
 pub fn run_with_counters<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
     mut tracker: SessionTracker,
     mut output: ParametersOutput,
+    mut gltf: Option<GltfOutput>,
     options: &RunOptions,
 ) -> anyhow::Result<()> {
     let ipc = transport.ipc();
@@ -178,6 +196,11 @@ pub fn run_with_counters<S: NodeService>(
             for event in &events {
                 seen.observe(event);
                 handle_event(event, &parameters, &mut output, &mut stats)?;
+                // After shared memory and the JSON line: a scene file never delays them.
+                if let (Some(gltf), SessionEvent::Window { parameters, .. }) = (&mut gltf, event)
+                {
+                    gltf.send(parameters);
+                }
             }
         }
         if wake.fired(stats_key) {
@@ -192,6 +215,9 @@ pub fn run_with_counters<S: NodeService>(
         Ok(Flow::Continue)
     })?;
     output.finish();
+    if let Some(gltf) = gltf {
+        gltf.finish();
+    }
     let report = log_stats(&mut stats, &tracker);
     counters.doc().exited = true;
     publish_counters(&mut counters, &report, &stats, &tracker, &seen);

@@ -5,6 +5,7 @@
 //! tests below run them in-process.
 
 pub mod consumer;
+pub mod gltf;
 pub mod output;
 pub mod processor;
 pub mod producer;
