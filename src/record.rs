@@ -79,9 +79,11 @@ pub struct RecordArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Also write preview.png into the recording: the first frame in false colour
-    /// (the subject ±400 mm around its median depth from red = near to blue = far, the
-    /// room in grey, lighter = nearer, no reading black), the skeleton in white lines,
-    /// the joints as magenta dots and the true collision spheres as white circles.
+    /// (the subject on the turbo map from its own nearest to its farthest depth, 2nd to
+    /// 98th percentile: red = near to blue = far, so the body's relief shows; the room in
+    /// grey, lighter = nearer; no reading black), the skeleton in white lines, the joints
+    /// as magenta dots, the true collision spheres as white circles, and to the right a
+    /// legend: the colour bar with its depths in mm.
     #[arg(long)]
     pub preview: bool,
 }
@@ -170,8 +172,9 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
 /// What `record --preview` says about the picture it wrote: where, and how to read it.
 fn preview_note(path: &std::path::Path) -> String {
     format!(
-        "record: wrote {} (frame 1: subject red = near to blue = far, room grey, no reading \
-         black; skeleton white, joints magenta, true collision spheres white circles)",
+        "record: wrote {} (frame 1: subject red = near to blue = far over its own depth \
+         range, in mm on the legend at the right; room grey, no reading black; skeleton \
+         white, joints magenta, true collision spheres white circles)",
         path.display()
     )
 }

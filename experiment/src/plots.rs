@@ -3,18 +3,17 @@
 //! against frames per window.
 //!
 //! Drawn with `plotters`' bitmap backend into a buffer and encoded with `image`; text is
-//! rasterised by `ab_glyph` from DejaVu Sans embedded by the `dejavu` crate, so no system
+//! rasterised by `ab_glyph` from DejaVu Sans embedded by the `dejavu` crate (registered by
+//! `fitroom_world::preview::register_font`, which the previews use too), so no system
 //! font library or font file is needed.
 
 use std::path::Path;
-use std::sync::OnceLock;
 
 use anyhow::{Context, anyhow};
 use fitroom_shared_types::Measure;
 use fitroom_world::anthropometry::Sex;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 use crate::quantities::Quantity;
 use crate::report::Summary;
@@ -22,21 +21,15 @@ use crate::runner::Record;
 use crate::stats::mean_sd;
 
 const SIZE: (u32, u32) = (900, 650);
-const FONT: &str = "sans-serif";
+const FONT: &str = fitroom_world::preview::FONT;
 const FEMALE: RGBColor = RGBColor(200, 40, 90);
 const MALE: RGBColor = RGBColor(30, 90, 200);
 const THIRD: RGBColor = RGBColor(20, 140, 60);
 
+/// The embedded DejaVu Sans as plotters' [`FONT`]: registered where the previews register
+/// it too (`fitroom_world::preview::register_font`), one copy of the font and its set-up.
 fn register_font() -> anyhow::Result<()> {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
-    });
-    if ok {
-        Ok(())
-    } else {
-        Err(anyhow!("the embedded DejaVu Sans font does not load"))
-    }
+    fitroom_world::preview::register_font().map_err(|e| anyhow!("{e}"))
 }
 
 /// Draws into an RGB buffer with `draw` and writes it as PNG to `path`.

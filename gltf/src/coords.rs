@@ -76,7 +76,11 @@ mod tests {
     fn the_conversion_is_a_mirror_so_windings_are_reversed() {
         // A triangle facing the sensor (its normal towards -Z in contract 1) by the
         // right-hand rule of contract 1's numbers.
-        let tri_mm = [[0.0, 0.0, 2000.0], [0.0, 100.0, 2000.0], [100.0, 0.0, 2000.0]];
+        let tri_mm = [
+            [0.0, 0.0, 2000.0],
+            [0.0, 100.0, 2000.0],
+            [100.0, 0.0, 2000.0],
+        ];
         let n_mm = cross(sub(tri_mm[1], tri_mm[0]), sub(tri_mm[2], tri_mm[0]));
         assert!(n_mm[2] < 0.0, "{n_mm:?}");
         // In glTF the same triangle, corners swapped, still faces the sensor: its normal

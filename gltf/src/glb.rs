@@ -55,7 +55,10 @@ mod tests {
     fn chunks_are_aligned_padded_and_the_length_is_the_file_s() {
         let glb = container(b"{\"a\":1}".to_vec(), vec![1, 2, 3, 4, 5]).unwrap();
         assert_eq!(&glb[0..4], b"glTF");
-        assert_eq!(u32::from_le_bytes(glb[8..12].try_into().unwrap()) as usize, glb.len());
+        assert_eq!(
+            u32::from_le_bytes(glb[8..12].try_into().unwrap()) as usize,
+            glb.len()
+        );
         assert_eq!(glb.len() % 4, 0);
         let json = json_chunk(&glb).unwrap();
         assert_eq!(json, b"{\"a\":1} ");

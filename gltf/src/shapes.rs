@@ -41,8 +41,11 @@ pub fn unit_sphere() -> Surface {
         let theta = std::f32::consts::PI * ring as f32 / SPHERE_RINGS as f32;
         for seg in 0..SEGMENTS {
             let phi = std::f32::consts::TAU * seg as f32 / SEGMENTS as f32;
-            s.positions
-                .push([theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin()]);
+            s.positions.push([
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            ]);
         }
     }
     s.positions.push([0.0, -1.0, 0.0]);
@@ -50,8 +53,11 @@ pub fn unit_sphere() -> Surface {
     let at = |ring: u32, seg: u32| 1 + (ring - 1) * SEGMENTS + seg % SEGMENTS;
     for seg in 0..SEGMENTS {
         s.triangles.push([0, at(1, seg), at(1, seg + 1)]);
-        s.triangles
-            .push([south, at(SPHERE_RINGS - 1, seg), at(SPHERE_RINGS - 1, seg + 1)]);
+        s.triangles.push([
+            south,
+            at(SPHERE_RINGS - 1, seg),
+            at(SPHERE_RINGS - 1, seg + 1),
+        ]);
     }
     for ring in 1..SPHERE_RINGS - 1 {
         for seg in 0..SEGMENTS {
@@ -126,10 +132,7 @@ mod tests {
     #[test]
     fn the_unit_sphere_is_closed_outward_and_of_radius_one() {
         let s = unit_sphere();
-        assert_eq!(
-            s.positions.len() as u32,
-            2 + (SPHERE_RINGS - 1) * SEGMENTS
-        );
+        assert_eq!(s.positions.len() as u32, 2 + (SPHERE_RINGS - 1) * SEGMENTS);
         assert_eq!(s.triangles.len() as u32, 2 * SEGMENTS * (SPHERE_RINGS - 1));
         assert!(
             s.positions

@@ -60,7 +60,11 @@ fn children<'a>(doc: &'a serde_json::Value, parent: &str) -> Vec<&'a str> {
         .as_array()
         .unwrap()
         .iter()
-        .map(|i| doc["nodes"][i.as_u64().unwrap() as usize]["name"].as_str().unwrap())
+        .map(|i| {
+            doc["nodes"][i.as_u64().unwrap() as usize]["name"]
+                .as_str()
+                .unwrap()
+        })
         .collect()
 }
 
@@ -123,7 +127,10 @@ fn sphere_nodes_are_in_gltf_coordinates_and_metres() {
     assert_eq!(head["extras"]["joint"], "head");
     // The capsule's ends are its joints' spheres.
     let start = node(&doc, "capsule_left_upper_arm_start");
-    assert_eq!(start["translation"], node(&doc, "sphere_left_shoulder")["translation"]);
+    assert_eq!(
+        start["translation"],
+        node(&doc, "sphere_left_shoulder")["translation"]
+    );
 }
 
 #[test]
@@ -145,17 +152,14 @@ fn avatar_positions(exporter: &Exporter, w: &SimulationParametersJson) -> Vec<[f
         .iter()
         .find(|m| m.name.as_deref() == Some(AVATAR_NODE))
         .unwrap();
-    let accessor =
-        &root.accessors[mesh.primitives[0].attributes[&Valid(json::mesh::Semantic::Positions)]
-            .value()];
+    let accessor = &root.accessors
+        [mesh.primitives[0].attributes[&Valid(json::mesh::Semantic::Positions)].value()];
     let view = &root.buffer_views[accessor.buffer_view.unwrap().value()];
     let at = view.byte_offset.unwrap().0 as usize;
     let n = accessor.count.0 as usize;
     bin[at..at + 12 * n]
         .chunks_exact(12)
-        .map(|c| {
-            [0, 4, 8].map(|k| f32::from_le_bytes([c[k], c[k + 1], c[k + 2], c[k + 3]]))
-        })
+        .map(|c| [0, 4, 8].map(|k| f32::from_le_bytes([c[k], c[k + 1], c[k + 2], c[k + 3]])))
         .collect()
 }
 
@@ -220,7 +224,13 @@ fn a_window_that_is_not_contract_3_is_an_error_naming_what_is_wrong() {
     assert!(e.to_string().contains("something-else"), "{e}");
     let mut w = window();
     w.version = 9;
-    assert!(exporter().glb(&w).unwrap_err().to_string().contains("version 9"));
+    assert!(
+        exporter()
+            .glb(&w)
+            .unwrap_err()
+            .to_string()
+            .contains("version 9")
+    );
     let mut w = window();
     let head = w.spheres[0].clone();
     w.spheres[1] = head;

@@ -197,8 +197,7 @@ pub fn run_with_counters<S: NodeService>(
                 seen.observe(event);
                 handle_event(event, &parameters, &mut output, &mut stats)?;
                 // After shared memory and the JSON line: a scene file never delays them.
-                if let (Some(gltf), SessionEvent::Window { parameters, .. }) = (&mut gltf, event)
-                {
+                if let (Some(gltf), SessionEvent::Window { parameters, .. }) = (&mut gltf, event) {
                     gltf.send(parameters);
                 }
             }

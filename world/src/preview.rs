@@ -1,11 +1,19 @@
 //! A frame a person can look at: a false-colour depth image (the tracked subject in a
-//! turbo colour map, the room in grey, no reading black) with the skeleton drawn on it
-//! and, optionally, the collision spheres as circles.
+//! turbo colour map stretched over the subject's own depth range, so the body's relief
+//! shows, the room in grey, no reading black) with the skeleton drawn on it, optionally
+//! the collision spheres as circles, and a legend to its right: the colour bar with its
+//! depths in mm.
+//!
+//! The legend's text is DejaVu Sans (the `dejavu` crate, the font the experiment's plots
+//! use, [`register_font`]) rasterised by plotters' `ab_glyph`: no system font is needed.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use fitroom_shared_types::{CameraIntrinsics, JOINT_COUNT, Joint, JointSample};
 use image::{Rgb, RgbImage};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
 
 /// The skeleton's bones, as joint pairs.
 pub const BONES: [(Joint, Joint); 14] = [
@@ -40,6 +48,27 @@ pub enum PreviewError {
         depth: usize,
         labels: usize,
     },
+    #[error("the preview's legend: {0}")]
+    Legend(String),
+}
+
+/// The name plots and previews draw their text in: DejaVu Sans, embedded.
+pub const FONT: &str = "sans-serif";
+
+/// Registers the embedded DejaVu Sans (the `dejavu` crate) as plotters' [`FONT`], once per
+/// process: the experiment's plots and the previews draw their text with it.
+pub fn register_font() -> Result<(), PreviewError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(PreviewError::Legend(
+            "the embedded DejaVu Sans font does not load".to_owned(),
+        ))
+    }
 }
 
 /// One frame to preview.
@@ -54,6 +83,93 @@ pub struct PreviewFrame<'a> {
     pub joints: &'a [JointSample; JOINT_COUNT],
     /// Collision sphere radius per joint, in mm, drawn as circles.
     pub sphere_radius_mm: Option<&'a [f32; JOINT_COUNT]>,
+}
+
+/// The subject's colour scale: `near_mm` (red) to `far_mm` (blue) on the turbo map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthScale {
+    pub near_mm: f32,
+    pub far_mm: f32,
+}
+
+/// The percentiles of the subject's depths the scale spans: its own relief, without the
+/// few flying pixels at its edges stretching it.
+pub const SCALE_PERCENTILES: (f32, f32) = (0.02, 0.98);
+/// The least depth range of the scale, mm (a flat subject is not stretched into noise).
+pub const MIN_SPAN_MM: f32 = 100.0;
+/// Readings of the subject's label farther than this from its median depth are not the
+/// body (the label's bleed onto the room behind it, flying pixels) and are left out of
+/// the scale; they are drawn at its ends.
+pub const BODY_REACH_MM: f32 = 750.0;
+
+impl DepthScale {
+    /// The scale of a subject whose depth readings are `depths_mm` (any order): from the
+    /// 2nd to the 98th percentile of those within [`BODY_REACH_MM`] of their median,
+    /// widened about their middle to at least [`MIN_SPAN_MM`]. `None` without a finite
+    /// reading.
+    #[must_use]
+    pub fn of_subject(depths_mm: &mut [f32]) -> Option<Self> {
+        let mut finite: Vec<f32> = depths_mm
+            .iter()
+            .copied()
+            .filter(|d| d.is_finite())
+            .collect();
+        if finite.is_empty() {
+            return None;
+        }
+        let middle = finite.len() / 2;
+        let median = *finite.select_nth_unstable_by(middle, f32::total_cmp).1;
+        finite.retain(|d| (d - median).abs() <= BODY_REACH_MM);
+        let last = finite.len() - 1;
+        let at = |finite: &mut Vec<f32>, q: f32| {
+            let i = ((last as f32) * q).round() as usize;
+            *finite.select_nth_unstable_by(i.min(last), f32::total_cmp).1
+        };
+        let (lo, hi) = (
+            at(&mut finite, SCALE_PERCENTILES.0),
+            at(&mut finite, SCALE_PERCENTILES.1),
+        );
+        let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo).max(MIN_SPAN_MM));
+        Some(Self {
+            near_mm: mid - half,
+            far_mm: mid + half,
+        })
+    }
+
+    /// Where `z_mm` lies on the scale: 1 at `near_mm` (and nearer), 0 at `far_mm` (and
+    /// farther).
+    #[must_use]
+    pub fn position(&self, z_mm: f32) -> f32 {
+        (1.0 - (z_mm - self.near_mm) / (self.far_mm - self.near_mm)).clamp(0.0, 1.0)
+    }
+
+    /// The colour of a subject pixel at `z_mm`: turbo, red = near, blue = far.
+    #[must_use]
+    pub fn colour(&self, z_mm: f32) -> Rgb<u8> {
+        turbo(self.position(z_mm))
+    }
+
+    /// The legend's ticks, mm: the multiples of a round step (1, 2, 2.5 or 5 × 10ⁿ mm)
+    /// within the scale, 3 to 10 of them.
+    #[must_use]
+    pub fn ticks_mm(&self) -> Vec<f32> {
+        let span = self.far_mm - self.near_mm;
+        if !(span.is_finite() && span > 0.0) {
+            return Vec::new();
+        }
+        let mut step = 1.0f32;
+        'search: for exponent in 0..6 {
+            for m in [1.0, 2.0, 2.5, 5.0] {
+                step = m * 10f32.powi(exponent);
+                if span / step <= 8.0 {
+                    break 'search;
+                }
+            }
+        }
+        let first = (self.near_mm / step).ceil() as i64;
+        let last = (self.far_mm / step).floor() as i64;
+        (first..=last).map(|k| k as f32 * step).collect()
+    }
 }
 
 /// Google's polynomial approximation of the turbo colour map, `t` in [0, 1].
@@ -163,7 +279,93 @@ fn draw_circle(image: &mut RgbImage, centre: (i64, i64), r: i64, colour: Rgb<u8>
     }
 }
 
-/// Renders `frame` as a false-colour image.
+/// Width of the legend strip to the right of the frame, px.
+pub const LEGEND_WIDTH: u32 = 112;
+/// A pixel without a reading.
+const NO_READING: Rgb<u8> = Rgb([0, 0, 0]);
+/// The legend strip's background.
+const LEGEND_BACKGROUND: Rgb<u8> = Rgb([24, 24, 24]);
+
+/// The room (a reading that is not the subject's): grey, nearer is lighter.
+fn room_grey(z_mm: f32) -> Rgb<u8> {
+    let g = (230.0 - z_mm / 8000.0 * 200.0).clamp(30.0, 230.0) as u8;
+    Rgb([g, g, g])
+}
+
+/// Draws the legend into the strip of `image` right of column `x0`: the colour bar (near
+/// at the top) with its depths in mm, and the swatches of the room and of no reading.
+fn draw_legend(
+    image: &mut RgbImage,
+    x0: u32,
+    scale: Option<DepthScale>,
+) -> Result<(), PreviewError> {
+    register_font()?;
+    let (w, h) = image.dimensions();
+    for y in 0..h {
+        for x in x0..w {
+            image.put_pixel(x, y, LEGEND_BACKGROUND);
+        }
+    }
+    let bar_x = x0 + 10;
+    let (top, bottom) = (28u32, h.saturating_sub(52).max(29));
+    let y_of = |s: &DepthScale, z: f32| top as f32 + (1.0 - s.position(z)) * (bottom - top) as f32;
+    if let Some(s) = &scale {
+        for y in top..=bottom {
+            let t = 1.0 - (y - top) as f32 / (bottom - top) as f32;
+            for x in bar_x..bar_x + 16 {
+                put(image, i64::from(x), i64::from(y), turbo(t));
+            }
+        }
+        for tick in s.ticks_mm() {
+            let y = y_of(s, tick).round() as i64;
+            for x in bar_x + 16..bar_x + 21 {
+                put(image, i64::from(x), y, Rgb([255, 255, 255]));
+            }
+        }
+    }
+    let swatches = [(room_grey(3000.0), "room"), (NO_READING, "no reading")];
+    for (n, (colour, _)) in swatches.iter().enumerate() {
+        let y = i64::from(h) - 40 + 16 * n as i64;
+        for dy in 0..10 {
+            for dx in 0..16 {
+                put(image, i64::from(bar_x) + dx, y + dy, *colour);
+            }
+        }
+    }
+    let mut buffer = std::mem::take(image).into_raw();
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        let font = |size: f64| (FONT, size).into_font().color(&WHITE);
+        let text = |s: &str, x: u32, y: i64, size: f64| {
+            root.draw(&Text::new(s.to_owned(), (x as i32, y as i32), font(size)))
+                .map_err(|e| PreviewError::Legend(e.to_string()))
+        };
+        text("depth, mm", bar_x - 4, 8, 13.0)?;
+        match &scale {
+            Some(s) => {
+                for tick in s.ticks_mm() {
+                    text(
+                        &format!("{tick:.0}"),
+                        bar_x + 24,
+                        y_of(s, tick).round() as i64 - 6,
+                        12.0,
+                    )?;
+                }
+            }
+            None => text("no subject", bar_x, i64::from(top), 12.0)?,
+        }
+        for (n, (_, label)) in swatches.iter().enumerate() {
+            text(label, bar_x + 22, i64::from(h) - 41 + 16 * n as i64, 12.0)?;
+        }
+        root.present()
+            .map_err(|e| PreviewError::Legend(e.to_string()))?;
+    }
+    *image = RgbImage::from_raw(w, h, buffer)
+        .ok_or_else(|| PreviewError::Legend("the image buffer changed size".to_owned()))?;
+    Ok(())
+}
+
+/// Renders `frame` as a false-colour image, the legend to its right.
 pub fn render(frame: &PreviewFrame<'_>) -> Result<RgbImage, PreviewError> {
     let k = frame.intrinsics;
     if frame.depth.len() != k.pixel_count() || frame.labels.len() != k.pixel_count() {
@@ -177,32 +379,22 @@ pub fn render(frame: &PreviewFrame<'_>) -> Result<RgbImage, PreviewError> {
     let unit = frame.depth_unit_mm;
     let is_subject =
         |i: usize| frame.subject != 0 && frame.labels[i] == frame.subject && frame.depth[i] != 0;
-    // Colour ±400 mm around the subject's median depth, so flying pixels do not
-    // stretch the scale.
-    let mut subject_depths: Vec<u16> = (0..k.pixel_count())
+    let mut subject_depths: Vec<f32> = (0..k.pixel_count())
         .filter(|&i| is_subject(i))
-        .map(|i| frame.depth[i])
+        .map(|i| f32::from(frame.depth[i]) * unit)
         .collect();
-    let median = if subject_depths.is_empty() {
-        0.0
-    } else {
-        let mid = subject_depths.len() / 2;
-        *subject_depths.select_nth_unstable(mid).1 as f32 * unit
-    };
-    let (near, span) = (median - 400.0, 800.0);
-    let mut image = RgbImage::new(k.width, k.height);
-    for (i, pixel) in image.pixels_mut().enumerate() {
-        let z = frame.depth[i] as f32 * unit;
-        *pixel = if frame.depth[i] == 0 {
-            Rgb([0, 0, 0])
-        } else if is_subject(i) {
-            turbo(1.0 - (z - near) / span)
-        } else {
-            // Room in grey, nearer is lighter.
-            let g = (230.0 - z / 8000.0 * 200.0).clamp(30.0, 230.0) as u8;
-            Rgb([g, g, g])
+    let scale = DepthScale::of_subject(&mut subject_depths);
+    let mut image = RgbImage::new(k.width + LEGEND_WIDTH, k.height);
+    for (i, &d) in frame.depth.iter().enumerate() {
+        let z = f32::from(d) * unit;
+        let colour = match scale {
+            _ if d == 0 => NO_READING,
+            Some(scale) if is_subject(i) => scale.colour(z),
+            _ => room_grey(z),
         };
+        image.put_pixel(i as u32 % k.width, i as u32 / k.width, colour);
     }
+    draw_legend(&mut image, k.width, scale)?;
     if frame.subject == 0 {
         return Ok(image);
     }
@@ -293,6 +485,138 @@ mod tests {
         assert_eq!(*image.get_pixel(20, 15), Rgb([255, 0, 255]));
     }
 
+    /// A subject 300 mm deep from front to back (its columns 2000–2300 mm away), the
+    /// room 4 m away, on a frame tall enough for the legend.
+    fn relief_frame(depth: &mut Vec<u16>, labels: &mut Vec<u8>) -> CameraIntrinsics {
+        let k = CameraIntrinsics {
+            width: 64,
+            height: 200,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 31.5,
+            cy: 99.5,
+        };
+        *depth = vec![4000u16; k.pixel_count()];
+        *labels = vec![0u8; k.pixel_count()];
+        for y in 20..180 {
+            for x in 10..=40 {
+                let i = y * 64 + x;
+                depth[i] = 2000 + 10 * (x as u16 - 10);
+                labels[i] = 1;
+            }
+        }
+        k
+    }
+
+    #[test]
+    fn the_subject_s_relief_spans_the_whole_colour_scale() {
+        // The bug: the scale spanned ±400 mm about the subject's median, so a body 300 mm
+        // deep used the middle third of the map and looked one colour. Its nearest and
+        // farthest readings now take the scale's two ends.
+        let (mut depth, mut labels) = (Vec::new(), Vec::new());
+        let k = relief_frame(&mut depth, &mut labels);
+        let joints = [JointSample::default(); JOINT_COUNT];
+        let frame = PreviewFrame {
+            intrinsics: k,
+            depth: &depth,
+            depth_unit_mm: 1.0,
+            labels: &labels,
+            subject: 1,
+            joints: &joints,
+            sphere_radius_mm: None,
+        };
+        let image = render(&frame).unwrap();
+        assert_eq!(*image.get_pixel(10, 100), turbo(1.0), "the nearest column");
+        assert_eq!(*image.get_pixel(40, 100), turbo(0.0), "the farthest column");
+        assert_eq!(*image.get_pixel(25, 100), turbo(0.5), "the middle column");
+    }
+
+    #[test]
+    fn the_scale_comes_from_the_subject_s_percentiles_and_has_round_ticks() {
+        let mut depths: Vec<f32> = (0..=1000).map(|i| 2000.0 + 0.3 * i as f32).collect();
+        // The label's bleed onto the wall behind (5 % of the readings) does not stretch it.
+        depths.extend([4500.0; 50]);
+        let s = DepthScale::of_subject(&mut depths).unwrap();
+        assert!(
+            (s.near_mm - 2006.0).abs() < 1.0 && (s.far_mm - 2294.0).abs() < 2.5,
+            "{s:?}"
+        );
+        assert_eq!(s.position(1500.0), 1.0);
+        assert_eq!(s.position(3000.0), 0.0);
+        assert_eq!(s.colour(s.near_mm), turbo(1.0));
+        assert_eq!(s.ticks_mm(), [2050.0, 2100.0, 2150.0, 2200.0, 2250.0]);
+        // A flat subject: at least MIN_SPAN_MM about its depth.
+        let flat = DepthScale::of_subject(&mut [2500.0; 10]).unwrap();
+        assert_eq!((flat.near_mm, flat.far_mm), (2450.0, 2550.0));
+        assert_eq!(flat.ticks_mm(), [2460.0, 2480.0, 2500.0, 2520.0, 2540.0]);
+        assert_eq!(DepthScale::of_subject(&mut []), None);
+        assert_eq!(DepthScale::of_subject(&mut [f32::NAN]), None);
+        let wide = DepthScale {
+            near_mm: 1000.0,
+            far_mm: 4000.0,
+        };
+        assert_eq!(
+            wide.ticks_mm(),
+            [1000.0, 1500.0, 2000.0, 2500.0, 3000.0, 3500.0, 4000.0]
+        );
+    }
+
+    #[test]
+    fn the_legend_draws_the_colour_bar_and_its_mm_labels_beside_the_frame() {
+        let (mut depth, mut labels) = (Vec::new(), Vec::new());
+        let k = relief_frame(&mut depth, &mut labels);
+        let joints = [JointSample::default(); JOINT_COUNT];
+        let frame = PreviewFrame {
+            intrinsics: k,
+            depth: &depth,
+            depth_unit_mm: 1.0,
+            labels: &labels,
+            subject: 1,
+            joints: &joints,
+            sphere_radius_mm: None,
+        };
+        let image = render(&frame).unwrap();
+        assert_eq!(image.width(), 64 + LEGEND_WIDTH);
+        // The bar: near (red end) at its top, far (blue end) at its bottom.
+        let bar_x = 64 + 10 + 8;
+        assert_eq!(*image.get_pixel(bar_x, 28), turbo(1.0));
+        assert_eq!(*image.get_pixel(bar_x, 200 - 52), turbo(0.0));
+        // The labels: light text pixels right of the bar, beside each tick.
+        let scale = DepthScale {
+            near_mm: 2006.0,
+            far_mm: 2294.0,
+        };
+        let s = DepthScale::of_subject(
+            &mut (0..depth.len())
+                .filter(|&i| labels[i] == 1)
+                .map(|i| f32::from(depth[i]))
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
+        assert!((s.near_mm - scale.near_mm).abs() < 10.0, "{s:?}");
+        let ticks = s.ticks_mm();
+        assert!(ticks.len() >= 3, "{ticks:?}");
+        let text_pixels = |y0: u32, y1: u32| {
+            (y0..y1)
+                .flat_map(|y| (64 + 34..64 + LEGEND_WIDTH).map(move |x| (x, y)))
+                .filter(|&(x, y)| image.get_pixel(x, y)[0] > 128)
+                .count()
+        };
+        for tick in &ticks {
+            let y = (28.0 + (1.0 - s.position(*tick)) * (148.0 - 28.0)).round() as u32;
+            assert!(
+                text_pixels(y - 6, y + 7) > 10,
+                "no label at the {tick} mm tick"
+            );
+        }
+        // And nothing drawn over the frame itself: the room is still grey there.
+        let room = *image.get_pixel(60, 5);
+        assert!(
+            room[0] == room[1] && room[1] == room[2] && room[0] > 100,
+            "{room:?}"
+        );
+    }
+
     #[test]
     fn lines_and_circles_land_on_the_right_pixels_and_clip_at_the_border() {
         let white = Rgb([255, 255, 255]);
@@ -349,7 +673,7 @@ mod tests {
         write(&path, &frame).unwrap();
         let image = image::open(&path).unwrap();
         assert!(matches!(image, image::DynamicImage::ImageRgb8(_)));
-        assert_eq!((image.width(), image.height()), (40, 30));
+        assert_eq!((image.width(), image.height()), (40 + LEGEND_WIDTH, 30));
         assert_eq!(image.into_rgb8(), render(&frame).unwrap());
     }
 }
