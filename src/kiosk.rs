@@ -30,7 +30,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub output: Option<PathBuf>,
     /// Also writes every window as a binary glTF scene, DIR/<session>-<window>.glb (about
-    /// 0.6 MB a window: 2 GB an hour while a shopper stands in front of the kiosk).
+    /// 0.53 MB a window: 1.9 GB an hour while a shopper stands in front of the kiosk).
     #[arg(long, value_name = "DIR")]
     pub gltf: Option<PathBuf>,
     /// Gives up (exit 1) when one process was restarted more than this many times within

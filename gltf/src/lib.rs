@@ -501,7 +501,7 @@ impl Doc {
 
     /// Appends `bytes` as a buffer view (4-byte aligned).
     fn view(&mut self, bytes: &[u8], target: json::buffer::Target) -> Index<json::buffer::View> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -625,7 +625,7 @@ impl Doc {
     }
 
     fn finish(mut self) -> (Root, Vec<u8>) {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         self.root.push(json::Buffer {
