@@ -97,11 +97,12 @@ fn recording_written_by_record_passes_the_reader_and_opens_in_image_tools() {
     assert_eq!(frames, 4);
 
     // The PNGs are 16-bit and 8-bit grayscale (colour type 0), the preview 8-bit RGB (2),
-    // all 640×480. (That image tools decode them as the reader does is tested with the
+    // all 640×480, the preview with its legend to the right. (That image tools decode them as the reader does is tested with the
     // writer in `producer/tests/recording.rs`, the preview in `fitroom_world::preview`.)
     assert_eq!(png_header(&dir.join("depth/000000.png")), (640, 480, 0, 16));
     assert_eq!(png_header(&dir.join("labels/000000.png")), (640, 480, 0, 8));
-    assert_eq!(png_header(&dir.join("preview.png")), (640, 480, 2, 8));
+    let legend = fitroom_world::preview::LEGEND_WIDTH;
+    assert_eq!(png_header(&dir.join("preview.png")), (640 + legend, 480, 2, 8));
 }
 
 #[test]
