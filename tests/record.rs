@@ -102,7 +102,10 @@ fn recording_written_by_record_passes_the_reader_and_opens_in_image_tools() {
     assert_eq!(png_header(&dir.join("depth/000000.png")), (640, 480, 0, 16));
     assert_eq!(png_header(&dir.join("labels/000000.png")), (640, 480, 0, 8));
     let legend = fitroom_world::preview::LEGEND_WIDTH;
-    assert_eq!(png_header(&dir.join("preview.png")), (640 + legend, 480, 2, 8));
+    assert_eq!(
+        png_header(&dir.join("preview.png")),
+        (640 + legend, 480, 2, 8)
+    );
 }
 
 #[test]

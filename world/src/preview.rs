@@ -173,7 +173,8 @@ impl DepthScale {
 }
 
 /// Google's polynomial approximation of the turbo colour map, `t` in [0, 1].
-fn turbo(t: f32) -> Rgb<u8> {
+#[must_use]
+pub fn turbo(t: f32) -> Rgb<u8> {
     let t = t.clamp(0.0, 1.0);
     let poly = |c: [f32; 6]| c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))));
     let r = poly([
