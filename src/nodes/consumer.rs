@@ -28,6 +28,7 @@ use fitroom_transport::{
 };
 
 use super::output::ParametersOutput;
+use super::output_thread::QueuedOutput;
 
 /// Command-line arguments of `fitroom consumer`.
 #[derive(Clone, Debug, Default, clap::Args)]
@@ -61,9 +62,12 @@ pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
             if let Some(last) = super::output::last_session_in(path) {
                 tracker.continue_after_session(last);
             }
-            ParametersOutput::file(path)
+            let path = path.clone();
+            Output::new(path.display().to_string(), move || {
+                ParametersOutput::file(path)
+            })
         }
-        None => ParametersOutput::stdout(),
+        None => Output::new("stdout".to_owned(), ParametersOutput::stdout),
     };
     let transport = Transport::<Ipc>::open(&ipc, "fitroom-consumer")?;
     run_with_counters(
@@ -75,12 +79,36 @@ pub fn main(args: &ConsumerArgs) -> anyhow::Result<()> {
     )
 }
 
+/// Where the consumer's JSON lines go: `open` makes the output, on the writer thread
+/// ([`QueuedOutput`]), so that not even its opening (a FIFO) holds the consumer up.
+pub struct Output {
+    name: String,
+    open: Box<dyn FnOnce() -> ParametersOutput + Send>,
+}
+
+impl std::fmt::Debug for Output {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Output")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Output {
+    pub fn new(name: String, open: impl FnOnce() -> ParametersOutput + Send + 'static) -> Self {
+        Self {
+            name,
+            open: Box::new(open),
+        }
+    }
+}
+
 /// Runs the consumer loop, writing JSON lines to `output`.
 pub fn run<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
     tracker: SessionTracker,
-    output: ParametersOutput,
+    output: Output,
 ) -> anyhow::Result<()> {
     run_with_counters(
         transport,
@@ -97,10 +125,13 @@ pub fn run_with_counters<S: NodeService>(
     transport: &Transport<S>,
     exit_on_end_of_stream: bool,
     mut tracker: SessionTracker,
-    mut output: ParametersOutput,
+    output: Output,
     options: &RunOptions,
 ) -> anyhow::Result<()> {
     let ipc = transport.ipc();
+    // Replay (lossless) must write every line; the kiosk must never wait on its output.
+    let mut output = QueuedOutput::start(output.name, ipc.lossless, output.open)
+        .context("cannot start the output's writer thread")?;
     let ((measurements, parameters, mut counters), scheduling) = open_then_apply(
         options.scheduling.as_ref(),
         "consumer",
@@ -182,6 +213,7 @@ pub fn run_with_counters<S: NodeService>(
         }
         if wake.fired(stats_key) {
             let report = log_stats(&mut stats, &tracker);
+            counters.doc().output = Some(output.counts());
             publish_counters(&mut counters, &report, &stats, &tracker, &seen);
             parameters.welcome_late_readers(&mut simulators);
         }
@@ -194,6 +226,7 @@ pub fn run_with_counters<S: NodeService>(
     output.finish();
     let report = log_stats(&mut stats, &tracker);
     counters.doc().exited = true;
+    counters.doc().output = Some(output.counts());
     publish_counters(&mut counters, &report, &stats, &tracker, &seen);
     let s = tracker.stats();
     tracing::info!(
@@ -299,7 +332,7 @@ fn publish_counters<S: NodeService>(
 fn handle_event<S: NodeService>(
     event: &SessionEvent,
     parameters_hop: &HopWriter<S, SimulationParameters, ()>,
-    output: &mut ParametersOutput,
+    output: &mut QueuedOutput,
     stats: &mut HopStats,
 ) -> anyhow::Result<()> {
     match *event {
@@ -337,8 +370,7 @@ fn handle_event<S: NodeService>(
             parameters_hop
                 .write(parameters, |_| Ok(Publish::Send))
                 .context("cannot publish the parameters")?;
-            let line = parameters.to_json_line();
-            output.write_line(&line);
+            output.write_line(parameters.to_json_line());
             stats.on_written();
             tracing::info!(
                 session = parameters.session,

@@ -6,6 +6,7 @@
 
 pub mod consumer;
 pub mod output;
+pub mod output_thread;
 pub mod processor;
 pub mod producer;
 

@@ -38,7 +38,10 @@
 use std::fs::{File, Metadata, OpenOptions};
 use std::io::{self, Write};
 use std::os::fd::AsFd;
-use std::os::unix::fs::{FileExt, MetadataExt};
+use std::os::fd::AsRawFd as _;
+use std::os::unix::fs::{FileExt, MetadataExt, OpenOptionsExt as _};
+
+use fitroom_shared_types::PARAMETERS_FORMAT;
 use std::path::{Path, PathBuf};
 
 /// What lines are appended to: one `write(2)` per call, and a way to take a torn line back.
@@ -243,23 +246,66 @@ impl Episodes {
 const LAST_LINE_MAX_BYTES: u64 = 64 * 1024;
 
 /// The `session` of the last complete line of the contract-3 file `path`, if it has one
-/// (a missing, empty or unreadable file, or a last line that is not contract 3: `None`).
+/// (a missing, empty or unreadable file, one that is not a regular file — a FIFO is never
+/// waited on — a symbolic link, or a last line that is not contract 3: `None`).
 pub fn last_session_in(path: &Path) -> Option<u64> {
-    use std::io::{Read as _, Seek as _, SeekFrom};
-    let mut file = File::open(path).ok()?;
-    let len = file.metadata().ok()?.len();
-    file.seek(SeekFrom::Start(len.saturating_sub(LAST_LINE_MAX_BYTES)))
+    let file = OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK | libc::O_NOFOLLOW)
+        .open(path)
         .ok()?;
-    let mut tail = Vec::new();
-    file.take(LAST_LINE_MAX_BYTES).read_to_end(&mut tail).ok()?;
-    let complete = &tail[..tail.iter().rposition(|b| *b == b'\n')?];
-    let last = complete
-        .rsplit(|b| *b == b'\n')
-        .find(|line| !line.is_empty())?;
-    serde_json::from_slice::<serde_json::Value>(last)
+    let meta = file.metadata().ok()?;
+    if !meta.is_file() {
+        return None;
+    }
+    let keep = complete_len(&file, meta.len()).ok()?;
+    let last = last_complete_line(&file, keep).ok()??;
+    serde_json::from_slice::<serde_json::Value>(&last)
         .ok()?
         .get("session")?
         .as_u64()
+}
+
+/// The last non-empty line of `file`'s first `keep` bytes (which end with a newline),
+/// reading at most [`LAST_LINE_MAX_BYTES`] of them.
+fn last_complete_line(file: &File, keep: u64) -> io::Result<Option<Vec<u8>>> {
+    let start = keep.saturating_sub(LAST_LINE_MAX_BYTES);
+    let mut tail = vec![0u8; usize::try_from(keep - start).map_err(io::Error::other)?];
+    file.read_exact_at(&mut tail, start)?;
+    Ok(tail
+        .split(|b| *b == b'\n')
+        .rfind(|line| !line.is_empty())
+        .map(<[u8]>::to_vec))
+}
+
+/// Whether `line` is a contract-3 line (its `format` is [`PARAMETERS_FORMAT`]).
+fn is_contract3_line(line: &[u8]) -> bool {
+    serde_json::from_slice::<serde_json::Value>(line)
+        .ok()
+        .and_then(|v| {
+            v.get("format")
+                .and_then(|f| f.as_str().map(|f| f == PARAMETERS_FORMAT))
+        })
+        .unwrap_or(false)
+}
+
+/// Whether the regular file `file` (of length `len`, its complete lines the first
+/// `keep` bytes) is fitroom's output: empty, or its last complete line is contract 3 (a
+/// partial line after it is then a line of ours cut short), or it holds only the start of
+/// a line that begins as a contract-3 line does. Anything else (a file `--output` names
+/// by mistake) is neither repaired nor appended to.
+fn is_contract3_output(file: &File, len: u64, keep: u64) -> io::Result<bool> {
+    if let Some(last) = last_complete_line(file, keep)? {
+        return Ok(is_contract3_line(&last));
+    }
+    if keep < len {
+        let head = b"{\"format\":\"fitroom-";
+        let n = usize::try_from((len - keep).min(head.len() as u64)).map_err(io::Error::other)?;
+        let mut fragment = vec![0u8; n];
+        file.read_exact_at(&mut fragment, keep)?;
+        return Ok(fragment == head[..n]);
+    }
+    Ok(true)
 }
 
 /// Where the fragment of a partial last line goes: `FILE.partial`.
@@ -333,16 +379,46 @@ struct OpenFile {
 }
 
 impl OpenFile {
-    /// Opens (creates) `path` for appending and moves a partial last line aside.
+    /// Opens (creates) `path` for appending and moves a partial last line aside. Never
+    /// waits (a FIFO without a reader fails at once, ENXIO) and never follows a symbolic
+    /// link; a regular file that is not a contract-3 output is refused, untouched.
     fn open(path: &Path) -> io::Result<Self> {
-        let file = OpenOptions::new()
-            .read(true)
+        let refuse = |why: String| io::Error::new(io::ErrorKind::InvalidInput, why);
+        let regular_or_absent = match std::fs::symlink_metadata(path) {
+            Ok(meta) if meta.file_type().is_symlink() => {
+                return Err(refuse(symlink_refusal()));
+            }
+            Ok(meta) => meta.is_file(),
+            Err(_) => true,
+        };
+        let mut options = OpenOptions::new();
+        options
             .append(true)
-            .create(true)
-            .open(path)?;
+            .custom_flags(libc::O_NONBLOCK | libc::O_NOFOLLOW);
+        if regular_or_absent {
+            // Read too: a partial last line is read back to be moved aside. A pipe or a
+            // FIFO is opened write-only, or the consumer would be its own reader.
+            options.read(true).create(true);
+        }
+        let file = options.open(path).map_err(|e| match e.raw_os_error() {
+            Some(libc::ENXIO) => io::Error::new(
+                e.kind(),
+                format!("it is a FIFO with no reader ({e}); every next line tries again"),
+            ),
+            Some(libc::ELOOP) => refuse(symlink_refusal()),
+            _ => e,
+        })?;
+        // Writes may wait (on the writer thread only): O_NONBLOCK was for the open.
+        clear_nonblocking(&file)?;
         let meta = file.metadata()?;
         let regular = meta.is_file();
         if regular {
+            let keep = complete_len(&file, meta.len())?;
+            if !is_contract3_output(&file, meta.len(), keep)? {
+                return Err(refuse(format!(
+                    "it is not a contract-3 output (its last line is not a \"{PARAMETERS_FORMAT}\" line): fitroom neither repairs nor appends to it; give a new file or one fitroom wrote"
+                )));
+            }
             let partial = partial_path(path);
             let moved = move_partial_line_aside(&file, meta.len(), &partial).map_err(|e| {
                 io::Error::new(
@@ -367,6 +443,22 @@ impl OpenFile {
             id: file_id(&meta),
         })
     }
+}
+
+fn symlink_refusal() -> String {
+    "it is a symbolic link: fitroom writes only to the file itself, not through a link (give the file's own path)".to_owned()
+}
+
+/// Clears `O_NONBLOCK` on `file`.
+fn clear_nonblocking(file: &File) -> io::Result<()> {
+    let fd = file.as_raw_fd();
+    // SAFETY: fcntl(2) F_GETFL/F_SETFL on a descriptor `file` owns; no memory is involved.
+    let flags = unsafe { libc::fcntl(fd, libc::F_GETFL) };
+    // SAFETY: as above.
+    if flags < 0 || unsafe { libc::fcntl(fd, libc::F_SETFL, flags & !libc::O_NONBLOCK) } < 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
 }
 
 /// Why the open file is no longer the one at the path, if it is not.
@@ -501,7 +593,13 @@ impl ParametersOutput {
                     Some(file) => file,
                     None => open.insert(OpenFile::open(path).map_err(Failure::Open)?),
                 };
-                file.lines.append(line).map_err(Failure::Write)
+                let written = file.lines.append(line);
+                if written.is_err() && !file.lines.sink.regular {
+                    // A FIFO whose reader left (EPIPE): the next line opens it again,
+                    // and so finds the next reader.
+                    *open = None;
+                }
+                written.map_err(Failure::Write)
             }
         }
     }
@@ -674,33 +772,114 @@ mod tests {
         std::fs::read_to_string(path).unwrap()
     }
 
+    /// A contract-3 line of session `session` (what the consumer writes).
+    fn line(session: u64) -> String {
+        let mut p: fitroom_shared_types::SimulationParameters = bytemuck::Zeroable::zeroed();
+        p.version = fitroom_shared_types::PARAMETERS_VERSION;
+        p.session = session;
+        p.to_json_line()
+    }
+
     #[test]
     fn a_partial_last_line_is_moved_aside_at_open() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("out.jsonl");
-        std::fs::write(&path, "one\ntwo\n{\"format\":\"fitroom-par").unwrap();
+        let (one, two, three) = (line(1), line(2), line(3));
+        std::fs::write(&path, format!("{one}\n{two}\n{{\"format\":\"fitroom-par")).unwrap();
         let mut output = ParametersOutput::file(&path);
-        assert_eq!(read(&path), "one\ntwo\n");
+        assert_eq!(read(&path), format!("{one}\n{two}\n"));
         assert_eq!(read(&partial_path(&path)), "{\"format\":\"fitroom-par\n");
-        assert!(output.write_line("three"));
-        assert_eq!(read(&path), "one\ntwo\nthree\n");
+        assert!(output.write_line(&three));
+        assert_eq!(read(&path), format!("{one}\n{two}\n{three}\n"));
         assert_eq!(output.failure_episodes(), 0);
 
         // No newline at all: everything is a fragment; fragments accumulate aside.
-        std::fs::write(&path, "abc").unwrap();
+        std::fs::write(&path, "{\"form").unwrap();
         drop(ParametersOutput::file(&path));
         assert_eq!(read(&path), "");
         assert_eq!(
             read(&partial_path(&path)),
-            "{\"format\":\"fitroom-par\nabc\n"
+            "{\"format\":\"fitroom-par\n{\"form\n"
         );
 
         // Complete lines: untouched, no side file.
         let clean = dir.path().join("clean.jsonl");
-        std::fs::write(&clean, "one\n").unwrap();
+        std::fs::write(&clean, format!("{one}\n")).unwrap();
         drop(ParametersOutput::file(&clean));
-        assert_eq!(read(&clean), "one\n");
+        assert_eq!(read(&clean), format!("{one}\n"));
         assert!(!partial_path(&clean).exists());
+    }
+
+    /// `--output` naming some other file: neither repaired (its last line moved aside)
+    /// nor appended to, and the refusal says why.
+    #[test]
+    fn a_file_that_is_not_a_contract3_output_is_left_untouched() {
+        let dir = tempfile::tempdir().unwrap();
+        for text in [
+            "root:x:0:0\nunterminated".to_owned(),
+            "plain text\n".to_owned(),
+            "no newline at all".to_owned(),
+        ] {
+            let path = dir.path().join("victim");
+            std::fs::write(&path, &text).unwrap();
+            let mut output = ParametersOutput::file(&path);
+            assert!(!output.write_line(&line(2)));
+            assert_eq!(read(&path), text);
+            assert!(!partial_path(&path).exists());
+            assert_eq!(output.failure_episodes(), 1);
+        }
+    }
+
+    /// `--output` a symbolic link: refused (the link's target is never written, nor
+    /// its last line moved aside), and the link stays a link.
+    #[test]
+    fn a_symbolic_link_is_refused_and_its_target_untouched() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("target");
+        let text = format!("{}\n{{\"format\"", line(5));
+        std::fs::write(&target, &text).unwrap();
+        let link = dir.path().join("out.jsonl");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        assert_eq!(last_session_in(&link), None);
+        let mut output = ParametersOutput::file(&link);
+        assert!(!output.write_line(&line(6)));
+        assert_eq!(read(&target), text);
+        assert!(!partial_path(&link).exists() && !partial_path(&target).exists());
+        assert!(
+            std::fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+        let error = OpenFile::open(&link).unwrap_err().to_string();
+        assert!(error.contains("symbolic link"), "{error}");
+    }
+
+    /// A FIFO without a reader: the open fails at once (it would wait forever), and a
+    /// later line finds the reader once there is one.
+    #[test]
+    fn a_fifo_without_a_reader_fails_at_once_and_is_written_once_read() {
+        use std::io::Read as _;
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("out.fifo");
+        let c = std::ffi::CString::new(fifo.as_os_str().as_encoded_bytes()).unwrap();
+        // SAFETY: mkfifo(3) on a NUL-terminated path this test owns.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        assert_eq!(last_session_in(&fifo), None, "never waits for a writer");
+        let error = OpenFile::open(&fifo).unwrap_err().to_string();
+        assert!(error.contains("FIFO with no reader"), "{error}");
+        let mut output = ParametersOutput::file(&fifo);
+        assert!(!output.write_line("lost"));
+        let mut reader = OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(&fifo)
+            .unwrap();
+        assert!(output.write_line("read"));
+        let mut got = [0u8; 16];
+        let n = reader.read(&mut got).unwrap();
+        assert_eq!(&got[..n], b"read\n");
+        assert_eq!(output.lines_lost(), 1);
     }
 
     #[test]

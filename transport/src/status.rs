@@ -121,6 +121,24 @@ pub struct ProcessCounters {
     /// one line per option (`SCHED_FIFO priority 10`, `mlockall (current and future
     /// mappings)`, or `refused: <notice>`); empty while not applied or with scheduling off.
     pub scheduling: Vec<String>,
+    /// The consumer's contract-3 output (stdout or `--output FILE`); `None` from the
+    /// producer and the processor.
+    pub output: Option<OutputCounts>,
+}
+
+/// What became of the consumer's JSON lines (added in version 1, forward-compatibly).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct OutputCounts {
+    /// `stdout` or the file's path.
+    pub target: String,
+    /// Lines written whole.
+    pub lines_written: u64,
+    /// Lines whose write or open failed (a full disk, a FIFO without a reader).
+    pub lines_lost: u64,
+    /// Lines dropped before any write because the output took none (its writer was
+    /// still blocked in a write: a pipe or FIFO nobody reads).
+    pub lines_dropped: u64,
 }
 
 impl ProcessCounters {
