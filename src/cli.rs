@@ -82,6 +82,13 @@ enum Command {
 /// Parses the command line and runs the chosen command.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The kiosk and its processes carry on through stray signals (README, Kiosk).
+    if matches!(
+        cli.command,
+        Some(Command::Run(_) | Command::Producer(_) | Command::Processor(_) | Command::Consumer(_))
+    ) {
+        fitroom_transport::cli::ignore_stray_signals();
+    }
     if matches!(
         cli.command,
         Some(

@@ -267,6 +267,37 @@ pub fn defer_termination() {
     }
 }
 
+/// The signals a kiosk process ignores: those whose default action ends a process and
+/// that nothing but a stray `kill` (or a terminal hang-up, a timer nobody set) sends it.
+/// Only SIGTERM and SIGINT are requests to stop (README, Kiosk). SIGPIPE is Rust's
+/// already; SIGXFSZ ignored makes a write beyond the file-size limit fail (EFBIG), which
+/// the output handles like a full disk.
+pub const STRAY_SIGNALS: [libc::c_int; 12] = [
+    libc::SIGHUP,
+    libc::SIGUSR1,
+    libc::SIGUSR2,
+    libc::SIGALRM,
+    libc::SIGVTALRM,
+    libc::SIGPROF,
+    libc::SIGIO,
+    libc::SIGPWR,
+    libc::SIGSTKFLT,
+    libc::SIGXCPU,
+    libc::SIGXFSZ,
+    libc::SIGPIPE,
+];
+
+/// Ignores [`STRAY_SIGNALS`] from now on (and in the processes this one starts, which
+/// inherit it). The kiosk's launcher and each pipeline process call it first thing.
+pub fn ignore_stray_signals() {
+    for signal in STRAY_SIGNALS {
+        // SAFETY: signal(2) with SIG_IGN installs no handler code; the numbers are valid.
+        unsafe {
+            libc::signal(signal, libc::SIG_IGN);
+        }
+    }
+}
+
 /// Logs with `tracing` to stderr, filtered by `RUST_LOG`, or at `default_level` (`info`,
 /// `warn`, ...) when `RUST_LOG` is unset or invalid; colour only when stderr is a
 /// terminal; iceoryx2's own log limited to warnings.
@@ -301,6 +332,7 @@ pub fn process_main<A: clap::Args + clap::FromArgMatches + LogLevel>(
     run: impl FnOnce(&A) -> anyhow::Result<()>,
     report: fn(&anyhow::Error),
 ) -> ExitCode {
+    ignore_stray_signals();
     defer_termination();
     let role = name.trim_start_matches("fitroom-");
     let command = A::augment_args(clap::Command::new(name)).about(format!(
