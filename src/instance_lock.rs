@@ -7,8 +7,10 @@
 use std::fs::File;
 use std::io::{Read as _, Seek as _, Write as _};
 use std::os::fd::AsRawFd as _;
-use std::os::unix::fs::OpenOptionsExt as _;
-use std::path::PathBuf;
+use std::os::unix::fs::{
+    DirBuilderExt as _, MetadataExt as _, OpenOptionsExt as _, PermissionsExt as _,
+};
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use fitroom_shared_types::services::IpcConfig;
@@ -53,17 +55,40 @@ impl InstanceLock {
     pub fn acquire(ipc: &IpcConfig) -> anyhow::Result<Self> {
         let path = lock_path(ipc);
         if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create the lock directory {}", dir.display()))?;
+            check_lock_directory(dir)?;
         }
+        // Never through a link another user planted (the directory check makes that
+        // impossible, this makes it certain).
         let mut file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
             .mode(0o600)
+            .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
             .open(&path)
-            .with_context(|| format!("cannot open the lock file {}", path.display()))?;
+            .map_err(|e| {
+                if e.raw_os_error() == Some(libc::ELOOP) {
+                    anyhow::anyhow!(
+                        "the lock file {} is a symbolic link (planted by another user?): fitroom never follows it; remove it",
+                        path.display()
+                    )
+                } else {
+                    anyhow::Error::from(e)
+                        .context(format!("cannot open the lock file {}", path.display()))
+                }
+            })?;
+        let meta = file
+            .metadata()
+            .with_context(|| format!("cannot stat the lock file {}", path.display()))?;
+        if !meta.is_file() || meta.uid() != effective_uid() {
+            bail!(
+                "the lock file {} is not a regular file of this user (uid {}; it is uid {}'s): remove it",
+                path.display(),
+                effective_uid(),
+                meta.uid()
+            );
+        }
         // SAFETY: flock(2) on a descriptor this function owns; no memory is involved.
         let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
         if rc != 0 {
@@ -95,6 +120,64 @@ impl InstanceLock {
     pub fn path(&self) -> &std::path::Path {
         &self.path
     }
+}
+
+fn effective_uid() -> u32 {
+    // SAFETY: geteuid(2) has no preconditions and cannot fail.
+    unsafe { libc::geteuid() }
+}
+
+/// Creates the lock directory `dir` (mode 0700) or checks the one there: a directory, not
+/// a symbolic link, of this user, that no other user can write to. Any local user can
+/// create `/tmp/fitroom-<uid>` first (after a boot) and fill it with links; such a
+/// directory is refused, naming it. One of this user's that others can read (0755, as
+/// earlier releases made it) is made 0700.
+pub fn check_lock_directory(dir: &Path) -> anyhow::Result<()> {
+    match std::fs::DirBuilder::new().mode(0o700).create(dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => {
+            return Err(e)
+                .with_context(|| format!("cannot create the lock directory {}", dir.display()));
+        }
+    }
+    let meta = std::fs::symlink_metadata(dir)
+        .with_context(|| format!("cannot stat the lock directory {}", dir.display()))?;
+    let me = effective_uid();
+    let remove = "remove it (another user, or root, may have to) and start again";
+    if meta.file_type().is_symlink() {
+        bail!(
+            "the lock directory {} is a symbolic link (to {}): fitroom keeps its lock only in a directory of its own user; {remove}",
+            dir.display(),
+            std::fs::read_link(dir).map_or_else(|_| "?".to_owned(), |t| t.display().to_string())
+        );
+    }
+    if !meta.is_dir() {
+        bail!(
+            "the lock directory {} is not a directory; {remove}",
+            dir.display()
+        );
+    }
+    if meta.uid() != me {
+        bail!(
+            "the lock directory {} belongs to user {}, not to this user ({me}): another user created it first, and could take or redirect the kiosk's lock; {remove}",
+            dir.display(),
+            meta.uid()
+        );
+    }
+    let mode = meta.mode() & 0o7777;
+    if mode & 0o022 != 0 {
+        bail!(
+            "the lock directory {} is writable by other users (mode {mode:04o}, not 0700): they could have planted links in it; {remove}",
+            dir.display()
+        );
+    }
+    if mode != 0o700 {
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).with_context(
+            || format!("cannot make the lock directory {} mode 0700", dir.display()),
+        )?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
