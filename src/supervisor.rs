@@ -155,6 +155,9 @@ impl Supervisor {
     /// Installs the signal handlers (SIGTERM, SIGINT, SIGCHLD) and cleans up the resources
     /// of dead nodes a previous run left (a kiosk that lost power starts clean).
     pub fn new(common_args: Vec<OsString>, ipc: IpcConfig) -> anyhow::Result<Self> {
+        // Before anything of iceoryx2's: a squatted or truncated management file makes
+        // iceoryx2 wait forever in the launcher's own clean-up below.
+        fitroom_transport::check_prefix_files(&ipc)?;
         let exe = std::env::current_exe().context("cannot find the fitroom executable")?;
         let (tx, rx) = channel();
         let mut signals = signal_hook::iterator::Signals::new([SIGTERM, SIGINT, SIGCHLD])
