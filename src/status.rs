@@ -12,7 +12,7 @@ use std::io::{IsTerminal as _, Read as _, Write as _};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -627,6 +627,8 @@ fn serve_prometheus(
     let metrics = Arc::new(Mutex::new(String::new()));
     eprintln!("fitroom status: serving Prometheus metrics on http://{addr}/metrics");
     let mut last_refresh: Option<Instant> = None;
+    let active = Arc::new(AtomicUsize::new(0));
+    let mut accept_failing: Option<std::io::ErrorKind> = None;
     while !stop.load(Ordering::Relaxed) {
         if last_refresh.is_none_or(|t| t.elapsed() >= Duration::from_millis(200)) {
             last_refresh = Some(Instant::now());
@@ -636,20 +638,57 @@ fn serve_prometheus(
         }
         match listener.accept() {
             Ok((stream, _)) => {
+                accept_failing = None;
+                // At the cap, the connection is closed at once: its descriptor is back
+                // before the next accept, and the ones being served finish in time.
+                if active.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
+                    drop(stream);
+                    continue;
+                }
+                active.fetch_add(1, Ordering::Relaxed);
                 let metrics = Arc::clone(&metrics);
+                let served = Arc::clone(&active);
                 // One short-lived thread per request: a slow client never holds the loop.
-                let _ = std::thread::Builder::new()
+                let spawned = std::thread::Builder::new()
                     .name("metrics".to_owned())
-                    .spawn(move || respond(stream, &metrics));
+                    .spawn(move || {
+                        respond(stream, &metrics);
+                        served.fetch_sub(1, Ordering::Relaxed);
+                    });
+                if spawned.is_err() {
+                    active.fetch_sub(1, Ordering::Relaxed);
+                }
             }
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                 std::thread::sleep(Duration::from_millis(20));
             }
-            Err(e) => return Err(e).context("cannot accept a connection"),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            // Every other accept error is temporary (EMFILE/ENFILE: out of descriptors,
+            // ENOBUFS/ENOMEM, ECONNABORTED, EPROTO): said once, then retried after a pause.
+            Err(e) => {
+                if accept_failing.is_none() {
+                    eprintln!(
+                        "fitroom status: cannot accept a connection on {addr}: {e}; retrying (serving {} connections)",
+                        active.load(Ordering::Relaxed)
+                    );
+                }
+                accept_failing = Some(e.kind());
+                std::thread::sleep(ACCEPT_BACKOFF);
+            }
         }
     }
     Ok(ExitCode::SUCCESS)
 }
+
+/// Connections served at once at most; more are closed as they come.
+pub const MAX_CONNECTIONS: usize = 32;
+
+/// How long one connection may take, request and response: a client that dribbles its
+/// request (or reads the response slowly) is cut off then.
+pub const CONNECTION_DEADLINE: Duration = Duration::from_secs(5);
+
+/// The pause after an accept that failed (EMFILE: out of descriptors).
+const ACCEPT_BACKOFF: Duration = Duration::from_millis(100);
 
 /// Bytes of a request head read at most.
 const MAX_REQUEST_HEAD: usize = 8192;
@@ -657,17 +696,26 @@ const MAX_REQUEST_HEAD: usize = 8192;
 /// Answers one HTTP/1.1 request: `GET /metrics` (200), another path (404), another
 /// method (405); the connection is closed after it.
 fn respond(mut stream: TcpStream, metrics: &Mutex<String>) {
+    let deadline = Instant::now() + CONNECTION_DEADLINE;
+    // What is left of the connection's time (at least a millisecond: zero means none).
+    let left = || {
+        deadline
+            .saturating_duration_since(Instant::now())
+            .max(Duration::from_millis(1))
+    };
     let _ = stream.set_nonblocking(false);
-    let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
-    let _ = stream.set_write_timeout(Some(Duration::from_secs(2)));
     let mut head = Vec::new();
     let mut buf = [0u8; 1024];
     while !head.windows(4).any(|w| w == b"\r\n\r\n") && head.len() < MAX_REQUEST_HEAD {
+        if Instant::now() >= deadline || stream.set_read_timeout(Some(left())).is_err() {
+            return;
+        }
         match stream.read(&mut buf) {
             Ok(0) | Err(_) => break,
             Ok(n) => head.extend_from_slice(&buf[..n]),
         }
     }
+    let _ = stream.set_write_timeout(Some(left()));
     let request_line = String::from_utf8_lossy(&head)
         .lines()
         .next()
