@@ -79,6 +79,7 @@ impl FitroomConfig {
     /// the rate.
     pub fn validate_pipeline(&self) -> anyhow::Result<()> {
         fitroom_transport::validate_ipc(&self.ipc)?;
+        crate::instance_lock::check_lock_name(&self.ipc)?;
         self.scheduling.validate()?;
         self.processor.validate().context("in [processor]")?;
         self.consumer.validate().context("in [consumer]")?;

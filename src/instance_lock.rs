@@ -49,6 +49,27 @@ pub fn lock_path(ipc: &IpcConfig) -> PathBuf {
         .join(format!("{prefix}{root}.lock"))
 }
 
+/// The longest file name the lock may have (`NAME_MAX` of Linux file systems).
+pub const MAX_LOCK_NAME_BYTES: usize = 255;
+
+/// Fails, naming both keys, when `ipc`'s service root and prefix make a lock file name
+/// ([`lock_path`]) longer than a file system takes: checked with the configuration, so
+/// `fitroom config` says so instead of `run` failing with "File name too long".
+pub fn check_lock_name(ipc: &IpcConfig) -> anyhow::Result<()> {
+    let path = lock_path(ipc);
+    let len = path.file_name().map_or(0, |n| n.len());
+    if len > MAX_LOCK_NAME_BYTES {
+        bail!(
+            "ipc.service-root ({} bytes) and ipc.iceoryx2-prefix ({} bytes) together are too long: \
+             the launcher's lock file name `<prefix><root>.lock` would be {len} bytes, more than \
+             {MAX_LOCK_NAME_BYTES}; shorten one of them",
+            ipc.service_root.len(),
+            ipc.iceoryx2_prefix.len()
+        );
+    }
+    Ok(())
+}
+
 impl InstanceLock {
     /// Takes the lock of `ipc`'s pipeline, or fails at once naming the launcher that
     /// holds it.
@@ -184,6 +205,57 @@ pub fn check_lock_directory(dir: &Path) -> anyhow::Result<()> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    fn mode(path: &Path) -> u32 {
+        std::fs::symlink_metadata(path).unwrap().mode() & 0o7777
+    }
+
+    #[test]
+    fn the_lock_directory_is_made_0700_refused_when_others_may_write_or_a_link() {
+        let tmp = tempfile::tempdir().unwrap();
+        let fresh = tmp.path().join("fresh");
+        check_lock_directory(&fresh).unwrap();
+        assert_eq!(mode(&fresh), 0o700);
+        // As earlier releases made it: others may read, not write.
+        let legacy = tmp.path().join("legacy");
+        std::fs::create_dir(&legacy).unwrap();
+        std::fs::set_permissions(&legacy, std::fs::Permissions::from_mode(0o755)).unwrap();
+        check_lock_directory(&legacy).unwrap();
+        assert_eq!(mode(&legacy), 0o700);
+        let open = tmp.path().join("open");
+        std::fs::create_dir(&open).unwrap();
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = check_lock_directory(&open).unwrap_err().to_string();
+        assert!(
+            e.contains("writable by other users") && e.contains("0777"),
+            "{e}"
+        );
+        assert_eq!(mode(&open), 0o777, "left as it was");
+        let link = tmp.path().join("link");
+        std::os::unix::fs::symlink(&fresh, &link).unwrap();
+        let e = check_lock_directory(&link).unwrap_err().to_string();
+        assert!(e.contains("is a symbolic link"), "{e}");
+        let file = tmp.path().join("file");
+        std::fs::write(&file, "").unwrap();
+        let e = check_lock_directory(&file).unwrap_err().to_string();
+        assert!(e.contains("not a directory"), "{e}");
+    }
+
+    #[test]
+    fn a_root_and_prefix_too_long_for_the_lock_name_are_refused_naming_both() {
+        let mut ipc = IpcConfig {
+            service_root: "r".repeat(200),
+            iceoryx2_prefix: "p".repeat(32),
+            ..IpcConfig::default()
+        };
+        check_lock_name(&ipc).unwrap();
+        ipc.service_root = "r".repeat(230);
+        let e = check_lock_name(&ipc).unwrap_err().to_string();
+        assert!(
+            e.contains("ipc.service-root") && e.contains("ipc.iceoryx2-prefix"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn a_second_lock_on_the_same_pipeline_fails_naming_the_first() {

@@ -15,7 +15,9 @@ pub(crate) fn effective_ipc(
     config: &FitroomConfig,
     overrides: &IpcArgs,
 ) -> anyhow::Result<IpcConfig> {
-    overrides.apply(config.ipc.clone())
+    let ipc = overrides.apply(config.ipc.clone())?;
+    crate::instance_lock::check_lock_name(&ipc)?;
+    Ok(ipc)
 }
 
 /// How long the children get to stop after SIGTERM before SIGKILL.

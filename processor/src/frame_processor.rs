@@ -17,6 +17,7 @@
 //!
 //! [`MAX_RANGE_MM`]: fitroom_shared_types::measurement::MAX_RANGE_MM
 
+use fitroom_shared_types::frame::{FRAME_FLAG_FLOOR, FRAME_FLAG_GRAVITY};
 use fitroom_shared_types::measurement::{point_in_range, value_in_range};
 use fitroom_shared_types::{
     CameraIntrinsics, FrameHeader, FrameMeasurement, FrameView, MEASUREMENT_FLAG_END_OF_STREAM,
@@ -79,7 +80,10 @@ pub fn check_frame_header(header: &FrameHeader, max_pixels: u32) -> Result<(), R
 /// ([`RejectReason::NonFiniteJoint`]) within [`MAX_RANGE_MM`] of the camera
 /// ([`RejectReason::JointOutOfRange`]). A tracker that reports one joint at 3e38 mm is
 /// broken for the whole frame, so the frame is rejected rather than the joint dropped.
-/// A lost joint's coordinates are never used and may be anything. Returns the subject's
+/// A lost joint's coordinates are never used and may be anything. Last, a floor or
+/// gravity the header says it carries must be usable: a finite, non-zero normal and a
+/// finite point within range ([`RejectReason::InvalidFloor`]; ignoring it would measure
+/// the frame from another floor than the source's without a word). Returns the subject's
 /// label.
 ///
 /// [`MAX_RANGE_MM`]: fitroom_shared_types::measurement::MAX_RANGE_MM
@@ -100,6 +104,12 @@ pub fn check_subject_and_joints(header: &FrameHeader) -> Result<u8, RejectReason
                 return Err(RejectReason::JointOutOfRange);
             }
         }
+    }
+    let floor_ok = header.flags & FRAME_FLAG_FLOOR == 0
+        || (header.reported_floor().is_some() && point_in_range(header.floor.point_mm));
+    let up_ok = header.flags & FRAME_FLAG_GRAVITY == 0 || header.reported_up().is_some();
+    if !(floor_ok && up_ok) {
+        return Err(RejectReason::InvalidFloor);
     }
     Ok(subject)
 }
@@ -672,6 +682,61 @@ mod tests {
                 edit(|h| h.joints[9].confidence = f32::NAN),
                 RejectReason::InvalidJointConfidence,
             ),
+            // A floor or gravity the header says it carries, unusable.
+            (
+                edit(|h| {
+                    h.flags |= FRAME_FLAG_FLOOR;
+                    h.floor.point_mm = [0.0, -1000.0, 2000.0];
+                    h.floor.normal = [0.0, f32::NAN, 0.0];
+                }),
+                RejectReason::InvalidFloor,
+            ),
+            (
+                edit(|h| {
+                    h.flags |= FRAME_FLAG_FLOOR;
+                    h.floor.point_mm = [0.0, -1000.0, 2000.0];
+                    h.floor.normal = [0.0, f32::INFINITY, 0.0];
+                }),
+                RejectReason::InvalidFloor,
+            ),
+            (
+                edit(|h| {
+                    h.flags |= FRAME_FLAG_FLOOR;
+                    h.floor.point_mm = [0.0, -1000.0, 2000.0];
+                    h.floor.normal = [0.0; 3];
+                }),
+                RejectReason::InvalidFloor,
+            ),
+            (
+                edit(|h| {
+                    h.flags |= FRAME_FLAG_FLOOR;
+                    h.floor.point_mm = [0.0, f32::NAN, 2000.0];
+                    h.floor.normal = [0.0, 1.0, 0.0];
+                }),
+                RejectReason::InvalidFloor,
+            ),
+            (
+                edit(|h| {
+                    h.flags |= FRAME_FLAG_FLOOR;
+                    h.floor.point_mm = [0.0, -1e30, 2000.0];
+                    h.floor.normal = [0.0, 1.0, 0.0];
+                }),
+                RejectReason::InvalidFloor,
+            ),
+            (
+                edit(|h| {
+                    h.flags |= FRAME_FLAG_GRAVITY;
+                    h.floor.normal = [f32::NAN; 3];
+                }),
+                RejectReason::InvalidFloor,
+            ),
+            (
+                edit(|h| {
+                    h.flags |= FRAME_FLAG_GRAVITY;
+                    h.floor.normal = [0.0; 3];
+                }),
+                RejectReason::InvalidFloor,
+            ),
         ];
         for (i, (edit, reason)) in cases.iter().enumerate() {
             let mut header = good;
@@ -711,6 +776,11 @@ mod tests {
         };
         header.joints[4].confidence = 0.0;
         assert_eq!(check_frame_header(&header, u32::MAX), Ok(()));
+        assert_eq!(check_subject_and_joints(&header), Ok(1));
+        // A usable floor and gravity are no reason.
+        header.flags |= FRAME_FLAG_FLOOR | FRAME_FLAG_GRAVITY;
+        header.floor.point_mm = [0.0, -1000.0, 2000.0];
+        header.floor.normal = [0.0, 2.0, 0.0];
         assert_eq!(check_subject_and_joints(&header), Ok(1));
         // A lost joint with NaN or absurd coordinates is not an error: it is just lost,
         // and its absurd centre does not leave as a number.

@@ -189,6 +189,10 @@ reason_enum! {
         JointOutOfRange = 8, "joint_out_of_range", "a tracked joint lies farther than 20 m from the camera";
         /// A joint's confidence is not a number in [0, 1].
         InvalidJointConfidence = 9, "invalid_joint_confidence", "a joint's confidence is not in [0, 1]";
+        /// The header says it carries a floor (`FRAME_FLAG_FLOOR`) or gravity
+        /// (`FRAME_FLAG_GRAVITY`), but its normal is not finite or (nearly) zero, or the
+        /// floor's point is not finite or beyond [`MAX_RANGE_MM`].
+        InvalidFloor = 10, "invalid_floor", "the reported floor or gravity is unusable";
     }
 }
 
@@ -551,6 +555,7 @@ mod tests {
                 9,
                 "invalid_joint_confidence",
             ),
+            (RejectReason::InvalidFloor, 10, "invalid_floor"),
         ];
         assert_eq!(RejectReason::ALL.len(), reject.len());
         for (r, code, label) in reject {

@@ -224,6 +224,81 @@ pub struct SensorFaults {
 }
 
 impl SensorFaults {
+    /// Checks every value (enabled or not, so that turning a fault on later cannot make a
+    /// bad value count): the key under `faults.` at fault and why. A probability must be
+    /// in [0, 1]; a coefficient, σ, step or amplitude finite and ≥ 0 (and below an
+    /// absurd bound: a metre of sway, breathing that doubles the chest).
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        let probability = |key: &'static str, v: f32| {
+            if v.is_finite() && (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err((key, format!("must be a probability in 0..=1, not {v}")))
+            }
+        };
+        let amount = |key: &'static str, v: f32, max: f32, unit: &str| {
+            if v.is_finite() && (0.0..=max).contains(&v) {
+                Ok(())
+            } else {
+                Err((key, format!("must be a number in 0..={max}{unit}, not {v}")))
+            }
+        };
+        amount(
+            "faults.depth-noise.coefficient-per-m",
+            self.depth_noise.coefficient_per_m,
+            1.0,
+            " (σ in m per m²)",
+        )?;
+        amount(
+            "faults.disparity-quantisation.step-per-m",
+            self.disparity_quantisation.step_per_m,
+            1.0,
+            " (m per m²)",
+        )?;
+        probability(
+            "faults.edge-dropout.probability",
+            self.edge_dropout.probability,
+        )?;
+        probability(
+            "faults.flying-pixels.probability",
+            self.flying_pixels.probability,
+        )?;
+        probability(
+            "faults.label-errors.probability",
+            self.label_errors.probability,
+        )?;
+        if let Some(sigma) = self.joint_jitter.sigma_mm {
+            amount("faults.joint-jitter.sigma-mm", sigma, 1000.0, " mm")?;
+        }
+        if let Some(sigma) = self.joint_bias.sigma_mm {
+            amount("faults.joint-bias.sigma-mm", sigma, 1000.0, " mm")?;
+        }
+        let out = self.joint_bias.shoulders_out_mm;
+        if !(out.is_finite() && out.abs() <= 1000.0) {
+            return Err((
+                "faults.joint-bias.shoulders-out-mm",
+                format!("must be a number in -1000..=1000 mm, not {out}"),
+            ));
+        }
+        probability(
+            "faults.lost-joints.probability",
+            self.lost_joints.probability,
+        )?;
+        amount(
+            "faults.sway.amplitude-mm",
+            self.sway.amplitude_mm,
+            1000.0,
+            " mm",
+        )?;
+        amount(
+            "faults.breathing.amplitude",
+            self.breathing.amplitude,
+            1.0,
+            "",
+        )?;
+        Ok(())
+    }
+
     /// No faults at all: exact geometry, a still subject.
     #[must_use]
     pub fn none() -> Self {

@@ -254,6 +254,25 @@ impl SyntheticConfig {
         positive("subject-distance-mm", self.subject_distance_mm)?;
         positive("camera-height-mm", self.camera_height_mm)?;
         positive("wall-distance-mm", self.wall_distance_mm)?;
+        // A room, not the sky: beyond the processor's range (20 m) every joint would be
+        // rejected and the kiosk would measure nothing, without a word.
+        for (field, v) in [
+            ("subject-distance-mm", self.subject_distance_mm),
+            ("camera-height-mm", self.camera_height_mm),
+            ("wall-distance-mm", self.wall_distance_mm),
+        ] {
+            if v > MAX_ROOM_MM {
+                return Err(invalid(
+                    field,
+                    format!(
+                        "must be at most {MAX_ROOM_MM} mm (a room; the processor measures within 20 m), not {v}"
+                    ),
+                ));
+            }
+        }
+        self.faults
+            .check()
+            .map_err(|(field, reason)| invalid(field, reason))?;
         if !(self.camera_tilt_deg.is_finite() && MAX_TILT_DEG.contains(&self.camera_tilt_deg)) {
             return Err(invalid(
                 "camera-tilt-deg",
@@ -415,6 +434,10 @@ pub struct SyntheticSensor {
     last_true_joints_mm: Option<[Vec3; JOINT_COUNT]>,
     scratch_silhouette: Silhouette,
 }
+
+/// The largest camera height, subject or wall distance: a room the sensor can see
+/// across (its depth range is a few metres; the processor's bound is 20 m).
+pub const MAX_ROOM_MM: f32 = 10_000.0;
 
 fn invalid(field: &'static str, reason: impl Into<String>) -> SyntheticError {
     SyntheticError::InvalidConfig {
@@ -1060,6 +1083,96 @@ mod tests {
         })
         .unwrap_err();
         assert!(err.to_string().contains("99999"), "{err}");
+    }
+
+    #[test]
+    fn fault_values_and_a_room_beyond_reason_are_refused_naming_the_key() {
+        let key_of = |c: SyntheticConfig| c.validate().unwrap_err().key().unwrap();
+        let with = |edit: &dyn Fn(&mut SyntheticConfig)| {
+            let mut c = SyntheticConfig::default();
+            edit(&mut c);
+            c
+        };
+        for v in [f32::NAN, f32::INFINITY, -0.1, 1.5] {
+            assert_eq!(
+                key_of(with(&|c| c.faults.lost_joints.probability = v)),
+                "faults.lost-joints.probability"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.edge_dropout.probability = v)),
+                "faults.edge-dropout.probability"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.flying_pixels.probability = v)),
+                "faults.flying-pixels.probability"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.label_errors.probability = v)),
+                "faults.label-errors.probability"
+            );
+        }
+        for v in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1.0] {
+            assert_eq!(
+                key_of(with(&|c| c.faults.depth_noise.coefficient_per_m = v)),
+                "faults.depth-noise.coefficient-per-m"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.disparity_quantisation.step_per_m = v)),
+                "faults.disparity-quantisation.step-per-m"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.joint_jitter.sigma_mm = Some(v))),
+                "faults.joint-jitter.sigma-mm"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.joint_bias.sigma_mm = Some(v))),
+                "faults.joint-bias.sigma-mm"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.sway.amplitude_mm = v)),
+                "faults.sway.amplitude-mm"
+            );
+            assert_eq!(
+                key_of(with(&|c| c.faults.breathing.amplitude = v)),
+                "faults.breathing.amplitude"
+            );
+        }
+        assert_eq!(
+            key_of(with(&|c| c.faults.joint_bias.shoulders_out_mm = f32::NAN)),
+            "faults.joint-bias.shoulders-out-mm"
+        );
+        // A disabled fault is checked too: enabling it later must not make it count.
+        assert_eq!(
+            key_of(with(&|c| {
+                c.faults.lost_joints.enabled = false;
+                c.faults.lost_joints.probability = 2.0;
+            })),
+            "faults.lost-joints.probability"
+        );
+        // The bounds themselves pass.
+        with(&|c| {
+            c.faults.lost_joints.probability = 1.0;
+            c.faults.edge_dropout.probability = 0.0;
+            c.faults.joint_bias.shoulders_out_mm = -1000.0;
+        })
+        .validate()
+        .unwrap();
+        SensorFaults::none().check().unwrap();
+        assert_eq!(
+            key_of(with(&|c| c.camera_height_mm = 1e30)),
+            "camera-height-mm"
+        );
+        assert_eq!(
+            key_of(with(&|c| c.subject_distance_mm = 10_001.0)),
+            "subject-distance-mm"
+        );
+        assert_eq!(
+            key_of(with(&|c| c.wall_distance_mm = 1e30)),
+            "wall-distance-mm"
+        );
+        with(&|c| c.camera_height_mm = MAX_ROOM_MM)
+            .validate()
+            .unwrap();
     }
 
     #[test]
