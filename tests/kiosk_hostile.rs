@@ -155,7 +155,7 @@ fn output_a_fifo_without_a_reader_is_named_and_never_stops_the_parameters() {
 
 /// Signals nothing but a stray `kill` sends a kiosk (the README: only SIGTERM and SIGINT
 /// end a process; these are ignored).
-const STRAY: [(i32, &str); 9] = [
+const STRAY: [(i32, &str); 13] = [
     (libc::SIGHUP, "SIGHUP"),
     (libc::SIGUSR1, "SIGUSR1"),
     (libc::SIGUSR2, "SIGUSR2"),
@@ -165,6 +165,10 @@ const STRAY: [(i32, &str); 9] = [
     (libc::SIGIO, "SIGIO"),
     (libc::SIGPWR, "SIGPWR"),
     (libc::SIGPIPE, "SIGPIPE"),
+    (libc::SIGSTKFLT, "SIGSTKFLT"),
+    (libc::SIGXCPU, "SIGXCPU"),
+    (libc::SIGXFSZ, "SIGXFSZ"),
+    (libc::SIGWINCH, "SIGWINCH"),
 ];
 
 #[test]
@@ -571,4 +575,95 @@ fn the_metrics_endpoint_survives_a_flood_of_dribbling_connections() {
         get(&addr, "/metrics").is_some_and(|(status, _)| status.contains("200"))
     });
     assert!(exporter_alive(&mut exporter.0), "the exporter ended");
+}
+
+// ---- values that pass and then measure nothing -------------------------------------------
+
+/// `fitroom ARGS` with no process of its own expected: its exit status and stderr.
+fn fitroom(args: &[&str]) -> (std::process::ExitStatus, String) {
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_fitroom"))
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    (
+        output.status,
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+/// Fault parameters of NaN, inf, negative or a probability above 1, a camera in the sky,
+/// and a service root and prefix too long for the lock file's name: `fitroom config`
+/// refuses each, naming the key (before, each was accepted and the kiosk measured nothing
+/// or `run` failed with "File name too long").
+#[test]
+fn config_refuses_values_that_would_measure_nothing_naming_the_key() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A valid iceoryx2 service root and prefix (each alone is fine), whose lock file name
+    // `<prefix><root>.lock` is 259 bytes.
+    let long_root = "r".repeat(222);
+    let isolation = Isolation::new("longrt");
+    let long_prefix: String = format!("{:x<32}", isolation.prefix)
+        .chars()
+        .take(32)
+        .collect();
+    let long_ipc =
+        format!("[ipc]\nservice-root = \"{long_root}\"\niceoryx2-prefix = \"{long_prefix}\"\n");
+    let cases: Vec<(String, &str)> = vec![
+        (
+            "[source.synthetic.faults.lost-joints]\nprobability = nan\n".to_owned(),
+            "source.synthetic.faults.lost-joints.probability",
+        ),
+        (
+            "[source.synthetic.faults.edge-dropout]\nprobability = 1.5\n".to_owned(),
+            "source.synthetic.faults.edge-dropout.probability",
+        ),
+        (
+            "[source.synthetic.faults.flying-pixels]\nprobability = -0.1\n".to_owned(),
+            "source.synthetic.faults.flying-pixels.probability",
+        ),
+        (
+            "[source.synthetic.faults.depth-noise]\ncoefficient-per-m = -1.0\n".to_owned(),
+            "source.synthetic.faults.depth-noise.coefficient-per-m",
+        ),
+        (
+            "[source.synthetic.faults.sway]\namplitude-mm = inf\n".to_owned(),
+            "source.synthetic.faults.sway.amplitude-mm",
+        ),
+        (
+            "[source.synthetic.faults.joint-jitter]\nsigma-mm = nan\n".to_owned(),
+            "source.synthetic.faults.joint-jitter.sigma-mm",
+        ),
+        (
+            "[source.synthetic]\ncamera-height-mm = 1e30\n".to_owned(),
+            "source.synthetic.camera-height-mm",
+        ),
+        (long_ipc.clone(), "ipc.service-root"),
+    ];
+    for (i, (text, expected)) in cases.iter().enumerate() {
+        let path = tmp.path().join(format!("case{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let (status, stderr) = fitroom(&["config", path.to_str().unwrap()]);
+        assert!(!status.success(), "{text:?} was accepted");
+        assert!(stderr.contains(expected), "{text:?}: {stderr}");
+    }
+    // The same root and prefix given on the command line: `run` refuses them before any
+    // process starts.
+    let (status, stderr) = fitroom(&[
+        "run",
+        "--service-root",
+        &long_root,
+        "--iceoryx2-prefix",
+        &long_prefix,
+        "--output",
+        "/dev/null",
+    ]);
+    assert!(!status.success());
+    assert!(
+        stderr.contains("ipc.service-root") && stderr.contains("lock file name"),
+        "{stderr}"
+    );
+    let mut started = Vec::new();
+    collect_files(Path::new("/dev/shm"), &long_prefix, &mut started);
+    assert!(started.is_empty(), "{started:?}");
 }
