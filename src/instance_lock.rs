@@ -7,8 +7,10 @@
 use std::fs::File;
 use std::io::{Read as _, Seek as _, Write as _};
 use std::os::fd::AsRawFd as _;
-use std::os::unix::fs::OpenOptionsExt as _;
-use std::path::PathBuf;
+use std::os::unix::fs::{
+    DirBuilderExt as _, MetadataExt as _, OpenOptionsExt as _, PermissionsExt as _,
+};
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use fitroom_shared_types::services::IpcConfig;
@@ -47,23 +49,67 @@ pub fn lock_path(ipc: &IpcConfig) -> PathBuf {
         .join(format!("{prefix}{root}.lock"))
 }
 
+/// The longest file name the lock may have (`NAME_MAX` of Linux file systems).
+pub const MAX_LOCK_NAME_BYTES: usize = 255;
+
+/// Fails, naming both keys, when `ipc`'s service root and prefix make a lock file name
+/// ([`lock_path`]) longer than a file system takes: checked with the configuration, so
+/// `fitroom config` says so instead of `run` failing with "File name too long".
+pub fn check_lock_name(ipc: &IpcConfig) -> anyhow::Result<()> {
+    let path = lock_path(ipc);
+    let len = path.file_name().map_or(0, |n| n.len());
+    if len > MAX_LOCK_NAME_BYTES {
+        bail!(
+            "ipc.service-root ({} bytes) and ipc.iceoryx2-prefix ({} bytes) together are too long: \
+             the launcher's lock file name `<prefix><root>.lock` would be {len} bytes, more than \
+             {MAX_LOCK_NAME_BYTES}; shorten one of them",
+            ipc.service_root.len(),
+            ipc.iceoryx2_prefix.len()
+        );
+    }
+    Ok(())
+}
+
 impl InstanceLock {
     /// Takes the lock of `ipc`'s pipeline, or fails at once naming the launcher that
     /// holds it.
     pub fn acquire(ipc: &IpcConfig) -> anyhow::Result<Self> {
         let path = lock_path(ipc);
         if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create the lock directory {}", dir.display()))?;
+            check_lock_directory(dir)?;
         }
+        // Never through a link another user planted (the directory check makes that
+        // impossible, this makes it certain).
         let mut file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
             .mode(0o600)
+            .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
             .open(&path)
-            .with_context(|| format!("cannot open the lock file {}", path.display()))?;
+            .map_err(|e| {
+                if e.raw_os_error() == Some(libc::ELOOP) {
+                    anyhow::anyhow!(
+                        "the lock file {} is a symbolic link (planted by another user?): fitroom never follows it; remove it",
+                        path.display()
+                    )
+                } else {
+                    anyhow::Error::from(e)
+                        .context(format!("cannot open the lock file {}", path.display()))
+                }
+            })?;
+        let meta = file
+            .metadata()
+            .with_context(|| format!("cannot stat the lock file {}", path.display()))?;
+        if !meta.is_file() || meta.uid() != effective_uid() {
+            bail!(
+                "the lock file {} is not a regular file of this user (uid {}; it is uid {}'s): remove it",
+                path.display(),
+                effective_uid(),
+                meta.uid()
+            );
+        }
         // SAFETY: flock(2) on a descriptor this function owns; no memory is involved.
         let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
         if rc != 0 {
@@ -97,10 +143,119 @@ impl InstanceLock {
     }
 }
 
+fn effective_uid() -> u32 {
+    // SAFETY: geteuid(2) has no preconditions and cannot fail.
+    unsafe { libc::geteuid() }
+}
+
+/// Creates the lock directory `dir` (mode 0700) or checks the one there: a directory, not
+/// a symbolic link, of this user, that no other user can write to. Any local user can
+/// create `/tmp/fitroom-<uid>` first (after a boot) and fill it with links; such a
+/// directory is refused, naming it. One of this user's that others can read (0755, as
+/// earlier releases made it) is made 0700.
+pub fn check_lock_directory(dir: &Path) -> anyhow::Result<()> {
+    match std::fs::DirBuilder::new().mode(0o700).create(dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => {
+            return Err(e)
+                .with_context(|| format!("cannot create the lock directory {}", dir.display()));
+        }
+    }
+    let meta = std::fs::symlink_metadata(dir)
+        .with_context(|| format!("cannot stat the lock directory {}", dir.display()))?;
+    let me = effective_uid();
+    let remove = "remove it (another user, or root, may have to) and start again";
+    if meta.file_type().is_symlink() {
+        bail!(
+            "the lock directory {} is a symbolic link (to {}): fitroom keeps its lock only in a directory of its own user; {remove}",
+            dir.display(),
+            std::fs::read_link(dir).map_or_else(|_| "?".to_owned(), |t| t.display().to_string())
+        );
+    }
+    if !meta.is_dir() {
+        bail!(
+            "the lock directory {} is not a directory; {remove}",
+            dir.display()
+        );
+    }
+    if meta.uid() != me {
+        bail!(
+            "the lock directory {} belongs to user {}, not to this user ({me}): another user created it first, and could take or redirect the kiosk's lock; {remove}",
+            dir.display(),
+            meta.uid()
+        );
+    }
+    let mode = meta.mode() & 0o7777;
+    if mode & 0o022 != 0 {
+        bail!(
+            "the lock directory {} is writable by other users (mode {mode:04o}, not 0700): they could have planted links in it; {remove}",
+            dir.display()
+        );
+    }
+    if mode != 0o700 {
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).with_context(
+            || format!("cannot make the lock directory {} mode 0700", dir.display()),
+        )?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    fn mode(path: &Path) -> u32 {
+        std::fs::symlink_metadata(path).unwrap().mode() & 0o7777
+    }
+
+    #[test]
+    fn the_lock_directory_is_made_0700_refused_when_others_may_write_or_a_link() {
+        let tmp = tempfile::tempdir().unwrap();
+        let fresh = tmp.path().join("fresh");
+        check_lock_directory(&fresh).unwrap();
+        assert_eq!(mode(&fresh), 0o700);
+        // As earlier releases made it: others may read, not write.
+        let legacy = tmp.path().join("legacy");
+        std::fs::create_dir(&legacy).unwrap();
+        std::fs::set_permissions(&legacy, std::fs::Permissions::from_mode(0o755)).unwrap();
+        check_lock_directory(&legacy).unwrap();
+        assert_eq!(mode(&legacy), 0o700);
+        let open = tmp.path().join("open");
+        std::fs::create_dir(&open).unwrap();
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let e = check_lock_directory(&open).unwrap_err().to_string();
+        assert!(
+            e.contains("writable by other users") && e.contains("0777"),
+            "{e}"
+        );
+        assert_eq!(mode(&open), 0o777, "left as it was");
+        let link = tmp.path().join("link");
+        std::os::unix::fs::symlink(&fresh, &link).unwrap();
+        let e = check_lock_directory(&link).unwrap_err().to_string();
+        assert!(e.contains("is a symbolic link"), "{e}");
+        let file = tmp.path().join("file");
+        std::fs::write(&file, "").unwrap();
+        let e = check_lock_directory(&file).unwrap_err().to_string();
+        assert!(e.contains("not a directory"), "{e}");
+    }
+
+    #[test]
+    fn a_root_and_prefix_too_long_for_the_lock_name_are_refused_naming_both() {
+        let mut ipc = IpcConfig {
+            service_root: "r".repeat(200),
+            iceoryx2_prefix: "p".repeat(32),
+            ..IpcConfig::default()
+        };
+        check_lock_name(&ipc).unwrap();
+        ipc.service_root = "r".repeat(230);
+        let e = check_lock_name(&ipc).unwrap_err().to_string();
+        assert!(
+            e.contains("ipc.service-root") && e.contains("ipc.iceoryx2-prefix"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn a_second_lock_on_the_same_pipeline_fails_naming_the_first() {

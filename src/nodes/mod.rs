@@ -7,6 +7,7 @@
 pub mod consumer;
 pub mod gltf;
 pub mod output;
+pub mod output_thread;
 pub mod processor;
 pub mod producer;
 
