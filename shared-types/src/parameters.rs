@@ -162,6 +162,47 @@ pub struct SimulationParameters {
     pub _pad_floor: u32,
 }
 
+/// One frozen layout of the contract-3 sample: what a simulator built against the release
+/// that introduced it declares, and what every later release keeps publishing, beside its
+/// newer layouts, on [`crate::ServiceNames::simulation_parameters_layout`]`(layout)`
+/// (docs/contracts.md, "Layouts of the parameters sample").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ParametersLayout {
+    /// 1, 2, ...: the service `<root>/simulation-parameters` (1) or
+    /// `<root>/simulation-parameters/v<layout>`.
+    pub layout: u32,
+    /// The iceoryx2 type name of the payload (iceoryx2 compares it exactly).
+    pub type_name: &'static str,
+    /// `size_of` the payload (iceoryx2 compares it exactly).
+    pub size: usize,
+    /// `align_of` the payload.
+    pub align: usize,
+}
+
+/// Every layout of the contract-3 sample, oldest first; the last is the newest, the one
+/// fitroom fills. Entries are never changed or removed: a later release that needs new
+/// fields appends an entry whose struct begins with the previous layout's struct, byte for
+/// byte, and the consumer publishes each layout's prefix of the newest sample on its own
+/// service. [`SimulationParameters`] is layout 1, frozen at 936 bytes (asserted below).
+pub const PARAMETERS_LAYOUTS: &[ParametersLayout] = &[ParametersLayout {
+    layout: 1,
+    type_name: "fitroom::SimulationParameters::v1",
+    size: 936,
+    align: 8,
+}];
+
+/// The newest layout of the sample, the one fitroom's own readers open.
+pub const PARAMETERS_LAYOUT: u32 = 1;
+
+// Layout 1 is frozen: a simulator built against this release declares exactly these 936
+// bytes under this type name, and iceoryx2 refuses any other size. A field that does not
+// fit goes into a new layout (docs/contracts.md), never into this struct.
+const _: () = {
+    assert!(std::mem::size_of::<SimulationParameters>() == PARAMETERS_LAYOUTS[0].size);
+    assert!(std::mem::align_of::<SimulationParameters>() == PARAMETERS_LAYOUTS[0].align);
+    assert!(PARAMETERS_LAYOUTS[PARAMETERS_LAYOUTS.len() - 1].layout == PARAMETERS_LAYOUT);
+};
+
 impl SimulationParameters {
     /// The value of `measure`, or `None` when the window never measured it.
     #[must_use]

@@ -64,16 +64,37 @@ impl ServiceNames {
         format!("{}/measurements/ready", self.root)
     }
 
-    /// Contract 3 parameters, consumer → simulator.
+    /// Contract 3 parameters, consumer → simulator, in the sample's layout 1
+    /// ([`crate::parameters::PARAMETERS_LAYOUTS`]): the name and layout a simulator
+    /// built against any release since layout 1 was frozen opens.
     #[must_use]
     pub fn simulation_parameters(&self) -> String {
-        format!("{}/simulation-parameters", self.root)
+        self.simulation_parameters_layout(1)
     }
 
-    /// Event service that wakes a simulator when parameters were sent.
+    /// Event service that wakes a simulator when parameters were sent (layout 1).
     #[must_use]
     pub fn simulation_parameters_event(&self) -> String {
-        format!("{}/simulation-parameters/ready", self.root)
+        self.simulation_parameters_layout_event(1)
+    }
+
+    /// The service of layout `layout` of the contract-3 sample: layout 1 on
+    /// `<root>/simulation-parameters` (forever), every later layout `N` beside it on
+    /// `<root>/simulation-parameters/v<N>` (docs/contracts.md, "Layouts of the
+    /// parameters sample"). Layout 0 does not exist and is named as layout 1.
+    #[must_use]
+    pub fn simulation_parameters_layout(&self, layout: u32) -> String {
+        if layout <= 1 {
+            format!("{}/simulation-parameters", self.root)
+        } else {
+            format!("{}/simulation-parameters/v{layout}", self.root)
+        }
+    }
+
+    /// The event service that wakes the readers of layout `layout`'s service.
+    #[must_use]
+    pub fn simulation_parameters_layout_event(&self, layout: u32) -> String {
+        format!("{}/ready", self.simulation_parameters_layout(layout))
     }
 
     /// Acknowledgements of frames, processor → producer (publish-subscribe `u64`: the
@@ -318,6 +339,23 @@ mod tests {
             "fitroom/simulation-parameters"
         );
         assert_eq!(ServiceNames::new("test-42/").frames(), "test-42/frames");
+        // Layout 1 keeps the contract's name forever; later layouts sit beside it.
+        assert_eq!(
+            names.simulation_parameters_layout(1),
+            names.simulation_parameters()
+        );
+        assert_eq!(
+            names.simulation_parameters_layout_event(1),
+            "fitroom/simulation-parameters/ready"
+        );
+        assert_eq!(
+            names.simulation_parameters_layout(2),
+            "fitroom/simulation-parameters/v2"
+        );
+        assert_eq!(
+            names.simulation_parameters_layout_event(3),
+            "fitroom/simulation-parameters/v3/ready"
+        );
         assert_eq!(names.status_processor(), "fitroom/status/processor");
         assert_eq!(
             names.status_launcher_event(),

@@ -1,7 +1,8 @@
 //! The consumer process: wakes on the measurements hop, feeds every measurement to the
 //! [`SessionTracker`] (Alg. 4 and the session rules are the library's), and for every
 //! completed window publishes the `#[repr(C)]` contract-3 sample on the
-//! simulation-parameters hop (history 1, so a simulator that joins late gets the latest)
+//! simulation-parameters hop of each layout of the sample ([`ParametersWriter`]; history
+//! 1, so a simulator that joins late gets the latest)
 //! and then writes it as a JSON line (stdout or `--output FILE`; [`super::output`]: whole
 //! lines only, and a failing output is logged and counted, never fatal).
 //!
@@ -17,14 +18,13 @@ use std::time::Duration;
 use anyhow::Context;
 use fitroom_consumer::{ConsumerConfig, Rejection, SessionEvent, SessionTracker};
 use fitroom_shared_types::frame::monotonic_now_ns;
-use fitroom_shared_types::{FrameMeasurement, Measure, SimulationParameters};
+use fitroom_shared_types::{FrameMeasurement, Measure};
 use fitroom_transport::cli::{CommonArgs, RunOptions};
 use fitroom_transport::sched::open_then_apply;
 use fitroom_transport::stats::{FieldNames, HopStats, Report};
 use fitroom_transport::status::{Counters, HopLatency, LastWindow, unix_ms_now};
 use fitroom_transport::{
-    Flow, HopWriter, Ipc, MEASUREMENTS, NodeService, Publish, ReaderRole, SIMULATION_PARAMETERS,
-    Transport, Wakers,
+    Flow, Ipc, MEASUREMENTS, NodeService, ParametersWriter, ReaderRole, Transport, Wakers,
 };
 
 use super::output::ParametersOutput;
@@ -101,13 +101,14 @@ pub fn run_with_counters<S: NodeService>(
     options: &RunOptions,
 ) -> anyhow::Result<()> {
     let ipc = transport.ipc();
-    let ((measurements, parameters, mut counters), scheduling) = open_then_apply(
+    let ((measurements, mut parameters, mut counters), scheduling) = open_then_apply(
         options.scheduling.as_ref(),
         "consumer",
         &ipc.iceoryx2_prefix,
         || {
             let measurements = transport.reader(MEASUREMENTS, ReaderRole::Pipeline)?;
-            let parameters = transport.writer(SIMULATION_PARAMETERS, 0)?;
+            // Every layout of the sample, each on its own service (docs/contracts.md).
+            let parameters = ParametersWriter::open(transport)?;
             let counters = Counters::open(transport, "consumer", options.stats_json.clone());
             Ok::<_, anyhow::Error>((measurements, parameters, counters))
         },
@@ -121,7 +122,7 @@ pub fn run_with_counters<S: NodeService>(
     let stats_key = wakers.every(Duration::from_millis(ipc.stats_interval_ms));
     tracing::info!(
         service = measurements.service_name(),
-        parameters = parameters.service_name(),
+        parameters = parameters.service_names().join(", "),
         mode = if ipc.lossless { "lossless" } else { "live" },
         "consumer started"
     );
@@ -129,7 +130,6 @@ pub fn run_with_counters<S: NodeService>(
     let mut events: Vec<SessionEvent> = Vec::new();
     let mut silent_logged = false;
     let mut end_of_stream = false;
-    let mut simulators = fitroom_transport::KnownReaders::default();
     let mut seen = SessionsSeen::default();
     wakers.run(|wake| {
         if input.is_some_and(|k| wake.missed(k)) && !silent_logged {
@@ -183,7 +183,7 @@ pub fn run_with_counters<S: NodeService>(
         if wake.fired(stats_key) {
             let report = log_stats(&mut stats, &tracker);
             publish_counters(&mut counters, &report, &stats, &tracker, &seen);
-            parameters.welcome_late_readers(&mut simulators);
+            parameters.welcome_late_readers();
         }
         if end_of_stream && exit_on_end_of_stream {
             tracing::info!("end of stream: exiting");
@@ -298,7 +298,7 @@ fn publish_counters<S: NodeService>(
 
 fn handle_event<S: NodeService>(
     event: &SessionEvent,
-    parameters_hop: &HopWriter<S, SimulationParameters, ()>,
+    parameters_hop: &ParametersWriter<S>,
     output: &mut ParametersOutput,
     stats: &mut HopStats,
 ) -> anyhow::Result<()> {
@@ -335,7 +335,7 @@ fn handle_event<S: NodeService>(
             parameters.emitted_monotonic_ns = monotonic_now_ns();
             // The simulator first: a failing output file must not keep it waiting.
             parameters_hop
-                .write(parameters, |_| Ok(Publish::Send))
+                .publish(&parameters)
                 .context("cannot publish the parameters")?;
             let line = parameters.to_json_line();
             output.write_line(&line);

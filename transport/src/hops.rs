@@ -156,22 +156,39 @@ pub const MEASUREMENTS: Hop<FrameMeasurement, ()> = Hop {
     types: PhantomData,
 };
 
-/// Contract 3, consumer → simulators: the latest window is kept for a simulator that
-/// joins late.
-pub const SIMULATION_PARAMETERS: Hop<SimulationParameters, ()> = Hop {
-    decl: HopDecl {
-        label: "simulation-parameters",
-        service: ServiceNames::simulation_parameters,
-        ready: ServiceNames::simulation_parameters_event,
-        consumed: None,
-        queue: QueueDepth::Fixed(4),
-        overflow: Overflow::AlwaysSafe,
-        history: 1,
-        borrowed: 2,
-        dynamic_slice: false,
-    },
-    types: PhantomData,
-};
+/// A layout `L` of contract 3, consumer → simulators, on the service `service` names:
+/// the latest window is kept for a simulator that joins late. Every layout's service has
+/// these same settings (docs/contracts.md, "Layouts of the parameters sample").
+#[must_use]
+pub const fn parameters_hop<L>(label: &'static str, service: NameOf, ready: NameOf) -> Hop<L, ()> {
+    Hop {
+        decl: HopDecl {
+            label,
+            service,
+            ready,
+            consumed: None,
+            queue: QueueDepth::Fixed(4),
+            overflow: Overflow::AlwaysSafe,
+            history: 1,
+            borrowed: 2,
+            dynamic_slice: false,
+        },
+        types: PhantomData,
+    }
+}
+
+/// Contract 3 in the sample's layout 1 ([`SimulationParameters`], frozen), on
+/// `<root>/simulation-parameters`: what every simulator built since that layout reads.
+pub const SIMULATION_PARAMETERS: Hop<SimulationParameters, ()> = parameters_hop(
+    "simulation-parameters",
+    ServiceNames::simulation_parameters,
+    ServiceNames::simulation_parameters_event,
+);
+
+/// Every layout's parameters hop this release publishes, oldest first (one per entry of
+/// [`fitroom_shared_types::parameters::PARAMETERS_LAYOUTS`]; the consumer's
+/// [`crate::ParametersWriter::open`] opens these, the dead-node repair covers them).
+pub const PARAMETERS_LAYOUT_HOPS: [HopDecl; 1] = [SIMULATION_PARAMETERS.decl];
 
 /// A status hop: one role's counters as a JSON document, written once a second (see
 /// [`crate::status`]); the reader keeps only the latest and one that joins late gets it.
@@ -266,5 +283,22 @@ mod tests {
             (SIMULATION_PARAMETERS.decl.service)(&names),
             "kiosk-7/simulation-parameters"
         );
+    }
+
+    #[test]
+    fn one_parameters_hop_per_layout_on_the_layouts_service() {
+        use fitroom_shared_types::parameters::PARAMETERS_LAYOUTS;
+        let names = ServiceNames::new("kiosk-7");
+        assert_eq!(PARAMETERS_LAYOUT_HOPS.len(), PARAMETERS_LAYOUTS.len());
+        for (decl, layout) in PARAMETERS_LAYOUT_HOPS.iter().zip(PARAMETERS_LAYOUTS) {
+            assert_eq!(
+                (decl.service)(&names),
+                names.simulation_parameters_layout(layout.layout)
+            );
+            assert_eq!(
+                (decl.ready)(&names),
+                names.simulation_parameters_layout_event(layout.layout)
+            );
+        }
     }
 }

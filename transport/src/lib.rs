@@ -8,6 +8,9 @@
 //!   mode. Both ends open a hop from the same declaration, so they cannot disagree.
 //! - [`Transport`]: a process's node (prefix, dead-node cleanup) and the writers and
 //!   readers it opens from those declarations.
+//! - [`ParametersWriter`]: the consumer's contract-3 writers, one per layout of the
+//!   sample, each layout on its own service for ever (an upgrade never breaks a binary
+//!   simulator).
 //! - [`HopWriter`] / [`HopReader`]: the data service bundled with its wake-up event and,
 //!   in lossless mode, the acknowledgement channel (iceoryx2's `CustomPublisher` pattern).
 //! - [`credit`]: lossless credit, bounded waits and the final acknowledgement, as pure
@@ -35,6 +38,7 @@ pub mod event_loop;
 pub mod hops;
 mod node;
 pub mod pacing;
+mod parameters;
 mod ports;
 pub mod sched;
 pub mod stats;
@@ -44,14 +48,16 @@ mod unsized_segments;
 pub use error::TransportError;
 pub use event_loop::{Ended, Flow, Pacing, Wake, WakeKey, Wakers};
 pub use hops::{
-    FRAMES, Hop, HopDecl, MEASUREMENTS, SIMULATION_PARAMETERS, STATUS_CONSUMER, STATUS_LAUNCHER,
-    STATUS_PROCESSOR, STATUS_PRODUCER, status_hop_of,
+    FRAMES, Hop, HopDecl, MEASUREMENTS, PARAMETERS_LAYOUT_HOPS, SIMULATION_PARAMETERS,
+    STATUS_CONSUMER, STATUS_LAUNCHER, STATUS_PROCESSOR, STATUS_PRODUCER, parameters_hop,
+    status_hop_of,
 };
 pub use node::{
     DeadNodeCleanup, Transport, check_prefix_files, clean_up_dead_nodes, iceoryx2_config,
     remove_broken_services, remove_dead_nodes, remove_prefix_management_file,
     remove_unsized_segments, validate_ipc,
 };
+pub use parameters::ParametersWriter;
 pub use ports::{
     Attachable, HopHeader, HopPayload, HopPorts, HopReader, HopWriter, KnownReaders, Publish,
     ReaderRole,
@@ -61,7 +67,7 @@ pub use ports::{
 pub use iceoryx2::service::Service;
 
 /// A service type whose listeners a WaitSet can wait on (both of fitroom's are).
-pub trait NodeService: Service {
+pub trait NodeService: Service + 'static {
     #[doc(hidden)]
     fn multiplexed(listener: &iceoryx2::port::listener::Listener<Self>) -> &(dyn Multiplexed + '_);
 }

@@ -260,17 +260,19 @@ fn pipeline_services(
 )> {
     use iceoryx2::service::messaging_pattern::MessagingPattern;
     let mut services = Vec::new();
-    for decl in [
-        crate::FRAMES.decl,
-        crate::MEASUREMENTS.decl,
-        crate::SIMULATION_PARAMETERS.decl,
-        // A child killed while it created its status service would leave that one
-        // half-created or unsized just the same.
-        crate::STATUS_LAUNCHER.decl,
-        crate::STATUS_PRODUCER.decl,
-        crate::STATUS_PROCESSOR.decl,
-        crate::STATUS_CONSUMER.decl,
-    ] {
+    let parameters = crate::PARAMETERS_LAYOUT_HOPS;
+    for decl in [crate::FRAMES.decl, crate::MEASUREMENTS.decl]
+        .into_iter()
+        .chain(parameters)
+        .chain([
+            // A child killed while it created its status service would leave that one
+            // half-created or unsized just the same.
+            crate::STATUS_LAUNCHER.decl,
+            crate::STATUS_PRODUCER.decl,
+            crate::STATUS_PROCESSOR.decl,
+            crate::STATUS_CONSUMER.decl,
+        ])
+    {
         services.push(((decl.service)(names), MessagingPattern::PublishSubscribe));
         services.push(((decl.ready)(names), MessagingPattern::Event));
         if let Some((data, ready)) = decl.consumed {
