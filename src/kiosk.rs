@@ -13,7 +13,10 @@ use anyhow::{Context, bail};
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_transport::cli::{IpcArgs, SchedArgs};
 use fitroom_transport::status::{ChildState, StatusWriter, Supervision, unix_ms_now};
-use fitroom_transport::{FRAMES, Ipc, MEASUREMENTS, SIMULATION_PARAMETERS, Transport};
+use fitroom_transport::{
+    FRAMES, Ipc, MEASUREMENTS, PortHolder, PortKind, SIMULATION_PARAMETERS, Transport,
+    TransportError,
+};
 
 use crate::config::FitroomConfig;
 use crate::ipc::{SHUTDOWN_GRACE, effective_ipc};
@@ -173,6 +176,7 @@ fn supervise(
 ) -> anyhow::Result<()> {
     let transport = Transport::<Ipc>::open(ipc, "fitroom-launcher")?;
     let mut facts = SupervisionFacts::open(&transport, launcher_json);
+    let mut foreign = ForeignWriters::default();
     let deadline = Duration::from_millis(ipc.startup_deadline_ms);
     let started = Instant::now();
     let mut ready = false;
@@ -202,7 +206,9 @@ fn supervise(
             }
             Event::Line { .. } | Event::Timeout => {}
         }
-        facts.publish_when_due(supervisor);
+        if facts.publish_when_due(supervisor) {
+            foreign.check(&transport, supervisor, external);
+        }
         if ready && watchdog.is_some() && supervisor.all_running() {
             crate::sd_notify::watchdog();
         }
@@ -256,10 +262,11 @@ impl SupervisionFacts {
         self.next = Instant::now();
     }
 
-    fn publish_when_due(&mut self, supervisor: &Supervisor) {
+    /// Publishes the facts when they are due; whether it did.
+    fn publish_when_due(&mut self, supervisor: &Supervisor) -> bool {
         let now = Instant::now();
         if now < self.next {
-            return;
+            return false;
         }
         self.next = now + FACTS_PERIOD;
         let restarts: HashMap<Role, u32> = supervisor.restart_counts().into_iter().collect();
@@ -280,5 +287,75 @@ impl SupervisionFacts {
             .collect();
         self.doc.updated_unix_ms = unix_ms_now();
         self.out.publish(&self.doc);
+        true
     }
+}
+
+/// Writers on the pipeline's data services that are not the launcher's children: another
+/// program of the kiosk's user that took a writer's slot (while the child was down)
+/// would otherwise feed the processor, the consumer or every simulator unseen. Each one
+/// is logged at ERROR with its pid, node and executable and the service, once per
+/// episode (again if it goes and comes back).
+#[derive(Debug, Default)]
+struct ForeignWriters {
+    reported: Vec<(String, i32)>,
+}
+
+impl ForeignWriters {
+    fn check(&mut self, transport: &Transport<Ipc>, supervisor: &Supervisor, external: bool) {
+        let ours: Vec<i32> = supervisor
+            .pids()
+            .into_iter()
+            .filter_map(|(_, pid)| pid.and_then(|p| i32::try_from(p).ok()))
+            .chain([std::process::id().try_into().unwrap_or(i32::MAX)])
+            .collect();
+        let names = transport.names();
+        let writers: [(
+            String,
+            Option<Result<Option<Vec<PortHolder>>, TransportError>>,
+        ); 3] = [
+            // With an external source the frames' writer is the capture program.
+            (
+                names.frames(),
+                (!external).then(|| transport.holders_of(FRAMES, PortKind::Publishers)),
+            ),
+            (
+                names.measurements(),
+                Some(transport.holders_of(MEASUREMENTS, PortKind::Publishers)),
+            ),
+            // Layout 1; a later layout's hop joins here with its type.
+            (
+                names.simulation_parameters(),
+                Some(transport.holders_of(SIMULATION_PARAMETERS, PortKind::Publishers)),
+            ),
+        ];
+        let mut now = Vec::new();
+        for (service, holders) in writers {
+            let Some(Ok(Some(holders))) = holders else {
+                continue;
+            };
+            for holder in holders {
+                // A dead child's port stays until its node is cleaned up.
+                let Some(pid) = holder.pid.filter(|p| !ours.contains(p) && alive(*p)) else {
+                    continue;
+                };
+                let key = (service.clone(), pid);
+                if !self.reported.contains(&key) {
+                    tracing::error!(
+                        "a program that is not one of the kiosk's processes writes on `{service}`: \
+                         {holder}; its readers take what it sends for the kiosk's: stop it"
+                    );
+                }
+                now.push(key);
+            }
+        }
+        self.reported = now;
+    }
+}
+
+/// Whether process `pid` exists.
+fn alive(pid: i32) -> bool {
+    // SAFETY: signal 0 only checks that the process exists and may be signalled.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
 }

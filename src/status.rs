@@ -465,6 +465,10 @@ struct StatusReader {
     transport: Transport<Ipc>,
     readers: BTreeMap<&'static str, HopReader<Ipc, StatusSample, ()>>,
     texts: BTreeMap<String, String>,
+    /// The status services that exist but cannot be read, and why (e.g. another program
+    /// holds every subscriber slot): `fitroom status` says so and exits 1 instead of
+    /// showing the role as "no counters yet".
+    refused: BTreeMap<&'static str, String>,
     last_open_attempt: Option<Instant>,
 }
 
@@ -475,6 +479,7 @@ impl StatusReader {
             transport,
             readers: BTreeMap::new(),
             texts: BTreeMap::new(),
+            refused: BTreeMap::new(),
             last_open_attempt: None,
         })
     }
@@ -494,9 +499,16 @@ impl StatusReader {
                 let Some(hop) = status_hop_of(role) else {
                     continue;
                 };
-                // Not there: that role does not publish (yet).
-                if let Ok(reader) = self.transport.reader(hop, ReaderRole::Tap) {
-                    self.readers.insert(role, reader);
+                match self.transport.reader(hop, ReaderRole::Tap) {
+                    Ok(reader) => {
+                        self.readers.insert(role, reader);
+                        self.refused.remove(role);
+                    }
+                    // Not there: that role does not publish (yet).
+                    Err(e) if e.is_missing_service() => {}
+                    Err(e) => {
+                        self.refused.insert(role, format!("{e}"));
+                    }
                 }
             }
         }
@@ -563,8 +575,18 @@ fn run(args: &StatusArgs) -> anyhow::Result<ExitCode> {
         std::thread::sleep(Duration::from_millis(20));
     }
     let status = snapshot(&reader);
+    // A status service that exists but cannot be read is not "no counters yet".
+    let say_refused = |reader: &StatusReader| {
+        for (role, why) in &reader.refused {
+            eprintln!("fitroom status: cannot read the {role}'s status: {why}");
+        }
+    };
     if !status.running {
-        no_kiosk();
+        if reader.refused.is_empty() {
+            no_kiosk();
+        } else {
+            say_refused(&reader);
+        }
         return Ok(ExitCode::FAILURE);
     }
     let stop = stop_flag()?;
@@ -586,8 +608,13 @@ fn run(args: &StatusArgs) -> anyhow::Result<ExitCode> {
         }
         out.flush().context("cannot write stdout")?;
         drop(out);
+        say_refused(&reader);
         if !args.watch {
-            return Ok(ExitCode::SUCCESS);
+            return Ok(if reader.refused.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            });
         }
         let next = Instant::now() + Duration::from_secs(1);
         while Instant::now() < next {

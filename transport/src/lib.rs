@@ -35,6 +35,7 @@ pub mod cli;
 pub mod credit;
 mod error;
 pub mod event_loop;
+mod holders;
 pub mod hops;
 mod node;
 pub mod pacing;
@@ -47,6 +48,7 @@ mod unsized_segments;
 
 pub use error::TransportError;
 pub use event_loop::{Ended, Flow, Pacing, Wake, WakeKey, Wakers};
+pub use holders::{PortHolder, PortKind};
 pub use hops::{
     FRAMES, Hop, HopDecl, MEASUREMENTS, PARAMETERS_LAYOUT_HOPS, SIMULATION_PARAMETERS,
     STATUS_CONSUMER, STATUS_LAUNCHER, STATUS_PROCESSOR, STATUS_PRODUCER, parameters_hop,

@@ -488,6 +488,16 @@ impl<S: Service> Transport<S> {
         crate::ports::ports_of(&self.node, &self.names, hop)
     }
 
+    /// The processes holding `kind` ports of `hop`'s service now, with their pids and
+    /// node names (`None`: nobody created it yet); opens it as [`Self::ports_of`] does.
+    pub fn holders_of<P: HopPayload + ?Sized, H: crate::ports::HopHeader>(
+        &self,
+        hop: Hop<P, H>,
+        kind: crate::PortKind,
+    ) -> Result<Option<Vec<crate::PortHolder>>, TransportError> {
+        crate::ports::holders_of(&self.node, &self.names, hop, kind)
+    }
+
     /// The reading end of `hop`: the pipeline's own reader (acknowledges in lossless
     /// mode) or a tap (only opens what exists, never acknowledges).
     pub fn reader<P: HopPayload + ?Sized, H: crate::ports::HopHeader>(

@@ -12,7 +12,7 @@ use iceoryx2::port::ReceiveError;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::{
@@ -26,6 +26,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 use crate::Service;
 use crate::error::TransportError;
+use crate::holders::{PortKind, holders, slots_taken_hint};
 use crate::hops::{ACK_QUEUE, Hop, HopDecl, HopSettings};
 
 /// A user header type a hop can carry.
@@ -137,6 +138,28 @@ impl<T: Debug + ZeroCopySend + 'static> HopPayload for [T] {
             None => builder.create(),
         }
     }
+}
+
+/// The error of a port that could not be created on `factory`'s service; when every slot
+/// of `full`'s kind is taken, it names who holds them.
+fn port_error<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
+    node: &Node<S>,
+    factory: &PortFactory<S, P, H>,
+    what: &'static str,
+    service: &str,
+    cause: impl Debug,
+    full: Option<PortKind>,
+) -> TransportError {
+    let mut error = TransportError::hop(what, service, cause);
+    if let (Some(kind), TransportError::Hop { hint, .. }) = (full, &mut error) {
+        let config = factory.static_config();
+        let limit = match kind {
+            PortKind::Publishers => config.max_publishers(),
+            PortKind::Subscribers => config.max_subscribers(),
+        };
+        *hint = slots_taken_hint(limit, kind, &holders(node.config(), factory, kind));
+    }
+    error
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
@@ -415,8 +438,18 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopWriter<S, P, H> {
                 ipc.lossless_timeout()
             }
         });
-        let publisher = P::publisher(&factory, &settings, bounded_wait, initial_len)
-            .map_err(|e| TransportError::hop("cannot create the writer of", &service_name, e))?;
+        let publisher =
+            P::publisher(&factory, &settings, bounded_wait, initial_len).map_err(|e| {
+                let full = matches!(e, PublisherCreateError::ExceedsMaxSupportedPublishers);
+                port_error(
+                    node,
+                    &factory,
+                    "cannot create the writer of",
+                    &service_name,
+                    e,
+                    full.then_some(PortKind::Publishers),
+                )
+            })?;
         let notifier = notifier(node, &(decl.ready)(names), true)?;
         let acks = match decl.consumed {
             Some((data, ready)) if settings.acknowledged => {
@@ -623,7 +656,7 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopReader<S, P, H> {
         let settings = decl.settings(ipc);
         let create = role == ReaderRole::Pipeline;
         let service_name = (decl.service)(names);
-        let subscriber = if role == ReaderRole::Simulator {
+        let (factory, subscriber) = if role == ReaderRole::Simulator {
             // Only the types: opening checks nothing else, so whatever the kiosk's `[ipc]`
             // says this reader fits, and it never creates a service with settings of its
             // own. No buffer size or history request: the service's maximum of both.
@@ -631,22 +664,33 @@ impl<S: Service, P: HopPayload + ?Sized, H: HopHeader> HopReader<S, P, H> {
                 .service_builder(&self::service_name(&service_name)?)
                 .publish_subscribe::<P>()
                 .user_header::<H>();
-            P::open_existing(builder)
-                .map_err(|e| TransportError::hop("cannot open", &service_name, e))?
-                .subscriber_builder()
-                .create()
+            let factory = P::open_existing(builder)
+                .map_err(|e| TransportError::hop("cannot open", &service_name, e))?;
+            let subscriber = factory.subscriber_builder().create();
+            (factory, subscriber)
         } else {
             let (factory, actual) =
                 data_service::<S, P, H>(node, &service_name, decl.label, &settings, create)?;
             // A reader that joins late asks for the hop's history (the latest parameters),
             // as much of it and as deep a queue as the service has.
-            factory
+            let subscriber = factory
                 .subscriber_builder()
                 .buffer_size(actual.queue)
                 .history_request(actual.history)
-                .create()
-        }
-        .map_err(|e| TransportError::hop("cannot subscribe to", &service_name, e))?;
+                .create();
+            (factory, subscriber)
+        };
+        let subscriber = subscriber.map_err(|e| {
+            let full = matches!(e, SubscriberCreateError::ExceedsMaxSupportedSubscribers);
+            port_error(
+                node,
+                &factory,
+                "cannot subscribe to",
+                &service_name,
+                e,
+                full.then_some(PortKind::Subscribers),
+            )
+        })?;
         let listener = listener(node, &(decl.ready)(names), create)?;
         let acks = match decl.consumed {
             Some((data, ready)) if settings.acknowledged && create => {
@@ -751,6 +795,27 @@ pub(crate) fn ports_of<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
                 readers: dynamic.number_of_subscribers(),
             }))
         }
+        Err(E::DoesNotExist) => Ok(None),
+        Err(e) => Err(TransportError::hop("cannot open", &name, e)),
+    }
+}
+
+/// The processes holding `kind` ports of `hop`'s service (see
+/// [`crate::Transport::holders_of`]); `None` while the service does not exist.
+pub(crate) fn holders_of<S: Service, P: HopPayload + ?Sized, H: HopHeader>(
+    node: &Node<S>,
+    names: &ServiceNames,
+    hop: Hop<P, H>,
+    kind: PortKind,
+) -> Result<Option<Vec<crate::PortHolder>>, TransportError> {
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
+    let name = (hop.decl.service)(names);
+    let builder = node
+        .service_builder(&service_name(&name)?)
+        .publish_subscribe::<P>()
+        .user_header::<H>();
+    match P::open_existing(builder) {
+        Ok(factory) => Ok(Some(holders(node.config(), &factory, kind))),
         Err(E::DoesNotExist) => Ok(None),
         Err(e) => Err(TransportError::hop("cannot open", &name, e)),
     }
