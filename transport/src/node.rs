@@ -260,17 +260,19 @@ fn pipeline_services(
 )> {
     use iceoryx2::service::messaging_pattern::MessagingPattern;
     let mut services = Vec::new();
-    for decl in [
-        crate::FRAMES.decl,
-        crate::MEASUREMENTS.decl,
-        crate::SIMULATION_PARAMETERS.decl,
-        // A child killed while it created its status service would leave that one
-        // half-created or unsized just the same.
-        crate::STATUS_LAUNCHER.decl,
-        crate::STATUS_PRODUCER.decl,
-        crate::STATUS_PROCESSOR.decl,
-        crate::STATUS_CONSUMER.decl,
-    ] {
+    let parameters = crate::PARAMETERS_LAYOUT_HOPS;
+    for decl in [crate::FRAMES.decl, crate::MEASUREMENTS.decl]
+        .into_iter()
+        .chain(parameters)
+        .chain([
+            // A child killed while it created its status service would leave that one
+            // half-created or unsized just the same.
+            crate::STATUS_LAUNCHER.decl,
+            crate::STATUS_PRODUCER.decl,
+            crate::STATUS_PROCESSOR.decl,
+            crate::STATUS_CONSUMER.decl,
+        ])
+    {
         services.push(((decl.service)(names), MessagingPattern::PublishSubscribe));
         services.push(((decl.ready)(names), MessagingPattern::Event));
         if let Some((data, ready)) = decl.consumed {
@@ -484,6 +486,16 @@ impl<S: Service> Transport<S> {
         hop: Hop<P, H>,
     ) -> Result<Option<HopPorts>, TransportError> {
         crate::ports::ports_of(&self.node, &self.names, hop)
+    }
+
+    /// The processes holding `kind` ports of `hop`'s service now, with their pids and
+    /// node names (`None`: nobody created it yet); opens it as [`Self::ports_of`] does.
+    pub fn holders_of<P: HopPayload + ?Sized, H: crate::ports::HopHeader>(
+        &self,
+        hop: Hop<P, H>,
+        kind: crate::PortKind,
+    ) -> Result<Option<Vec<crate::PortHolder>>, TransportError> {
+        crate::ports::holders_of(&self.node, &self.names, hop, kind)
     }
 
     /// The reading end of `hop`: the pipeline's own reader (acknowledges in lossless
