@@ -866,11 +866,12 @@ fn caveats(md: &mut String) {
     let _ = writeln!(md, "## Caveats\n");
     let _ = writeln!(
         md,
-        "- The people are real (ANSUR II rows) but the sensor is a model: analytic body \
-         primitives, the Kinect v1 noise of Khoshelham & Elberink, a simulated tracker whose \
-         joint jitter (σ 8 mm) and per-person bias (σ 15 mm) are assumptions. A real \
-         middleware's joint error is what the `joints-exact` row shows the method is most \
-         sensitive to, and it should be measured on real recordings.\n\
+        "- The people are real (ANSUR II rows) but the sensor is a model: two body families \
+         (analytic primitives, MakeHuman meshes), the Kinect v1 noise of Khoshelham & \
+         Elberink, and a simulated tracker whose per-person offsets, wander and jitter are \
+         statistics measured on real Kinect v1 skeletons (UTKinect-Action3D, \
+         `docs/tracker-error-model.md`), not a real middleware's output on these bodies. The \
+         `joints-exact` rows show what the tracker costs.\n\
          - Truth of head height (vertex to chin) is derived from ANSUR's tragion and \
          sellion–menton measures (`AnsurSubject::head_height_mm`); stature and biacromial \
          breadth come from the rendered body itself.\n\
