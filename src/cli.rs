@@ -29,8 +29,9 @@ use crate::demo;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
-    /// The demo: its processes' logs too (it logs only warnings and errors by default;
-    /// `RUST_LOG=info` does the same for any command).
+    /// More logs on stderr: the demo's and `replay`'s INFO lines (and their processes'),
+    /// which they leave out by default; DEBUG for `run`, `record`, `experiment`,
+    /// `loadtest`, `status` and `config`. `RUST_LOG` sets any level (`RUST_LOG=info`).
     #[arg(short, long, global = true)]
     verbose: bool,
 }
@@ -95,7 +96,7 @@ pub fn main() -> ExitCode {
     }
     // The demo is for a person reading its table: warnings and errors only, unless asked.
     let level = match &cli.command {
-        None | Some(Command::Demo(_)) => {
+        None | Some(Command::Demo(_) | Command::Replay(_)) => {
             if cli.verbose {
                 "info"
             } else {
@@ -122,7 +123,7 @@ pub fn main() -> ExitCode {
         None => demo::run(&demo::DemoArgs::default(), cli.verbose),
         Some(Command::Demo(args)) => demo::run(&args, cli.verbose),
         Some(Command::Run(args)) => crate::kiosk::run(&args),
-        Some(Command::Replay(args)) => crate::replay::run(&args),
+        Some(Command::Replay(args)) => crate::replay::run(&args, cli.verbose),
         Some(Command::Record(args)) => crate::record::run(&args),
         Some(Command::Experiment(args)) => fitroom_experiment::run(&args),
         Some(Command::Loadtest(args)) => std::env::current_exe()
@@ -143,7 +144,34 @@ pub fn main() -> ExitCode {
     fitroom_transport::cli::exit_code(result, report)
 }
 
-/// Logs a failure of the launcher's own commands, under the launcher's target.
+/// A failure of the launcher's own commands: one plain line for the person who typed the
+/// command (no timestamp, level or module; the journal adds its own under systemd).
 fn report_launcher(error: &anyhow::Error) {
-    tracing::error!("{error:#}");
+    eprintln!("fitroom: {error:#}");
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use clap::CommandFactory as _;
+
+    use super::*;
+
+    #[test]
+    fn every_subcommands_verbose_help_says_what_it_does_for_that_command() {
+        let mut cli = Cli::command();
+        cli.build();
+        for sub in ["replay", "run", "status", "record"] {
+            let help = cli
+                .find_subcommand_mut(sub)
+                .unwrap()
+                .render_help()
+                .to_string();
+            assert!(
+                !help.contains("The demo: its processes' logs too"),
+                "{help}"
+            );
+            assert!(help.contains("DEBUG for `run`, `record`"), "{sub}: {help}");
+        }
+    }
 }

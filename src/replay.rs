@@ -37,14 +37,14 @@ pub(crate) struct ReplayArgs {
 }
 
 /// Plays the recording `args.dir` and writes its contract-3 lines.
-pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
+pub(crate) fn run(args: &ReplayArgs, verbose: bool) -> anyhow::Result<()> {
     let dir = args.dir.as_path();
     let output = args.output.as_deref();
     let config_path = args.config.as_deref();
     let timeout = Duration::from_secs(args.timeout_s);
     let (config, ipc) = preflight(dir, config_path, &args.ipc)?;
     let (written, relay) = consumer_output(output)?;
-    let Played { outcome, statuses } = play(dir, config_path, &ipc, &written, timeout)?;
+    let Played { outcome, statuses } = play(dir, config_path, &ipc, &written, timeout, verbose)?;
     if let Some(relay) = &relay {
         // Whatever the consumer wrote reaches its destination, also after a failure.
         let copied = relay.deliver(output);
@@ -189,8 +189,14 @@ fn play(
     ipc: &IpcConfig,
     written: &Path,
     timeout: Duration,
+    verbose: bool,
 ) -> anyhow::Result<Played> {
-    let mut supervisor = Supervisor::for_pipeline(config_path, ipc, [])?;
+    // Like the demo: its processes log warnings and errors only, unless `-v`.
+    let log_level: [OsString; 2] = [
+        "--log-level".into(),
+        if verbose { "info" } else { "warn" }.into(),
+    ];
+    let mut supervisor = Supervisor::for_pipeline(config_path, ipc, log_level)?;
     let consumer_args: Vec<OsString> = vec![
         "--lossless".into(),
         "--exit-on-end-of-stream".into(),

@@ -582,6 +582,11 @@ fn run(args: &StatusArgs) -> anyhow::Result<ExitCode> {
         }
     };
     if !status.running {
+        // Scripts get a document either way: `"running": false`, no launcher, no counters.
+        if args.json {
+            let text = serde_json::to_string_pretty(&status).context("cannot serialise")?;
+            println!("{text}");
+        }
         if reader.refused.is_empty() {
             no_kiosk();
         } else {

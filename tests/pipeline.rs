@@ -110,6 +110,12 @@ fn replay_gives_the_contract_3_lines_the_libraries_compute_in_process() {
         .wait(Duration::from_secs(120))
         .expect("replay did not finish");
     assert!(status.success(), "replay failed: {status}");
+    // Quiet like the demo: its processes' INFO lines only with `-v`.
+    let stderr = std::fs::read_to_string(launcher.captured.as_ref().unwrap().path()).unwrap();
+    assert!(
+        !stderr.contains(" INFO "),
+        "INFO lines on stderr:\n{stderr}"
+    );
     let actual: Vec<String> = std::fs::read_to_string(&output)
         .unwrap()
         .lines()

@@ -206,10 +206,36 @@ fn python_capture_and_simulator_through_an_external_kiosk_equal_the_replay() {
     assert!(status.success(), "capture.py: {status}");
     let status = simulator.wait("simulator.py's windows", Duration::from_secs(30));
     assert!(status.success(), "simulator.py: {status}");
-    let received = parse_lines(&reader.join().unwrap());
+    let text = reader.join().unwrap();
+    every_number_is_a_shortest_f32(&text);
+    let received = parse_lines(&text);
 
     // Every number compared as the f32 it is (serde reads each into an f32).
     assert_eq!(received, expected);
     assert_eq!(read_lines(&output), expected);
     assert!(isolation.pids("producer").is_empty(), "a producer ran");
+}
+
+/// The simulator prints each number as contract 3 writes it: the shortest decimal that
+/// reads back as the same f32 (`1774.0687`), not the f32's exact value as a double
+/// (`1774.0687255859375`).
+fn every_number_is_a_shortest_f32(text: &str) {
+    fn walk(v: &serde_json::Value, line: &str) {
+        match v {
+            serde_json::Value::Number(n) => {
+                let printed = n.as_f64().unwrap();
+                let shortest: f64 = format!("{}", printed as f32).parse().unwrap();
+                assert!(
+                    printed == shortest || !printed.is_finite(),
+                    "{printed} is not the shortest decimal of its f32 ({shortest}) in {line}"
+                );
+            }
+            serde_json::Value::Array(a) => a.iter().for_each(|v| walk(v, line)),
+            serde_json::Value::Object(o) => o.values().for_each(|v| walk(v, line)),
+            _ => {}
+        }
+    }
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        walk(&serde_json::from_str(line).unwrap(), line);
+    }
 }

@@ -141,6 +141,20 @@ fn status_shows_a_running_kiosk_a_killed_processor_coming_back_and_no_kiosk_afte
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
 }
 
+#[test]
+fn status_json_without_a_kiosk_prints_a_document_that_says_so() {
+    // Scripts parse stdout: before, it was empty.
+    let isolation = Isolation::new("nokiosk");
+    let out = status(&isolation, &["--json"]);
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let doc: Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {:?}", String::from_utf8_lossy(&out.stdout)));
+    assert_eq!(doc["running"], Value::Bool(false), "{doc}");
+    assert_eq!(doc["format"], "fitroom-status", "{doc}");
+    assert_eq!(doc["service_root"], isolation.root.as_str(), "{doc}");
+    assert!(doc["launcher"].is_null(), "{doc}");
+}
+
 /// `fitroom status --prometheus ADDR`, stopped (SIGTERM, then SIGKILL) when dropped; its
 /// stderr shown only on failure.
 struct Exporter {

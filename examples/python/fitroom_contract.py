@@ -8,6 +8,7 @@ alignment when a service is opened.
 
 import ctypes
 import math
+import struct
 
 import iceoryx2 as iox2
 
@@ -186,14 +187,27 @@ def node(prefix: str) -> "iox2.Node":
     )
 
 
+def _f32(v: float) -> float:
+    """The f32 `v` as contract 3 writes it: the shortest decimal that reads back as the
+    same f32 (`1774.0687`, not the double `1774.0687255859375`)."""
+    for digits in range(1, 10):
+        text = f"{v:.{digits}g}"
+        try:
+            if struct.unpack("<f", struct.pack("<f", float(text)))[0] == v:
+                return float(text)
+        except OverflowError:
+            continue
+    return v
+
+
 def _value(v: float):
-    """NaN (no value) is JSON's null; a number is the f32's exact value as a double."""
-    return v if math.isfinite(v) else None
+    """NaN (no value) is JSON's null; a number is the f32's shortest decimal."""
+    return _f32(v) if math.isfinite(v) else None
 
 
 def _point(p):
     values = [float(c) for c in p]
-    return None if any(not math.isfinite(c) for c in values) else values
+    return None if any(not math.isfinite(c) for c in values) else [_f32(c) for c in values]
 
 
 def to_json(p: SimulationParameters) -> dict:
@@ -211,10 +225,10 @@ def to_json(p: SimulationParameters) -> dict:
                 "bone": bone,
                 "start_joint": start,
                 "end_joint": end,
-                "start_mm": list(c.start_mm) if present else None,
-                "start_radius_mm": c.start_radius_mm if present else None,
-                "end_mm": list(c.end_mm) if present else None,
-                "end_radius_mm": c.end_radius_mm if present else None,
+                "start_mm": _point(c.start_mm) if present else None,
+                "start_radius_mm": _value(c.start_radius_mm) if present else None,
+                "end_mm": _point(c.end_mm) if present else None,
+                "end_radius_mm": _value(c.end_radius_mm) if present else None,
             }
         )
     result = {
@@ -258,8 +272,8 @@ def to_json(p: SimulationParameters) -> dict:
     # The floor the heights were measured from: absent when there was none.
     if p.floor_source in FLOOR_SOURCES:
         result["floor"] = {
-            "point_mm": [float(c) for c in p.floor_point_mm],
-            "normal": [float(c) for c in p.floor_normal],
+            "point_mm": [_f32(float(c)) for c in p.floor_point_mm],
+            "normal": [_f32(float(c)) for c in p.floor_normal],
             "source": FLOOR_SOURCES[p.floor_source],
         }
     return result

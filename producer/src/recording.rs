@@ -247,7 +247,8 @@ impl RecordingWriter {
             return Err(invalid(
                 &camera_path,
                 0,
-                "already exists: will not overwrite a recording",
+                "already exists: will not overwrite a recording (choose another --out \
+                 directory, or remove this one first)",
             ));
         }
         for sub in ["depth", "labels"] {

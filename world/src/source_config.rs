@@ -64,7 +64,10 @@ pub struct SourceConfig {
     pub recording: Option<PathBuf>,
     pub rate: Rate,
     /// The synthetic sensor's settings (`[source.synthetic]`). Without the section: the
-    /// demo's three shoppers, repeating, so a kiosk without a sensor keeps running.
+    /// demo's three shoppers, repeating, so a kiosk without a sensor keeps running; a
+    /// section that sets only some keys keeps those defaults for the others (the three
+    /// shoppers and `repeat` included: `shoppers = []` asks for the one subject).
+    #[serde(deserialize_with = "over_the_kiosk_defaults")]
     pub synthetic: SyntheticConfig,
     /// `kind = "external"`: the capture program's frames (`[source.external]`).
     pub external: ExternalConfig,
@@ -83,6 +86,24 @@ impl Default for SourceConfig {
             external: ExternalConfig::default(),
         }
     }
+}
+
+/// `[source.synthetic]`'s keys over [`SourceConfig::default`]'s synthetic settings, not
+/// over [`SyntheticConfig::default`] (one subject, not repeating): a partial section keeps
+/// the defaults of the keys it omits, as `config/fitroom.example.toml` promises.
+fn over_the_kiosk_defaults<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<SyntheticConfig, D::Error> {
+    use serde::de::Error as _;
+    let mut section = toml::Table::deserialize(deserializer)?;
+    let defaults =
+        toml::Table::try_from(SourceConfig::default().synthetic).map_err(D::Error::custom)?;
+    for (key, value) in defaults {
+        section.entry(key).or_insert(value);
+    }
+    toml::Value::Table(section)
+        .try_into()
+        .map_err(D::Error::custom)
 }
 
 /// The configured source could not be opened.
@@ -244,6 +265,28 @@ mod tests {
         assert_eq!(replay.kind, SourceKind::Recording);
         assert_eq!(replay.rate, Rate::Max);
         assert!(toml::from_str::<SourceConfig>("speed = \"max\"").is_err());
+    }
+
+    #[test]
+    fn a_partial_synthetic_section_keeps_the_defaults_of_the_keys_it_omits() {
+        // deploy/fitroom.toml's section: before, the shoppers were gone (one man forever).
+        let kiosk: SourceConfig =
+            toml::from_str("[synthetic]\npreset = \"kinect-v1\"\nrepeat = true\n").unwrap();
+        assert_eq!(kiosk, SourceConfig::default());
+        assert_eq!(kiosk.synthetic.shoppers.len(), 3);
+        let tilted: SourceConfig = toml::from_str("[synthetic]\ncamera-tilt-deg = 12.5\n").unwrap();
+        assert_eq!(tilted.synthetic.camera_tilt_deg, 12.5);
+        assert!(tilted.synthetic.repeat);
+        assert_eq!(
+            tilted.synthetic.shoppers,
+            SourceConfig::default().synthetic.shoppers
+        );
+        // The one subject on request, and unknown keys still named.
+        let one: SourceConfig = toml::from_str("[synthetic]\nshoppers = []\nrow = 4\n").unwrap();
+        assert!(one.synthetic.shoppers.is_empty());
+        assert_eq!(one.synthetic.row, 4);
+        let e = toml::from_str::<SourceConfig>("[synthetic]\ncolour = 1\n").unwrap_err();
+        assert!(e.to_string().contains("colour"), "{e}");
     }
 
     #[test]
