@@ -5,8 +5,8 @@
 //! none missing — also across a restart of the kiosk — and the bridge exits 0 on SIGTERM.
 //!
 //! ```text
-//! cargo test --release --features bridge --test zenoh_bridge
-//! cargo test --release --features bridge --test zenoh_bridge -- --ignored --nocapture   # latency
+//! cargo test --workspace --release --features fitroom/bridge --test zenoh_bridge
+//! cargo test --workspace --release --features fitroom/bridge --test zenoh_bridge -- --ignored --nocapture   # latency
 //! ```
 
 #![cfg(feature = "bridge")]
