@@ -310,10 +310,7 @@ impl ForeignWriters {
             .chain([std::process::id().try_into().unwrap_or(i32::MAX)])
             .collect();
         let names = transport.names();
-        let writers: [(
-            String,
-            Option<Result<Option<Vec<PortHolder>>, TransportError>>,
-        ); 3] = [
+        let writers: [(String, Option<Holders>); 3] = [
             // With an external source the frames' writer is the capture program.
             (
                 names.frames(),
@@ -352,6 +349,9 @@ impl ForeignWriters {
         self.reported = now;
     }
 }
+
+/// A service's writers as [`Transport::holders_of`] reports them.
+type Holders = Result<Option<Vec<PortHolder>>, TransportError>;
 
 /// Whether process `pid` exists.
 fn alive(pid: i32) -> bool {
