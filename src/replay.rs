@@ -41,7 +41,7 @@ pub(crate) struct ReplayArgs {
 }
 
 /// Plays the recording `args.dir` and writes its contract-3 lines.
-pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
+pub(crate) fn run(args: &ReplayArgs, verbose: bool) -> anyhow::Result<()> {
     let dir = args.dir.as_path();
     let output = args.output.as_deref();
     let config_path = args.config.as_deref();
@@ -55,6 +55,7 @@ pub(crate) fn run(args: &ReplayArgs) -> anyhow::Result<()> {
         &written,
         args.gltf.as_deref(),
         timeout,
+        verbose,
     )?;
     if let Some(relay) = &relay {
         // Whatever the consumer wrote reaches its destination, also after a failure.
@@ -201,8 +202,14 @@ fn play(
     written: &Path,
     gltf: Option<&Path>,
     timeout: Duration,
+    verbose: bool,
 ) -> anyhow::Result<Played> {
-    let mut supervisor = Supervisor::for_pipeline(config_path, ipc, [])?;
+    // Like the demo: its processes log warnings and errors only, unless `-v`.
+    let log_level: [OsString; 2] = [
+        "--log-level".into(),
+        if verbose { "info" } else { "warn" }.into(),
+    ];
+    let mut supervisor = Supervisor::for_pipeline(config_path, ipc, log_level)?;
     let mut consumer_args: Vec<OsString> = vec![
         "--lossless".into(),
         "--exit-on-end-of-stream".into(),
