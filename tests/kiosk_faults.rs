@@ -171,7 +171,9 @@ fn a_second_writer_cannot_publish_frames_into_a_running_kiosk() {
     assert!(!status.success());
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(text.contains("ExceedsMaxSupportedPublishers"), "{text}");
-    assert!(text.contains("another writer"), "{text}");
+    // The refusal names who holds the slot (issue 26, case 3): the kiosk's own producer.
+    assert!(text.contains("held by pid"), "{text}");
+    assert!(text.contains("fitroom-producer"), "{text}");
     // Said once, under the producer's own log target, without colour codes in a file.
     assert!(text.contains("ERROR fitroom::nodes::producer:"), "{text}");
     assert!(
