@@ -7,6 +7,7 @@
 //! - `experiment ...`: the accuracy experiments against ground truth;
 //! - `loadtest ...`: the whole pipeline under synthetic load;
 //! - `status`: a running kiosk's counters, read over its shared memory;
+//! - `view`: a running kiosk live in the browser (read-only);
 //! - `bridge`: contract 3 on Eclipse Zenoh, for other machines (feature `bridge`);
 //! - `producer` / `processor` / `consumer`: one process, as the launcher starts it (or by
 //!   hand in a terminal).
@@ -58,6 +59,11 @@ enum Command {
     /// the last window (`--json` for scripts, `--watch`, `--prometheus ADDR`). Exits 1
     /// when no kiosk runs under the service root.
     Status(crate::status::StatusArgs),
+    /// A running kiosk live in the browser, read-only: the colliders and the scaled avatar
+    /// in 3-D, the window's numbers with their error bars, the processes' state. Serves
+    /// `GET /`, `/window.json`, `/window.glb` and `/status.json` on `--listen` (default
+    /// 127.0.0.1:8730) until SIGTERM/SIGINT.
+    View(crate::view::ViewArgs),
     /// Prints the configuration as TOML: the defaults, or FILE's values once validated.
     Config {
         /// Configuration file to validate and print.
@@ -130,6 +136,7 @@ pub fn main() -> ExitCode {
             .and_then(|exe| fitroom_loadtest::run(&args, &exe)),
         // Prints its own one-line message and exit code (1: no kiosk).
         Some(Command::Status(args)) => return crate::status::main(&args),
+        Some(Command::View(args)) => crate::view::run(&args),
         Some(Command::Config { file }) => FitroomConfig::load(file.as_deref()).and_then(|c| {
             let text = toml::to_string_pretty(&c).context("cannot print the configuration")?;
             print!("{text}");

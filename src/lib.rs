@@ -14,5 +14,6 @@ mod replay;
 pub mod sd_notify;
 pub mod status;
 pub mod supervisor;
+pub mod view;
 
 pub use cli::main;

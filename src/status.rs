@@ -461,15 +461,15 @@ fn write_consumer_session(out: &mut String, role: &str, c: &ProcessCounters) {
 }
 
 /// The status services' readers; a reader keeps the last document it received.
-struct StatusReader {
+pub(crate) struct StatusReader {
     transport: Transport<Ipc>,
     readers: BTreeMap<&'static str, HopReader<Ipc, StatusSample, ()>>,
-    texts: BTreeMap<String, String>,
+    pub(crate) texts: BTreeMap<String, String>,
     last_open_attempt: Option<Instant>,
 }
 
 impl StatusReader {
-    fn open(ipc: &fitroom_shared_types::services::IpcConfig) -> anyhow::Result<Self> {
+    pub(crate) fn open(ipc: &fitroom_shared_types::services::IpcConfig) -> anyhow::Result<Self> {
         let transport = Transport::<Ipc>::open_observer(ipc, "fitroom-status")?;
         Ok(Self {
             transport,
@@ -479,9 +479,14 @@ impl StatusReader {
         })
     }
 
+    /// The observer's node, for a command that reads other services too (`fitroom view`).
+    pub(crate) fn transport(&self) -> &Transport<Ipc> {
+        &self.transport
+    }
+
     /// Subscribes to the status services not subscribed yet (at most once a second),
     /// then takes what arrived.
-    fn poll(&mut self) {
+    pub(crate) fn poll(&mut self) {
         let due = self
             .last_open_attempt
             .is_none_or(|t| t.elapsed() >= Duration::from_secs(1));
@@ -602,7 +607,7 @@ fn run(args: &StatusArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// Set by SIGTERM or SIGINT.
-fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
+pub(crate) fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(signal, Arc::clone(&stop))
