@@ -283,8 +283,7 @@ fn serve(listener: &TcpListener, stop: &AtomicBool, snapshot: &Mutex<Snapshot>) 
                 let _ = stream.set_nonblocking(false);
                 let _ = stream.set_write_timeout(Some(WRITE_TIMEOUT));
                 if active.load(Ordering::Acquire) >= MAX_CONNECTIONS {
-                    let _ = stream.set_write_timeout(Some(Duration::from_millis(100)));
-                    write_response(&mut stream, &text("503 Service Unavailable", "busy"));
+                    busy(&mut stream);
                     continue;
                 }
                 // The request is answered from the snapshot of now: a copy of two `Arc`s.
@@ -317,6 +316,18 @@ fn serve(listener: &TcpListener, stop: &AtomicBool, snapshot: &Mutex<Snapshot>) 
         }
     }
     Ok(())
+}
+
+/// Answers 503 to a connection over the cap, on the accept loop itself, so within a
+/// bounded 100 ms or so: what of the request has arrived is read first (a socket closed
+/// with unread bytes is reset, and the client would see no answer).
+fn busy(stream: &mut TcpStream) {
+    let _ = stream.set_read_timeout(Some(Duration::from_millis(50)));
+    let _ = stream.set_write_timeout(Some(Duration::from_millis(50)));
+    let mut buf = [0u8; 1024];
+    let _ = stream.read(&mut buf);
+    write_response(stream, &text("503 Service Unavailable", "busy: too many connections"));
+    let _ = stream.shutdown(std::net::Shutdown::Write);
 }
 
 /// Counts a connection being served while it lives.
