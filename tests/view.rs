@@ -164,9 +164,11 @@ fn view_serves_the_kiosk_s_latest_window_and_the_page_draws_it_with_its_numbers(
     assert_eq!(value["format"], PARAMETERS_FORMAT);
     assert_eq!(value["version"], PARAMETERS_VERSION);
     let window: SimulationParametersJson = serde_json::from_value(value).unwrap();
-    eventually("the window in the kiosk's output", Duration::from_secs(30), || {
-        read_lines(&output).contains(&window)
-    });
+    eventually(
+        "the window in the kiosk's output",
+        Duration::from_secs(30),
+        || read_lines(&output).contains(&window),
+    );
     let (code, glb) = http(addr, "GET", "/window.glb");
     assert_eq!(code, 200);
     assert_eq!(&glb[..4], b"glTF");
@@ -196,9 +198,11 @@ fn view_serves_the_kiosk_s_latest_window_and_the_page_draws_it_with_its_numbers(
             "{e}"
         ),
     }
-    eventually("served again after the idle clients", Duration::from_secs(30), || {
-        try_http(addr, "GET", "/window.json").is_ok_and(|(code, _)| code == 200)
-    });
+    eventually(
+        "served again after the idle clients",
+        Duration::from_secs(30),
+        || try_http(addr, "GET", "/window.json").is_ok_and(|(code, _)| code == 200),
+    );
     drop(idle);
 
     let Some(browser) = chromium() else { return };
@@ -213,17 +217,24 @@ fn view_serves_the_kiosk_s_latest_window_and_the_page_draws_it_with_its_numbers(
     let drawn: usize = attr("data-drawn").parse().unwrap();
     assert!(drawn > 0, "nothing drawn\n{dom}");
     // 64 × 64 pixels are sampled; the background shows around a standing person.
-    assert!(drawn < 64 * 64, "every sample differs from the background\n{dom}");
+    assert!(
+        drawn < 64 * 64,
+        "every sample differs from the background\n{dom}"
+    );
     // The numbers are those of the window the page shows (to its rounding, 1 mm).
     let (session, index) = attr("data-window").split_once(':').unwrap();
     let (session, index): (u64, u32) = (session.parse().unwrap(), index.parse().unwrap());
     let mut shown = None;
-    eventually("the shown window in the output", Duration::from_secs(30), || {
-        shown = read_lines(&output)
-            .into_iter()
-            .find(|w| w.session == session && w.window.index == index);
-        shown.is_some()
-    });
+    eventually(
+        "the shown window in the output",
+        Duration::from_secs(30),
+        || {
+            shown = read_lines(&output)
+                .into_iter()
+                .find(|w| w.session == session && w.window.index == index);
+            shown.is_some()
+        },
+    );
     let shown = shown.unwrap();
     for key in ["height_mm", "shoulder_width_mm"] {
         let measure = fitroom_shared_types::Measure::from_key(key).unwrap();

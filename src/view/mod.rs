@@ -163,7 +163,10 @@ fn text(status: &'static str, body: &str) -> Response {
 #[must_use]
 pub fn route(method: &str, target: &str, snapshot: &Snapshot) -> Response {
     if method != "GET" {
-        return text("405 Method Not Allowed", "fitroom view only reads: GET only");
+        return text(
+            "405 Method Not Allowed",
+            "fitroom view only reads: GET only",
+        );
     }
     let path = target.split_once('?').map_or(target, |(p, _)| p);
     match path {
@@ -182,10 +185,7 @@ pub fn route(method: &str, target: &str, snapshot: &Snapshot) -> Response {
                     content_type: "model/gltf-binary",
                     body: Body::Window(Arc::clone(w), WindowPart::Glb),
                 },
-                Err(e) => text(
-                    "500 Internal Server Error",
-                    &format!("no glTF scene: {e}"),
-                ),
+                Err(e) => text("500 Internal Server Error", &format!("no glTF scene: {e}")),
             },
             None => text("404 Not Found", "no window yet"),
         },
@@ -272,7 +272,11 @@ fn lock(snapshot: &Mutex<Snapshot>) -> std::sync::MutexGuard<'_, Snapshot> {
 
 /// Accepts connections until `stop`, each on a short-lived thread of its own, at most
 /// [`MAX_CONNECTIONS`] at once.
-fn serve(listener: &TcpListener, stop: &AtomicBool, snapshot: &Mutex<Snapshot>) -> anyhow::Result<()> {
+fn serve(
+    listener: &TcpListener,
+    stop: &AtomicBool,
+    snapshot: &Mutex<Snapshot>,
+) -> anyhow::Result<()> {
     listener
         .set_nonblocking(true)
         .context("cannot make the listener non-blocking")?;
@@ -326,7 +330,10 @@ fn busy(stream: &mut TcpStream) {
     let _ = stream.set_write_timeout(Some(Duration::from_millis(50)));
     let mut buf = [0u8; 1024];
     let _ = stream.read(&mut buf);
-    write_response(stream, &text("503 Service Unavailable", "busy: too many connections"));
+    write_response(
+        stream,
+        &text("503 Service Unavailable", "busy: too many connections"),
+    );
     let _ = stream.shutdown(std::net::Shutdown::Write);
 }
 
@@ -390,7 +397,10 @@ mod tests {
         assert_eq!(route("GET", "/window.json", &empty).status, "404 Not Found");
         assert_eq!(route("GET", "/window.glb", &empty).status, "404 Not Found");
         assert_eq!(route("POST", "/", &empty).status, "405 Method Not Allowed");
-        assert_eq!(route("GET", "/../Cargo.toml", &empty).status, "404 Not Found");
+        assert_eq!(
+            route("GET", "/../Cargo.toml", &empty).status,
+            "404 Not Found"
+        );
         let page = route("GET", "/?x=1", &empty);
         assert_eq!(page.status, "200 OK");
         assert!(page.body.bytes().starts_with(b"<!doctype html>"));
@@ -398,7 +408,10 @@ mod tests {
         for (path, _, _) in &STATIC_FILES[1..] {
             let r = route("GET", path, &empty);
             assert_eq!((r.status, r.content_type), ("200 OK", JS), "{path}");
-            assert!(INDEX_HTML.contains(path) || !path.contains("three.module"), "{path}");
+            assert!(
+                INDEX_HTML.contains(path) || !path.contains("three.module"),
+                "{path}"
+            );
         }
         let window = Arc::new(ServedWindow {
             json: "{\"format\":\"x\"}".to_owned(),
