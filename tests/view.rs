@@ -213,7 +213,7 @@ fn view_serves_the_kiosk_s_latest_window_and_the_page_draws_it_with_its_numbers(
     // The scene's meshes: 15 spheres, 10 capsules (two caps and a cone each) and the
     // avatar; and pixels other than the background in the canvas.
     let meshes: usize = attr("data-meshes").parse().unwrap();
-    assert!(meshes >= 15 + 10 + 1, "{meshes} meshes\n{dom}");
+    assert!(meshes > 15 + 10, "{meshes} meshes\n{dom}");
     let drawn: usize = attr("data-drawn").parse().unwrap();
     assert!(drawn > 0, "nothing drawn\n{dom}");
     // 64 × 64 pixels are sampled; the background shows around a standing person.

@@ -404,14 +404,13 @@ mod tests {
         let page = route("GET", "/?x=1", &empty);
         assert_eq!(page.status, "200 OK");
         assert!(page.body.bytes().starts_with(b"<!doctype html>"));
+        // The page's import map names what is served.
+        assert!(INDEX_HTML.contains("\"three\": \"/three/build/three.module.min.js\""));
+        assert!(INDEX_HTML.contains("\"three/addons/\": \"/three/addons/\""));
         // Every file the page imports is served, with a JavaScript type (modules need it).
         for (path, _, _) in &STATIC_FILES[1..] {
             let r = route("GET", path, &empty);
             assert_eq!((r.status, r.content_type), ("200 OK", JS), "{path}");
-            assert!(
-                INDEX_HTML.contains(path) || !path.contains("three.module"),
-                "{path}"
-            );
         }
         let window = Arc::new(ServedWindow {
             json: "{\"format\":\"x\"}".to_owned(),
