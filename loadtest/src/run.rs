@@ -345,7 +345,7 @@ fn config_text(args: &LoadtestArgs, ipc: &IpcConfig) -> anyhow::Result<String> {
         "# Written by `fitroom loadtest`.\n\
          [source]\nkind = \"synthetic\"\nrate = \"{rate}\"\n\n\
          [source.synthetic]\npreset = {preset}\nfps = {fps}\nmode = \"cycle\"\n\
-         cycle-frames = {cycle}\nseed = {seed}\n\n\
+         cycle-frames = {cycle}\nseed = {seed}\nshoppers = []\n\n\
          [ipc]\nservice-root = \"{root}\"\niceoryx2-prefix = \"{prefix}\"\nlossless = {lossless}\n",
         cycle = args.cycle_frames,
         seed = args.seed,
