@@ -21,7 +21,7 @@
 //!   any other frame of the subject resets the count. `session.leave-after-frames`
 //!   consecutive absent frames end the session ([`EndReason::Left`]). A shopper who comes
 //!   back later gets a new session number.
-//! - **Windows tumble**: a session emits one [`SimulationParameters`] per completed
+//! - **Windows tumble**: a session emits one [`SimulationParametersV2`] per completed
 //!   window of `window.frames` used frames, for as long as the shopper stays (a kiosk
 //!   wants updates); the session number stays, the window counter of
 //!   [`SessionEvent::Window`] increases from 1. A window's `frames_rejected` counts the
@@ -52,8 +52,9 @@ use bytemuck::Zeroable;
 use fitroom_shared_types::measurement::{point_in_range, value_in_range};
 use fitroom_shared_types::parameters::{GARMENT_CUT_NONE, GARMENT_ID_LEN, GARMENT_SIZE_LEN};
 use fitroom_shared_types::{
-    CapsuleParameters, FloorPlane, FrameMeasurement, JOINT_COUNT, Joint, MEASURE_COUNT, Measure,
-    NoSphereReason, PARAMETERS_VERSION, RejectReason, SimulationParameters, SphereParameters,
+    CapsuleParameters, FloorPlane, FrameMeasurement, JOINT_COUNT, Joint, LAYOUT1_MEASURE_COUNT, Measure,
+    NoSphereReason, PARAMETERS_VERSION, RejectReason, SimulationParameters, SimulationParametersV2,
+    SphereParameters,
 };
 
 use crate::config::{ConfigError, ConsumerConfig};
@@ -247,7 +248,7 @@ pub enum SessionEvent {
     Window {
         /// 1 for the session's first window, increasing.
         window: u32,
-        parameters: SimulationParameters,
+        parameters: SimulationParametersV2,
     },
     Ended {
         session: u64,
@@ -427,7 +428,7 @@ impl SessionTracker {
 
     /// Feeds one measurement; returns the parameters of every window it completed
     /// (usually none, at most one).
-    pub fn push(&mut self, m: &FrameMeasurement) -> Vec<SimulationParameters> {
+    pub fn push(&mut self, m: &FrameMeasurement) -> Vec<SimulationParametersV2> {
         let mut events = std::mem::take(&mut self.events);
         events.clear();
         self.push_events(m, &mut events);
@@ -713,7 +714,7 @@ fn parameters_of(
     avatar: ReferenceBody,
     garment: &Garment,
     garment_id: [u8; GARMENT_ID_LEN],
-) -> SimulationParameters {
+) -> SimulationParametersV2 {
     let width_mm = e.body(Measure::ShoulderWidth).value;
     let height_mm = e.body(Measure::Height).value;
     // The size the shopper should try; the garment is scaled against its fit body.
@@ -726,12 +727,6 @@ fn parameters_of(
         garment_size[..n].copy_from_slice(&label[..n]);
         garment_cut = size.cut.code();
     }
-    let mut body_mm = [f32::NAN; MEASURE_COUNT];
-    let mut body_stddev_mm = [f32::NAN; MEASURE_COUNT];
-    for (i, v) in e.body.iter().enumerate() {
-        body_mm[i] = v.value;
-        body_stddev_mm[i] = v.stddev;
-    }
     let mut spheres = [SphereParameters::default(); JOINT_COUNT];
     for (out, s) in spheres.iter_mut().zip(&e.spheres) {
         *out = SphereParameters {
@@ -741,7 +736,7 @@ fn parameters_of(
             frames_used: s.frames_used,
         };
     }
-    SimulationParameters {
+    let mut parameters = SimulationParametersV2::from_layout1(SimulationParameters {
         session: session.number,
         first_timestamp_us: e.first_timestamp_us,
         last_timestamp_us: e.last_timestamp_us,
@@ -753,8 +748,8 @@ fn parameters_of(
         frames_used: e.frames_used,
         frames_rejected: session.window_rejected,
         window: session.windows_emitted,
-        body_mm,
-        body_stddev_mm,
+        body_mm: [f32::NAN; LAYOUT1_MEASURE_COUNT],
+        body_stddev_mm: [f32::NAN; LAYOUT1_MEASURE_COUNT],
         spheres,
         avatar_scale: scale_factors(width_mm, height_mm, avatar).to_array(),
         garment_scale: scale_factors(width_mm, height_mm, choice.reference).to_array(),
@@ -767,7 +762,11 @@ fn parameters_of(
         floor_normal: session.floor.map_or([f32::NAN; 3], |(f, _)| f.normal),
         floor_source: session.floor.map_or(0, |(_, source)| source),
         _pad_floor: 0,
+    });
+    for (m, v) in Measure::ALL.into_iter().zip(&e.body) {
+        parameters.set_body(m, v.value, v.stddev);
     }
+    parameters
 }
 
 #[cfg(test)]
@@ -827,7 +826,7 @@ mod tests {
         events
     }
 
-    fn windows(events: &[SessionEvent]) -> Vec<(u32, SimulationParameters)> {
+    fn windows(events: &[SessionEvent]) -> Vec<(u32, SimulationParametersV2)> {
         events
             .iter()
             .filter_map(|e| match e {
@@ -1142,8 +1141,8 @@ mod tests {
         huge.rejected = 70_000;
         let no_subject = measured(2, 0);
         let mut garbage = FrameMeasurement::empty(3, ts(3), 1);
-        garbage.measures_mm = [f32::NAN; MEASURE_COUNT];
-        garbage.not_measured = [0; MEASURE_COUNT];
+        garbage.measures_mm = [f32::NAN; fitroom_shared_types::MEASURE_COUNT];
+        garbage.not_measured = [0; fitroom_shared_types::MEASURE_COUNT];
         garbage.spheres[0].no_sphere = 0;
         garbage.spheres[0].radius_mm = -1.0;
         let events = feed(&mut t, [unknown, huge, no_subject, garbage]);

@@ -10,7 +10,7 @@ use fitroom_consumer::{ConsumerConfig, Rejection, SessionEvent, SessionTracker, 
 use fitroom_shared_types::measurement::{MAX_RANGE_MM, point_in_range, value_in_range};
 use fitroom_shared_types::{
     FrameMeasurement, JOINT_COUNT, Joint, MEASURE_COUNT, Measure, NoSphereReason, RadiusBound,
-    RejectReason, SimulationParameters, Sphere, SphereMeasurement,
+    RejectReason, SimulationParametersV2, Sphere, SphereMeasurement,
 };
 use proptest::prelude::*;
 
@@ -60,7 +60,7 @@ fn tracker(frames: u32) -> SessionTracker {
 fn windows(
     t: &mut SessionTracker,
     ms: impl IntoIterator<Item = FrameMeasurement>,
-) -> Vec<SimulationParameters> {
+) -> Vec<SimulationParametersV2> {
     let mut events = Vec::new();
     for m in ms {
         t.push_events(&m, &mut events);
@@ -76,7 +76,7 @@ fn windows(
 
 /// What a simulator may rely on in a window: every centre within 20 m (or NaN: joint
 /// never seen), every radius and measure finite, positive and within 20 m (or NaN).
-fn assert_in_range(p: &SimulationParameters) -> Result<(), TestCaseError> {
+fn assert_in_range(p: &SimulationParametersV2) -> Result<(), TestCaseError> {
     for (joint, s) in Joint::ALL.iter().zip(&p.spheres) {
         prop_assert!(
             s.center_mm.iter().all(|c| c.is_nan()) || point_in_range(s.center_mm),
@@ -90,14 +90,14 @@ fn assert_in_range(p: &SimulationParameters) -> Result<(), TestCaseError> {
         );
         prop_assert!(s.radius_stddev_mm.is_nan() || value_in_range(s.radius_stddev_mm));
     }
-    for (measure, v) in Measure::ALL.iter().zip(&p.body_mm) {
+    for measure in Measure::ALL {
+        let v = p.body_mm(measure);
         prop_assert!(
-            v.is_nan() || (value_in_range(*v) && *v > 0.0),
+            v.is_nan() || (value_in_range(v) && v > 0.0),
             "{measure} {v}"
         );
-    }
-    for v in &p.body_stddev_mm {
-        prop_assert!(v.is_nan() || value_in_range(*v));
+        let v = p.body_stddev_mm(measure);
+        prop_assert!(v.is_nan() || value_in_range(v));
     }
     for v in p.avatar_scale.iter().chain(&p.garment_scale) {
         prop_assert!(v.is_nan() || v.is_finite());
@@ -215,8 +215,8 @@ fn wild_f32() -> impl Strategy<Value = f32> {
 
 fn wild_measurement() -> impl Strategy<Value = FrameMeasurement> {
     (
-        proptest::array::uniform11(prop_oneof![3 => 1.0f32..2500.0, 1 => wild_f32()]),
-        proptest::array::uniform11(prop_oneof![4 => Just(0u8), 1 => any::<u8>()]),
+        proptest::array::uniform15(prop_oneof![3 => 1.0f32..2500.0, 1 => wild_f32()]),
+        proptest::array::uniform15(prop_oneof![4 => Just(0u8), 1 => any::<u8>()]),
         proptest::collection::vec(
             (
                 proptest::array::uniform3(prop_oneof![3 => -3000.0f32..3000.0, 1 => wild_f32()]),

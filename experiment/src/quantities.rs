@@ -27,7 +27,7 @@
 use fitroom_consumer::{Garment, ReferenceBody};
 use fitroom_processor::ProportionTable;
 use fitroom_producer::truth::Truth;
-use fitroom_shared_types::{JOINT_COUNT, Joint, MEASURE_COUNT, Measure, SimulationParameters};
+use fitroom_shared_types::{JOINT_COUNT, Joint, MEASURE_COUNT, Measure, SimulationParametersV2};
 
 /// Which mesh a scale factor scales.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -178,6 +178,10 @@ impl Quantity {
                 Measure::HipWidth => mm(truth.hip_breadth_mm),
                 // Neck to mid-hip: contract 2 has no truth key for it.
                 Measure::TorsoHeight => None,
+                Measure::ChestGirth => truth.chest_girth_mm.and_then(|v| mm(v)),
+                Measure::WaistGirth => truth.waist_girth_mm.and_then(|v| mm(v)),
+                Measure::HipGirth => truth.hip_girth_mm.and_then(|v| mm(v)),
+                Measure::ChestDepth => truth.chest_depth_mm.and_then(|v| mm(v)),
             },
             Quantity::HeightFrom(_) => mm(truth.stature_mm),
             Quantity::ShoulderWidthFrom(_) => mm(truth.shoulder_width_mm),
@@ -205,7 +209,7 @@ impl Quantity {
     #[must_use]
     pub fn estimate(
         self,
-        p: &SimulationParameters,
+        p: &SimulationParametersV2,
         table: &ProportionTable,
         references: &References,
     ) -> Option<f64> {
@@ -267,6 +271,7 @@ fn finite(v: f64) -> Option<f64> {
 mod tests {
     use super::*;
     use bytemuck::Zeroable;
+    use fitroom_shared_types::{LAYOUT1_MEASURE_COUNT, SimulationParameters};
     use fitroom_world::anthropometry::{Sex, embedded_subject};
     use fitroom_world::body::{Body, Pose};
     use fitroom_world::truth::truth_of;
@@ -342,9 +347,9 @@ mod tests {
 
     #[test]
     fn per_part_estimate_is_the_tables_ratio_times_the_averaged_part() {
-        let mut p = SimulationParameters::zeroed();
-        p.body_mm = [f32::NAN; MEASURE_COUNT];
-        p.body_mm[Measure::HeadHeight.index()] = 250.0;
+        let mut p = SimulationParametersV2::from_layout1(SimulationParameters::zeroed());
+        p.body_mm = [f32::NAN; LAYOUT1_MEASURE_COUNT];
+        p.set_body(Measure::HeadHeight, 250.0, 0.0);
         let canon = ProportionTable::paper_canon().unwrap();
         let q = Quantity::HeightFrom(Measure::HeadHeight);
         let r = refs();
@@ -371,7 +376,7 @@ mod tests {
         };
         let true_index = Quantity::GarmentSize.truth(&t, &r).unwrap();
         let size = &r.garment.sizes[true_index as usize];
-        let mut p = SimulationParameters::zeroed();
+        let mut p = SimulationParametersV2::from_layout1(SimulationParameters::zeroed());
         p.set_garment_size(&size.size);
         p.garment_cut = size.cut.code();
         let canon = ProportionTable::paper_canon().unwrap();

@@ -15,7 +15,7 @@ use fitroom_consumer::{ConsumerConfig, SessionTracker, WindowConfig};
 use fitroom_processor::{FrameProcessor, ProportionTable};
 use fitroom_shared_types::{
     FRAME_FLAG_FLOOR, FloorPlane, FrameHeader, FrameMeasurement, FrameView, JOINT_COUNT, Joint,
-    JointSample, SimulationParameters,
+    JointSample, SimulationParametersV2,
 };
 use fitroom_world::geometry::Vec3;
 use fitroom_world::synthetic::SyntheticSensor;
@@ -131,7 +131,7 @@ struct Lane {
     condition: usize,
     processor: usize,
     tracker: SessionTracker,
-    window: Option<SimulationParameters>,
+    window: Option<SimulationParametersV2>,
     /// The frame whose measurement completed the window.
     window_frame: u64,
     frames: u32,
@@ -418,7 +418,7 @@ impl ClearanceCache {
     fn get(
         &mut self,
         sensor: &SyntheticSensor,
-        window: &SimulationParameters,
+        window: &SimulationParametersV2,
         last_frame: u64,
     ) -> [Option<f64>; JOINT_COUNT] {
         let span = u64::from(window.frames_used + window.frames_rejected);

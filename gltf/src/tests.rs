@@ -2,7 +2,7 @@ use std::sync::OnceLock;
 
 use fitroom_shared_types::measurement::FloorSource;
 use fitroom_shared_types::parameters::{CapsuleParameters, FloorJson};
-use fitroom_shared_types::{MEASURE_COUNT, SimulationParameters};
+use fitroom_shared_types::{LAYOUT1_MEASURE_COUNT, SimulationParameters};
 
 use super::*;
 
@@ -21,8 +21,8 @@ fn window() -> SimulationParametersJson {
     p.session = 3;
     p.window = 2;
     p.subject = 1;
-    p.body_mm = [f32::NAN; MEASURE_COUNT];
-    p.body_stddev_mm = [f32::NAN; MEASURE_COUNT];
+    p.body_mm = [f32::NAN; LAYOUT1_MEASURE_COUNT];
+    p.body_stddev_mm = [f32::NAN; LAYOUT1_MEASURE_COUNT];
     for joint in Joint::ALL {
         let s = &mut p.spheres[joint.index()];
         let a = exporter().avatar().joint(joint) + Vec3::from(OFFSET_MM);

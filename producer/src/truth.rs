@@ -73,6 +73,16 @@ pub struct Truth {
     /// Trochanterion height.
     pub hip_height_mm: f32,
     pub sphere_radius_mm: SphereRadii,
+    /// Chest (bust) girth, as a tape measures it (added after version 1: absent from
+    /// older recordings).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_girth_mm: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waist_girth_mm: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hip_girth_mm: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_depth_mm: Option<f32>,
 }
 
 #[cfg(test)]

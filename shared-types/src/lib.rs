@@ -22,11 +22,12 @@ pub use frame::{
 };
 pub use joints::{BONE_COUNT, Bone, JOINT_COUNT, Joint};
 pub use measurement::{
-    FloorSource, FrameMeasurement, MEASURE_COUNT, MEASUREMENT_FLAG_END_OF_STREAM, Measure,
+    FloorSource, FrameMeasurement, LAYOUT1_MEASURE_COUNT, MEASURE_COUNT, MEASUREMENT_FLAG_END_OF_STREAM, Measure,
     NoSphereReason, NotMeasuredReason, RadiusBound, RejectReason, Sphere, SphereMeasurement,
 };
 pub use parameters::{
-    CapsuleParameters, SimulationParameters, SimulationParametersJson, SphereParameters,
+    CapsuleParameters, SimulationParameters, SimulationParametersJson, SimulationParametersV2,
+    SphereParameters, ZScale,
 };
 pub use services::{DEFAULT_SERVICE_ROOT, ServiceNames};
 pub use versions::{PARAMETERS_FORMAT, PARAMETERS_VERSION, RECORDING_FORMAT, RECORDING_VERSION};

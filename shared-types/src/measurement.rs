@@ -11,7 +11,12 @@ use crate::frame::FloorPlane;
 use crate::joints::{JOINT_COUNT, Joint};
 
 /// Number of body measures the processor reports per frame.
-pub const MEASURE_COUNT: usize = 11;
+pub const MEASURE_COUNT: usize = 15;
+
+/// Number of measures in layout 1 of the contract-3 sample (`body_mm`, frozen at the first
+/// 11 of [`Measure::ALL`]); the rest travel in layout 2
+/// ([`crate::SimulationParametersV2::body2_mm`]).
+pub const LAYOUT1_MEASURE_COUNT: usize = 11;
 
 /// A body measure, in real-world millimetres. The discriminant is the index into
 /// [`FrameMeasurement::measures_mm`] and the parameters' `body_mm`.
@@ -41,6 +46,16 @@ pub enum Measure {
     HipWidth,
     /// Torso height, from the joints.
     TorsoHeight,
+    /// Chest (men) or bust (women) girth, as a tape measures it around the torso at the
+    /// chest's level: the perimeter of the convex hull of the horizontal cross-section.
+    ChestGirth,
+    /// Waist girth at the natural waist (the narrowest torso girth between the ribs and
+    /// the hips).
+    WaistGirth,
+    /// Hip girth at the level of the fullest hips.
+    HipGirth,
+    /// Chest depth: front to back of the torso at the chest girth's level.
+    ChestDepth,
 }
 
 impl Measure {
@@ -57,6 +72,10 @@ impl Measure {
         Measure::ShoulderWidthDirect,
         Measure::HipWidth,
         Measure::TorsoHeight,
+        Measure::ChestGirth,
+        Measure::WaistGirth,
+        Measure::HipGirth,
+        Measure::ChestDepth,
     ];
 
     #[must_use]
@@ -79,6 +98,10 @@ impl Measure {
             Measure::ShoulderWidthDirect => "shoulder_width_direct_mm",
             Measure::HipWidth => "hip_width_mm",
             Measure::TorsoHeight => "torso_height_mm",
+            Measure::ChestGirth => "chest_girth_mm",
+            Measure::WaistGirth => "waist_girth_mm",
+            Measure::HipGirth => "hip_girth_mm",
+            Measure::ChestDepth => "chest_depth_mm",
         }
     }
 
@@ -231,6 +254,8 @@ reason_enum! {
         NoEstimate = 6, "no_estimate", "no estimate of this measure could be made";
         /// The value is outside the plausible range for a person.
         Implausible = 7, "implausible", "the value is implausible for a person";
+        /// The part of the torso the measure is taken at lies outside the image.
+        TorsoCutOff = 8, "torso_cut_off", "the torso is cut off by the image border";
     }
 }
 
@@ -404,7 +429,7 @@ pub const MEASUREMENT_FLAG_END_OF_STREAM: u32 = 1;
 #[cfg_attr(
     feature = "iceoryx2",
     derive(ZeroCopySend),
-    type_name("fitroom::FrameMeasurement::v2")
+    type_name("fitroom::FrameMeasurement::v3")
 )]
 pub struct FrameMeasurement {
     pub frame_id: u64,
@@ -436,6 +461,7 @@ pub struct FrameMeasurement {
     pub floor_source: u32,
     /// The floor plane the heights were measured from (zero when `floor_source` is 0).
     pub floor: FloorPlane,
+    pub _pad3: u32,
 }
 
 impl FrameMeasurement {

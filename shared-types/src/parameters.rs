@@ -12,7 +12,7 @@ use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::joints::{BONE_COUNT, Bone, JOINT_COUNT, Joint};
-use crate::measurement::{FloorSource, MEASURE_COUNT, Measure};
+use crate::measurement::{FloorSource, LAYOUT1_MEASURE_COUNT, MEASURE_COUNT, Measure};
 use crate::versions::PARAMETERS_FORMAT;
 
 /// Bytes of the NUL-padded UTF-8 garment id.
@@ -128,10 +128,12 @@ pub struct SimulationParameters {
     /// Which window of the session this is, from 1 (a shopper who stays gets a new
     /// window each second).
     pub window: u32,
-    /// Indexed by [`Measure`]; NaN where no frame of the window measured it.
-    pub body_mm: [f32; MEASURE_COUNT],
-    /// Indexed by [`Measure`]; NaN where fewer than one frame measured it.
-    pub body_stddev_mm: [f32; MEASURE_COUNT],
+    /// Indexed by [`Measure`] (the first [`LAYOUT1_MEASURE_COUNT`] measures; the later
+    /// ones are layout 2's [`SimulationParametersV2::body2_mm`]); NaN where no frame of
+    /// the window measured it.
+    pub body_mm: [f32; LAYOUT1_MEASURE_COUNT],
+    /// Indexed like `body_mm`; NaN where fewer than one frame measured it.
+    pub body_stddev_mm: [f32; LAYOUT1_MEASURE_COUNT],
     /// Indexed by [`Joint`].
     pub spheres: [SphereParameters; JOINT_COUNT],
     pub avatar_scale: [f32; 3],
@@ -184,15 +186,67 @@ pub struct ParametersLayout {
 /// fields appends an entry whose struct begins with the previous layout's struct, byte for
 /// byte, and the consumer publishes each layout's prefix of the newest sample on its own
 /// service. [`SimulationParameters`] is layout 1, frozen at 936 bytes (asserted below).
-pub const PARAMETERS_LAYOUTS: &[ParametersLayout] = &[ParametersLayout {
-    layout: 1,
-    type_name: "fitroom::SimulationParameters::v1",
-    size: 936,
-    align: 8,
-}];
+pub const PARAMETERS_LAYOUTS: &[ParametersLayout] = &[
+    ParametersLayout {
+        layout: 1,
+        type_name: "fitroom::SimulationParameters::v1",
+        size: 936,
+        align: 8,
+    },
+    ParametersLayout {
+        layout: 2,
+        type_name: "fitroom::SimulationParameters::v2",
+        size: 984,
+        align: 8,
+    },
+];
 
 /// The newest layout of the sample, the one fitroom's own readers open.
-pub const PARAMETERS_LAYOUT: u32 = 1;
+pub const PARAMETERS_LAYOUT: u32 = 2;
+
+/// Number of measures layout 2 appends ([`SimulationParametersV2::body2_mm`]).
+pub const LAYOUT2_MEASURE_COUNT: usize = MEASURE_COUNT - LAYOUT1_MEASURE_COUNT;
+
+/// [`SimulationParametersV2::z_scale`]: `z` follows `x` (the paper's rule).
+pub const Z_SCALE_X: u32 = 1;
+/// [`SimulationParametersV2::z_scale`]: `z` is the measured chest depth against the fit
+/// body's.
+pub const Z_SCALE_DEPTH: u32 = 2;
+
+/// Layout 2 of the contract-3 sample: layout 1 unchanged, then the girths and chest depth
+/// (the measures after the first [`LAYOUT1_MEASURE_COUNT`]) and how the size was chosen
+/// (docs/contracts.md, "Layouts of the parameters sample").
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(ZeroCopySend),
+    type_name("fitroom::SimulationParameters::v2")
+)]
+pub struct SimulationParametersV2 {
+    /// Every field of layout 1, at its offset.
+    pub layout1: SimulationParameters,
+    /// The measures after layout 1's, in [`Measure`] order: chest, waist and hip girth,
+    /// chest depth; NaN where no frame of the window measured it.
+    pub body2_mm: [f32; LAYOUT2_MEASURE_COUNT],
+    /// Their standard deviations over the window, same order.
+    pub body2_stddev_mm: [f32; LAYOUT2_MEASURE_COUNT],
+    /// How far inside the chosen size's range of its primary dimension the shopper is,
+    /// mm, from the boundary toward the nearer neighbouring size (negative: outside every
+    /// size's range); NaN when the size was not chosen by a primary dimension.
+    pub garment_size_margin_mm: f32,
+    /// The primary dimension `garment_size_margin_mm` is in, as the [`Measure`]'s index
+    /// + 1 (0: none).
+    pub garment_size_dimension: u32,
+    /// Where the `z` scale factors came from: [`Z_SCALE_X`] or [`Z_SCALE_DEPTH`].
+    pub z_scale: u32,
+    pub _pad_v2: u32,
+}
+
+const _: () = {
+    assert!(std::mem::size_of::<SimulationParametersV2>() == PARAMETERS_LAYOUTS[1].size);
+    assert!(std::mem::align_of::<SimulationParametersV2>() == PARAMETERS_LAYOUTS[1].align);
+};
 
 // Layout 1 is frozen: a simulator built against this release declares exactly these 936
 // bytes under this type name, and iceoryx2 refuses any other size. A field that does not
@@ -207,7 +261,7 @@ impl SimulationParameters {
     /// The value of `measure`, or `None` when the window never measured it.
     #[must_use]
     pub fn body(&self, measure: Measure) -> Option<f32> {
-        finite(self.body_mm[measure.index()])
+        self.body_mm.get(measure.index()).copied().and_then(finite)
     }
 
     /// The garment id as text (up to the first NUL; invalid UTF-8 is replaced).
@@ -267,7 +321,7 @@ impl SimulationParameters {
                 frames_used: self.frames_used,
                 frames_rejected: self.frames_rejected,
             },
-            body: MeasureMap(self.body_mm.map(finite)),
+            body: MeasureMap::of_layout1(&self.body_mm),
             spheres: Joint::ALL
                 .iter()
                 .map(|&joint| {
@@ -298,11 +352,14 @@ impl SimulationParameters {
                             "women".to_owned()
                         },
                         margin: finite(self.garment_size_margin),
+                        dimension: None,
+                        margin_mm: None,
                     }),
                     _ => None,
                 },
+                z: None,
             },
-            stddev: MeasureMap(self.body_stddev_mm.map(finite)),
+            stddev: MeasureMap::of_layout1(&self.body_stddev_mm),
             capsules: Bone::ALL
                 .iter()
                 .map(|&bone| {
@@ -334,6 +391,138 @@ impl SimulationParameters {
     pub fn to_json_line(&self) -> String {
         // Serialising plain data with finite floats cannot fail.
         serde_json::to_string(&self.to_json()).unwrap_or_default()
+    }
+}
+
+/// Layout 2 extends layout 1 as a C struct extends its first member: every layout-1 field
+/// reads through (`p.spheres`, `p.garment_size()`); the methods layout 2 redefines
+/// ([`SimulationParametersV2::body`], [`SimulationParametersV2::to_json`]) see every
+/// measure.
+impl std::ops::Deref for SimulationParametersV2 {
+    type Target = SimulationParameters;
+    fn deref(&self) -> &SimulationParameters {
+        &self.layout1
+    }
+}
+
+impl std::ops::DerefMut for SimulationParametersV2 {
+    fn deref_mut(&mut self) -> &mut SimulationParameters {
+        &mut self.layout1
+    }
+}
+
+impl SimulationParametersV2 {
+    /// Layout 1's values, nothing of layout 2 measured (NaN; no size dimension; `z`
+    /// following `x`).
+    #[must_use]
+    pub fn from_layout1(layout1: SimulationParameters) -> Self {
+        Self {
+            layout1,
+            body2_mm: [f32::NAN; LAYOUT2_MEASURE_COUNT],
+            body2_stddev_mm: [f32::NAN; LAYOUT2_MEASURE_COUNT],
+            garment_size_margin_mm: f32::NAN,
+            garment_size_dimension: 0,
+            z_scale: Z_SCALE_X,
+            _pad_v2: 0,
+        }
+    }
+
+    /// The window's value of `measure` (NaN: not measured).
+    #[must_use]
+    pub fn body_mm(&self, measure: Measure) -> f32 {
+        let i = measure.index();
+        match i.checked_sub(LAYOUT1_MEASURE_COUNT) {
+            None => self.layout1.body_mm[i],
+            Some(j) => self.body2_mm[j],
+        }
+    }
+
+    /// The value of `measure`, or `None` when the window never measured it.
+    #[must_use]
+    pub fn body(&self, measure: Measure) -> Option<f32> {
+        finite(self.body_mm(measure))
+    }
+
+    /// The standard deviation of `measure` over the window (NaN: unknown).
+    #[must_use]
+    pub fn body_stddev_mm(&self, measure: Measure) -> f32 {
+        let i = measure.index();
+        match i.checked_sub(LAYOUT1_MEASURE_COUNT) {
+            None => self.layout1.body_stddev_mm[i],
+            Some(j) => self.body2_stddev_mm[j],
+        }
+    }
+
+    /// Sets `measure`'s value and standard deviation, in whichever layout holds it.
+    pub fn set_body(&mut self, measure: Measure, value_mm: f32, stddev_mm: f32) {
+        let i = measure.index();
+        match i.checked_sub(LAYOUT1_MEASURE_COUNT) {
+            None => {
+                self.layout1.body_mm[i] = value_mm;
+                self.layout1.body_stddev_mm[i] = stddev_mm;
+            }
+            Some(j) => {
+                self.body2_mm[j] = value_mm;
+                self.body2_stddev_mm[j] = stddev_mm;
+            }
+        }
+    }
+
+    /// The primary dimension the size's margin is in, if the size was chosen by one.
+    #[must_use]
+    pub fn size_dimension(&self) -> Option<Measure> {
+        let index = usize::try_from(self.garment_size_dimension).ok()?.checked_sub(1)?;
+        Measure::ALL.get(index).copied()
+    }
+
+    /// The contract-3 JSON form: layout 1's, with every measure and how the size and the
+    /// `z` factors were chosen.
+    #[must_use]
+    pub fn to_json(&self) -> SimulationParametersJson {
+        let mut json = self.layout1.to_json();
+        for m in Measure::ALL {
+            json.body.0[m.index()] = finite(self.body_mm(m));
+            json.stddev.0[m.index()] = finite(self.body_stddev_mm(m));
+        }
+        if let Some(size) = &mut json.scale.size {
+            size.dimension = self.size_dimension().map(|m| m.key().to_owned());
+            size.margin_mm = finite(self.garment_size_margin_mm);
+        }
+        json.scale.z = match self.z_scale {
+            Z_SCALE_DEPTH => Some(ZScale::Depth),
+            _ => Some(ZScale::X),
+        };
+        json
+    }
+
+    /// One contract-3 JSON line (without the newline).
+    #[must_use]
+    pub fn to_json_line(&self) -> String {
+        // Serialising plain data with finite floats cannot fail.
+        serde_json::to_string(&self.to_json()).unwrap_or_default()
+    }
+}
+
+/// Where contract 3's `z` scale factors come from (`scale.z`, the consumer's `z-scale`
+/// setting).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZScale {
+    /// `z` follows `x` (the paper: a depth sensor sees no body depth to scale by).
+    #[default]
+    X,
+    /// `z` is the measured chest depth against the fit body's chest depth.
+    Depth,
+}
+
+impl ZScale {
+    /// The sample's code ([`Z_SCALE_X`], [`Z_SCALE_DEPTH`]).
+    #[must_use]
+    pub const fn code(self) -> u32 {
+        match self {
+            ZScale::X => Z_SCALE_X,
+            ZScale::Depth => Z_SCALE_DEPTH,
+        }
     }
 }
 
@@ -414,6 +603,10 @@ pub struct ScaleJson {
     /// (fitroom's addition; absent from older writers and when no size was chosen).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub size: Option<SizeJson>,
+    /// Where the `z` factors came from (fitroom's addition, layout 2's `z_scale`; absent
+    /// from older writers, whose `z` follows `x`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z: Option<ZScale>,
 }
 
 /// The recommended garment size of one window (contract 3's `scale.size`).
@@ -426,6 +619,14 @@ pub struct SizeJson {
     /// How much nearer this size's fit body is than the next nearest size's, as a
     /// distance of scale factors; `null` when the garment has one size.
     pub margin: Option<f32>,
+    /// The primary dimension the size was chosen by (a `body` key such as
+    /// `chest_girth_mm`; fitroom's addition, absent when the size was chosen by scale).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dimension: Option<String>,
+    /// How far inside the size's range of `dimension` the shopper is, mm (negative:
+    /// outside every size's range).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin_mm: Option<f32>,
 }
 
 /// A value (or `null`) per [`Measure`], serialised as a JSON object keyed by
@@ -437,6 +638,16 @@ impl MeasureMap {
     #[must_use]
     pub fn get(&self, measure: Measure) -> Option<f32> {
         self.0[measure.index()]
+    }
+
+    /// Layout 1's measures (the later ones `None`).
+    #[must_use]
+    pub fn of_layout1(values_mm: &[f32; LAYOUT1_MEASURE_COUNT]) -> Self {
+        let mut out = Self::default();
+        for (o, v) in out.0.iter_mut().zip(values_mm) {
+            *o = finite(*v);
+        }
+        out
     }
 }
 
@@ -488,8 +699,8 @@ mod tests {
         p.last_timestamp_us = 966_666;
         p.frames_used = 30;
         p.window = 2;
-        p.body_mm = [f32::NAN; MEASURE_COUNT];
-        p.body_stddev_mm = [f32::NAN; MEASURE_COUNT];
+        p.body_mm = [f32::NAN; LAYOUT1_MEASURE_COUNT];
+        p.body_stddev_mm = [f32::NAN; LAYOUT1_MEASURE_COUNT];
         p.body_mm[Measure::Height.index()] = 1756.2;
         p.body_mm[Measure::ShoulderWidth.index()] = 415.0;
         p.body_stddev_mm[Measure::Height.index()] = 3.5;

@@ -13,7 +13,9 @@ use bytemuck::Zeroable;
 use fitroom_shared_types::frame::{FloorPlane, JointSample};
 use fitroom_shared_types::measurement::SphereMeasurement;
 use fitroom_shared_types::parameters::{CapsuleParameters, SphereParameters};
-use fitroom_shared_types::{CameraIntrinsics, FrameHeader, FrameMeasurement, SimulationParameters};
+use fitroom_shared_types::{
+    CameraIntrinsics, FrameHeader, FrameMeasurement, SimulationParameters, SimulationParametersV2,
+};
 use iceoryx2::prelude::ZeroCopySend;
 
 #[derive(Debug, PartialEq)]
@@ -121,6 +123,7 @@ fn code_layouts() -> Vec<Layout> {
             spheres,
             floor_source,
             floor,
+            _pad3,
         }),
         layout!(SphereMeasurement {
             center_mm,
@@ -155,6 +158,15 @@ fn code_layouts() -> Vec<Layout> {
             floor_normal,
             floor_source,
             _pad_floor,
+        }),
+        layout!(SimulationParametersV2 {
+            layout1,
+            body2_mm,
+            body2_stddev_mm,
+            garment_size_margin_mm,
+            garment_size_dimension,
+            z_scale,
+            _pad_v2,
         }),
         layout!(SphereParameters {
             center_mm,

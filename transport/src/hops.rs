@@ -16,7 +16,9 @@ use std::marker::PhantomData;
 
 use fitroom_shared_types::services::{IpcConfig, ServiceNames};
 use fitroom_shared_types::status::StatusSample;
-use fitroom_shared_types::{FrameHeader, FrameMeasurement, SimulationParameters};
+use fitroom_shared_types::{
+    FrameHeader, FrameMeasurement, SimulationParameters, SimulationParametersV2,
+};
 
 /// How deep a hop's subscriber queue is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -188,7 +190,17 @@ pub const SIMULATION_PARAMETERS: Hop<SimulationParameters, ()> = parameters_hop(
 /// Every layout's parameters hop this release publishes, oldest first (one per entry of
 /// [`fitroom_shared_types::parameters::PARAMETERS_LAYOUTS`]; the consumer's
 /// [`crate::ParametersWriter::open`] opens these, the dead-node repair covers them).
-pub const PARAMETERS_LAYOUT_HOPS: [HopDecl; 1] = [SIMULATION_PARAMETERS.decl];
+pub const PARAMETERS_LAYOUT_HOPS: [HopDecl; 2] =
+    [SIMULATION_PARAMETERS.decl, SIMULATION_PARAMETERS_V2.decl];
+
+/// Contract 3 in the sample's layout 2 ([`SimulationParametersV2`]: layout 1, then the
+/// girths), on `<root>/simulation-parameters/v2`: the newest layout, the one fitroom's own
+/// readers open.
+pub const SIMULATION_PARAMETERS_V2: Hop<SimulationParametersV2, ()> = parameters_hop(
+    "simulation-parameters/v2",
+    |names| names.simulation_parameters_layout(2),
+    |names| names.simulation_parameters_layout_event(2),
+);
 
 /// A status hop: one role's counters as a JSON document, written once a second (see
 /// [`crate::status`]); the reader keeps only the latest and one that joins late gets it.

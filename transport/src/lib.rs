@@ -51,6 +51,7 @@ pub use event_loop::{Ended, Flow, Pacing, Wake, WakeKey, Wakers};
 pub use holders::{PortHolder, PortKind};
 pub use hops::{
     FRAMES, Hop, HopDecl, MEASUREMENTS, PARAMETERS_LAYOUT_HOPS, SIMULATION_PARAMETERS,
+    SIMULATION_PARAMETERS_V2,
     STATUS_CONSUMER, STATUS_LAUNCHER, STATUS_PROCESSOR, STATUS_PRODUCER, parameters_hop,
     status_hop_of,
 };

@@ -15,12 +15,12 @@ use std::fmt::Debug;
 use std::marker::PhantomData;
 
 use bytemuck::Pod;
-use fitroom_shared_types::SimulationParameters;
+use fitroom_shared_types::SimulationParametersV2;
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::Service;
 use crate::error::TransportError;
-use crate::hops::{Hop, SIMULATION_PARAMETERS};
+use crate::hops::{Hop, SIMULATION_PARAMETERS, SIMULATION_PARAMETERS_V2};
 use crate::node::Transport;
 use crate::ports::{HopWriter, KnownReaders, Publish};
 
@@ -57,7 +57,7 @@ impl<S: Service, L: Pod + Debug + ZeroCopySend> LayoutPort<S> for HopWriter<S, L
 }
 
 /// The consumer's writers of contract 3: one per layout of the sample, `N` the newest.
-pub struct ParametersWriter<S: Service, N = SimulationParameters> {
+pub struct ParametersWriter<S: Service, N = SimulationParametersV2> {
     layouts: Vec<(Box<dyn LayoutPort<S>>, KnownReaders)>,
     newest: PhantomData<fn(&N)>,
 }
@@ -81,11 +81,13 @@ impl<S: Service, N> ParametersWriter<S, N> {
     }
 }
 
-impl<S: Service + 'static> ParametersWriter<S, SimulationParameters> {
-    /// Every layout this release publishes ([`crate::hops::PARAMETERS_LAYOUT_HOPS`]);
-    /// today only layout 1, which is also the newest.
+impl<S: Service + 'static> ParametersWriter<S, SimulationParametersV2> {
+    /// Every layout this release publishes ([`crate::hops::PARAMETERS_LAYOUT_HOPS`]):
+    /// layout 1 and layout 2, the newest.
     pub fn open(transport: &Transport<S>) -> Result<Self, TransportError> {
-        Self::without_layouts().with_layout(transport, SIMULATION_PARAMETERS)
+        Self::without_layouts()
+            .with_layout(transport, SIMULATION_PARAMETERS)?
+            .with_layout(transport, SIMULATION_PARAMETERS_V2)
     }
 }
 

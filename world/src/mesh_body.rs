@@ -776,6 +776,10 @@ impl MeshShape {
             // The greater trochanter's top lies level with the femoral head's centre.
             hip_height_mm: hip_y,
             sphere_radius_mm: crate::truth::SphereRadii(radii),
+            chest_girth_mm: None,
+            waist_girth_mm: None,
+            hip_girth_mm: None,
+            chest_depth_mm: None,
         }
     }
 }

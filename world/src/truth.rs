@@ -51,6 +51,10 @@ pub fn truth_of(subject: &AnsurSubject, body: &Body) -> Truth {
         hand_length_mm: row.hand_length_mm,
         hip_height_mm: row.hip_height_mm,
         sphere_radius_mm: SphereRadii(body.sphere_radii_mm()),
+        chest_girth_mm: None,
+        waist_girth_mm: None,
+        hip_girth_mm: None,
+        chest_depth_mm: None,
     }
 }
 

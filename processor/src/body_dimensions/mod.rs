@@ -281,6 +281,8 @@ pub const fn plausible_range_mm(measure: Measure) -> (f32, f32) {
         Measure::WristFingertip => (80.0, 300.0),
         Measure::HipWidth => (150.0, 800.0),
         Measure::TorsoHeight => (200.0, 1000.0),
+        Measure::ChestGirth | Measure::WaistGirth | Measure::HipGirth => (400.0, 2400.0),
+        Measure::ChestDepth => (100.0, 600.0),
     }
 }
 
