@@ -73,6 +73,21 @@ pub struct Truth {
     /// Trochanterion height.
     pub hip_height_mm: f32,
     pub sphere_radius_mm: SphereRadii,
+    /// Chest (men) / bust (women) girth of the trunk by ISO 8559-1, as a tape measures
+    /// it (the convex hull of the trunk's horizontal section). Optional: older
+    /// `truth.json` files lack the four girth keys, older readers ignore them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_girth_mm: Option<f32>,
+    /// Girth at the natural waist (the smallest trunk girth between the lower ribs and
+    /// the iliac crest).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waist_girth_mm: Option<f32>,
+    /// Girth at the buttocks' greatest posterior protrusion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hip_girth_mm: Option<f32>,
+    /// Front-to-back extent of the trunk's section at the chest girth's level.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_depth_mm: Option<f32>,
 }
 
 #[cfg(test)]
@@ -83,5 +98,46 @@ mod tests {
     fn rejects_radii_without_every_joint() {
         let err = serde_json::from_str::<SphereRadii>(r#"{"head": 80}"#).unwrap_err();
         assert!(err.to_string().contains("neck"), "{err}");
+    }
+
+    fn radii_json() -> String {
+        let entries: Vec<String> = Joint::ALL
+            .iter()
+            .map(|j| format!("\"{}\": 50", j.name()))
+            .collect();
+        format!("{{{}}}", entries.join(", "))
+    }
+
+    fn truth_json(extra: &str) -> String {
+        format!(
+            r#"{{"stature_mm": 1700, "shoulder_width_mm": 400, "bideltoid_breadth_mm": 480,
+            "hip_breadth_mm": 350, "head_breadth_mm": 150, "head_height_mm": 230,
+            "forearm_hand_length_mm": 470, "hand_length_mm": 190, "hip_height_mm": 880,
+            "sphere_radius_mm": {}{extra}}}"#,
+            radii_json()
+        )
+    }
+
+    #[test]
+    fn a_truth_without_girths_loads_and_writes_none_of_their_keys() {
+        let truth: Truth = serde_json::from_str(&truth_json("")).unwrap();
+        assert_eq!(truth.chest_girth_mm, None);
+        assert_eq!(truth.chest_depth_mm, None);
+        let json = serde_json::to_value(truth).unwrap();
+        assert!(json.get("chest_girth_mm").is_none(), "{json}");
+        assert_eq!(json.as_object().unwrap().len(), 10);
+    }
+
+    #[test]
+    fn girths_round_trip() {
+        let extra = r#", "chest_girth_mm": 1010.5, "waist_girth_mm": 870,
+            "hip_girth_mm": 990, "chest_depth_mm": 250"#;
+        let truth: Truth = serde_json::from_str(&truth_json(extra)).unwrap();
+        assert_eq!(truth.chest_girth_mm, Some(1010.5));
+        assert_eq!(truth.waist_girth_mm, Some(870.0));
+        assert_eq!(truth.hip_girth_mm, Some(990.0));
+        assert_eq!(truth.chest_depth_mm, Some(250.0));
+        let back: Truth = serde_json::from_value(serde_json::to_value(truth).unwrap()).unwrap();
+        assert_eq!(back, truth);
     }
 }

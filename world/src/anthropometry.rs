@@ -126,12 +126,16 @@ ansur_subject! {
     axilla_height_mm = "axillaheight",
     /// Floor to the chest at nipple level.
     chest_height_mm = "chestheight",
+    /// Floor to the lowest point of the tenth rib (the lower ribs).
+    tenth_rib_height_mm = "tenthribheight",
     /// Floor to the navel.
     waist_height_omphalion_mm = "waistheightomphalion",
     /// Floor to the top of the iliac crest.
     iliocristale_height_mm = "iliocristaleheight",
     /// Floor to the greater trochanter (hip height).
     trochanterion_height_mm = "trochanterionheight",
+    /// Floor to the buttocks' greatest posterior protrusion.
+    buttock_height_mm = "buttockheight",
     /// Floor to the crotch.
     crotch_height_mm = "crotchheight",
     /// Floor to the middle of the kneecap.
@@ -145,7 +149,14 @@ ansur_subject! {
     /// Across the deltoids, arms hanging.
     bideltoid_breadth_mm = "bideltoidbreadth",
     chest_breadth_mm = "chestbreadth",
+    /// Chest depth at the nipples (men) / bust points (women).
     chest_depth_mm = "chestdepth",
+    /// Horizontal tape circumference at the nipples (men) / bust points (women).
+    chest_circumference_mm = "chestcircumference",
+    /// Horizontal tape circumference at the navel (omphalion), not the natural waist.
+    waist_circumference_mm = "waistcircumference",
+    /// Horizontal tape circumference at the buttocks' greatest posterior protrusion.
+    buttock_circumference_mm = "buttockcircumference",
     waist_breadth_mm = "waistbreadth",
     waist_depth_mm = "waistdepth",
     /// Maximum breadth of the hips.

@@ -17,6 +17,7 @@ pub mod anthropometry;
 pub mod body;
 pub mod faults;
 pub mod geometry;
+pub mod girths;
 pub mod landmarks;
 pub mod mesh;
 pub mod mesh_body;

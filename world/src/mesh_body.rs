@@ -436,6 +436,11 @@ impl BodyModel {
             *v += lift;
         }
         MeshShape {
+            sex: if p.gender >= 0.5 {
+                Sex::Male
+            } else {
+                Sex::Female
+            },
             mesh: TriMesh {
                 vertices,
                 triangles: self.triangles.clone(),
@@ -510,6 +515,8 @@ pub fn muscle_of(subject: &AnsurSubject) -> f32 {
 #[derive(Clone, Debug)]
 pub struct MeshShape {
     pub mesh: TriMesh,
+    /// The sex whose rules measure the girths (MakeHuman's gender macro ≥ ½ = male).
+    sex: Sex,
     landmarks: Vec<Vec3>,
     names: Vec<String>,
 }
@@ -760,6 +767,7 @@ impl MeshShape {
         let elbow = joints[Joint::LeftElbow.index()];
         let wrist = self.at("joint-l-hand");
         let radii = joints.map(|j| self.mesh.distance_to_surface(&j));
+        let girths = crate::girths::mesh_girths_for(&self.mesh, self.sex);
         crate::truth::Truth {
             stature_mm: vertex.y,
             shoulder_width_mm: (acromia[0] - acromia[1]).norm(),
@@ -776,6 +784,10 @@ impl MeshShape {
             // The greater trochanter's top lies level with the femoral head's centre.
             hip_height_mm: hip_y,
             sphere_radius_mm: crate::truth::SphereRadii(radii),
+            chest_girth_mm: girths.chest(),
+            waist_girth_mm: girths.waist(),
+            hip_girth_mm: girths.hip(),
+            chest_depth_mm: girths.chest_depth(),
         }
     }
 }

@@ -7,7 +7,10 @@
 //! contract 3's rule: [`Body::surface_acromion`]) and from the ANSUR II row
 //! the body was built to (breadths, lengths, hip height, head height of
 //! [`AnsurSubject::head_height_mm`]). The collision radius of a joint is the distance
-//! from the joint centre to the nearest surface point of the posed body.
+//! from the joint centre to the nearest surface point of the posed body. The chest,
+//! waist and hip girths and the chest depth are measured on the body's trunk as a tape
+//! measures them ([`crate::girths::girths_for`], ISO 8559-1, the rule of the subject's
+//! sex).
 
 pub use fitroom_producer::truth::{SphereRadii, Truth};
 
@@ -40,6 +43,7 @@ pub fn shoulder_width_mm(subject: &AnsurSubject, body: &Body) -> f32 {
 #[must_use]
 pub fn truth_of(subject: &AnsurSubject, body: &Body) -> Truth {
     let row = subject.truth();
+    let girths = crate::girths::girths_for(body, subject.sex);
     Truth {
         stature_mm: body.vertex.y,
         shoulder_width_mm: shoulder_width_mm(subject, body),
@@ -51,6 +55,10 @@ pub fn truth_of(subject: &AnsurSubject, body: &Body) -> Truth {
         hand_length_mm: row.hand_length_mm,
         hip_height_mm: row.hip_height_mm,
         sphere_radius_mm: SphereRadii(body.sphere_radii_mm()),
+        chest_girth_mm: girths.chest(),
+        waist_girth_mm: girths.waist(),
+        hip_girth_mm: girths.hip(),
+        chest_depth_mm: girths.chest_depth(),
     }
 }
 
@@ -81,10 +89,14 @@ mod tests {
             "hand_length_mm",
             "hip_height_mm",
             "sphere_radius_mm",
+            "chest_girth_mm",
+            "waist_girth_mm",
+            "hip_girth_mm",
+            "chest_depth_mm",
         ] {
             assert!(keys.contains(&key), "{key}");
         }
-        assert_eq!(keys.len(), 10);
+        assert_eq!(keys.len(), 14);
         assert_eq!(json["sphere_radius_mm"].as_object().unwrap().len(), 15);
         let back: Truth = serde_json::from_value(json).unwrap();
         assert_eq!(back, truth);
