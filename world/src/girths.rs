@@ -735,3 +735,272 @@ fn search(
     }
     Some(best.1)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anthropometry::{embedded_subject, load_embedded};
+    use crate::body::Pose;
+    use crate::geometry::Section;
+    use crate::mesh_body::BodyModel;
+
+    /// A body whose only part is `primitives`, all trunk (the rest of a built body's
+    /// fields kept, they play no part in a section).
+    fn trunk_body(primitives: Vec<Primitive>) -> Body {
+        let s = embedded_subject(Sex::Male, 0).unwrap();
+        let mut body = Body::build(&s, Pose::APose, 0.0);
+        body.parts = vec![Part::Trunk; primitives.len()];
+        body.primitives = primitives;
+        body
+    }
+
+    /// Ramanujan's second approximation of an ellipse's perimeter (relative error below
+    /// 1e-9 for these eccentricities).
+    fn ellipse_perimeter(a: f32, b: f32) -> f32 {
+        let (a, b) = (f64::from(a), f64::from(b));
+        let h = ((a - b) / (a + b)).powi(2);
+        (std::f64::consts::PI * (a + b) * (1.0 + 3.0 * h / (10.0 + (4.0 - 3.0 * h).sqrt()))) as f32
+    }
+
+    #[test]
+    fn an_elliptic_frustum_s_section_is_its_ellipse() {
+        let (lower, upper) = (
+            Section {
+                y: 900.0,
+                half_breadth: 170.0,
+                half_depth: 120.0,
+            },
+            Section {
+                y: 1300.0,
+                half_breadth: 150.0,
+                half_depth: 110.0,
+            },
+        );
+        let frustum = Primitive::elliptic_frustum(12.0, -30.0, lower, upper);
+        let slicer = Slicer::new(&trunk_body(vec![frustum]), TRUNK_PARTS).unwrap();
+        // One breadth/depth ratio for the frustum (the mean of the ends'); the semi-axes
+        // run linearly in height.
+        let ratio = 0.5 * (170.0 / 120.0 + 150.0 / 110.0);
+        for y in [900.5, 1000.0, 1177.7, 1299.5] {
+            let t = (y - 900.0) / 400.0;
+            let a = 170.0 + (150.0 - 170.0) * t;
+            let b = a / ratio;
+            let s = slicer.section(y).unwrap();
+            let expected = ellipse_perimeter(a, b);
+            assert!(
+                (s.girth_mm - expected).abs() < 0.5,
+                "{y}: {} vs {expected}",
+                s.girth_mm
+            );
+            assert!(
+                (s.breadth_mm - 2.0 * a).abs() < 0.2,
+                "{y}: {}",
+                s.breadth_mm
+            );
+            assert!((s.depth_mm - 2.0 * b).abs() < 0.2, "{y}: {}", s.depth_mm);
+            assert!((s.front_z_mm - (-30.0 - b)).abs() < 0.2, "{}", s.front_z_mm);
+        }
+        assert_eq!(
+            slicer.section(1400.0).unwrap_err(),
+            GirthError::EmptySection { y_mm: 1400.0 }
+        );
+    }
+
+    #[test]
+    fn the_hull_bridges_a_concave_section_as_a_tape_does() {
+        // Two vertical cylinders of radius 60 whose axes are 200 mm apart, touching
+        // nowhere: the tape's girth is both half-circles plus two straight spans.
+        let disc = |x: f32| {
+            let end = |y| Section {
+                y,
+                half_breadth: 60.0,
+                half_depth: 60.0,
+            };
+            Primitive::elliptic_frustum(x, 0.0, end(0.0), end(500.0))
+        };
+        let body = trunk_body(vec![disc(-100.0), disc(100.0)]);
+        let s = Slicer::new(&body, TRUNK_PARTS)
+            .unwrap()
+            .section(250.0)
+            .unwrap();
+        let expected = std::f32::consts::TAU * 60.0 + 2.0 * 200.0;
+        assert!((s.girth_mm - expected).abs() < 0.2, "{}", s.girth_mm);
+        assert!((s.breadth_mm - 320.0).abs() < 0.2, "{}", s.breadth_mm);
+        // The outline (both circles) is 2 · 2π · 60 long: the tape takes the hull instead.
+        assert!(s.girth_mm - 2.0 * std::f32::consts::TAU * 60.0 > 20.0);
+    }
+
+    #[test]
+    fn a_mesh_section_is_the_polygon_the_plane_cuts() {
+        // The octahedron |x| + |y| + |z| <= 100 cut at y = 40: the square of half-diagonal
+        // 60, perimeter 4 · 60 · √2.
+        let mesh = crate::mesh::tests::octahedron(100.0);
+        let s = Slicer::of_mesh(&mesh, TRUNK_PARTS)
+            .unwrap()
+            .section(40.0)
+            .unwrap();
+        let expected = 4.0 * 60.0 * std::f32::consts::SQRT_2;
+        assert!((s.girth_mm - expected).abs() < 1e-3, "{}", s.girth_mm);
+        assert!((s.depth_mm - 120.0).abs() < 1e-3);
+        // No trunk triangle: an error, not a panic.
+        let mut legs = mesh.clone();
+        legs.parts = vec![Part::Leg; legs.parts.len()];
+        assert!(Slicer::of_mesh(&legs, TRUNK_PARTS).is_err());
+    }
+
+    #[test]
+    fn a_body_without_a_trunk_has_nan_girths() {
+        let mut body = trunk_body(Vec::new());
+        body.parts.clear();
+        let g = girths_of(&body);
+        assert!(g.chest_mm.is_nan() && g.waist_mm.is_nan() && g.hip_mm.is_nan());
+        assert_eq!(g.chest(), None);
+    }
+
+    #[test]
+    fn the_bands_are_the_ansur_ratios() {
+        for (i, sex) in [Sex::Male, Sex::Female].into_iter().enumerate() {
+            let rows = load_embedded(sex).unwrap();
+            for ratio in ANSUR_RATIOS[i] {
+                let column = |s: &crate::anthropometry::AnsurSubject| match ratio.column {
+                    "axillaheight" => s.axilla_height_mm,
+                    "chestheight" => s.chest_height_mm,
+                    "tenthribheight" => s.tenth_rib_height_mm,
+                    "iliocristaleheight" => s.iliocristale_height_mm,
+                    "buttockheight" => s.buttock_height_mm,
+                    other => panic!("{other}"),
+                };
+                let r: Vec<f64> = rows
+                    .iter()
+                    .map(|s| f64::from(column(s)) / f64::from(s.stature_mm))
+                    .collect();
+                let n = r.len() as f64;
+                let mean = r.iter().sum::<f64>() / n;
+                let sd = (r.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+                assert!(
+                    (mean - f64::from(ratio.mean)).abs() < 6e-5,
+                    "{sex} {}: {mean}",
+                    ratio.column
+                );
+                assert!(
+                    (sd - f64::from(ratio.sd)).abs() < 6e-5,
+                    "{sex} {}: {sd}",
+                    ratio.column
+                );
+            }
+            let b = Bands::for_sex(sex);
+            assert!(b.hip.hi < b.waist.lo && b.waist.hi < b.chest.lo, "{b:?}");
+        }
+    }
+
+    fn check_levels(what: &str, g: &Girths, stature: f32, bands: &Bands) {
+        let inside = |level: f32, band: Band| {
+            let f = level / stature;
+            f >= band.lo - 1e-4 && f <= band.hi + 1e-4
+        };
+        assert!(inside(g.chest_level_mm, bands.chest), "{what}: {g:?}");
+        assert!(inside(g.waist_level_mm, bands.waist), "{what}: {g:?}");
+        assert!(inside(g.hip_level_mm, bands.hip), "{what}: {g:?}");
+        assert!(
+            g.hip_level_mm < g.waist_level_mm && g.waist_level_mm < g.chest_level_mm,
+            "{what}: {g:?}"
+        );
+        for v in [g.chest_mm, g.waist_mm, g.hip_mm] {
+            assert!((500.0..1800.0).contains(&v), "{what}: {g:?}");
+        }
+        assert!((150.0..450.0).contains(&g.chest_depth_mm), "{what}: {g:?}");
+    }
+
+    #[test]
+    fn primitive_girths_lie_in_their_bands_and_ignore_the_arms_pose() {
+        for (sex, row) in [
+            (Sex::Male, 0),
+            (Sex::Male, 1),
+            (Sex::Male, 4081),
+            (Sex::Female, 3),
+            (Sex::Female, 10),
+            (Sex::Female, 1985),
+        ] {
+            let s = embedded_subject(sex, row).unwrap();
+            let a = girths_for(&Body::build(&s, Pose::APose, 0.0), sex);
+            check_levels(
+                &format!("{sex} {row}"),
+                &a,
+                s.stature_mm,
+                &Bands::for_sex(sex),
+            );
+            for pose in [Pose::TPose, Pose::ArmsDown] {
+                let g = girths_for(&Body::build(&s, pose, 0.0), sex);
+                for (x, y) in [
+                    (a.chest_mm, g.chest_mm),
+                    (a.waist_mm, g.waist_mm),
+                    (a.hip_mm, g.hip_mm),
+                    (a.chest_depth_mm, g.chest_depth_mm),
+                ] {
+                    assert!((x - y).abs() < 1.0, "{sex} {row} {pose:?}: {a:?} vs {g:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn with_the_arms_in_the_section_the_arms_down_chest_would_differ() {
+        // The part filter is what makes the girths pose-free: trunk and arms together
+        // give an arms-down chest unlike the A-pose's.
+        let s = embedded_subject(Sex::Male, 0).unwrap();
+        let y = s.chest_height_mm - 5.0;
+        let with_arms = |pose| {
+            Slicer::new(&Body::build(&s, pose, 0.0), &[Part::Trunk, Part::Arm])
+                .unwrap()
+                .section(y)
+                .unwrap()
+                .girth_mm
+        };
+        let trunk = |pose| {
+            Slicer::new(&Body::build(&s, pose, 0.0), TRUNK_PARTS)
+                .unwrap()
+                .section(y)
+                .unwrap()
+                .girth_mm
+        };
+        assert!((with_arms(Pose::ArmsDown) - with_arms(Pose::APose)).abs() > 10.0);
+        assert!((trunk(Pose::ArmsDown) - trunk(Pose::APose)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn mesh_girths_lie_in_their_bands_near_the_row_s_tape() {
+        let model = BodyModel::embedded().unwrap();
+        for (sex, row) in [
+            (Sex::Male, 0),
+            (Sex::Male, 17),
+            (Sex::Female, 3),
+            (Sex::Female, 1057),
+        ] {
+            let s = embedded_subject(sex, row).unwrap();
+            let shape = model.posed(&model.phenotype_for(&s));
+            let body = Body::from_mesh(&shape);
+            let g = girths_for(&body, sex);
+            check_levels(
+                &format!("mesh {sex} {row}"),
+                &g,
+                body.vertex.y,
+                &Bands::for_sex(sex),
+            );
+            assert_eq!(g, mesh_girths_for(&shape.mesh, sex));
+            // Built to stature, mass and muscularity only, not to the tape columns: a
+            // plausible, not a tight, agreement.
+            for (truth, tape) in [
+                (g.chest_mm, s.chest_circumference_mm),
+                (g.waist_mm, s.waist_circumference_mm),
+                (g.hip_mm, s.buttock_circumference_mm),
+            ] {
+                let r = truth / tape;
+                assert!((0.75..1.3).contains(&r), "mesh {sex} {row}: {g:?} vs {s:?}");
+            }
+            // The truth of the mesh carries them.
+            let truth = shape.truth();
+            assert_eq!(truth.chest_girth_mm, Some(g.chest_mm));
+            assert_eq!(truth.hip_girth_mm, Some(g.hip_mm));
+        }
+    }
+}
