@@ -31,7 +31,7 @@ pub const SECTION_RAYS: usize = 480;
 pub struct TrunkSection {
     /// Height above the floor, mm.
     pub y_mm: f32,
-    /// Corners of the section's convex hull `(x, z)`, counter-clockwise from above.
+    /// Corners of the section's convex hull `(x, z)`, counter-clockwise in the (x, z) plane.
     pub hull: Vec<[f32; 2]>,
     /// The hull's perimeter: the tape's girth.
     pub girth_mm: f32,

@@ -4,9 +4,9 @@
 //! primitives of [`geometry`]), rendered by a pinhole depth camera ([`render`]) with a
 //! real sensor's faults ([`faults`]), streamed by the [`synthetic`] sensor (a
 //! `fitroom_producer::source::FrameSource`), with the contract-2 ground truth of each
-//! subject ([`truth`]) and a false-colour [`preview`] of a frame. [`source_config`] is the
-//! configuration file's `[source]` section and opens the source it names (the synthetic
-//! sensor or a recording).
+//! subject ([`truth`], its tape girths from [`girths`]) and a false-colour [`preview`]
+//! of a frame. [`source_config`] is the configuration file's `[source]` section and
+//! opens the source it names (the synthetic sensor or a recording).
 //!
 //! The layering is `fitroom-shared-types` ← `fitroom-producer` (the `FrameSource` trait,
 //! recordings, `truth.json`) ← `fitroom-world`.

@@ -119,4 +119,28 @@ mod tests {
             assert_eq!(t, a, "{pose:?}");
         }
     }
+
+    #[test]
+    fn the_girths_are_the_trunk_s_by_the_subject_s_sex_in_any_pose() {
+        let s = embedded_subject(Sex::Female, 10).unwrap();
+        let body = Body::build(&s, Pose::APose, 0.0);
+        let a = truth_of(&s, &body);
+        let g = crate::girths::girths_for(&body, Sex::Female);
+        assert_eq!(a.chest_girth_mm, Some(g.chest_mm));
+        assert_eq!(a.waist_girth_mm, Some(g.waist_mm));
+        assert_eq!(a.hip_girth_mm, Some(g.hip_mm));
+        assert_eq!(a.chest_depth_mm, Some(g.chest_depth_mm));
+        for pose in [Pose::TPose, Pose::ArmsDown] {
+            let t = truth_of(&s, &Body::build(&s, pose, 0.0));
+            for (x, y) in [
+                (a.chest_girth_mm, t.chest_girth_mm),
+                (a.waist_girth_mm, t.waist_girth_mm),
+                (a.hip_girth_mm, t.hip_girth_mm),
+                (a.chest_depth_mm, t.chest_depth_mm),
+            ] {
+                let (x, y) = (x.unwrap(), y.unwrap());
+                assert!((x - y).abs() < 1.0, "{pose:?}: {x} vs {y}");
+            }
+        }
+    }
 }
