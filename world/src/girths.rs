@@ -788,7 +788,7 @@ mod tests {
             let s = slicer.section(y).unwrap();
             let expected = ellipse_perimeter(a, b);
             assert!(
-                (s.girth_mm - expected).abs() < 0.5,
+                (s.girth_mm - expected).abs() < 0.2,
                 "{y}: {} vs {expected}",
                 s.girth_mm
             );
