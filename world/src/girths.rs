@@ -8,6 +8,12 @@
 //! of its [`Part::Trunk`] primitives in the plane, for a mesh the plane's intersection
 //! with the triangles whose corners are all trunk vertices (hip level: trunk and legs,
 //! see [`HIP_PARTS`]).
+//!
+//! The levels are rules on the body's own surface (ISO 8559-1: the chest's greatest
+//! girth under the armpits for men, the bust points for women, the natural waist's
+//! smallest girth, the buttocks' greatest protrusion), each searched in a band of the
+//! body's stature taken from ANSUR II's landmark heights ([`Bands`]). [`girths_for`]
+//! applies a sex's rules; `fitroom_world::truth` and the realistic bodies' truth use it.
 
 use crate::anthropometry::Sex;
 use crate::body::{Body, Part};
@@ -67,8 +73,8 @@ enum Solid {
 #[derive(Debug)]
 pub struct Slicer {
     solid: Solid,
-    /// The lowest height any triangle reaches above which a triangle may still reach
-    /// `y`: the largest triangle height, to start the scan of sorted triangles.
+    /// The tallest triangle's height span: a triangle that reaches a plane starts no
+    /// lower than the plane minus this, where the scan of the sorted triangles begins.
     max_triangle_height: f32,
     /// Each primitive's height range (its bounding box's), to cut only those that reach
     /// the plane.
