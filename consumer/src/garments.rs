@@ -8,17 +8,141 @@
 //! body's dimensions gets a scale of 1. The paper scales every cloth type by these two
 //! dimensions (the whole mesh by one factor per axis, no per-segment fit), trousers included.
 //!
-//! A garment comes in sizes (men's and women's cuts), each modelled on its own fit body.
-//! [`Garment::recommend`] picks, per window, the size whose fit body needs the least
-//! scaling to become the shopper (the size the shopper should try), with the margin to
-//! the next nearest size; the garment is then scaled against THAT size's fit body.
+//! A garment comes in sizes (men's and women's cuts), each modelled on its own fit body;
+//! the garment is scaled against the chosen size's fit body. A size is chosen per window
+//! in one of two ways:
 //!
-//! The built-in catalogue (a t-shirt and trousers in men's and women's S/M/L, a dress in
-//! women's S/M/L) takes its fit bodies from ANSUR II percentiles
-//! (`data/anthropometry/ansur2-*.csv`); `config/garments.toml` is the same catalogue as
-//! a documented example configuration.
+//! - **By body ranges** (the way EN 13402-3 / ISO 8559-2 size garments): the garment names
+//!   its *primary* dimension(s) (a t-shirt: chest girth; women's trousers: waist and hip
+//!   girth) and *secondary* ones (height), and each size gives the body range it is made
+//!   for in each, in cm (`chest-girth-cm = [102, 110]`). A range includes its lower bound
+//!   and excludes its upper one, so a shopper exactly on a shared boundary (102 cm) gets
+//!   the larger size, as the standard's touching ranges need one side. The chosen size is
+//!   the one whose ranges contain the shopper in every primary dimension, else the nearest
+//!   one in them (the smallest Euclidean distance, in mm, from the shopper to the ranges);
+//!   between sizes that are equally good in the primary dimensions (a garment with both
+//!   cuts has a men's and a women's L with the same chest range) the secondary dimensions
+//!   decide: first the size containing the shopper in more of them, then the one whose
+//!   ranges' centres are nearer (in range widths), then catalogue order.
+//!   [`Garment::recommend_by`] does this; [`SizeChoice::margin_mm`] says how far inside
+//!   the size the shopper is, [`SizeChoice::dimension`] in which primary dimension.
+//! - **By fit body** (the original rule, for a garment without primary dimensions, and the
+//!   fallback when a primary dimension was not measured): the size whose fit body needs the
+//!   least scaling to become the shopper, [`Garment::recommend`].
+//!
+//! **Cuts.** A kiosk does not know the shopper's sex, so a garment that lists both cuts
+//! (`tshirt-men-women`) considers every size of both: the primary dimension picks the letter
+//! size, and between a men's and a women's size that both contain the shopper the secondary
+//! dimension (height) picks the cut. A kiosk that shows one rack only shows that cut's
+//! garment (`tshirt-men`, `trousers-women`, ...).
+//!
+//! The built-in catalogue keeps the original `tshirt`, `dress` and `trousers` (men's and
+//! women's S/M/L on ANSUR II p10/p50/p90 fit bodies, chosen by fit body) so existing kiosk
+//! configurations keep their meaning, and adds EN 13402-3 letter sizes: `tshirt-men`,
+//! `tshirt-women`, `tshirt-men-women`, `trousers-men`, `trousers-women`. Their ranges and
+//! how their fit bodies were derived from ANSUR II (`data/anthropometry/ansur2-*.csv`) are
+//! documented at [`EN13402_CHEST_CM`] and in `config/garments.toml`, which is the same
+//! catalogue as a documented example configuration;
+//! `cargo run --release -p fitroom-consumer --example derive_fit_bodies -- --check`
+//! re-derives every built-in fit body and range from the data.
+
+use std::fmt;
 
 use serde::{Deserialize, Serialize};
+
+/// A body dimension a garment size can be chosen by, in the shopper's measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BodyDimension {
+    /// Stature, floor to vertex.
+    Height,
+    /// Chest girth (men) or bust girth (women; the tape over the bust prominence): ISO
+    /// 8559-1 / EN 13402-1 chest and bust girth, ANSUR II `chestcircumference`.
+    ChestGirth,
+    /// Waist girth (EN 13402-1: at the natural waistline; ANSUR II's
+    /// `waistcircumference` is taken at the navel instead, see [`EN13402_CHEST_CM`]).
+    WaistGirth,
+    /// Hip girth, the horizontal girth at the greatest buttock prominence (ANSUR II
+    /// `buttockcircumference`).
+    HipGirth,
+    /// Biacromial breadth: the fit body's own width, not a size range; listed so the
+    /// fallback to the fit-body rule can ask for it.
+    ShoulderWidth,
+}
+
+impl BodyDimension {
+    /// Every dimension, in code order.
+    pub const ALL: [Self; 5] = [
+        Self::Height,
+        Self::ChestGirth,
+        Self::WaistGirth,
+        Self::HipGirth,
+        Self::ShoulderWidth,
+    ];
+
+    /// The dimension's key in contract 3 (`body` and `scale.size.dimension`), in mm.
+    #[must_use]
+    pub const fn key(self) -> &'static str {
+        match self {
+            Self::Height => "height_mm",
+            Self::ChestGirth => "chest_girth_mm",
+            Self::WaistGirth => "waist_girth_mm",
+            Self::HipGirth => "hip_girth_mm",
+            Self::ShoulderWidth => "shoulder_width_mm",
+        }
+    }
+
+    /// The catalogue's name (`primary = ["chest-girth"]`).
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Height => "height",
+            Self::ChestGirth => "chest-girth",
+            Self::WaistGirth => "waist-girth",
+            Self::HipGirth => "hip-girth",
+            Self::ShoulderWidth => "shoulder-width",
+        }
+    }
+
+    /// The key of a size's range in this dimension (`chest-girth-cm`); `None` for the
+    /// shoulder width, which is a fit-body dimension, not a size range.
+    #[must_use]
+    pub const fn range_key(self) -> Option<&'static str> {
+        match self {
+            Self::Height => Some("height-cm"),
+            Self::ChestGirth => Some("chest-girth-cm"),
+            Self::WaistGirth => Some("waist-girth-cm"),
+            Self::HipGirth => Some("hip-girth-cm"),
+            Self::ShoulderWidth => None,
+        }
+    }
+
+    /// A code for a binary sample (1.. in [`Self::ALL`] order; 0 is "none").
+    #[must_use]
+    pub const fn code(self) -> u32 {
+        match self {
+            Self::Height => 1,
+            Self::ChestGirth => 2,
+            Self::WaistGirth => 3,
+            Self::HipGirth => 4,
+            Self::ShoulderWidth => 5,
+        }
+    }
+
+    /// The word a shop assistant uses for it on a body of `cut`: a woman's chest girth is
+    /// her bust.
+    #[must_use]
+    pub const fn word(self, cut: Cut) -> &'static str {
+        match (self, cut) {
+            (Self::Height, _) => "height",
+            (Self::ChestGirth, Cut::Men) => "chest",
+            (Self::ChestGirth, Cut::Women) => "bust",
+            (Self::WaistGirth, _) => "waist",
+            (Self::HipGirth, _) => "hip",
+            (Self::ShoulderWidth, _) => "shoulders",
+        }
+    }
+}
 
 /// The two primary dimensions of a body a mesh was made for, in mm.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,9 +154,10 @@ pub struct ReferenceBody {
 }
 
 /// Which cut of a garment a size belongs to.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Cut {
+    #[default]
     Men,
     Women,
 }
@@ -55,10 +180,20 @@ impl Cut {
             Cut::Women => 2,
         }
     }
+
+    /// `men's` / `women's`, as a shop assistant says it.
+    #[must_use]
+    pub const fn possessive(self) -> &'static str {
+        match self {
+            Cut::Men => "men's",
+            Cut::Women => "women's",
+        }
+    }
 }
 
-/// One size of a garment: its label, its cut and the fit body its mesh was modelled on.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// One size of a garment: its label, its cut, the fit body its mesh was modelled on and,
+/// for a garment sized by body ranges, the body it is made for in each dimension.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case")]
 pub struct GarmentSize {
     /// The size's label (`S`, `M`, `L`, ...): at most 8 bytes, no NUL.
@@ -68,6 +203,18 @@ pub struct GarmentSize {
     pub shoulder_width_mm: f32,
     /// Stature of the body this size's mesh was modelled on, mm.
     pub height_mm: f32,
+    /// Statures this size is made for, `[from, to)` in cm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_cm: Option<[f32; 2]>,
+    /// Chest (men) or bust (women) girths this size is made for, `[from, to)` in cm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_girth_cm: Option<[f32; 2]>,
+    /// Waist girths this size is made for, `[from, to)` in cm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub waist_girth_cm: Option<[f32; 2]>,
+    /// Hip girths this size is made for, `[from, to)` in cm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hip_girth_cm: Option<[f32; 2]>,
 }
 
 impl GarmentSize {
@@ -79,15 +226,40 @@ impl GarmentSize {
             height_mm: self.height_mm,
         }
     }
+
+    /// The size's range in `dimension`, `[from, to)` in cm, if it gives one.
+    #[must_use]
+    pub fn range_cm(&self, dimension: BodyDimension) -> Option<[f32; 2]> {
+        match dimension {
+            BodyDimension::Height => self.height_cm,
+            BodyDimension::ChestGirth => self.chest_girth_cm,
+            BodyDimension::WaistGirth => self.waist_girth_cm,
+            BodyDimension::HipGirth => self.hip_girth_cm,
+            BodyDimension::ShoulderWidth => None,
+        }
+    }
+
+    /// `men's L`.
+    #[must_use]
+    pub fn label(&self) -> String {
+        format!("{} {}", self.cut.possessive(), self.size)
+    }
 }
 
 /// One garment of the catalogue: either one size (`shoulder-width-mm` and `height-mm` of
-/// its fit body) or several (`sizes`, each with its own fit body, men's and women's cuts).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+/// its fit body) or several (`sizes`, each with its own fit body, men's and women's cuts),
+/// optionally sized by body ranges (`primary`, `secondary` and each size's ranges).
+///
+/// Deserializing checks the size system ([`Garment::check`]), so a configuration with
+/// overlapping or inverted ranges does not load.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "GarmentToml", rename_all = "kebab-case")]
 pub struct Garment {
     /// The id contract 3 carries in `scale.garment_id`: at most 32 bytes, no NUL.
     pub id: String,
+    /// What a shop assistant calls it (`t-shirt`); empty: the id.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub name: String,
     /// What the garment is and which body its reference dimensions describe.
     #[serde(default)]
     pub description: String,
@@ -97,9 +269,77 @@ pub struct Garment {
     /// A one-size garment: stature of the body the mesh was modelled on, mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub height_mm: Option<f32>,
+    /// The dimensions a size is chosen by (EN 13402-2's primary dimensions); empty: by fit
+    /// body. Every size gives a range in each.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub primary: Vec<BodyDimension>,
+    /// The dimensions that choose between sizes equally good in the primary ones
+    /// (EN 13402-2's secondary dimensions); a size may leave one out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub secondary: Vec<BodyDimension>,
     /// The sizes, each with its fit body; the consumer recommends one per window.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sizes: Vec<GarmentSize>,
+}
+
+/// [`Garment`] as the catalogue spells it, before [`Garment::check`].
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+struct GarmentToml {
+    id: String,
+    #[serde(default)]
+    name: String,
+    #[serde(default)]
+    description: String,
+    #[serde(default)]
+    shoulder_width_mm: Option<f32>,
+    #[serde(default)]
+    height_mm: Option<f32>,
+    #[serde(default)]
+    primary: Vec<BodyDimension>,
+    #[serde(default)]
+    secondary: Vec<BodyDimension>,
+    #[serde(default)]
+    sizes: Vec<GarmentSize>,
+}
+
+impl TryFrom<GarmentToml> for Garment {
+    type Error = GarmentError;
+
+    fn try_from(t: GarmentToml) -> Result<Self, GarmentError> {
+        let garment = Garment {
+            id: t.id,
+            name: t.name,
+            description: t.description,
+            shoulder_width_mm: t.shoulder_width_mm,
+            height_mm: t.height_mm,
+            primary: t.primary,
+            secondary: t.secondary,
+            sizes: t.sizes,
+        };
+        garment.check()?;
+        Ok(garment)
+    }
+}
+
+/// A garment whose size system cannot be used; the message names the garment and size.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub struct GarmentError {
+    /// The garment's id.
+    pub garment: String,
+    /// The size (`men's L`), when the problem is one size's.
+    pub size: Option<String>,
+    pub problem: String,
+}
+
+impl fmt::Display for GarmentError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "garment \"{}\"", self.garment)?;
+        if let Some(size) = &self.size {
+            write!(f, ", size {size}")?;
+        }
+        write!(f, ": {}", self.problem)
+    }
 }
 
 /// The size recommended for one body, and by how much.
@@ -111,8 +351,62 @@ pub struct SizeChoice {
     pub reference: ReferenceBody,
     /// How much nearer the chosen size's fit body is than the next nearest size's, as a
     /// distance of scale factors (`0.02`: 2 % of a scale factor; 0: halfway between two
-    /// sizes). NaN for a one-size garment.
+    /// sizes). NaN for a one-size garment. For a size chosen by body ranges it is the same
+    /// quantity, so it may be negative there: another size's fit body would need less
+    /// scaling. NaN when neither shoulder width nor height is known.
     pub margin: f32,
+    /// For a size chosen by body ranges: how far inside the chosen size's range the
+    /// shopper is in the primary dimension [`Self::dimension`], mm — the distance from the
+    /// shopper's value to the nearer bound of the range beyond which another size of the
+    /// same cut lies (a bound with no size beyond it, the smallest size's lower one, does
+    /// not count while the shopper is inside it), the smallest over the primary
+    /// dimensions. 0 on the lower bound (a range includes it); negative when the shopper
+    /// is outside the range (no size contained them: by how much the nearest misses).
+    /// NaN when the size was chosen by fit body, or the size has no other size beside it.
+    pub margin_mm: f32,
+    /// The primary dimension [`Self::margin_mm`] was measured in (the tightest one);
+    /// `None` when the size was chosen by fit body.
+    pub dimension: Option<BodyDimension>,
+}
+
+fn usable(v: f32) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+/// The distance `√((x_s − 1)² + (y_s − 1)²)` of the scale factors that map `r` onto a body
+/// `shoulder_width_mm` wide and `height_mm` tall; an unknown dimension is left out.
+fn scale_distance(shoulder_width_mm: f32, height_mm: f32, r: ReferenceBody) -> f32 {
+    let term = |measured: f32, reference: f32| {
+        if usable(measured) && usable(reference) {
+            let d = measured / reference - 1.0;
+            d * d
+        } else {
+            0.0
+        }
+    };
+    (term(shoulder_width_mm, r.shoulder_width_mm) + term(height_mm, r.height_mm)).sqrt()
+}
+
+/// How far `v_mm` lies outside `[lo, hi)` (cm), in mm; 0 inside.
+fn outside_mm(v_mm: f32, [lo, hi]: [f32; 2]) -> f32 {
+    (lo * 10.0 - v_mm).max(v_mm - hi * 10.0).max(0.0)
+}
+
+fn contains(v_mm: f32, [lo, hi]: [f32; 2]) -> bool {
+    lo * 10.0 <= v_mm && v_mm < hi * 10.0
+}
+
+/// How a size ranks for a shopper: smaller is better, compared in field order.
+#[derive(Clone, Copy, PartialEq, PartialOrd)]
+struct Rank {
+    /// 0 when every primary range contains the shopper, else 1.
+    outside: u8,
+    /// Euclidean distance from the shopper to the primary ranges, mm.
+    distance_mm: f32,
+    /// Secondary dimensions measured in which the size's range misses the shopper.
+    secondary_misses: u32,
+    /// Sum over the measured secondary dimensions of |value − range centre| / width.
+    secondary_offset: f32,
 }
 
 impl Garment {
@@ -132,53 +426,308 @@ impl Garment {
         }
     }
 
+    /// What a shop assistant calls the garment: its `name`, else its id.
+    #[must_use]
+    pub fn display_name(&self) -> &str {
+        if self.name.is_empty() {
+            &self.id
+        } else {
+            &self.name
+        }
+    }
+
     /// The size whose fit body needs the least scaling to become a body
     /// `shoulder_width_mm` wide and `height_mm` tall: the smallest distance
     /// `√((x_s − 1)² + (y_s − 1)²)` of its scale factors from 1, over every size of every
     /// cut. A dimension that is unknown (NaN) is left out of the distance; with both
-    /// unknown no size is chosen (`index` `None`, the first size's reference).
-    /// Allocation-free.
+    /// unknown no size is chosen (`index` `None`, the first size's reference). Body
+    /// ranges are not looked at (see [`Self::recommend_by`]). Allocation-free.
     #[must_use]
     pub fn recommend(&self, shoulder_width_mm: f32, height_mm: f32) -> SizeChoice {
         let one_size = SizeChoice {
             index: None,
             reference: self.reference(),
             margin: f32::NAN,
+            margin_mm: f32::NAN,
+            dimension: None,
         };
-        let usable = |v: f32| v.is_finite() && v > 0.0;
         if self.sizes.is_empty() || !(usable(shoulder_width_mm) || usable(height_mm)) {
             return one_size;
         }
-        let distance = |r: ReferenceBody| {
-            let term = |measured: f32, reference: f32| {
-                if usable(measured) && usable(reference) {
-                    let d = measured / reference - 1.0;
-                    d * d
-                } else {
-                    0.0
-                }
-            };
-            (term(shoulder_width_mm, r.shoulder_width_mm) + term(height_mm, r.height_mm)).sqrt()
-        };
-        let (mut best, mut best_d, mut second_d) = (0, f32::INFINITY, f32::INFINITY);
+        let (mut best, mut best_d) = (0, f32::INFINITY);
         for (i, size) in self.sizes.iter().enumerate() {
-            let d = distance(size.reference());
+            let d = scale_distance(shoulder_width_mm, height_mm, size.reference());
             if d < best_d {
-                second_d = best_d;
                 (best, best_d) = (i, d);
-            } else if d < second_d {
-                second_d = d;
             }
         }
         SizeChoice {
             index: Some(best),
             reference: self.sizes[best].reference(),
-            margin: if second_d.is_finite() {
-                second_d - best_d
-            } else {
-                f32::NAN
-            },
+            margin: self.scale_margin(best, shoulder_width_mm, height_mm),
+            margin_mm: f32::NAN,
+            dimension: None,
         }
+    }
+
+    /// How much nearer size `chosen`'s fit body is than the nearest other size's, as a
+    /// distance of scale factors; NaN with one size or both dimensions unknown.
+    fn scale_margin(&self, chosen: usize, shoulder_width_mm: f32, height_mm: f32) -> f32 {
+        if !(usable(shoulder_width_mm) || usable(height_mm)) {
+            return f32::NAN;
+        }
+        let d = |s: &GarmentSize| scale_distance(shoulder_width_mm, height_mm, s.reference());
+        let own = d(&self.sizes[chosen]);
+        let other = self
+            .sizes
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != chosen)
+            .map(|(_, s)| d(s))
+            .fold(f32::INFINITY, f32::min);
+        if other.is_finite() {
+            other - own
+        } else {
+            f32::NAN
+        }
+    }
+
+    /// The size for a shopper whose dimensions `body` gives, in mm (NaN: not measured), by
+    /// the garment's body ranges (module docs): the size containing the shopper in every
+    /// primary dimension, else the nearest in them, the secondary dimensions choosing
+    /// between equally good sizes; with [`SizeChoice::margin_mm`] and
+    /// [`SizeChoice::dimension`]. A garment without primary dimensions, or a shopper with a
+    /// primary dimension unknown, gets [`Self::recommend`] on `body`'s shoulder width and
+    /// height instead (`dimension` `None`). Allocation-free; never panics, also on a
+    /// garment that fails [`Self::check`] (a size missing a primary range is skipped).
+    pub fn recommend_by(&self, body: impl Fn(BodyDimension) -> f32) -> SizeChoice {
+        let shoulder_width_mm = body(BodyDimension::ShoulderWidth);
+        let height_mm = body(BodyDimension::Height);
+        let by_fit_body = || self.recommend(shoulder_width_mm, height_mm);
+        if self.primary.is_empty() || self.primary.iter().any(|&d| !usable(body(d))) {
+            return by_fit_body();
+        }
+        let mut best: Option<(usize, Rank)> = None;
+        for (i, size) in self.sizes.iter().enumerate() {
+            let Some(rank) = self.rank(size, &body) else {
+                continue;
+            };
+            if best.is_none_or(|(_, b)| rank < b) {
+                best = Some((i, rank));
+            }
+        }
+        let Some((index, _)) = best else {
+            return by_fit_body();
+        };
+        let (margin_mm, dimension) = self.margin_mm(index, &body);
+        SizeChoice {
+            index: Some(index),
+            reference: self.sizes[index].reference(),
+            margin: self.scale_margin(index, shoulder_width_mm, height_mm),
+            margin_mm,
+            dimension: Some(dimension),
+        }
+    }
+
+    /// How `size` ranks for the shopper; `None` when it lacks a primary range.
+    fn rank(&self, size: &GarmentSize, body: &impl Fn(BodyDimension) -> f32) -> Option<Rank> {
+        let (mut inside, mut sum_sq) = (true, 0.0_f32);
+        for &d in &self.primary {
+            let range = size.range_cm(d)?;
+            let v = body(d);
+            inside &= contains(v, range);
+            let out = outside_mm(v, range);
+            sum_sq += out * out;
+        }
+        let (mut secondary_misses, mut secondary_offset) = (0, 0.0_f32);
+        for &d in &self.secondary {
+            let (v, Some([lo, hi])) = (body(d), size.range_cm(d)) else {
+                continue;
+            };
+            if !usable(v) || hi <= lo {
+                continue;
+            }
+            if !contains(v, [lo, hi]) {
+                secondary_misses += 1;
+            }
+            secondary_offset += (v - (lo + hi) * 5.0).abs() / ((hi - lo) * 10.0);
+        }
+        Some(Rank {
+            outside: u8::from(!inside),
+            distance_mm: sum_sq.sqrt(),
+            secondary_misses,
+            secondary_offset,
+        })
+    }
+
+    /// [`SizeChoice::margin_mm`] and [`SizeChoice::dimension`] of size `chosen`.
+    fn margin_mm(
+        &self,
+        chosen: usize,
+        body: &impl Fn(BodyDimension) -> f32,
+    ) -> (f32, BodyDimension) {
+        let size = &self.sizes[chosen];
+        let mut tightest = (f32::NAN, self.primary[0]);
+        for &d in &self.primary {
+            let (Some([lo, hi]), v) = (size.range_cm(d), body(d)) else {
+                continue;
+            };
+            let (lo_mm, hi_mm) = (lo * 10.0, hi * 10.0);
+            let (mut below, mut above) = (false, false);
+            for (i, other) in self.sizes.iter().enumerate() {
+                if i == chosen || other.cut != size.cut {
+                    continue;
+                }
+                if let Some([o_lo, o_hi]) = other.range_cm(d) {
+                    below |= o_hi <= lo;
+                    above |= o_lo >= hi;
+                }
+            }
+            let mut m = f32::INFINITY;
+            if below || v < lo_mm {
+                m = m.min(v - lo_mm);
+            }
+            if above || v >= hi_mm {
+                m = m.min(hi_mm - v);
+            }
+            if m.is_finite() && !(m >= tightest.0) {
+                tightest = (m, d);
+            }
+        }
+        tightest
+    }
+
+    /// What a shop assistant says: `t-shirt, men's L (chest 104 cm)`,
+    /// `trousers, women's M (waist 76 cm, hip 100 cm)`: the garment's name, the chosen
+    /// size and the shopper's primary dimensions that were measured, in whole cm;
+    /// `scarf, one size` for a one-size garment, `t-shirt, no size` when none was chosen.
+    #[must_use]
+    pub fn shop_words(&self, choice: &SizeChoice, body: impl Fn(BodyDimension) -> f32) -> String {
+        let name = self.display_name();
+        let Some(size) = choice.index.and_then(|i| self.sizes.get(i)) else {
+            return if self.sizes.is_empty() {
+                format!("{name}, one size")
+            } else {
+                format!("{name}, no size")
+            };
+        };
+        let mut words = format!("{name}, {}", size.label());
+        let mut first = true;
+        for &d in &self.primary {
+            let v = body(d);
+            if !usable(v) {
+                continue;
+            }
+            words.push_str(if first { " (" } else { ", " });
+            first = false;
+            words.push_str(&format!("{} {:.0} cm", d.word(size.cut), v / 10.0));
+        }
+        if !first {
+            words.push(')');
+        }
+        words
+    }
+
+    /// Checks the size system: every dimension named once, as primary or secondary, and
+    /// able to carry a range; every size giving a range in each primary dimension and
+    /// none in an undeclared one; every range `[from, to)` finite, positive and not
+    /// inverted; no two sizes of one cut overlapping in every primary dimension (a shopper
+    /// could not be told which to try). Sizes without ranges on a garment without primary
+    /// dimensions (the original catalogue) pass.
+    pub fn check(&self) -> Result<(), GarmentError> {
+        let garment_error = |size: Option<&GarmentSize>, problem: String| GarmentError {
+            garment: self.id.clone(),
+            size: size.map(GarmentSize::label),
+            problem,
+        };
+        let declared = self.primary.iter().chain(&self.secondary);
+        for (k, &d) in declared.clone().enumerate() {
+            if d.range_key().is_none() {
+                return Err(garment_error(
+                    None,
+                    format!(
+                        "{} is a fit-body dimension (shoulder-width-mm), not a size range",
+                        d.name()
+                    ),
+                ));
+            }
+            if declared.clone().take(k).any(|&o| o == d) {
+                return Err(garment_error(
+                    None,
+                    format!("{} is listed twice in primary/secondary", d.name()),
+                ));
+            }
+        }
+        if !self.primary.is_empty() && self.sizes.is_empty() {
+            return Err(garment_error(
+                None,
+                format!(
+                    "primary dimension {} has no ranges: the garment has no sizes",
+                    self.primary[0].name()
+                ),
+            ));
+        }
+        for (j, size) in self.sizes.iter().enumerate() {
+            for d in BodyDimension::ALL {
+                let (Some(key), is_primary) = (d.range_key(), self.primary.contains(&d)) else {
+                    continue;
+                };
+                let Some([lo, hi]) = size.range_cm(d) else {
+                    if is_primary {
+                        return Err(garment_error(
+                            Some(size),
+                            format!("has no {key}, a primary dimension's range"),
+                        ));
+                    }
+                    continue;
+                };
+                if !(is_primary || self.secondary.contains(&d)) {
+                    return Err(garment_error(
+                        Some(size),
+                        format!(
+                            "gives {key} but {} is not a primary or secondary dimension \
+                             of the garment",
+                            d.name()
+                        ),
+                    ));
+                }
+                if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo < hi) {
+                    return Err(garment_error(
+                        Some(size),
+                        format!(
+                            "{key} [{lo}, {hi}] is not a range from a positive value to a larger one"
+                        ),
+                    ));
+                }
+            }
+            if self.primary.is_empty() {
+                continue;
+            }
+            for other in self.sizes[..j].iter().filter(|o| o.cut == size.cut) {
+                let overlaps =
+                    self.primary
+                        .iter()
+                        .all(|&d| match (size.range_cm(d), other.range_cm(d)) {
+                            (Some([a, b]), Some([c, e])) => a < e && c < b,
+                            _ => false,
+                        });
+                if overlaps {
+                    return Err(garment_error(
+                        Some(size),
+                        format!(
+                            "overlaps {} in every primary dimension ({})",
+                            other.label(),
+                            self.primary
+                                .iter()
+                                .filter_map(|d| d.range_key())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -247,6 +796,7 @@ fn size(size: &str, cut: Cut, shoulder_width_mm: f32, height_mm: f32) -> Garment
         cut,
         shoulder_width_mm,
         height_mm,
+        ..GarmentSize::default()
     }
 }
 
@@ -276,17 +826,153 @@ fn garment(id: &str, description: &str, sizes: Vec<GarmentSize>) -> Garment {
     Garment {
         id: id.to_owned(),
         description: description.to_owned(),
-        shoulder_width_mm: None,
-        height_mm: None,
         sizes,
+        ..Garment::default()
+    }
+}
+
+/// EN 13402-3's letter codes and the chest (men) or bust (women) girths each is for, in
+/// cm, `[from, to)`: 8 cm steps up to XL, then 11 and 12 cm. XXS (70–78) and 4XL and above
+/// are left out: ANSUR II has (next to) nobody there to derive a fit body from.
+///
+/// Trousers are sized by waist girth (men) and by waist and hip girth (women). Their
+/// ranges here are the chest/bust letter ranges shifted by the drops of the standard's
+/// own body proportions — men's waist 12 cm below chest ([`MEN_WAIST_DROP_CM`]); women's
+/// waist 16 cm below and hip 8 cm above bust ([`WOMEN_WAIST_DROP_CM`],
+/// [`WOMEN_HIP_RISE_CM`]; EN 13402-1's example women's size 88–72–96) — not read off a
+/// letter-code table of the standard for waist or hip.
+///
+/// ANSUR II measures `waistcircumference` at the navel (omphalion), not at the natural
+/// waist of EN 13402-1, so its waists read larger than the standard's, women's the most;
+/// the fit bodies of the trouser sizes are derived with it as it is.
+pub const EN13402_CHEST_CM: [(&str, [f32; 2]); 7] = [
+    ("XS", [78.0, 86.0]),
+    ("S", [86.0, 94.0]),
+    ("M", [94.0, 102.0]),
+    ("L", [102.0, 110.0]),
+    ("XL", [110.0, 118.0]),
+    ("XXL", [118.0, 129.0]),
+    ("3XL", [129.0, 141.0]),
+];
+
+/// Men's waist girth below chest girth for the same letter size, cm (see
+/// [`EN13402_CHEST_CM`]).
+pub const MEN_WAIST_DROP_CM: f32 = 12.0;
+/// Women's waist girth below bust girth for the same letter size, cm.
+pub const WOMEN_WAIST_DROP_CM: f32 = 16.0;
+/// Women's hip girth above bust girth for the same letter size, cm.
+pub const WOMEN_HIP_RISE_CM: f32 = 8.0;
+
+/// One size's fit body as derived from ANSUR II by `examples/derive_fit_bodies.rs`:
+/// `(label, median biacromial breadth mm, median stature mm, stature 10th–90th
+/// percentile cm)` of the people whose primary dimensions lie in the size's ranges.
+type FitRow = (&'static str, f32, f32, [f32; 2]);
+
+/// `tshirt-men`: ANSUR II men by `chestcircumference`.
+const MEN_BY_CHEST: [FitRow; 7] = [
+    ("XS", 384.0, 1688.0, [158.0, 181.0]),
+    ("S", 402.0, 1735.0, [165.0, 182.0]),
+    ("M", 408.0, 1741.0, [166.0, 183.0]),
+    ("L", 415.0, 1751.0, [167.0, 184.0]),
+    ("XL", 423.0, 1772.0, [169.0, 185.0]),
+    ("XXL", 435.0, 1782.0, [169.0, 188.0]),
+    ("3XL", 447.0, 1816.0, [174.0, 188.0]),
+];
+/// `tshirt-women`: ANSUR II women by `chestcircumference` (bust girth); nobody has a
+/// 3XL bust.
+const WOMEN_BY_BUST: [FitRow; 6] = [
+    ("XS", 355.0, 1598.0, [152.0, 167.0]),
+    ("S", 364.0, 1621.0, [155.0, 171.0]),
+    ("M", 367.0, 1630.0, [155.0, 172.0]),
+    ("L", 371.0, 1651.0, [157.0, 174.0]),
+    ("XL", 375.0, 1655.0, [160.0, 173.0]),
+    ("XXL", 380.0, 1671.0, [158.0, 177.0]),
+];
+/// `trousers-men`: ANSUR II men by `waistcircumference`.
+const MEN_BY_WAIST: [FitRow; 7] = [
+    ("XS", 403.0, 1718.0, [165.0, 181.0]),
+    ("S", 406.0, 1735.0, [165.0, 183.0]),
+    ("M", 411.0, 1750.0, [166.0, 184.0]),
+    ("L", 415.0, 1753.0, [167.0, 184.0]),
+    ("XL", 419.0, 1758.0, [168.0, 185.0]),
+    ("XXL", 427.0, 1781.0, [169.0, 186.0]),
+    ("3XL", 438.0, 1783.0, [171.0, 188.0]),
+];
+/// `trousers-women`: ANSUR II women by `waistcircumference` and `buttockcircumference`
+/// together; fewer than 10 women fall in XL (5) or XXL (3), so those are left out.
+const WOMEN_BY_WAIST_HIP: [FitRow; 4] = [
+    ("XS", 352.0, 1570.0, [150.0, 166.0]),
+    ("S", 363.0, 1620.0, [157.0, 168.0]),
+    ("M", 366.0, 1645.0, [156.0, 173.0]),
+    ("L", 372.0, 1661.0, [158.0, 176.0]),
+];
+
+/// The EN 13402-3 chest/bust range of letter size `label`.
+fn letter_chest_cm(label: &str) -> [f32; 2] {
+    EN13402_CHEST_CM
+        .iter()
+        .find(|(l, _)| *l == label)
+        .map_or([f32::NAN; 2], |&(_, r)| r)
+}
+
+fn shifted([lo, hi]: [f32; 2], by_cm: f32) -> [f32; 2] {
+    [lo + by_cm, hi + by_cm]
+}
+
+/// Sizes of `cut` from `rows`, with the ranges `ranges` gives for each letter's chest range.
+fn en_sizes(rows: &[FitRow], cut: Cut, ranges: fn(&mut GarmentSize, [f32; 2])) -> Vec<GarmentSize> {
+    rows.iter()
+        .map(|&(label, shoulder_width_mm, height_mm, height_cm)| {
+            let mut s = size(label, cut, shoulder_width_mm, height_mm);
+            s.height_cm = Some(height_cm);
+            ranges(&mut s, letter_chest_cm(label));
+            s
+        })
+        .collect()
+}
+
+fn by_chest(s: &mut GarmentSize, chest_cm: [f32; 2]) {
+    s.chest_girth_cm = Some(chest_cm);
+}
+
+fn by_men_waist(s: &mut GarmentSize, chest_cm: [f32; 2]) {
+    s.waist_girth_cm = Some(shifted(chest_cm, -MEN_WAIST_DROP_CM));
+}
+
+fn by_women_waist_hip(s: &mut GarmentSize, bust_cm: [f32; 2]) {
+    s.waist_girth_cm = Some(shifted(bust_cm, -WOMEN_WAIST_DROP_CM));
+    s.hip_girth_cm = Some(shifted(bust_cm, WOMEN_HIP_RISE_CM));
+}
+
+fn ranged(
+    id: &str,
+    name: &str,
+    description: &str,
+    primary: &[BodyDimension],
+    sizes: Vec<GarmentSize>,
+) -> Garment {
+    Garment {
+        id: id.to_owned(),
+        name: name.to_owned(),
+        description: description.to_owned(),
+        primary: primary.to_vec(),
+        secondary: vec![BodyDimension::Height],
+        sizes,
+        ..Garment::default()
     }
 }
 
 impl Default for GarmentCatalogue {
-    /// Typical garments in sizes S / M / L on ANSUR II fit bodies (the 10th / 50th / 90th
-    /// percentiles of men and of women): a t-shirt and trousers in men's and women's cuts,
-    /// a dress in women's.
+    /// The original garments (S / M / L on ANSUR II fit bodies, the 10th / 50th / 90th
+    /// percentiles of men and of women, chosen by fit body): a t-shirt and trousers in
+    /// men's and women's cuts, a dress in women's; and EN 13402-3 letter sizes chosen by
+    /// body ranges: t-shirts by chest/bust girth (men's, women's, both racks), men's
+    /// trousers by waist girth, women's by waist and hip girth, all with height as the
+    /// secondary dimension.
     fn default() -> Self {
+        use BodyDimension::{ChestGirth, HipGirth, WaistGirth};
+        let tshirt_men = en_sizes(&MEN_BY_CHEST, Cut::Men, by_chest);
+        let tshirt_women = en_sizes(&WOMEN_BY_BUST, Cut::Women, by_chest);
         Self {
             garments: vec![
                 garment(
@@ -303,6 +989,42 @@ impl Default for GarmentCatalogue {
                     "trousers",
                     "trousers, men's and women's S/M/L, fit bodies ANSUR II p10/p50/p90",
                     ansur_sizes(&[Cut::Men, Cut::Women]),
+                ),
+                ranged(
+                    "tshirt-men",
+                    "t-shirt",
+                    "t-shirt, men's EN 13402-3 XS-3XL by chest girth",
+                    &[ChestGirth],
+                    tshirt_men.clone(),
+                ),
+                ranged(
+                    "tshirt-women",
+                    "t-shirt",
+                    "t-shirt, women's EN 13402-3 XS-XXL by bust girth",
+                    &[ChestGirth],
+                    tshirt_women.clone(),
+                ),
+                ranged(
+                    "tshirt-men-women",
+                    "t-shirt",
+                    "t-shirt, men's and women's EN 13402-3 letter sizes by chest/bust girth; \
+                     height picks the cut",
+                    &[ChestGirth],
+                    tshirt_men.into_iter().chain(tshirt_women).collect(),
+                ),
+                ranged(
+                    "trousers-men",
+                    "trousers",
+                    "trousers, men's EN 13402-3 XS-3XL by waist girth",
+                    &[WaistGirth],
+                    en_sizes(&MEN_BY_WAIST, Cut::Men, by_men_waist),
+                ),
+                ranged(
+                    "trousers-women",
+                    "trousers",
+                    "trousers, women's EN 13402-3 XS-L by waist and hip girth",
+                    &[WaistGirth, HipGirth],
+                    en_sizes(&WOMEN_BY_WAIST_HIP, Cut::Women, by_women_waist_hip),
                 ),
             ],
         }
@@ -403,10 +1125,9 @@ mod tests {
         assert!(none.margin.is_nan());
         let one = Garment {
             id: "scarf".to_owned(),
-            description: String::new(),
             shoulder_width_mm: Some(400.0),
             height_mm: Some(1700.0),
-            sizes: Vec::new(),
+            ..Garment::default()
         };
         let choice = one.recommend(420.0, 1750.0);
         assert_eq!(choice.index, None);

@@ -17,7 +17,8 @@ pub mod temporal_averaging;
 
 pub use config::{ConfigError, ConsumerConfig, SessionConfig, WindowConfig};
 pub use garments::{
-    AvatarReference, Cut, Garment, GarmentCatalogue, GarmentSize, ReferenceBody, SizeChoice,
+    AvatarReference, BodyDimension, Cut, Garment, GarmentCatalogue, GarmentError, GarmentSize,
+    ReferenceBody, SizeChoice,
 };
 pub use scale::{ScaleFactors, scale_factors};
 pub use sessions::{EndReason, Rejection, SessionEvent, SessionTracker, TrackerStats};
