@@ -590,7 +590,7 @@ impl Garment {
             if above || v >= hi_mm {
                 m = m.min(hi_mm - v);
             }
-            if m.is_finite() && !(m >= tightest.0) {
+            if m.is_finite() && (tightest.0.is_nan() || m < tightest.0) {
                 tightest = (m, d);
             }
         }
@@ -1072,7 +1072,11 @@ mod tests {
 
     fn label(g: &Garment, choice: SizeChoice) -> String {
         let s = &g.sizes[choice.index.unwrap()];
-        format!("{} {}", s.cut.name(), s.size)
+        if g.primary.is_empty() {
+            format!("{} {}", s.cut.name(), s.size)
+        } else {
+            s.label()
+        }
     }
 
     #[test]
@@ -1132,5 +1136,332 @@ mod tests {
         let choice = one.recommend(420.0, 1750.0);
         assert_eq!(choice.index, None);
         assert_eq!(choice.reference.shoulder_width_mm, 400.0);
+    }
+
+    fn chest(
+        chest_mm: f32,
+        height_mm: f32,
+        shoulder_width_mm: f32,
+    ) -> impl Fn(BodyDimension) -> f32 {
+        move |d| match d {
+            BodyDimension::ChestGirth => chest_mm,
+            BodyDimension::Height => height_mm,
+            BodyDimension::ShoulderWidth => shoulder_width_mm,
+            _ => f32::NAN,
+        }
+    }
+
+    /// Equal choices (NaN margins equal NaN ones).
+    fn assert_same(a: SizeChoice, b: SizeChoice) {
+        let bits = |c: SizeChoice| (c.margin.to_bits(), c.margin_mm.to_bits());
+        assert_eq!(
+            (a.index, a.reference, a.dimension),
+            (b.index, b.reference, b.dimension)
+        );
+        assert_eq!(bits(a), bits(b), "{a:?} {b:?}");
+    }
+
+    fn girths(waist_mm: f32, hip_mm: f32) -> impl Fn(BodyDimension) -> f32 {
+        move |d| match d {
+            BodyDimension::WaistGirth => waist_mm,
+            BodyDimension::HipGirth => hip_mm,
+            _ => f32::NAN,
+        }
+    }
+
+    fn builtin(id: &str) -> Garment {
+        GarmentCatalogue::default().get(id).unwrap().clone()
+    }
+
+    #[test]
+    fn containment_picks_the_size_on_each_side_of_a_boundary() {
+        let g = builtin("tshirt-men");
+        // EN 13402-3: M is 94–102 cm, L 102–110 cm; the shared bound belongs to L.
+        for (chest_mm, expected) in [
+            (1019.0, "men's M"),
+            (1019.9, "men's M"),
+            (1020.0, "men's L"),
+            (1020.1, "men's L"),
+            (1099.9, "men's L"),
+            (1100.0, "men's XL"),
+        ] {
+            let c = g.recommend_by(chest(chest_mm, f32::NAN, f32::NAN));
+            assert_eq!(label(&g, c), expected, "chest {chest_mm} mm");
+            assert_eq!(c.dimension, Some(BodyDimension::ChestGirth));
+        }
+    }
+
+    #[test]
+    fn the_margin_is_the_distance_to_the_nearer_bound_with_a_size_beyond_it() {
+        let g = builtin("tshirt-men");
+        let margin = |chest_mm: f32| {
+            g.recommend_by(chest(chest_mm, f32::NAN, f32::NAN))
+                .margin_mm
+        };
+        // L is 1020–1100 mm: 20 mm above its lower bound, 60 below its upper.
+        assert!((margin(1040.0) - 20.0).abs() < 1e-3, "{}", margin(1040.0));
+        assert!((margin(1090.0) - 10.0).abs() < 1e-3);
+        assert_eq!(margin(1020.0), 0.0, "on the lower bound, which L includes");
+        // XS (780–860) has no size below it: only its upper bound counts.
+        assert!((margin(800.0) - 60.0).abs() < 1e-3, "{}", margin(800.0));
+        // 3XL (1290–1410) has none above.
+        assert!((margin(1400.0) - 110.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn outside_every_range_the_nearest_size_wins_with_a_negative_margin() {
+        let g = builtin("tshirt-men");
+        let below = g.recommend_by(chest(700.0, f32::NAN, f32::NAN));
+        assert_eq!(label(&g, below), "men's XS");
+        assert!((below.margin_mm + 80.0).abs() < 1e-3, "{below:?}");
+        let above = g.recommend_by(chest(1500.0, f32::NAN, f32::NAN));
+        assert_eq!(label(&g, above), "men's 3XL");
+        assert!((above.margin_mm + 90.0).abs() < 1e-3, "{above:?}");
+        // Women's trousers by waist and hip: waist 76 cm is S (70–78), hip 103 cm is M
+        // (102–110); no size holds both. S misses by 1 cm of hip, M by 2 cm of waist.
+        let t = builtin("trousers-women");
+        let c = t.recommend_by(girths(760.0, 1030.0));
+        assert_eq!(label(&t, c), "women's S");
+        assert_eq!(c.dimension, Some(BodyDimension::HipGirth));
+        assert!((c.margin_mm + 10.0).abs() < 1e-3, "{c:?}");
+        let c = t.recommend_by(girths(770.0, 1000.0));
+        assert_eq!(label(&t, c), "women's S");
+        assert_eq!(c.dimension, Some(BodyDimension::WaistGirth));
+        assert!((c.margin_mm - 10.0).abs() < 1e-3, "{c:?}");
+    }
+
+    #[test]
+    fn height_picks_the_cut_between_sizes_that_both_contain_the_chest() {
+        let g = builtin("tshirt-men-women");
+        let short = g.recommend_by(chest(1040.0, 1600.0, f32::NAN));
+        assert_eq!(label(&g, short), "women's L");
+        let tall = g.recommend_by(chest(1040.0, 1850.0, f32::NAN));
+        assert_eq!(label(&g, tall), "men's L");
+        assert_eq!(tall.margin_mm, short.margin_mm);
+        // Height unknown: the catalogue's first (men's) L.
+        let unknown = g.recommend_by(chest(1040.0, f32::NAN, f32::NAN));
+        assert_eq!(label(&g, unknown), "men's L");
+        // Women's XXL (118–129) is there, 3XL only in men's.
+        let big = g.recommend_by(chest(1300.0, 1600.0, f32::NAN));
+        assert_eq!(label(&g, big), "men's 3XL");
+    }
+
+    #[test]
+    fn an_unknown_primary_dimension_falls_back_to_the_fit_body_rule() {
+        let g = builtin("tshirt-men");
+        let by_fit = g.recommend(415.0, 1751.0);
+        let c = g.recommend_by(chest(f32::NAN, 1751.0, 415.0));
+        assert_same(c, by_fit);
+        assert_eq!(label(&g, c), "men's L", "the fit body 415 / 1751 mm");
+        assert_eq!(c.dimension, None);
+        assert!(c.margin_mm.is_nan());
+        // Nothing known at all: no size.
+        let none = g.recommend_by(|_| f32::NAN);
+        assert_eq!(none.index, None);
+        // One of women's trousers' two primary dimensions unknown: fit body too.
+        let t = builtin("trousers-women");
+        assert_eq!(t.recommend_by(girths(760.0, f32::NAN)).dimension, None);
+    }
+
+    #[test]
+    fn the_scale_margin_keeps_its_meaning_for_a_size_chosen_by_ranges() {
+        let g = builtin("tshirt-men");
+        // Chest says L, but the body is exactly men's XS's fit body: XS needs less
+        // scaling than L, so L's margin in scale-factor units is negative.
+        let c = g.recommend_by(chest(1040.0, 1688.0, 384.0));
+        assert_eq!(label(&g, c), "men's L");
+        assert!(c.margin < 0.0, "{c:?}");
+        let l = &g.sizes[c.index.unwrap()];
+        let xs = &g.sizes[0];
+        let expected = -scale_distance(384.0, 1688.0, l.reference())
+            + scale_distance(384.0, 1688.0, xs.reference());
+        assert!((c.margin - expected).abs() < 1e-6);
+        // On L's own fit body the scale margin is positive again.
+        assert!(g.recommend_by(chest(1040.0, 1751.0, 415.0)).margin > 0.0);
+    }
+
+    #[test]
+    fn shop_words_name_the_garment_size_and_primary_dimensions() {
+        let g = builtin("tshirt-men");
+        let body = chest(1041.0, 1800.0, 420.0);
+        let c = g.recommend_by(&body);
+        assert_eq!(g.shop_words(&c, &body), "t-shirt, men's L (chest 104 cm)");
+        let w = builtin("tshirt-women");
+        let c = w.recommend_by(&body);
+        assert_eq!(w.shop_words(&c, &body), "t-shirt, women's L (bust 104 cm)");
+        let t = builtin("trousers-women");
+        let body = girths(760.0, 1000.0);
+        let c = t.recommend_by(&body);
+        assert_eq!(
+            t.shop_words(&c, &body),
+            "trousers, women's S (waist 76 cm, hip 100 cm)"
+        );
+        // Chosen by fit body: no dimension to quote; a garment without a name says its id.
+        let old = builtin("tshirt");
+        let c = old.recommend(415.0, 1755.0);
+        assert_eq!(old.shop_words(&c, |_| f32::NAN), "tshirt, men's M");
+        assert_eq!(
+            old.shop_words(&old.recommend(f32::NAN, f32::NAN), |_| 1.0),
+            "tshirt, no size"
+        );
+        let scarf = Garment {
+            id: "scarf".to_owned(),
+            shoulder_width_mm: Some(400.0),
+            height_mm: Some(1700.0),
+            ..Garment::default()
+        };
+        let c = scarf.recommend_by(|_| 500.0);
+        assert_eq!(scarf.shop_words(&c, |_| 500.0), "scarf, one size");
+    }
+
+    #[test]
+    fn the_built_in_ranges_are_en_13402_3_letter_codes() {
+        // EN 13402-3 letter codes, chest (men) / bust (women) girth in cm.
+        let by_label = |l: &str| letter_chest_cm(l);
+        assert_eq!(by_label("S"), [86.0, 94.0]);
+        assert_eq!(by_label("M"), [94.0, 102.0]);
+        assert_eq!(by_label("L"), [102.0, 110.0]);
+        assert_eq!(by_label("XL"), [110.0, 118.0]);
+        assert_eq!(by_label("XXL"), [118.0, 129.0]);
+        assert_eq!(by_label("3XL"), [129.0, 141.0]);
+        for w in EN13402_CHEST_CM.windows(2) {
+            assert_eq!(w[0].1[1], w[1].1[0], "{} and {} touch", w[0].0, w[1].0);
+        }
+        let c = GarmentCatalogue::default();
+        let range = |id: &str, cut: Cut, size: &str, d: BodyDimension| {
+            let g = c.get(id).unwrap();
+            let s = g
+                .sizes
+                .iter()
+                .find(|s| s.cut == cut && s.size == size)
+                .unwrap();
+            s.range_cm(d).unwrap()
+        };
+        use BodyDimension::{ChestGirth, HipGirth, WaistGirth};
+        assert_eq!(
+            range("tshirt-men", Cut::Men, "M", ChestGirth),
+            [94.0, 102.0]
+        );
+        assert_eq!(
+            range("tshirt-women", Cut::Women, "XS", ChestGirth),
+            [78.0, 86.0]
+        );
+        assert_eq!(
+            range("tshirt-men-women", Cut::Women, "L", ChestGirth),
+            [102.0, 110.0]
+        );
+        assert_eq!(
+            range("trousers-men", Cut::Men, "M", WaistGirth),
+            [82.0, 90.0]
+        );
+        assert_eq!(
+            range("trousers-women", Cut::Women, "M", WaistGirth),
+            [78.0, 86.0]
+        );
+        assert_eq!(
+            range("trousers-women", Cut::Women, "M", HipGirth),
+            [102.0, 110.0]
+        );
+        for g in &c.garments {
+            g.check().unwrap_or_else(|e| panic!("{e}"));
+            if g.primary.is_empty() {
+                continue;
+            }
+            // ANSUR II: people with a larger chest or waist have broader shoulders.
+            for cut in [Cut::Men, Cut::Women] {
+                let widths: Vec<f32> = g
+                    .sizes
+                    .iter()
+                    .filter(|s| s.cut == cut)
+                    .map(|s| s.shoulder_width_mm)
+                    .collect();
+                assert!(
+                    widths.windows(2).all(|w| w[0] < w[1]),
+                    "{}: {widths:?}",
+                    g.id
+                );
+            }
+        }
+    }
+
+    fn config_error(catalogue: &str) -> String {
+        let text = format!("garment = \"g\"\n{catalogue}");
+        match crate::ConsumerConfig::from_toml_str(&text) {
+            Ok(c) => panic!("accepted {text}: {c:?}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    const SIZE_S: &str = "[[garments.sizes]]\nsize = \"S\"\ncut = \"men\"\n\
+                          shoulder-width-mm = 400.0\nheight-mm = 1700.0\n";
+    const SIZE_M: &str = "[[garments.sizes]]\nsize = \"M\"\ncut = \"men\"\n\
+                          shoulder-width-mm = 410.0\nheight-mm = 1750.0\n";
+
+    #[test]
+    fn an_old_catalogue_without_ranges_loads_and_recommends_as_before() {
+        let text = format!("garment = \"g\"\n[[garments]]\nid = \"g\"\n{SIZE_S}{SIZE_M}");
+        let config = crate::ConsumerConfig::from_toml_str(&text).unwrap();
+        let g = config.garments.get("g").unwrap();
+        assert!(g.primary.is_empty() && g.name.is_empty());
+        let old = g.recommend(410.0, 1745.0);
+        assert_eq!(old.index, Some(1));
+        let new = g.recommend_by(chest(1000.0, 1745.0, 410.0));
+        assert_same(new, old);
+    }
+
+    #[test]
+    fn bad_size_systems_are_errors_naming_the_garment_and_size() {
+        let garment = "[[garments]]\nid = \"g\"\nprimary = [\"chest-girth\"]\n";
+        let e = config_error(&format!(
+            "{garment}{SIZE_S}chest-girth-cm = [86, 95]\n{SIZE_M}chest-girth-cm = [94, 102]\n"
+        ));
+        assert!(
+            e.contains("garment \"g\", size men's M: overlaps men's S"),
+            "{e}"
+        );
+        let e = config_error(&format!(
+            "{garment}{SIZE_S}chest-girth-cm = [94, 86]\n{SIZE_M}chest-girth-cm = [94, 102]\n"
+        ));
+        assert!(
+            e.contains("garment \"g\", size men's S: chest-girth-cm [94, 86]"),
+            "{e}"
+        );
+        let e = config_error(&format!(
+            "{garment}{SIZE_S}chest-girth-cm = [86, 94]\nhip-girth-cm = [90, 98]\n"
+        ));
+        assert!(
+            e.contains("size men's S: gives hip-girth-cm but hip-girth is not a primary"),
+            "{e}"
+        );
+        let e = config_error(&format!(
+            "{garment}{SIZE_S}chest-girth-cm = [86, 94]\n{SIZE_M}"
+        ));
+        assert!(
+            e.contains("size men's M: has no chest-girth-cm, a primary dimension's range"),
+            "{e}"
+        );
+        let e = config_error(
+            "[[garments]]\nid = \"g\"\nprimary = [\"chest-girth\"]\n\
+             shoulder-width-mm = 400.0\nheight-mm = 1700.0\n",
+        );
+        assert!(
+            e.contains("garment \"g\": primary dimension chest-girth has no ranges"),
+            "{e}"
+        );
+        let e = config_error(&format!(
+            "[[garments]]\nid = \"g\"\nprimary = [\"chest-girth\"]\nsecondary = [\"chest-girth\"]\n\
+             {SIZE_S}chest-girth-cm = [86, 94]\n"
+        ));
+        assert!(e.contains("chest-girth is listed twice"), "{e}");
+        let e = config_error(&format!(
+            "[[garments]]\nid = \"g\"\nprimary = [\"shoulder-width\"]\n{SIZE_S}"
+        ));
+        assert!(e.contains("shoulder-width is a fit-body dimension"), "{e}");
+        // Different cuts may share a range: that is how a both-cuts garment is built.
+        let women = SIZE_M.replace("\"men\"", "\"women\"");
+        let text = format!(
+            "garment = \"g\"\n{garment}{SIZE_S}chest-girth-cm = [86, 94]\n{women}chest-girth-cm = [86, 94]\n"
+        );
+        crate::ConsumerConfig::from_toml_str(&text).unwrap();
     }
 }
