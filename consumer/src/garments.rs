@@ -21,7 +21,7 @@
 //!   the one whose ranges contain the shopper in every primary dimension, else the nearest
 //!   one in them (the smallest Euclidean distance, in mm, from the shopper to the ranges);
 //!   between sizes that are equally good in the primary dimensions (a garment with both
-//!   cuts has a men's and a women's L with the same chest range) the secondary dimensions
+//!   cuts has a men's and a women's L whose chest ranges overlap) the secondary dimensions
 //!   decide: first the size containing the shopper in more of them, then the one whose
 //!   ranges' centres are nearer (in range widths), then catalogue order.
 //!   [`Garment::recommend_by`] does this; [`SizeChoice::margin_mm`] says how far inside
@@ -41,10 +41,13 @@
 //! configurations keep their meaning, and adds EN 13402-3 letter sizes: `tshirt-men`,
 //! `tshirt-women`, `tshirt-men-women`, `trousers-men`, `trousers-women`. Their ranges and
 //! how their fit bodies were derived from ANSUR II (`data/anthropometry/ansur2-*.csv`) are
-//! documented at [`EN13402_MEN_CHEST_CM`] and its siblings and in `config/garments.toml`, which is the same
-//! catalogue as a documented example configuration;
-//! `cargo run --release -p fitroom-consumer --example derive_fit_bodies -- --check`
-//! re-derives every built-in fit body and range from the data.
+//! documented at [`EN13402_MEN_CHEST_CM`] and the tables after it, and in
+//! `config/garments.toml`, which is the same catalogue as a documented example
+//! configuration; `cargo run --release -p fitroom-consumer --example derive_fit_bodies --
+//! --check` re-derives every built-in fit body and height range from the data.
+//!
+//! The window loop ([`crate::sessions`]) still chooses by fit body ([`Garment::recommend`]
+//! on shoulder width and height): the girths are not yet measures of contract 3.
 
 use std::fmt;
 
@@ -599,7 +602,8 @@ impl Garment {
 
     /// What a shop assistant says: `t-shirt, men's L (chest 104 cm)`,
     /// `trousers, women's M (waist 76 cm, hip 100 cm)`: the garment's name, the chosen
-    /// size and the shopper's primary dimensions that were measured, in whole cm;
+    /// size and, when the size was chosen by body ranges, the shopper's primary dimensions
+    /// in whole cm (a size chosen by fit body has none to quote: `tshirt, men's M`);
     /// `scarf, one size` for a one-size garment, `t-shirt, no size` when none was chosen.
     #[must_use]
     pub fn shop_words(&self, choice: &SizeChoice, body: impl Fn(BodyDimension) -> f32) -> String {
@@ -613,7 +617,12 @@ impl Garment {
         };
         let mut words = format!("{name}, {}", size.label());
         let mut first = true;
-        for &d in &self.primary {
+        let quoted = if choice.dimension.is_some() {
+            self.primary.as_slice()
+        } else {
+            &[]
+        };
+        for &d in quoted {
             let v = body(d);
             if !usable(v) {
                 continue;
@@ -1355,6 +1364,15 @@ mod tests {
         let old = builtin("tshirt");
         let c = old.recommend(415.0, 1755.0);
         assert_eq!(old.shop_words(&c, |_| f32::NAN), "tshirt, men's M");
+        // A ranged garment whose size fell back to the fit body quotes no girth.
+        let t = builtin("trousers-women");
+        let body = girths(760.0, f32::NAN);
+        let by_fit = t.recommend_by(|d| match d {
+            BodyDimension::Height => 1634.0,
+            BodyDimension::ShoulderWidth => 366.0,
+            d => body(d),
+        });
+        assert_eq!(t.shop_words(&by_fit, &body), "trousers, women's M");
         assert_eq!(
             old.shop_words(&old.recommend(f32::NAN, f32::NAN), |_| 1.0),
             "tshirt, no size"
