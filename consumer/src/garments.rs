@@ -1549,4 +1549,49 @@ mod tests {
         );
         crate::ConsumerConfig::from_toml_str(&text).unwrap();
     }
+
+    fn any_length() -> impl proptest::strategy::Strategy<Value = f32> {
+        use proptest::prelude::*;
+        prop_oneof![
+            4 => 300.0_f32..2200.0,
+            1 => Just(f32::NAN),
+            1 => Just(f32::INFINITY),
+            1 => -100.0_f32..0.1,
+        ]
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn every_built_in_garment_chooses_consistently_for_any_body(
+            values in proptest::array::uniform5(any_length()),
+        ) {
+            let body = |d: BodyDimension| values[d.code() as usize - 1];
+            for g in &GarmentCatalogue::default().garments {
+                let c = g.recommend_by(body);
+                let Some(i) = c.index else { continue };
+                proptest::prop_assert!(i < g.sizes.len());
+                proptest::prop_assert_eq!(c.reference, g.sizes[i].reference());
+                let Some(d) = c.dimension else {
+                    // Chosen by fit body: a primary dimension was unknown, or none exists.
+                    proptest::prop_assert!(
+                        g.primary.is_empty() || g.primary.iter().any(|&d| !usable(body(d)))
+                    );
+                    continue;
+                };
+                proptest::prop_assert!(g.primary.contains(&d));
+                // The margin is non-negative exactly when the chosen size contains the
+                // shopper (NaN only for a size without a neighbour, none built in).
+                let inside = g
+                    .primary
+                    .iter()
+                    .all(|&p| contains(body(p), g.sizes[i].range_cm(p).unwrap()));
+                proptest::prop_assert_eq!(c.margin_mm >= 0.0, inside, "{:?}", c);
+                // A size containing the shopper wins over one that does not.
+                let any_inside = g.sizes.iter().any(|s| {
+                    g.primary.iter().all(|&p| s.range_cm(p).is_some_and(|r| contains(body(p), r)))
+                });
+                proptest::prop_assert_eq!(inside, any_inside);
+            }
+        }
+    }
 }
