@@ -1151,7 +1151,7 @@ mod tests {
         assert_eq!(s.rejected(Rejection::UnknownCode), 2);
         assert_eq!(s.rejected(Rejection::NoSubject), 1);
         assert_eq!(s.rejected(Rejection::NothingMeasured), 1);
-        assert_eq!(s.values_ignored, 12);
+        assert_eq!(s.values_ignored, fitroom_shared_types::MEASURE_COUNT as u64 + 1);
         assert_accounted(&t);
     }
 

@@ -293,6 +293,7 @@ mod tests {
                 shoulder_width_mm: Some(500.0),
                 height_mm: Some(1500.0),
                 sizes: Vec::new(),
+                ..Garment::default()
             },
         }
     }

@@ -24,7 +24,8 @@ use fitroom_shared_types::{
     Measure, NoSphereReason, NotMeasuredReason, RejectReason, SphereMeasurement, split_frame,
 };
 
-use crate::body_dimensions::{BodyInput, FloorMethod, RawFrame, measure_body};
+use crate::body_dimensions::{BodyInput, FloorMethod, RawFrame, measure_body_and_girths};
+use crate::girths::Girths;
 use crate::config::{ConfigError, ProcessorConfig};
 use crate::depth_optimization::{
     DepthInput, FilterSettings, GaussianKernel, OptimizeError, OptimizedDepth,
@@ -165,6 +166,8 @@ pub struct FrameProcessor {
     proportions: ProportionTable,
     depth: OptimizedDepth,
     floor: FloorEstimator,
+    /// The last measured frame's girths and their front features.
+    girths: Option<Girths>,
 }
 
 impl FrameProcessor {
@@ -182,6 +185,7 @@ impl FrameProcessor {
             proportions,
             depth: OptimizedDepth::new(),
             floor: FloorEstimator::new(),
+            girths: None,
         })
     }
 
@@ -199,6 +203,13 @@ impl FrameProcessor {
     #[must_use]
     pub fn optimized_depth(&self) -> &OptimizedDepth {
         &self.depth
+    }
+
+    /// The last measured frame's girths and what the front showed at each level (to fit
+    /// the back model: `examples/fit_girths.rs`); `None` before the first.
+    #[must_use]
+    pub fn last_girths(&self) -> Option<&Girths> {
+        self.girths.as_ref()
     }
 
     /// Reserves the scratch buffers for frames of up to `width × height`, so that even
@@ -385,7 +396,9 @@ impl FrameProcessor {
                 depth_unit_mm: header.depth_unit_mm,
             }),
         };
-        let measures = measure_body(&body, &self.config.body, &self.proportions);
+        let (measures, girths) =
+            measure_body_and_girths(&body, &self.config.body, &self.proportions);
+        self.girths = Some(girths);
         for (measure, value) in Measure::ALL.iter().zip(measures) {
             out.set_measure(*measure, value);
         }

@@ -20,6 +20,7 @@ mod crown;
 pub mod depth_optimization;
 pub mod floor;
 pub mod frame_processor;
+pub mod girths;
 pub mod proportions;
 mod shoulder_contour;
 pub mod shoulders;

@@ -37,6 +37,7 @@ use fitroom_shared_types::{
 use serde::{Deserialize, Serialize};
 
 use crate::depth_optimization::OptimizedDepth;
+use crate::girths::{GirthModel, Girths, measure_girths};
 use crate::proportions::ProportionTable;
 use crate::shoulder_contour::{contour_width, distance};
 
@@ -181,6 +182,21 @@ pub const FITTED_SHOULDER_JOINT_BELOW_ACROMION_MM: f32 = 53.4;
 /// people, seed 2026), which writes them to `DIR/combination-fit.toml`.
 pub const FITTED_CROWN_CUT_SIGMA_MM: [f32; 2] = [17.1, 22.3];
 
+/// Girths (`crate::girths`): each girth (chest, waist, hips) from the front's arc and
+/// width, `[per_arc, per_width, offset_mm]`, and the chest depth from the front's depth
+/// and width, fitted by least squares on ANSUR II's fitting half, 60 people per sex and
+/// body family, by `cargo run --release -p fitroom-processor --example fit_girths -- 60`
+/// (the width carries nearly all of it: the front's arc and depth are too noisy under
+/// the Kinect-class faults to add much; see that example's comparison).
+pub const FITTED_GIRTH_MODEL: GirthModel = GirthModel {
+    girth: [
+        [-0.6090, 3.3857, 109.1],
+        [0.2740, 2.7464, -71.7],
+        [0.5230, 2.2327, -74.2],
+    ],
+    chest_depth: [0.1168, 0.4311, 102.5],
+};
+
 /// Table 1 measurement settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
@@ -236,6 +252,26 @@ pub struct BodyConfig {
     /// camera is tilted down from level, degrees (an inclinometer's reading at
     /// installation). Each 0.1° it is off moves a height 3 m away by 5 mm.
     pub installed_camera_tilt_deg: Option<f32>,
+    /// Chest girth from the front of its cross-section (`crate::girths`):
+    /// `[per_arc, per_width, offset_mm]`.
+    pub chest_girth_fit: [f32; 3],
+    /// Waist girth, the same way.
+    pub waist_girth_fit: [f32; 3],
+    /// Hip girth, the same way.
+    pub hip_girth_fit: [f32; 3],
+    /// Chest depth: `[per_front_depth, per_width, offset_mm]`.
+    pub chest_depth_fit: [f32; 3],
+}
+
+impl BodyConfig {
+    /// The girths' back model these settings give.
+    #[must_use]
+    pub fn girth_model(&self) -> GirthModel {
+        GirthModel {
+            girth: [self.chest_girth_fit, self.waist_girth_fit, self.hip_girth_fit],
+            chest_depth: self.chest_depth_fit,
+        }
+    }
 }
 
 impl Default for BodyConfig {
@@ -260,6 +296,10 @@ impl Default for BodyConfig {
             height_from: HeightFrom::Combined,
             installed_camera_height_mm: None,
             installed_camera_tilt_deg: None,
+            chest_girth_fit: FITTED_GIRTH_MODEL.girth[0],
+            waist_girth_fit: FITTED_GIRTH_MODEL.girth[1],
+            hip_girth_fit: FITTED_GIRTH_MODEL.girth[2],
+            chest_depth_fit: FITTED_GIRTH_MODEL.chest_depth,
         }
     }
 }
@@ -818,6 +858,15 @@ pub fn measure_body(
     config: &BodyConfig,
     proportions: &ProportionTable,
 ) -> Measures {
+    measure_body_and_girths(input, config, proportions).0
+}
+
+/// [`measure_body`], and what the girths were made from (`crate::girths`).
+pub fn measure_body_and_girths(
+    input: &BodyInput<'_>,
+    config: &BodyConfig,
+    proportions: &ProportionTable,
+) -> (Measures, Girths) {
     let mut m: Measures = [Err(NotMeasuredReason::NoEstimate); MEASURE_COUNT];
     let ex = extremes(input, config);
     let (head_height, head_width) = head_measures(input, &ex, config);
@@ -850,7 +899,18 @@ pub fn measure_body(
     let shoulder_width = combined_shoulder_width(&m, config, proportions);
     m[Measure::Height.index()] = plausible(Measure::Height, height);
     m[Measure::ShoulderWidth.index()] = plausible(Measure::ShoulderWidth, shoulder_width);
-    m
+
+    // The girths' bands are fractions of the stature just measured.
+    let girths = measure_girths(input, m[Measure::Height.index()], &config.girth_model());
+    for (measure, value) in [
+        (Measure::ChestGirth, girths.chest_mm),
+        (Measure::WaistGirth, girths.waist_mm),
+        (Measure::HipGirth, girths.hip_mm),
+        (Measure::ChestDepth, girths.chest_depth_mm),
+    ] {
+        m[measure.index()] = plausible(measure, value);
+    }
+    (m, girths)
 }
 
 /// What eq. 7 needs to know of the image's top (floor plane only): whether it cut the

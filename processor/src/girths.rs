@@ -1,0 +1,691 @@
+//! Chest, waist and hip girths and chest depth from the depth surface, as a tape measures
+//! them (ISO 8559-1): the perimeter of the convex hull of the torso's horizontal
+//! cross-section at the chest, the natural waist and the hips.
+//!
+//! A single camera sees the front of each cross-section. Every subject pixel whose point
+//! lies in one of the three levels' bands is placed in the room (height above the floor
+//! along its normal, across the body, toward the camera: [`crate::shoulders`]' body
+//! frame) and binned into horizontal slices of [`SLICE_MM`] and lateral bins of
+//! [`BIN_MM`]. Per slice:
+//!
+//! - the torso is the run of bins around the body's midline with gaps of at most
+//!   [`MAX_GAP_MM`] (an arm beside it, separated by air, is left out; an arm that touches
+//!   it, or a body that continues past ±[`HALF_SPAN_MM`], makes the slice unmeasurable:
+//!   [`NotMeasuredReason::LimbOverBody`]);
+//! - its front profile is the bins' mean depth, smoothed over three bins, and the front
+//!   arc is the length of that profile's convex chain toward the camera (a tape bridges
+//!   the hollow between the breasts), from the left silhouette edge to the right one
+//!   (each edge half a pixel's footprint beyond its outermost pixel centre);
+//! - the back, which the camera does not see, is modelled from the front: its arc is the
+//!   front arc times `girth-back-per-front` of the level, and the section's depth the
+//!   front depth (the edges' chord to the front-most point) times
+//!   `1 + chest-depth-back-per-front`. Both ratios are fitted on the fitting half of
+//!   ANSUR II (both body families) and are 1 for a section symmetric front to back.
+//!
+//! The levels are found on the estimated girths, never on the joints: within each band
+//! (fractions of the measured stature, from ANSUR II's landmark heights: [`BANDS`]) the
+//! chest and hips at the greatest girth, the waist at the smallest, each after a
+//! three-slice moving mean. The joints only say where the midline is and whether an arm
+//! lies against the torso at a level.
+
+use fitroom_shared_types::{CameraIntrinsics, FloorPlane, Joint, NotMeasuredReason};
+
+use crate::body_dimensions::BodyInput;
+use crate::floor::{cross, dot};
+
+/// Thickness of one horizontal slice, mm.
+pub const SLICE_MM: f32 = 10.0;
+/// Width of one lateral bin, mm.
+pub const BIN_MM: f32 = 5.0;
+/// How far from the midline the torso may reach on either side, mm.
+pub const HALF_SPAN_MM: f32 = 320.0;
+/// The widest gap inside the torso's run of bins (a missing column or two), mm.
+pub const MAX_GAP_MM: f32 = 15.0;
+/// An arm whose surface comes within this of the torso's edge at a level (by its joints:
+/// the shoulder–elbow–hand polyline, [`ARM_RADIUS_MM`] thick) lies against the torso.
+pub const ARM_CLEARANCE_MM: f32 = 20.0;
+/// The upper arm's and forearm's radius for that test: ANSUR II's largest relaxed upper
+/// arm (biceps circumference flexed × 0.9 / 2π at the 99th percentile ≈ 60 mm).
+pub const ARM_RADIUS_MM: f32 = 60.0;
+
+const HALF_BINS: usize = (HALF_SPAN_MM / BIN_MM) as usize;
+const BINS: usize = 2 * HALF_BINS;
+/// Slices across the three bands: 0.213 of a 2.4 m stature at [`SLICE_MM`] fits, taller
+/// bodies get thicker slices.
+const MAX_SLICES: usize = 52;
+
+/// A band of heights, as fractions of stature.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Band {
+    pub lo: f32,
+    pub hi: f32,
+}
+
+/// Where the chest, the natural waist and the hips are looked for, as fractions of the
+/// measured stature: ANSUR II's landmark heights over stature (mean ± 2 SD, the union of
+/// the two sexes, since the processor does not know the shopper's sex). Per sex, male /
+/// female mean (SD) of the ratio over the tables `data/anthropometry/ansur2-*.csv`:
+/// `chestheight` 0.7351 (0.0105) / 0.7194 (0.0140), `axillaheight` 0.7567 (0.0090) /
+/// 0.7607 (0.0092), `tenthribheight` 0.6380 (0.0120) / 0.6485 (0.0111),
+/// `iliocristaleheight` 0.6044 (0.0128) / 0.6113 (0.0129), `buttockheight` 0.5054
+/// (0.0164) / 0.5118 (0.0156).
+///
+/// - chest: from the nipples' mean − 2 SD to the armpits' mean − 2 SD ("under the
+///   armpits");
+/// - waist: from the iliac crest's mean − 2 SD to the tenth rib's mean + 2 SD (between
+///   the lower ribs and the hip bone);
+/// - hips: the buttocks' mean ± 2 SD.
+///
+/// The synthetic world's truth ([`fitroom_world::girths`] in the test crates) searches
+/// per sex within the same ANSUR ratios: the one assumption the estimator and the truth
+/// share.
+pub const BANDS: [Band; 3] = [
+    Band {
+        lo: 0.6914,
+        hi: 0.7423,
+    },
+    Band {
+        lo: 0.5788,
+        hi: 0.6707,
+    },
+    Band {
+        lo: 0.4726,
+        hi: 0.5430,
+    },
+];
+
+/// Which level a band's girth is taken at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Extremum {
+    Greatest,
+    Smallest,
+}
+
+const LEVELS: [Extremum; 3] = [Extremum::Greatest, Extremum::Smallest, Extremum::Greatest];
+
+/// The model of the unseen back: each girth, and the chest depth, as a linear function
+/// of what the front shows (`[processor.body]`'s `chest-girth-fit`, `waist-girth-fit`,
+/// `hip-girth-fit`, `chest-depth-fit`): `[per_arc, per_width, offset_mm]` gives
+/// `per_arc × arc + per_width × width + offset`, and the depth
+/// `per_depth × depth + per_width × width + offset`,
+/// fitted by least squares on the fitting half of ANSUR II
+/// (`cargo run --release -p fitroom-processor --example fit_girths`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GirthModel {
+    /// Chest, waist, hips.
+    pub girth: [[f32; 3]; 3],
+    pub chest_depth: [f32; 3],
+}
+
+impl GirthModel {
+    fn girth_mm(&self, level: usize, f: &LevelFeatures) -> f32 {
+        let [a, w, c] = self.girth[level];
+        a * f.arc_mm + w * f.width_mm + c
+    }
+
+    fn chest_depth_mm(&self, f: &LevelFeatures) -> f32 {
+        let [d, w, c] = self.chest_depth;
+        d * f.depth_mm + w * f.width_mm + c
+    }
+}
+
+/// What the front of one level's cross-section shows (the mean over the three slices
+/// around the level).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LevelFeatures {
+    /// The level's height above the floor, mm.
+    pub height_mm: f32,
+    /// Silhouette edge to edge, across the body, mm.
+    pub width_mm: f32,
+    /// The front's arc from edge to edge: the profile's convex chain over the central
+    /// [`INNER`] of the width, the fitted half-ellipse's arc beyond, mm.
+    pub arc_mm: f32,
+    /// The front's depth behind its silhouette edges: the half-ellipse through the edges
+    /// fitted to the central profile, mm.
+    pub depth_mm: f32,
+    /// The back a mirror image of that half-ellipse would have: its half perimeter, mm.
+    pub mirror_mm: f32,
+}
+
+/// One frame's girths and chest depth, mm, each or why it was not measured, and the
+/// front's features at the three levels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Girths {
+    pub chest_mm: Result<f32, NotMeasuredReason>,
+    pub waist_mm: Result<f32, NotMeasuredReason>,
+    pub hip_mm: Result<f32, NotMeasuredReason>,
+    pub chest_depth_mm: Result<f32, NotMeasuredReason>,
+    /// Chest, waist, hips.
+    pub features: [Result<LevelFeatures, NotMeasuredReason>; 3],
+}
+
+impl Girths {
+    const fn all(reason: NotMeasuredReason) -> Self {
+        Self {
+            chest_mm: Err(reason),
+            waist_mm: Err(reason),
+            hip_mm: Err(reason),
+            chest_depth_mm: Err(reason),
+            features: [Err(reason); 3],
+        }
+    }
+}
+
+/// The share of the width, around its middle, whose front profile is measured: the
+/// outermost tenth on each side is seen at a grazing angle (readings mixed with the
+/// background, the sensor's noise amplified), and the model's width term stands in for it.
+pub const INNER: f32 = 0.8;
+
+/// One lateral bin of a slice: its points' count and sums of lateral position and depth.
+#[derive(Clone, Copy, Debug, Default)]
+struct Bin {
+    sum_x: f32,
+    sum_z: f32,
+    n: u32,
+}
+
+
+
+
+/// The room's axes in camera coordinates.
+#[derive(Clone, Copy, Debug)]
+struct Room {
+    up: [f32; 3],
+    forward: [f32; 3],
+    lateral: [f32; 3],
+    floor_height: f32,
+}
+
+impl Room {
+    fn of(floor: &FloorPlane) -> Option<Room> {
+        let n = floor.normal;
+        let norm = dot(n, n).sqrt();
+        if !(norm.is_finite() && norm > 0.0) || n[1] / norm < 0.5 {
+            return None;
+        }
+        let up = n.map(|c| c / norm);
+        let f = [-up[2] * up[0], -up[2] * up[1], 1.0 - up[2] * up[2]];
+        let fn_ = dot(f, f).sqrt();
+        if fn_ <= 1e-3 {
+            return None;
+        }
+        let forward = f.map(|c| c / fn_);
+        Some(Room {
+            up,
+            forward,
+            lateral: cross(up, forward),
+            floor_height: dot(up, floor.point_mm),
+        })
+    }
+
+    fn height(&self, p: [f32; 3]) -> f32 {
+        dot(self.up, p) - self.floor_height
+    }
+}
+
+/// The girths of one optimised frame whose stature was measured as `stature_mm`, the
+/// back modelled by `model`. Needs the floor plane (heights); allocation-free.
+pub fn measure_girths(
+    input: &BodyInput<'_>,
+    stature_mm: Result<f32, NotMeasuredReason>,
+    model: &GirthModel,
+) -> Girths {
+    let Ok(stature_mm) = stature_mm else {
+        return Girths::all(NotMeasuredReason::NoEstimate);
+    };
+    let Some(room) = input.floor.as_ref().and_then(Room::of) else {
+        return Girths::all(NotMeasuredReason::NoEstimate);
+    };
+    let Ok(anchor) = anchor(input, &room) else {
+        return Girths::all(NotMeasuredReason::JointLost);
+    };
+    let midline = anchor.lateral_mm;
+    let layout = SliceLayout::new(stature_mm);
+    let mut bins = [[Bin::default(); BINS]; MAX_SLICES];
+    accumulate(input, &room, anchor, &layout, &mut bins);
+
+    let mut slices = [Err(NotMeasuredReason::NoSilhouette); MAX_SLICES];
+    for (s, slice) in slices.iter_mut().enumerate().take(layout.count) {
+        let height_mm = layout.height_of(s);
+        *slice = front_of(&bins[s], input.intrinsics, height_mm).and_then(|f| {
+            arm_against_torso(input, &room, midline, height_mm, &f)
+                .map_or(Ok(f), |()| Err(NotMeasuredReason::LimbOverBody))
+        });
+        if let Err(NotMeasuredReason::NoSilhouette) = slice {
+            if off_image(input, &room, midline, height_mm) {
+                *slice = Err(NotMeasuredReason::TorsoCutOff);
+            }
+        }
+    }
+
+    let mut out = Girths::all(NotMeasuredReason::NoSilhouette);
+    for level in 0..3 {
+        out.features[level] = pick_level(layout.band_slices(level), LEVELS[level], |s| {
+            slices[s].map(|f| (model.girth_mm(level, &f.features), f.features))
+        });
+    }
+    let value = |level: usize| out.features[level].map(|f| model.girth_mm(level, &f));
+    out.chest_mm = value(0);
+    out.waist_mm = value(1);
+    out.hip_mm = value(2);
+    out.chest_depth_mm = out.features[0].map(|f| model.chest_depth_mm(&f));
+    out
+}
+
+/// Where the slices lie: the three bands one after the other, each cut into slices of
+/// [`SLICE_MM`] (thicker for a body too tall for [`MAX_SLICES`]).
+#[derive(Clone, Copy, Debug)]
+struct SliceLayout {
+    /// First slice of each band, and one past the last band's.
+    first: [usize; 4],
+    lo_mm: [f32; 3],
+    thickness_mm: f32,
+    count: usize,
+}
+
+impl SliceLayout {
+    fn new(stature_mm: f32) -> Self {
+        let total: f32 = BANDS.iter().map(|b| (b.hi - b.lo) * stature_mm).sum();
+        let thickness_mm = SLICE_MM.max(total / (MAX_SLICES - 3) as f32);
+        let mut first = [0usize; 4];
+        let mut lo_mm = [0.0f32; 3];
+        for (i, band) in BANDS.iter().enumerate() {
+            lo_mm[i] = band.lo * stature_mm;
+            let n = (((band.hi - band.lo) * stature_mm) / thickness_mm).ceil() as usize;
+            first[i + 1] = (first[i] + n.max(1)).min(MAX_SLICES);
+        }
+        Self {
+            first,
+            lo_mm,
+            thickness_mm,
+            count: first[3],
+        }
+    }
+
+    /// The slice a point `height_mm` above the floor falls in, if any.
+    fn slice_of(&self, height_mm: f32) -> Option<usize> {
+        (0..3).find_map(|b| {
+            let i = (height_mm - self.lo_mm[b]) / self.thickness_mm;
+            if i < 0.0 {
+                return None;
+            }
+            let s = self.first[b] + i as usize;
+            (s < self.first[b + 1]).then_some(s)
+        })
+    }
+
+    fn band_slices(&self, band: usize) -> std::ops::Range<usize> {
+        self.first[band]..self.first[band + 1]
+    }
+
+    fn height_of(&self, slice: usize) -> f32 {
+        let b = (0..3).find(|&b| slice < self.first[b + 1]).unwrap_or(2);
+        self.lo_mm[b] + (slice - self.first[b]) as f32 * self.thickness_mm + 0.5 * self.thickness_mm
+    }
+}
+
+/// Where the torso is: the mean lateral position and depth of the tracked torso joints
+/// (neck, torso, hips). It only anchors the search for the torso's run of bins and keeps
+/// out readings far from the body ([`BODY_DEPTH_RANGE_MM`]); it is no term of a girth.
+#[derive(Clone, Copy, Debug)]
+struct Anchor {
+    lateral_mm: f32,
+    forward_mm: f32,
+}
+
+/// A reading belongs to the torso only between this far in front of the torso joints'
+/// depth and this far behind it: the label's bleed onto the room behind the shopper
+/// (the wall, 1 m or more behind) and stray readings in front are left out. The joints
+/// lie inside the body, 60–160 mm behind its front.
+pub const BODY_DEPTH_RANGE_MM: (f32, f32) = (-350.0, 250.0);
+
+fn anchor(input: &BodyInput<'_>, room: &Room) -> Result<Anchor, NotMeasuredReason> {
+    let (mut lateral, mut forward, mut n) = (0.0f32, 0.0f32, 0u32);
+    for joint in [Joint::Neck, Joint::Torso, Joint::LeftHip, Joint::RightHip] {
+        if let Ok(p) = input.joint(joint) {
+            lateral += dot(room.lateral, p);
+            forward += dot(room.forward, p);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return Err(NotMeasuredReason::JointLost);
+    }
+    Ok(Anchor {
+        lateral_mm: lateral / n as f32,
+        forward_mm: forward / n as f32,
+    })
+}
+
+/// Bins every subject pixel whose point lies in a slice.
+fn accumulate(
+    input: &BodyInput<'_>,
+    room: &Room,
+    anchor: Anchor,
+    layout: &SliceLayout,
+    bins: &mut [[Bin; BINS]; MAX_SLICES],
+) {
+    let roi = input.depth.roi();
+    let k = input.intrinsics;
+    let width = k.width as usize;
+    let mut add = |u: usize, v: usize, z: f32| {
+        let p = k.point_in_camera(u as f32, v as f32, z);
+        let Some(s) = layout.slice_of(room.height(p)) else {
+            return;
+        };
+        let forward = dot(room.forward, p);
+        let behind = forward - anchor.forward_mm;
+        if behind < BODY_DEPTH_RANGE_MM.0 || behind > BODY_DEPTH_RANGE_MM.1 {
+            return;
+        }
+        let x = dot(room.lateral, p) - anchor.lateral_mm;
+        // Beyond the span: the outermost bin, so that the torso's run reaches it.
+        let b = ((x / BIN_MM + HALF_BINS as f32).floor()).clamp(0.0, (BINS - 1) as f32) as usize;
+        let bin = &mut bins[s][b];
+        bin.sum_x += x.clamp(-HALF_SPAN_MM, HALF_SPAN_MM);
+        bin.sum_z += forward;
+        bin.n += 1;
+    };
+    match input.raw {
+        // The sensor's own readings of the subject's pixels: a pixel the middleware
+        // labels the subject's but that has no reading (its label bled past the body's
+        // edge) is left out, not filled in from its neighbours.
+        Some(raw) => {
+            for v in roi.v0..roi.v0 + roi.height {
+                for u in roi.u0..roi.u0 + roi.width {
+                    let i = v * width + u;
+                    let (Some(&d), Some(&label)) = (raw.depth.get(i), raw.labels.get(i)) else {
+                        continue;
+                    };
+                    if d != 0 && label == raw.subject {
+                        add(u, v, f32::from(d) * raw.depth_unit_mm);
+                    }
+                }
+            }
+        }
+        None => {
+            for v in roi.v0..roi.v0 + roi.height {
+                for (i, &z) in input.depth.roi_row_mm(v).iter().enumerate() {
+                    if z > 0.0 {
+                        add(roi.u0 + i, v, z);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One slice's torso front, and its run's lateral extent (from the midline).
+#[derive(Clone, Copy, Debug)]
+struct SliceFront {
+    features: LevelFeatures,
+    left_mm: f32,
+    right_mm: f32,
+}
+
+fn front_of(
+    bins: &[Bin; BINS],
+    k: &CameraIntrinsics,
+    height_mm: f32,
+) -> Result<SliceFront, NotMeasuredReason> {
+    let gap = (MAX_GAP_MM / BIN_MM) as usize;
+    let start = (0..=8)
+        .flat_map(|d| [HALF_BINS.checked_sub(d), Some(HALF_BINS + d)])
+        .flatten()
+        .find(|&b| b < BINS && bins[b].n > 0)
+        .ok_or(NotMeasuredReason::NoSilhouette)?;
+    let step = |from: usize, down: bool| {
+        (1..=gap + 1)
+            .filter_map(|d| if down { from.checked_sub(d) } else { Some(from + d) })
+            .find(|&c| c < BINS && bins[c].n > 0)
+    };
+    let (mut left, mut right) = (start, start);
+    while let Some(c) = step(left, true) {
+        left = c;
+    }
+    while let Some(c) = step(right, false) {
+        right = c;
+    }
+    if left == 0 || right == BINS - 1 {
+        return Err(NotMeasuredReason::LimbOverBody);
+    }
+    let mean_x = |b: &Bin| b.sum_x / b.n as f32;
+    let mean_z = |b: &Bin| b.sum_z / b.n as f32;
+    let half_left = 0.5 * mean_z(&bins[left]) / k.fx;
+    let half_right = 0.5 * mean_z(&bins[right]) / k.fx;
+    let left_mm = mean_x(&bins[left]) - half_left;
+    let right_mm = mean_x(&bins[right]) + half_right;
+    let width_mm = right_mm - left_mm;
+    let centre = 0.5 * (left_mm + right_mm);
+    let a = 0.5 * width_mm;
+    let reach = INNER * a;
+    // The central profile: the bins' mean points (|x| ≤ INNER of the half-width).
+    let mut xs = [0.0f32; BINS];
+    let mut zs = [0.0f32; BINS];
+    let mut ns = [0.0f32; BINS];
+    let mut n = 0usize;
+    for bin in &bins[left..=right] {
+        if bin.n == 0 || (mean_x(bin) - centre).abs() > reach {
+            continue;
+        }
+        xs[n] = mean_x(bin) - centre;
+        zs[n] = mean_z(bin);
+        ns[n] = bin.n as f32;
+        n += 1;
+    }
+    if n < 8 {
+        return Err(NotMeasuredReason::NoSilhouette);
+    }
+    // Its front depth: the half-ellipse through the silhouette's edges
+    // z = z0 + b (1 − √(1 − (x/a)²)) fitted by least squares (weighted by the readings),
+    // which averages the sensor's noise and depth quantisation over the whole slice.
+    let (mut s11, mut s1e, mut see, mut s1z, mut sez, mut sw) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..n {
+        let t = f64::from(xs[i] / a);
+        let e = 1.0 - (1.0 - t * t).max(0.0).sqrt();
+        let (w, z) = (f64::from(ns[i]), f64::from(zs[i]));
+        sw += w;
+        s11 += w;
+        s1e += w * e;
+        see += w * e * e;
+        s1z += w * z;
+        sez += w * e * z;
+    }
+    let det = s11 * see - s1e * s1e;
+    if !(det.abs() > 1e-9 * sw * sw) {
+        return Err(NotMeasuredReason::NoSilhouette);
+    }
+    let depth_mm = (((s11 * sez - s1e * s1z) / det) as f32).max(0.0);
+    // Its arc: the convex chain toward the camera through the smoothed profile (a tape
+    // bridges the hollow between the breasts), and beyond it, to each edge, the fitted
+    // ellipse's arc.
+    let mut smooth = [0.0f32; BINS];
+    for i in 0..n {
+        let lo = i.saturating_sub(1);
+        let hi = (i + 1).min(n - 1);
+        smooth[i] = (zs[lo] + 2.0 * zs[i] + zs[hi]) / 4.0;
+    }
+    let (central, _) = front_chain(&xs[..n], &smooth[..n]);
+    let outer = |x_from: f32| ellipse_arc(a, depth_mm, (x_from.abs() / a).min(1.0));
+    let arc_mm = central + outer(xs[0]) + outer(xs[n - 1]);
+    Ok(SliceFront {
+        features: LevelFeatures {
+            height_mm,
+            width_mm,
+            arc_mm,
+            depth_mm,
+            mirror_mm: half_ellipse_perimeter(a, depth_mm),
+        },
+        left_mm,
+        right_mm,
+    })
+}
+
+/// The arc of the quarter ellipse `x = a sin θ, z = b (1 − cos θ)` from `x = t·a` to the
+/// edge `x = a`.
+fn ellipse_arc(a: f32, b: f32, t: f32) -> f32 {
+    const STEPS: usize = 16;
+    let from = t.clamp(0.0, 1.0).asin();
+    let to = std::f32::consts::FRAC_PI_2;
+    let h = (to - from) / STEPS as f32;
+    (0..STEPS)
+        .map(|i| {
+            let th = from + (i as f32 + 0.5) * h;
+            (a * a * th.cos().powi(2) + b * b * th.sin().powi(2)).sqrt() * h
+        })
+        .sum()
+}
+
+/// Half the perimeter of the ellipse with semi-axes `a`, `b` (Ramanujan's first
+/// approximation, within 0.1 % for human cross-sections).
+#[must_use]
+pub fn half_ellipse_perimeter(a: f32, b: f32) -> f32 {
+    0.5 * std::f32::consts::PI * (3.0 * (a + b) - ((3.0 * a + b) * (a + 3.0 * b)).sqrt())
+}
+
+/// The length of the convex chain toward the camera (smallest `z`) through the points
+/// (sorted by `x`), and its front-most depth.
+fn front_chain(xs: &[f32], zs: &[f32]) -> (f32, f32) {
+    let mut hull = [0usize; BINS];
+    let mut h = 0usize;
+    for i in 0..xs.len() {
+        while h >= 2 {
+            let (o, a) = (hull[h - 2], hull[h - 1]);
+            let turn = (xs[a] - xs[o]) * (zs[i] - zs[o]) - (zs[a] - zs[o]) * (xs[i] - xs[o]);
+            // Keep only left turns in (x, z): the chain bulging toward −z.
+            if turn <= 0.0 {
+                h -= 1;
+            } else {
+                break;
+            }
+        }
+        hull[h] = i;
+        h += 1;
+    }
+    let mut length = 0.0f32;
+    let mut front = f32::INFINITY;
+    for w in hull[..h].windows(2) {
+        let (a, b) = (w[0], w[1]);
+        length += ((xs[b] - xs[a]).powi(2) + (zs[b] - zs[a]).powi(2)).sqrt();
+    }
+    for &i in &hull[..h] {
+        front = front.min(zs[i]);
+    }
+    (length, front)
+}
+
+/// Whether an arm's surface comes within [`ARM_CLEARANCE_MM`] of the torso's edge at
+/// `height_mm`, by the arm's joints (the shoulder–elbow–hand polyline, [`ARM_RADIUS_MM`]
+/// thick): `Some(())` when it does.
+fn arm_against_torso(
+    input: &BodyInput<'_>,
+    room: &Room,
+    midline: f32,
+    height_mm: f32,
+    slice: &SliceFront,
+) -> Option<()> {
+    for chain in [
+        [Joint::LeftShoulder, Joint::LeftElbow, Joint::LeftHand],
+        [Joint::RightShoulder, Joint::RightElbow, Joint::RightHand],
+    ] {
+        let points = chain.map(|j| input.joint(j).ok());
+        for w in points.windows(2) {
+            let (Some(a), Some(b)) = (w[0], w[1]) else {
+                continue;
+            };
+            let (ha, hb) = (room.height(a), room.height(b));
+            if height_mm < ha.min(hb) - ARM_RADIUS_MM || height_mm > ha.max(hb) + ARM_RADIUS_MM {
+                continue;
+            }
+            let t = if (hb - ha).abs() > 1e-3 {
+                ((height_mm - ha) / (hb - ha)).clamp(0.0, 1.0)
+            } else {
+                0.5
+            };
+            let (xa, xb) = (dot(room.lateral, a), dot(room.lateral, b));
+            let x = xa + t * (xb - xa) - midline;
+            let edge = if x >= 0.0 { slice.right_mm } else { -slice.left_mm };
+            if x.abs() - ARM_RADIUS_MM < edge + ARM_CLEARANCE_MM {
+                return Some(());
+            }
+        }
+    }
+    None
+}
+
+/// Whether the torso's point at `height_mm` on the midline projects outside the image.
+fn off_image(input: &BodyInput<'_>, room: &Room, midline: f32, height_mm: f32) -> bool {
+    let Ok(torso) = input.joint(Joint::Torso) else {
+        return false;
+    };
+    let lift = height_mm - room.height(torso);
+    let across = midline - dot(room.lateral, torso);
+    let p = [0, 1, 2].map(|i| torso[i] + lift * room.up[i] + across * room.lateral[i]);
+    match input.intrinsics.pixel_of(p) {
+        Some([u, v]) => {
+            u < 0.0
+                || v < 0.0
+                || u >= input.intrinsics.width as f32
+                || v >= input.intrinsics.height as f32
+        }
+        None => true,
+    }
+}
+
+/// The band's level: the slice with the greatest (smallest) model girth after a
+/// three-slice moving mean over the measured slices, and the mean features there. Needs
+/// half the band's slices measured.
+fn pick_level(
+    range: std::ops::Range<usize>,
+    extremum: Extremum,
+    slice: impl Fn(usize) -> Result<(f32, LevelFeatures), NotMeasuredReason>,
+) -> Result<LevelFeatures, NotMeasuredReason> {
+    let len = range.len();
+    let mut measured = 0usize;
+    let mut reason = None;
+    let mut best: Option<(f32, LevelFeatures)> = None;
+    for s in range.clone() {
+        if let Err(r) = slice(s) {
+            // A limb or a cut-off torso says more than an empty slice.
+            if reason.is_none() || r != NotMeasuredReason::NoSilhouette {
+                reason = Some(r);
+            }
+            continue;
+        }
+        measured += 1;
+        let (mut girth, mut mean, mut n) = (0.0f32, LevelFeatures::default(), 0u32);
+        for t in s.saturating_sub(1).max(range.start)..(s + 2).min(range.end) {
+            if let Ok((g, f)) = slice(t) {
+                girth += g;
+                mean.height_mm += f.height_mm;
+                mean.width_mm += f.width_mm;
+                mean.arc_mm += f.arc_mm;
+                mean.depth_mm += f.depth_mm;
+                mean.mirror_mm += f.mirror_mm;
+                n += 1;
+            }
+        }
+        let k = 1.0 / n as f32;
+        let girth = girth * k;
+        let mean = LevelFeatures {
+            height_mm: mean.height_mm * k,
+            width_mm: mean.width_mm * k,
+            arc_mm: mean.arc_mm * k,
+            depth_mm: mean.depth_mm * k,
+            mirror_mm: mean.mirror_mm * k,
+        };
+        let better = match (best, extremum) {
+            (None, _) => true,
+            (Some((b, _)), Extremum::Greatest) => girth > b,
+            (Some((b, _)), Extremum::Smallest) => girth < b,
+        };
+        if better {
+            best = Some((girth, mean));
+        }
+    }
+    let fallback = reason.unwrap_or(NotMeasuredReason::NoSilhouette);
+    if 2 * measured < len {
+        return Err(fallback);
+    }
+    best.map(|(_, f)| f).ok_or(fallback)
+}
