@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use fitroom_consumer::ConsumerConfig;
+use fitroom_consumer::{ConsumerConfig, GarmentCatalogue, size_words_of_json};
 use fitroom_producer::truth::Truth;
 use fitroom_shared_types::parameters::SimulationParametersJson;
 use fitroom_shared_types::services::{IpcConfig, ServiceNames};
@@ -242,7 +242,7 @@ pub fn run(args: &DemoArgs, verbose: bool) -> anyhow::Result<()> {
             s.who,
             s.windows.len()
         )?;
-        write_comparison(&mut out, &s.truth, last)?;
+        write_comparison(&mut out, &s.truth, last, &ConsumerConfig::default().garments)?;
     }
     writeln!(out)?;
     writeln!(
@@ -299,6 +299,7 @@ pub(crate) fn write_comparison(
     out: &mut impl Write,
     truth: &Truth,
     p: &SimulationParametersJson,
+    garments: &GarmentCatalogue,
 ) -> std::io::Result<()> {
     writeln!(
         out,
@@ -336,7 +337,16 @@ pub(crate) fn write_comparison(
             truth.hand_length_mm,
         ),
     ];
-    for (name, measure, true_mm) in rows {
+    // The girths' truth is absent from recordings made before they were measured.
+    let girths = [
+        ("chest girth", Measure::ChestGirth, truth.chest_girth_mm),
+        ("waist girth", Measure::WaistGirth, truth.waist_girth_mm),
+        ("hip girth", Measure::HipGirth, truth.hip_girth_mm),
+        ("chest depth", Measure::ChestDepth, truth.chest_depth_mm),
+    ]
+    .into_iter()
+    .filter_map(|(name, m, t)| Some((name, m, t?)));
+    for (name, measure, true_mm) in rows.into_iter().chain(girths) {
         let estimate = p.body.get(measure);
         writeln!(
             out,
@@ -375,8 +385,18 @@ pub(crate) fn write_comparison(
             mean_error / (true_sum / n).max(f32::MIN_POSITIVE) * 100.0
         )?;
     }
-    match &p.scale.size {
-        Some(size) => writeln!(
+    let garment = garments.get(&p.scale.garment_id);
+    match (&p.scale.size, garment) {
+        (Some(size), Some(garment)) if size.dimension.is_some() => writeln!(
+            out,
+            "  size to try            {}{}",
+            size_words_of_json(garment, p),
+            size.margin_mm.map_or_else(String::new, |m| format!(
+                " ({m:.0} mm inside the size's range{})",
+                if m < 10.0 { ": near the next size, try both" } else { "" }
+            ))
+        )?,
+        (Some(size), _) => writeln!(
             out,
             "  size to try            {} {}'s {}{}",
             p.scale.garment_id,
@@ -388,7 +408,7 @@ pub(crate) fn write_comparison(
                 if m < 0.01 { ": between two sizes" } else { "" }
             ))
         )?,
-        None => writeln!(
+        (None, _) => writeln!(
             out,
             "  size to try            {} (no size chosen)",
             p.scale.garment_id

@@ -75,7 +75,7 @@ pub(crate) fn run(args: &ReplayArgs, verbose: bool) -> anyhow::Result<()> {
         return Err(no_parameters(dir, &config));
     }
     tracing::info!(lines, "replay done");
-    report_truth(dir, &written, output)
+    report_truth(dir, &written, output, &config.consumer.garments)
 }
 
 /// The configuration as the three processes will use it, with `[source]` replaced by the
@@ -259,7 +259,12 @@ fn play(
 
 /// With ground truth, the comparison the demo prints: on stdout when the lines went to a
 /// file, on stderr when stdout carries them.
-fn report_truth(dir: &Path, written: &Path, output: Option<&Path>) -> anyhow::Result<()> {
+fn report_truth(
+    dir: &Path,
+    written: &Path,
+    output: Option<&Path>,
+    garments: &fitroom_consumer::GarmentCatalogue,
+) -> anyhow::Result<()> {
     let truth = RecordingReader::open(dir)
         .and_then(|r| r.truth())
         .with_context(|| format!("cannot read the truth.json of {}", dir.display()))?;
@@ -267,7 +272,7 @@ fn report_truth(dir: &Path, written: &Path, output: Option<&Path>) -> anyhow::Re
         let text = std::fs::read_to_string(written)
             .with_context(|| format!("cannot read the output {}", written.display()))?;
         let mut report = Vec::new();
-        write_truth_comparison(&mut report, &text, &truth)?;
+        write_truth_comparison(&mut report, &text, &truth, garments)?;
         if output.is_some() {
             std::io::stdout()
                 .write_all(&report)
@@ -374,6 +379,7 @@ fn write_truth_comparison(
     out: &mut impl std::io::Write,
     text: &str,
     truth: &fitroom_producer::truth::Truth,
+    garments: &fitroom_consumer::GarmentCatalogue,
 ) -> anyhow::Result<()> {
     use fitroom_shared_types::parameters::SimulationParametersJson;
     let mut last: std::collections::BTreeMap<u32, (usize, SimulationParametersJson)> =
@@ -390,7 +396,7 @@ fn write_truth_comparison(
             out,
             "subject {subject}: {windows} windows; the last beside the recording's truth.json:"
         )?;
-        crate::demo::write_comparison(out, truth, p)?;
+        crate::demo::write_comparison(out, truth, p, garments)?;
     }
     Ok(())
 }

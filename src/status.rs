@@ -239,21 +239,27 @@ pub fn write_text(out: &mut impl std::io::Write, s: &KioskStatus) -> std::io::Re
         )?;
         match &c.last_window {
             Some(w) => {
-                let size = if w.garment_size.is_empty() {
-                    "no size".to_owned()
+                let size = if !w.size_words.is_empty() {
+                    w.size_words.clone()
+                } else if w.garment_size.is_empty() {
+                    format!("{} no size", w.garment_id)
                 } else {
-                    format!("size {}", w.garment_size)
+                    format!("{} size {}", w.garment_id, w.garment_size)
                 };
                 writeln!(
                     out,
-                    "last window: session {} window {}, {} s ago: height {}, shoulder width {}, {} {size}",
+                    "last window: session {} window {}, {} s ago: height {}, shoulder width {}, \
+                     chest {}, waist {}, hip {}",
                     w.session,
                     w.window,
                     s.read_unix_ms.saturating_sub(w.emitted_unix_ms) / 1000,
                     mm(w.height_mm),
                     mm(w.shoulder_width_mm),
-                    w.garment_id
+                    mm(w.chest_girth_mm),
+                    mm(w.waist_girth_mm),
+                    mm(w.hip_girth_mm),
                 )?;
+                writeln!(out, "size to try: {size}")?;
             }
             None => writeln!(out, "last window: none yet")?,
         }
@@ -450,6 +456,21 @@ fn write_consumer_session(out: &mut String, role: &str, c: &ProcessCounters) {
                 "fitroom_last_window_shoulder_width_mm",
                 "The last window's shoulder width.",
                 w.shoulder_width_mm,
+            ),
+            (
+                "fitroom_last_window_chest_girth_mm",
+                "The last window's chest (bust) girth.",
+                w.chest_girth_mm,
+            ),
+            (
+                "fitroom_last_window_waist_girth_mm",
+                "The last window's waist girth.",
+                w.waist_girth_mm,
+            ),
+            (
+                "fitroom_last_window_hip_girth_mm",
+                "The last window's hip girth.",
+                w.hip_girth_mm,
             ),
         ] {
             if let Some(v) = v {

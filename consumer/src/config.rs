@@ -82,7 +82,7 @@ impl Default for ConsumerConfig {
             window: WindowConfig::default(),
             averaging: Averaging::default(),
             garments: GarmentCatalogue::default(),
-            garment: "tshirt".to_owned(),
+            garment: "tshirt-men-women".to_owned(),
             avatar: AvatarReference::default(),
             session: SessionConfig::default(),
         }

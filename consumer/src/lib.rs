@@ -21,7 +21,10 @@ pub use garments::{
     ReferenceBody, SizeChoice,
 };
 pub use scale::{ScaleFactors, scale_factors};
-pub use sessions::{EndReason, Rejection, SessionEvent, SessionTracker, TrackerStats};
+pub use sessions::{
+    EndReason, Rejection, SessionEvent, SessionTracker, TrackerStats, measure_of, size_words,
+    size_words_of_json,
+};
 pub use temporal_averaging::{
     Averaging, FrameSample, PushOutcome, SphereEstimate, ValueEstimate, WindowAverager,
     WindowEstimate,

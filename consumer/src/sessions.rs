@@ -54,11 +54,11 @@ use fitroom_shared_types::parameters::{GARMENT_CUT_NONE, GARMENT_ID_LEN, GARMENT
 use fitroom_shared_types::{
     CapsuleParameters, FloorPlane, FrameMeasurement, JOINT_COUNT, Joint, LAYOUT1_MEASURE_COUNT, Measure,
     NoSphereReason, PARAMETERS_VERSION, RejectReason, SimulationParameters, SimulationParametersV2,
-    SphereParameters,
+    SimulationParametersJson, SphereParameters,
 };
 
 use crate::config::{ConfigError, ConsumerConfig};
-use crate::garments::{Garment, ReferenceBody};
+use crate::garments::{BodyDimension, Garment, ReferenceBody};
 use crate::scale::scale_factors;
 use crate::temporal_averaging::{FrameSample, PushOutcome, WindowAverager, WindowEstimate};
 
@@ -368,6 +368,12 @@ pub struct SessionTracker {
 }
 
 impl SessionTracker {
+    /// The garment shown (the one whose size each window recommends).
+    #[must_use]
+    pub fn garment(&self) -> &Garment {
+        &self.garment
+    }
+
     /// A tracker with no session open; fails when `config` does not validate.
     pub fn new(config: ConsumerConfig) -> Result<Self, ConfigError> {
         config.validate()?;
@@ -717,8 +723,10 @@ fn parameters_of(
 ) -> SimulationParametersV2 {
     let width_mm = e.body(Measure::ShoulderWidth).value;
     let height_mm = e.body(Measure::Height).value;
-    // The size the shopper should try; the garment is scaled against its fit body.
-    let choice = garment.recommend(width_mm, height_mm);
+    // The size the shopper should try, by the garment's size system (its primary
+    // dimensions' ranges, or its sizes' fit bodies); the garment is scaled against that
+    // size's fit body.
+    let choice = garment.recommend_by(|d| e.body(measure_of(d)).value);
     let mut garment_size = [0u8; GARMENT_SIZE_LEN];
     let mut garment_cut = GARMENT_CUT_NONE;
     if let Some(size) = choice.index.and_then(|i| garment.sizes.get(i)) {
@@ -766,7 +774,74 @@ fn parameters_of(
     for (m, v) in Measure::ALL.into_iter().zip(&e.body) {
         parameters.set_body(m, v.value, v.stddev);
     }
+    if let Some(d) = choice.dimension {
+        parameters.garment_size_margin_mm = choice.margin_mm;
+        parameters.garment_size_dimension = measure_of(d).index() as u32 + 1;
+    }
     parameters
+}
+
+/// What a shop assistant says of a window's size (`t-shirt, men's L (chest 104 cm)`,
+/// [`Garment::shop_words`]), from the window as contract 3 carries it: its size label and
+/// cut, whether the size was chosen by a primary dimension, and its measures.
+#[must_use]
+pub fn size_words(garment: &Garment, parameters: &SimulationParametersV2) -> String {
+    words_of(
+        garment,
+        &parameters.garment_size(),
+        parameters.garment_cut,
+        parameters.size_dimension(),
+        |m| parameters.body_mm(m),
+    )
+}
+
+/// [`size_words`] from a contract-3 JSON line (as `fitroom demo` and `fitroom replay`
+/// read them).
+#[must_use]
+pub fn size_words_of_json(garment: &Garment, json: &SimulationParametersJson) -> String {
+    let (label, cut, dimension) = json.scale.size.as_ref().map_or((String::new(), 0, None), |s| {
+        let cut = match s.cut.as_str() {
+            "men" => crate::garments::Cut::Men.code(),
+            "women" => crate::garments::Cut::Women.code(),
+            _ => 0,
+        };
+        (s.size.clone(), cut, s.dimension.as_deref().and_then(Measure::from_key))
+    });
+    words_of(garment, &label, cut, dimension, |m| json.body.get(m).unwrap_or(f32::NAN))
+}
+
+fn words_of(
+    garment: &Garment,
+    label: &str,
+    cut: u32,
+    dimension: Option<Measure>,
+    body: impl Fn(Measure) -> f32,
+) -> String {
+    let index = garment
+        .sizes
+        .iter()
+        .position(|s| s.size == label && s.cut.code() == cut);
+    let choice = crate::garments::SizeChoice {
+        index,
+        reference: index.map_or_else(|| garment.reference(), |i| garment.sizes[i].reference()),
+        margin: f32::NAN,
+        margin_mm: f32::NAN,
+        dimension: dimension
+            .and_then(|m| BodyDimension::ALL.into_iter().find(|&d| measure_of(d) == m)),
+    };
+    garment.shop_words(&choice, |d| body(measure_of(d)))
+}
+
+/// The measure a garment's size dimension reads.
+#[must_use]
+pub fn measure_of(dimension: BodyDimension) -> Measure {
+    match dimension {
+        BodyDimension::Height => Measure::Height,
+        BodyDimension::ChestGirth => Measure::ChestGirth,
+        BodyDimension::WaistGirth => Measure::WaistGirth,
+        BodyDimension::HipGirth => Measure::HipGirth,
+        BodyDimension::ShoulderWidth => Measure::ShoulderWidth,
+    }
 }
 
 #[cfg(test)]
@@ -809,9 +884,12 @@ mod tests {
         m
     }
 
+    /// A tracker showing the fit-body t-shirt (`tshirt`: sizes by shoulder width and
+    /// height), whose choices these tests pin.
     fn tracker(frames: u32) -> SessionTracker {
         let mut config = ConsumerConfig::default();
         config.window.frames = frames;
+        "tshirt".clone_into(&mut config.garment);
         SessionTracker::new(config).unwrap()
     }
 
@@ -909,6 +987,41 @@ mod tests {
             json.contains(r#""floor":{"point_mm":[0.0,-1029.0,0.0],"normal":[0.0,1.0,0.0],"source":"estimated"}"#),
             "{json}"
         );
+    }
+
+    #[test]
+    fn the_default_garment_is_sized_by_the_measured_chest_girth_and_says_so() {
+        let mut config = ConsumerConfig::default();
+        config.window.frames = 30;
+        let garment = config.garments.get(&config.garment).cloned().unwrap();
+        let mut t = SessionTracker::new(config).unwrap();
+        // A 1756 mm shopper with a 1000 mm chest: EN 13402-3's men's M is 94–102 cm.
+        let events = feed(
+            &mut t,
+            (0..30).map(|i| {
+                let mut m = measured(i, 1);
+                m.set_measure(Measure::ChestGirth, Ok(1000.0));
+                m.set_measure(Measure::WaistGirth, Ok(850.0));
+                m
+            }),
+        );
+        let w = windows(&events);
+        let p = &w[0].1;
+        assert_eq!(p.garment_id(), "tshirt-men-women");
+        assert_eq!((p.garment_size().as_str(), p.garment_cut), ("M", 1));
+        assert_eq!(p.size_dimension(), Some(Measure::ChestGirth));
+        // 1000 mm lies 20 mm inside M's range, from its upper bound (L beyond it).
+        assert!((p.garment_size_margin_mm - 20.0).abs() < 1e-3, "{}", p.garment_size_margin_mm);
+        assert_eq!(p.body(Measure::ChestGirth), Some(1000.0));
+        let json = p.to_json();
+        let size = json.scale.size.unwrap();
+        assert_eq!(size.dimension.as_deref(), Some("chest_girth_mm"));
+        assert_eq!(size_words(&garment, p), "t-shirt, men's M (chest 100 cm)");
+        // Without a chest girth the size falls back to the fit bodies' rule.
+        let mut t = tracker(30);
+        let w = windows(&feed(&mut t, (0..30).map(|i| measured(i, 1))));
+        assert_eq!(w[0].1.size_dimension(), None);
+        assert!(w[0].1.garment_size_margin_mm.is_nan());
     }
 
     #[test]

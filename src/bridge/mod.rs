@@ -2,7 +2,7 @@
 //! reads the kiosk's `<root>/simulation-parameters` as any simulator does (through the
 //! transport, asking for nothing but the payload type) and publishes each window, as the
 //! contract-3 JSON object the consumer writes as a line
-//! ([`SimulationParameters::to_json_line`], the one owner of that serialisation), on the
+//! ([`SimulationParametersV2::to_json_line`], the one owner of that serialisation), on the
 //! Eclipse Zenoh key `fitroom/<kiosk-id>/simulation-parameters` (docs/contracts.md,
 //! "Contract 3 over Zenoh").
 //!
@@ -14,7 +14,7 @@
 //! the shared-memory side and the network, the count of windows iceoryx2 dropped); the
 //! two sides are in `run.rs`.
 //!
-//! [`SimulationParameters::to_json_line`]: fitroom_shared_types::SimulationParameters::to_json_line
+//! [`SimulationParametersV2::to_json_line`]: fitroom_shared_types::SimulationParametersV2::to_json_line
 
 // Without the feature only the arguments and the refusal are used.
 #![cfg_attr(not(feature = "bridge"), allow(dead_code))]

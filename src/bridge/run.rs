@@ -15,10 +15,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use fitroom_shared_types::SimulationParameters;
+use fitroom_shared_types::SimulationParametersV2;
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_transport::{
-    Ended, Flow, HopReader, Ipc, ReaderRole, SIMULATION_PARAMETERS, Transport, Wakers,
+    Ended, Flow, HopReader, Ipc, ReaderRole, SIMULATION_PARAMETERS_V2, Transport, Wakers,
 };
 use zenoh::Wait as _;
 
@@ -205,7 +205,7 @@ fn follow_the_kiosk(
     let mut last_error: Option<String> = None;
     let mut last_forwarded: Option<(u64, u64, u32)> = None;
     loop {
-        match transport.reader(SIMULATION_PARAMETERS, ReaderRole::Simulator) {
+        match transport.reader(SIMULATION_PARAMETERS_V2, ReaderRole::Simulator) {
             Ok(reader) => {
                 tracing::info!(service = reader.service_name(), "following the kiosk");
                 waiting_said = false;
@@ -270,7 +270,7 @@ fn pause(period: Duration) -> anyhow::Result<Ended> {
 /// [`NO_WRITER_REOPEN`].
 fn follow(
     transport: &Transport<Ipc>,
-    reader: &HopReader<Ipc, SimulationParameters, ()>,
+    reader: &HopReader<Ipc, SimulationParametersV2, ()>,
     queue: &DropOldest<Outgoing>,
     counters: &Counters,
     gaps: &mut WindowGaps,
@@ -283,7 +283,7 @@ fn follow(
     let mut drops_said = (0u64, None::<Instant>);
     let ended = wakers.run(|wake| {
         loop {
-            let taken = reader.take(|(), p: &SimulationParameters| {
+            let taken = reader.take(|(), p: &SimulationParametersV2| {
                 let key = (p.emitted_monotonic_ns, p.session, p.window);
                 (key, p.to_json_line())
             });
@@ -331,7 +331,7 @@ fn follow(
         }
         if wake.fired(check) {
             let writers = transport
-                .ports_of(SIMULATION_PARAMETERS)
+                .ports_of(SIMULATION_PARAMETERS_V2)
                 .ok()
                 .flatten()
                 .map_or(0, |p| p.writers);

@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use fitroom_consumer::{ConsumerConfig, Rejection, SessionEvent, SessionTracker};
+use fitroom_consumer::{ConsumerConfig, Garment, Rejection, SessionEvent, SessionTracker, size_words};
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::{FrameMeasurement, Measure};
 use fitroom_transport::cli::{CommonArgs, RunOptions};
@@ -225,7 +225,7 @@ pub fn run_with_counters<S: NodeService>(
                 stats.on_latency_us(arrived_ns.saturating_sub(capture_ns) / 1000);
             }
             for event in &events {
-                seen.observe(event);
+                seen.observe(event, tracker.garment());
                 handle_event(event, &parameters, &mut output, &mut stats)?;
                 // After shared memory and the JSON line: a scene file never delays them.
                 if let (Some(gltf), SessionEvent::Window { parameters, .. }) = (&mut gltf, event) {
@@ -287,7 +287,7 @@ struct SessionsSeen {
 }
 
 impl SessionsSeen {
-    fn observe(&mut self, event: &SessionEvent) {
+    fn observe(&mut self, event: &SessionEvent, garment: &Garment) {
         match event {
             SessionEvent::Started { session, .. } => self.current = Some(*session),
             SessionEvent::Ended { session, .. } => {
@@ -296,10 +296,7 @@ impl SessionsSeen {
                 }
             }
             SessionEvent::Window { window, parameters } => {
-                let measure = |m: Measure| {
-                    let v = parameters.body_mm[m.index()];
-                    v.is_finite().then_some(v)
-                };
+                let measure = |m: Measure| parameters.body(m);
                 let text = |bytes: &[u8]| {
                     let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
                     String::from_utf8_lossy(&bytes[..end]).into_owned()
@@ -317,6 +314,10 @@ impl SessionsSeen {
                     garment_id: text(&parameters.garment_id),
                     garment_size: text(&parameters.garment_size),
                     garment_size_margin: margin.is_finite().then_some(margin),
+                    chest_girth_mm: measure(Measure::ChestGirth),
+                    waist_girth_mm: measure(Measure::WaistGirth),
+                    hip_girth_mm: measure(Measure::HipGirth),
+                    size_words: size_words(garment, parameters),
                 });
             }
         }

@@ -5,10 +5,10 @@
 
 use std::time::{Duration, Instant};
 
-use fitroom_shared_types::SimulationParameters;
+use fitroom_shared_types::SimulationParametersV2;
 use fitroom_shared_types::services::IpcConfig;
 use fitroom_transport::status::unix_ms_now;
-use fitroom_transport::{HopReader, Ipc, ReaderRole, SIMULATION_PARAMETERS};
+use fitroom_transport::{HopReader, Ipc, ReaderRole, SIMULATION_PARAMETERS_V2};
 
 use crate::status::{KioskStatus, StatusReader, assemble};
 
@@ -23,7 +23,7 @@ const NO_WRITER_REOPEN: Duration = Duration::from_secs(3);
 pub(crate) struct KioskFollower {
     ipc: IpcConfig,
     status: StatusReader,
-    parameters: Option<HopReader<Ipc, SimulationParameters, ()>>,
+    parameters: Option<HopReader<Ipc, SimulationParametersV2, ()>>,
     last_open_attempt: Option<Instant>,
     without_writer_since: Option<Instant>,
     last_key: Option<(u64, u64, u32)>,
@@ -54,12 +54,12 @@ impl KioskFollower {
 
     /// The newest window that arrived since the last call, as contract-3 JSON; `None`
     /// when none did.
-    pub(crate) fn newest_window(&mut self) -> Option<SimulationParameters> {
+    pub(crate) fn newest_window(&mut self) -> Option<SimulationParametersV2> {
         self.reopen_if_due();
         let reader = self.parameters.as_ref()?;
         let mut newest = None;
         loop {
-            match reader.take(|(), p: &SimulationParameters| *p) {
+            match reader.take(|(), p: &SimulationParametersV2| *p) {
                 Ok(Some(p)) => {
                     // The history of a service opened anew repeats the last window.
                     let key = (p.emitted_monotonic_ns, p.session, p.window);
@@ -82,7 +82,7 @@ impl KioskFollower {
         let transport = self.status.transport();
         if let Some(reader) = &self.parameters {
             let writers = transport
-                .ports_of(SIMULATION_PARAMETERS)
+                .ports_of(SIMULATION_PARAMETERS_V2)
                 .ok()
                 .flatten()
                 .map_or(0, |p| p.writers);
@@ -110,7 +110,7 @@ impl KioskFollower {
             return;
         }
         self.last_open_attempt = Some(Instant::now());
-        match transport.reader(SIMULATION_PARAMETERS, ReaderRole::Simulator) {
+        match transport.reader(SIMULATION_PARAMETERS_V2, ReaderRole::Simulator) {
             Ok(reader) => {
                 tracing::info!(service = reader.service_name(), "following the kiosk");
                 self.parameters = Some(reader);

@@ -75,6 +75,12 @@ pub struct LastWindow {
     /// Empty when no size was chosen.
     pub garment_size: String,
     pub garment_size_margin: Option<f32>,
+    /// The window's girths (added with them; absent from older documents).
+    pub chest_girth_mm: Option<f32>,
+    pub waist_girth_mm: Option<f32>,
+    pub hip_girth_mm: Option<f32>,
+    /// The size in a shop assistant's words: `t-shirt, men's L (chest 104 cm)`.
+    pub size_words: String,
 }
 
 /// A pipeline process's counters (`format` = [`COUNTERS_FORMAT`]). Counts are totals
