@@ -24,7 +24,7 @@ use fitroom_processor::depth_optimization::{
 use fitroom_processor::floor::{FloorEstimator, FloorInput};
 use fitroom_processor::sphere_fitting::fit_spheres;
 use fitroom_processor::{FilterMode, FrameProcessor, ProcessorConfig, ProportionTable};
-use fitroom_shared_types::{FrameMeasurement, JOINT_COUNT, SensorPreset, SphereMeasurement};
+use fitroom_shared_types::{FrameMeasurement, JOINT_COUNT, Measure, SensorPreset, SphereMeasurement};
 #[cfg(feature = "bench-libblur")]
 use libblur::{
     BlurImage, BlurImageMut, ConvolutionMode, EdgeMode, EdgeMode2D, FastBlurChannels,
@@ -209,6 +209,15 @@ fn stages(c: &mut Criterion) {
         };
         group.bench_function(format!("table1-body/{preset}"), |b| {
             b.iter(|| measure_body(black_box(&body), &config.body, &table))
+        });
+        // The girths alone (issue 25: at most 0.5 ms a frame at 640×480), on the stature
+        // the frame measures.
+        let stature = measure_body(&body, &config.body, &table)[Measure::Height.index()];
+        let model = config.body.girth_model();
+        group.bench_function(format!("girths/{preset}"), |b| {
+            b.iter(|| {
+                fitroom_processor::girths::measure_girths(black_box(&body), stature, &model)
+            })
         });
         // The same with the shoulders' earlier method (the deltoids' circles), side by
         // side with the default surface outline.

@@ -121,6 +121,22 @@ impl ProcessorConfig {
             });
         }
         let b = &self.body;
+        for (key, fit) in [
+            ("body.chest-girth-fit", b.chest_girth_fit),
+            ("body.waist-girth-fit", b.waist_girth_fit),
+            ("body.hip-girth-fit", b.hip_girth_fit),
+            ("body.chest-depth-fit", b.chest_depth_fit),
+        ] {
+            if !fit.iter().all(|c| c.is_finite() && c.abs() <= 10_000.0) {
+                return Err(ConfigError::Invalid {
+                    key,
+                    message: format!(
+                        "{fit:?} must be three finite numbers [per arc (depth), per width, \
+                         offset mm], each at most 10000 in magnitude"
+                    ),
+                });
+            }
+        }
         if !(b.shoulder_joint_to_acromion_mm.is_finite()
             && (0.0..=100.0).contains(&b.shoulder_joint_to_acromion_mm))
         {
@@ -352,6 +368,10 @@ mod tests {
         .unwrap();
         assert_eq!(config.body.installed_camera_height_mm, Some(1900.0));
         assert_eq!(config.body.installed_camera_tilt_deg, Some(5.0));
+        let mut bad = ProcessorConfig::default();
+        bad.body.waist_girth_fit[2] = f32::NAN;
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("body.waist-girth-fit"), "{e}");
         for (text, key) in [
             (
                 "[body]\ninstalled-camera-height-mm = 100.0\n",

@@ -314,6 +314,15 @@ impl SliceLayout {
         })
     }
 
+    /// The lowest and highest height any slice covers, mm.
+    fn span_mm(&self) -> (f32, f32) {
+        let top = (0..3)
+            .map(|b| self.lo_mm[b] + (self.first[b + 1] - self.first[b]) as f32 * self.thickness_mm)
+            .fold(f32::MIN, f32::max);
+        let bottom = self.lo_mm.iter().copied().fold(f32::MAX, f32::min);
+        (bottom, top)
+    }
+
     fn band_slices(&self, band: usize) -> std::ops::Range<usize> {
         self.first[band]..self.first[band + 1]
     }
@@ -368,46 +377,71 @@ fn accumulate(
     let roi = input.depth.roi();
     let k = input.intrinsics;
     let width = k.width as usize;
-    let mut add = |u: usize, v: usize, z: f32| {
-        let p = k.point_in_camera(u as f32, v as f32, z);
-        let Some(s) = layout.slice_of(room.height(p)) else {
-            return;
-        };
-        let forward = dot(room.forward, p);
-        let behind = forward - anchor.forward_mm;
-        if behind < BODY_DEPTH_RANGE_MM.0 || behind > BODY_DEPTH_RANGE_MM.1 {
-            return;
-        }
-        let x = dot(room.lateral, p) - anchor.lateral_mm;
-        // Beyond the span: the outermost bin, so that the torso's run reaches it.
-        let b = ((x / BIN_MM + HALF_BINS as f32).floor()).clamp(0.0, (BINS - 1) as f32) as usize;
-        let bin = &mut bins[s][b];
-        bin.sum_x += x.clamp(-HALF_SPAN_MM, HALF_SPAN_MM);
-        bin.sum_z += forward;
-        bin.n += 1;
+    // A pixel's point is `z · ((u − cx)/fx, (cy − v)/fy, 1)`: along any room axis `a` its
+    // coordinate is `z · (a_u · u + a_v(v))`, linear in `u` along a row.
+    let along = |axis: [f32; 3], v: f32| {
+        (
+            axis[0] / k.fx,
+            -axis[0] * k.cx / k.fx + axis[1] * (k.cy - v) / k.fy + axis[2],
+        )
     };
-    match input.raw {
-        // The sensor's own readings of the subject's pixels: a pixel the middleware
-        // labels the subject's but that has no reading (its label bled past the body's
-        // edge) is left out, not filled in from its neighbours.
-        Some(raw) => {
-            for v in roi.v0..roi.v0 + roi.height {
-                for u in roi.u0..roi.u0 + roi.width {
-                    let i = v * width + u;
-                    let (Some(&d), Some(&label)) = (raw.depth.get(i), raw.labels.get(i)) else {
-                        continue;
-                    };
+    let (lo_mm, hi_mm) = layout.span_mm();
+    // The depths the gate lets through, generously (a point's depth is its forward
+    // coordinate over a direction cosine of at least 0.8 within any sensor's field).
+    let z_lo = (anchor.forward_mm + BODY_DEPTH_RANGE_MM.0).max(0.0);
+    let z_hi = (anchor.forward_mm + BODY_DEPTH_RANGE_MM.1) * 1.25;
+    for v in roi.v0..roi.v0 + roi.height {
+        let (hu, hv) = along(room.up, v as f32);
+        // Skip a row none of whose gated points can reach a band.
+        let ends = [roi.u0 as f32, (roi.u0 + roi.width) as f32].map(|u| hu * u + hv);
+        let (dmin, dmax) = (ends[0].min(ends[1]), ends[0].max(ends[1]));
+        let heights = [z_lo * dmin, z_lo * dmax, z_hi * dmin, z_hi * dmax]
+            .map(|h| h - room.floor_height);
+        if heights.iter().all(|&h| h < lo_mm) || heights.iter().all(|&h| h >= hi_mm) {
+            continue;
+        }
+        let (fu, fv) = along(room.forward, v as f32);
+        let (lu, lv) = along(room.lateral, v as f32);
+        let mut add = |u: usize, z: f32| {
+            let uf = u as f32;
+            let Some(s) = layout.slice_of(z * (hu * uf + hv) - room.floor_height) else {
+                return;
+            };
+            let forward = z * (fu * uf + fv);
+            let behind = forward - anchor.forward_mm;
+            if !(BODY_DEPTH_RANGE_MM.0..=BODY_DEPTH_RANGE_MM.1).contains(&behind) {
+                return;
+            }
+            let x = z * (lu * uf + lv) - anchor.lateral_mm;
+            // Beyond the span: the outermost bin, so that the torso's run reaches it.
+            let b = (x / BIN_MM + HALF_BINS as f32).floor().clamp(0.0, (BINS - 1) as f32) as usize;
+            let bin = &mut bins[s][b];
+            bin.sum_x += x.clamp(-HALF_SPAN_MM, HALF_SPAN_MM);
+            bin.sum_z += forward;
+            bin.n += 1;
+        };
+        match input.raw {
+            // The sensor's own readings of the subject's pixels: a pixel the middleware
+            // labels the subject's but that has no reading (its label bled past the
+            // body's edge) is left out, not filled in from its neighbours.
+            Some(raw) => {
+                let row = v * width;
+                let (Some(depth), Some(labels)) = (
+                    raw.depth.get(row + roi.u0..row + roi.u0 + roi.width),
+                    raw.labels.get(row + roi.u0..row + roi.u0 + roi.width),
+                ) else {
+                    continue;
+                };
+                for (i, (&d, &label)) in depth.iter().zip(labels).enumerate() {
                     if d != 0 && label == raw.subject {
-                        add(u, v, f32::from(d) * raw.depth_unit_mm);
+                        add(roi.u0 + i, f32::from(d) * raw.depth_unit_mm);
                     }
                 }
             }
-        }
-        None => {
-            for v in roi.v0..roi.v0 + roi.height {
+            None => {
                 for (i, &z) in input.depth.roi_row_mm(v).iter().enumerate() {
                     if z > 0.0 {
-                        add(roi.u0 + i, v, z);
+                        add(roi.u0 + i, z);
                     }
                 }
             }
