@@ -111,6 +111,9 @@ fn status_shows_a_running_kiosk_a_killed_processor_coming_back_and_no_kiosk_afte
     for role in ["producer", "processor", "consumer", "last window"] {
         assert!(text.contains(role), "{text}");
     }
+    // The size in a shop assistant's words, the girths beside the height (issue 25).
+    assert!(text.contains("size to try: t-shirt, "), "{text}");
+    assert!(text.contains(", chest "), "{text}");
 
     let old = process(&first, "processor");
     let pid = i32::try_from(old["pid"].as_u64().unwrap()).unwrap();
