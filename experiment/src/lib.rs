@@ -8,8 +8,9 @@
 //!
 //! [`run`] writes a report directory: `results.csv` (every subject × condition ×
 //! quantity: estimate, truth, error), `summary.csv` (per condition and quantity: bias,
-//! MAE, RMSE, p95 and worst error, sphere crossings), `summary.md` (the findings in
-//! words and tables) and PNG plots. Subjects run in parallel on rayon's pool.
+//! MAE, RMSE, p95 and worst error, sphere crossings, and for each garment's size the
+//! share of people whose recommended size is the one their true dimensions call for),
+//! `summary.md` (the findings in words and tables) and PNG plots. Subjects run in parallel on rayon's pool.
 //!
 //! The core is pure: [`subjects`], [`conditions`], [`quantities`], [`stats`] and
 //! [`report`]'s aggregation take values and return values; [`run`] is the shell that

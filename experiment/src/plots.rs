@@ -1,6 +1,7 @@
 //! The report's PNG plots: estimated vs true height with the identity line,
-//! Bland–Altman plots of height and shoulder width, and error against distance and
-//! against frames per window.
+//! Bland–Altman plots of height and shoulder width, of the chest, waist and hip girths
+//! (both body families in one plot each, each with its own bias and limits of
+//! agreement), and error against distance and against frames per window.
 //!
 //! Drawn with `plotters`' bitmap backend into a buffer and encoded with `image`; text is
 //! rasterised by `ab_glyph` from DejaVu Sans embedded by the `dejavu` crate (registered by
@@ -25,6 +26,8 @@ const FONT: &str = fitroom_world::preview::FONT;
 const FEMALE: RGBColor = RGBColor(200, 40, 90);
 const MALE: RGBColor = RGBColor(30, 90, 200);
 const THIRD: RGBColor = RGBColor(20, 140, 60);
+/// The realistic meshes' colour beside [`MALE`]'s blue for the primitive bodies.
+const MESH: RGBColor = RGBColor(220, 110, 10);
 
 /// The embedded DejaVu Sans as plotters' [`FONT`]: registered where the previews register
 /// it too (`fitroom_world::preview::register_font`), one copy of the font and its set-up.
@@ -223,6 +226,158 @@ fn bland_altman(
     })
 }
 
+/// One body family of a Bland–Altman plot: its label, colour and (estimate, truth) pairs.
+type Family = (String, RGBColor, Vec<(f64, f64)>);
+
+/// The differences' bias and limits of agreement (bias ∓ 1.96 SD) of (estimate, truth)
+/// pairs.
+fn limits(pairs: &[(f64, f64)]) -> (f64, f64, f64) {
+    let diffs: Vec<f64> = pairs.iter().map(|&(est, truth)| est - truth).collect();
+    let (bias, sd) = mean_sd(&diffs);
+    (bias, bias - 1.96 * sd, bias + 1.96 * sd)
+}
+
+/// A Bland–Altman plot of several body families: each family's points (mean of estimate
+/// and truth along x, estimate − truth up) in its colour, with its bias (solid) and its
+/// limits of agreement (thin) in the same colour.
+fn bland_altman_families(
+    path: &Path,
+    families: &[Family],
+    title: &str,
+    what: &str,
+) -> anyhow::Result<()> {
+    let all = || families.iter().flat_map(|f| f.2.iter());
+    let lines: Vec<(f64, f64, f64)> = families.iter().map(|f| limits(&f.2)).collect();
+    png(path, |root| {
+        let (x0, x1) = range(all().map(|&(est, truth)| (est + truth) / 2.0), 0.05);
+        let (y0, y1) = range(
+            all()
+                .map(|&(est, truth)| est - truth)
+                .chain(lines.iter().flat_map(|l| [l.1, l.2]))
+                .chain([0.0]),
+            0.1,
+        );
+        // Room above for the legend (two rows per family at the top right).
+        let y1 = y1 + 0.45 * (y1 - y0);
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 24))
+            .margin(20)
+            .x_label_area_size(55)
+            .y_label_area_size(75)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc(format!("mean of estimate and truth, {what} (mm)"))
+            .y_desc("estimate − truth (mm)")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .label_style((FONT, 16))
+            .axis_desc_style((FONT, 18))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(x0, 0.0), (x1, 0.0)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(e)?;
+        for ((label, colour, pairs), &(bias, lo, hi)) in families.iter().zip(&lines) {
+            let colour = *colour;
+            if pairs.is_empty() {
+                continue;
+            }
+            chart
+                .draw_series(pairs.iter().map(|&(est, truth)| {
+                    Circle::new(
+                        ((est + truth) / 2.0, est - truth),
+                        3,
+                        colour.mix(0.6).filled(),
+                    )
+                }))
+                .map_err(e)?
+                .label(format!("{label} (n = {})", pairs.len()))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+            chart
+                .draw_series(LineSeries::new(
+                    [(x0, bias), (x1, bias)],
+                    colour.stroke_width(3),
+                ))
+                .map_err(e)?
+                .label(format!(
+                    "bias {bias:+.1} mm, limits {lo:+.1} / {hi:+.1} mm (± 1.96 SD)"
+                ))
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(3))
+                });
+            for limit in [lo, hi] {
+                chart
+                    .draw_series(LineSeries::new(
+                        [(x0, limit), (x1, limit)],
+                        colour.mix(0.8).stroke_width(1),
+                    ))
+                    .map_err(e)?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, 16))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+        Ok(())
+    })
+}
+
+/// The Bland–Altman plots of the three girths, one per girth with every body family
+/// whose baseline was run; returns (file, caption) pairs.
+fn girth_plots(
+    dir: &Path,
+    records: &[Record],
+    summary: &Summary,
+) -> anyhow::Result<Vec<(String, String)>> {
+    let mut out = Vec::new();
+    for (measure, what) in [
+        (Measure::ChestGirth, "chest girth"),
+        (Measure::WaistGirth, "waist girth"),
+        (Measure::HipGirth, "hip girth"),
+    ] {
+        let families: Vec<Family> = crate::report::FAMILY_BASELINES
+            .iter()
+            .zip([MALE, MESH])
+            .filter_map(|(&(name, family), colour)| {
+                let c = summary.condition(name)?;
+                let points: Vec<(f64, f64)> = pairs(records, c, Quantity::Body(measure))
+                    .into_iter()
+                    .map(|(est, truth, _)| (est, truth))
+                    .collect();
+                (!points.is_empty()).then(|| (family.to_owned(), colour, points))
+            })
+            .collect();
+        if families.is_empty() {
+            continue;
+        }
+        let file = format!("bland_altman_{}.png", measure.key().trim_end_matches("_mm"));
+        bland_altman_families(
+            &dir.join(&file),
+            &families,
+            &format!("Bland–Altman: {what} (baseline of each body family)"),
+            what,
+        )?;
+        let names: Vec<&str> = families.iter().map(|f| f.0.as_str()).collect();
+        out.push((
+            file,
+            format!(
+                "Bland–Altman plot of {what} ({}): error against size, each family with its bias and 95 % limits of agreement.",
+                names.join(", ")
+            ),
+        ));
+    }
+    Ok(out)
+}
+
 /// One line of an error-vs-factor plot: label, colour, (x, MAE) points.
 type Line = (String, RGBColor, Vec<(f64, f64)>);
 
@@ -359,6 +514,7 @@ pub fn draw_all(
             ));
         }
     }
+    out.extend(girth_plots(dir, records, summary)?);
     let series = |levels: &[(&str, f64)]| -> Vec<Line> {
         let mae = |name: &str, q: Quantity| summary.get(name, q).map_or(f64::NAN, |s| s.mae);
         vec![
@@ -428,4 +584,65 @@ pub fn draw_all(
         ));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conditions::{all_conditions, baseline};
+    use crate::subjects::SubjectRef;
+
+    fn record(condition: usize, row: usize, estimate: f64, truth: f64) -> Record {
+        Record {
+            subject: SubjectRef {
+                sex: if row % 2 == 0 { Sex::Female } else { Sex::Male },
+                row,
+            },
+            subject_id: row as u32,
+            condition,
+            quantity: Quantity::Body(Measure::ChestGirth),
+            estimate: Some(estimate),
+            truth: Some(truth),
+            frames_used: 30,
+            frames_rejected: 0,
+            frames_rendered: 30,
+        }
+    }
+
+    #[test]
+    fn limits_of_agreement_are_bias_and_1_96_sd() {
+        let (bias, lo, hi) = limits(&[(1010.0, 1000.0), (990.0, 1000.0), (1005.0, 1000.0)]);
+        let (m, sd) = mean_sd(&[10.0, -10.0, 5.0]);
+        assert!((bias - m).abs() < 1e-12);
+        assert!((hi - (m + 1.96 * sd)).abs() < 1e-9 && (lo - (m - 1.96 * sd)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn girth_plots_draw_a_png_per_girth_measured_with_every_family_run() {
+        let mesh = all_conditions()
+            .into_iter()
+            .find(|c| c.name == "mesh-baseline")
+            .unwrap();
+        let conditions = [baseline(), mesh];
+        let records: Vec<Record> = (0..6)
+            .flat_map(|row| {
+                let t = 900.0 + 20.0 * row as f64;
+                [record(0, row, t + 3.0, t), record(1, row, t - 4.0, t)]
+            })
+            .collect();
+        let summary = Summary::of(&records, &conditions);
+        let dir = tempfile::tempdir().unwrap();
+        register_font().unwrap();
+        let plots = girth_plots(dir.path(), &records, &summary).unwrap();
+        // Only the chest girth was measured.
+        assert_eq!(plots.len(), 1, "{plots:?}");
+        assert_eq!(plots[0].0, "bland_altman_chest_girth.png");
+        assert!(
+            plots[0].1.contains("primitive bodies, realistic meshes"),
+            "{}",
+            plots[0].1
+        );
+        let img = image::open(dir.path().join(&plots[0].0)).unwrap();
+        assert_eq!((img.width(), img.height()), SIZE);
+    }
 }

@@ -17,17 +17,29 @@
 //! - the avatar's and the garment's scale factors (Alg. 3), against the same factors
 //!   computed from the true stature and shoulder width (the garment's against the size
 //!   the true dimensions call for, so a wrong size shows as scale error);
-//! - the recommended garment size, against the size recommended from the true stature
-//!   and shoulder width (estimate and truth are the size's index in the catalogue: the
-//!   error is 0 exactly when the two agree).
+//! - the recommended garment size as contract 3 publishes it (the configured garment,
+//!   chosen by fit body), against the size recommended from the true stature and
+//!   shoulder width (estimate and truth are the size's index in the catalogue: the error
+//!   is 0 exactly when the two agree);
+//! - for every garment of the built-in catalogue that has sizes ([`sized_garments`]), the
+//!   size [`Garment::recommend_by`] picks from the window's estimated dimensions (height,
+//!   chest, waist and hip girth, shoulder width) against the size it picks from the true
+//!   ones (issue 25: "the share of people for whom the recommended size equals the size
+//!   their true dimensions call for, per garment"). A person counts for a garment only
+//!   when its cut is made for them ([`SizedGarment::fits`]): a garment whose sizes are all
+//!   men's is asked of men only, all women's of women only, one with both cuts of
+//!   everyone (a kiosk does not know the shopper's sex, so it offers both racks).
 //!
 //! A measure with no truth key (`torso_height_mm`) gets estimates only; no truth is
 //! invented for it.
 
-use fitroom_consumer::{Garment, ReferenceBody};
+use std::sync::LazyLock;
+
+use fitroom_consumer::{BodyDimension, Cut, Garment, GarmentCatalogue, ReferenceBody};
 use fitroom_processor::ProportionTable;
 use fitroom_producer::truth::Truth;
 use fitroom_shared_types::{JOINT_COUNT, Joint, MEASURE_COUNT, Measure, SimulationParametersV2};
+use fitroom_world::anthropometry::Sex;
 
 /// Which mesh a scale factor scales.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -54,7 +66,131 @@ pub enum Quantity {
     Scale(Mesh, usize),
     /// The recommended size of the garment, as its index in the garment's sizes.
     GarmentSize,
+    /// The size [`Garment::recommend_by`] picks for one garment of the built-in catalogue,
+    /// as its index in the garment's sizes; only for people its cut is made for.
+    SizeOf(SizedGarment),
 }
+
+/// One garment of the built-in catalogue that has sizes: an index into
+/// [`sized_garments`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct SizedGarment(pub u8);
+
+/// Whom a garment's cuts are made for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum CutFit {
+    /// Every size is a men's size.
+    Men,
+    /// Every size is a women's size.
+    Women,
+    /// Men's and women's sizes: everyone.
+    Both,
+}
+
+impl CutFit {
+    /// `men`, `women`, `everyone`.
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            CutFit::Men => "men",
+            CutFit::Women => "women",
+            CutFit::Both => "everyone",
+        }
+    }
+}
+
+/// The garments of `GarmentCatalogue::default()` that have sizes, in catalogue order.
+#[must_use]
+pub fn sized_garments() -> &'static [Garment] {
+    static SIZED: LazyLock<Vec<Garment>> = LazyLock::new(|| {
+        GarmentCatalogue::default()
+            .garments
+            .into_iter()
+            .filter(|g| !g.sizes.is_empty())
+            .collect()
+    });
+    &SIZED
+}
+
+impl SizedGarment {
+    /// Every sized garment of the built-in catalogue.
+    pub fn all() -> impl Iterator<Item = SizedGarment> {
+        (0..sized_garments().len().min(usize::from(u8::MAX)))
+            .filter_map(|i| u8::try_from(i).ok().map(SizedGarment))
+    }
+
+    /// The garment; `None` for an index the catalogue does not have.
+    #[must_use]
+    pub fn garment(self) -> Option<&'static Garment> {
+        sized_garments().get(usize::from(self.0))
+    }
+
+    /// The garment's id (`?` for an index the catalogue does not have).
+    #[must_use]
+    pub fn id(self) -> &'static str {
+        self.garment().map_or("?", |g| g.id.as_str())
+    }
+
+    /// Whom its cuts are made for: from the cuts of its sizes.
+    #[must_use]
+    pub fn cut_fit(self) -> CutFit {
+        let sizes = self.garment().map_or(&[][..], |g| g.sizes.as_slice());
+        let men = sizes.iter().any(|s| s.cut == Cut::Men);
+        let women = sizes.iter().any(|s| s.cut == Cut::Women);
+        match (men, women) {
+            (true, false) => CutFit::Men,
+            (false, true) => CutFit::Women,
+            _ => CutFit::Both,
+        }
+    }
+
+    /// Whether a person of `sex` counts for this garment: its cut is made for them.
+    #[must_use]
+    pub fn fits(self, sex: Sex) -> bool {
+        match self.cut_fit() {
+            CutFit::Men => sex == Sex::Male,
+            CutFit::Women => sex == Sex::Female,
+            CutFit::Both => true,
+        }
+    }
+
+    /// The index of the size the garment's rule picks for a body whose dimensions `body`
+    /// gives in mm (NaN: unknown).
+    fn pick(self, body: impl Fn(BodyDimension) -> f32) -> Option<usize> {
+        self.garment()?.recommend_by(body).index
+    }
+}
+
+/// The body measure a garment's size dimension is estimated as.
+const fn measure_of(d: BodyDimension) -> Measure {
+    match d {
+        BodyDimension::Height => Measure::Height,
+        BodyDimension::ChestGirth => Measure::ChestGirth,
+        BodyDimension::WaistGirth => Measure::WaistGirth,
+        BodyDimension::HipGirth => Measure::HipGirth,
+        BodyDimension::ShoulderWidth => Measure::ShoulderWidth,
+    }
+}
+
+/// The true value of a garment's size dimension, mm; `None` when the truth lacks it.
+fn true_dimension(truth: &Truth, d: BodyDimension) -> Option<f32> {
+    match d {
+        BodyDimension::Height => Some(truth.stature_mm),
+        BodyDimension::ChestGirth => truth.chest_girth_mm,
+        BodyDimension::WaistGirth => truth.waist_girth_mm,
+        BodyDimension::HipGirth => truth.hip_girth_mm,
+        BodyDimension::ShoulderWidth => Some(truth.shoulder_width_mm),
+    }
+    .filter(|v| v.is_finite())
+}
+
+/// The trunk measures of issue 25: three girths and the chest depth.
+pub const TRUNK_MEASURES: [Measure; 4] = [
+    Measure::ChestGirth,
+    Measure::WaistGirth,
+    Measure::HipGirth,
+    Measure::ChestDepth,
+];
 
 /// What a quantity's numbers are.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -120,11 +256,36 @@ impl Quantity {
             out.extend((0..3).map(|axis| Quantity::Scale(mesh, axis)));
         }
         out.push(Quantity::GarmentSize);
+        out.extend(SizedGarment::all().map(Quantity::SizeOf));
         debug_assert_eq!(
             out.len(),
-            MEASURE_COUNT + HEIGHT_PARTS.len() + WIDTH_PARTS.len() + 2 * JOINT_COUNT + 7
+            MEASURE_COUNT
+                + HEIGHT_PARTS.len()
+                + WIDTH_PARTS.len()
+                + 2 * JOINT_COUNT
+                + 7
+                + sized_garments().len()
         );
         out
+    }
+
+    /// Whether a person of `sex` is compared in this quantity: every quantity but a
+    /// garment's size, which only counts for the people its cut is made for.
+    #[must_use]
+    pub fn applies_to(self, sex: Sex) -> bool {
+        match self {
+            Quantity::SizeOf(g) => g.fits(sex),
+            _ => true,
+        }
+    }
+
+    /// The quantities compared for a person of `sex`, in report order.
+    #[must_use]
+    pub fn all_for(sex: Sex) -> Vec<Quantity> {
+        Self::all()
+            .into_iter()
+            .filter(|q| q.applies_to(sex))
+            .collect()
     }
 
     /// The quantity's name in the CSV and the summary (contract-3 style keys).
@@ -145,6 +306,7 @@ impl Quantity {
                 ["x", "y", "z"][axis.min(2)]
             ),
             Quantity::GarmentSize => "garment_size".to_owned(),
+            Quantity::SizeOf(g) => format!("size_{}", g.id()),
         }
     }
 
@@ -156,7 +318,7 @@ impl Quantity {
             Quantity::SphereRadius(_) => Kind::SphereMm,
             Quantity::SphereClearance(_) => Kind::ClearanceMm,
             Quantity::Scale(..) => Kind::Scale,
-            Quantity::GarmentSize => Kind::Size,
+            Quantity::GarmentSize | Quantity::SizeOf(_) => Kind::Size,
         }
     }
 
@@ -201,6 +363,22 @@ impl Quantity {
                 finite(f64::from(measured) / f64::from(reference))
             }
             Quantity::GarmentSize => references.true_size(truth).index.map(|i| i as f64),
+            Quantity::SizeOf(g) => {
+                // Every dimension the garment's rule reads must be known: a size chosen by
+                // the fallback (fit body) for want of a true girth is not the size the
+                // true dimensions call for.
+                let garment = g.garment()?;
+                let needed = garment
+                    .primary
+                    .iter()
+                    .chain(&garment.secondary)
+                    .chain(&[BodyDimension::Height, BodyDimension::ShoulderWidth]);
+                for &d in needed {
+                    true_dimension(truth, d)?;
+                }
+                g.pick(|d| true_dimension(truth, d).unwrap_or(f32::NAN))
+                    .map(|i| i as f64)
+            }
         }
     }
 
@@ -242,6 +420,11 @@ impl Quantity {
                     .position(|s| s.size == size && s.cut.code() == p.garment_cut)
                     .map(|i| i as f64)
             }
+            // What the kiosk would recommend from the window: an unmeasured girth leaves
+            // the garment's rule to its fallback (by fit body), as the consumer's would.
+            Quantity::SizeOf(g) => g
+                .pick(|d| p.body(measure_of(d)).unwrap_or(f32::NAN))
+                .map(|i| i as f64),
         }
     }
 }
@@ -395,5 +578,97 @@ mod tests {
         // The garment's true scale is against the true size's fit body.
         let y = Quantity::Scale(Mesh::Garment, 1).truth(&t, &r).unwrap();
         assert!((y - f64::from(t.stature_mm) / f64::from(size.height_mm)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn sized_garments_are_every_built_in_garment_with_sizes_and_cuts_decide_who_counts() {
+        let catalogue = fitroom_consumer::GarmentCatalogue::default();
+        let ids: Vec<&str> = SizedGarment::all().map(SizedGarment::id).collect();
+        let expected: Vec<&str> = catalogue
+            .garments
+            .iter()
+            .filter(|g| !g.sizes.is_empty())
+            .map(|g| g.id.as_str())
+            .collect();
+        assert_eq!(ids, expected);
+        let fit = |id: &str| {
+            SizedGarment::all()
+                .find(|g| g.id() == id)
+                .map(SizedGarment::cut_fit)
+        };
+        assert_eq!(fit("tshirt-men"), Some(CutFit::Men));
+        assert_eq!(fit("trousers-men"), Some(CutFit::Men));
+        assert_eq!(fit("tshirt-women"), Some(CutFit::Women));
+        assert_eq!(fit("trousers-women"), Some(CutFit::Women));
+        assert_eq!(fit("dress"), Some(CutFit::Women));
+        assert_eq!(fit("tshirt"), Some(CutFit::Both));
+        assert_eq!(fit("tshirt-men-women"), Some(CutFit::Both));
+        let men = Quantity::all_for(Sex::Male);
+        let women = Quantity::all_for(Sex::Female);
+        for g in SizedGarment::all() {
+            let q = Quantity::SizeOf(g);
+            assert_eq!(men.contains(&q), g.cut_fit() != CutFit::Women, "{}", g.id());
+            assert_eq!(women.contains(&q), g.cut_fit() != CutFit::Men, "{}", g.id());
+        }
+    }
+
+    /// A window whose estimates are `t`'s true dimensions (girths included).
+    fn window_of(t: &Truth) -> SimulationParametersV2 {
+        let mut p = SimulationParametersV2::from_layout1(SimulationParameters::zeroed());
+        p.set_body(Measure::Height, t.stature_mm, 0.0);
+        p.set_body(Measure::ShoulderWidth, t.shoulder_width_mm, 0.0);
+        p.set_body(Measure::ChestGirth, t.chest_girth_mm.unwrap(), 0.0);
+        p.set_body(Measure::WaistGirth, t.waist_girth_mm.unwrap(), 0.0);
+        p.set_body(Measure::HipGirth, t.hip_girth_mm.unwrap(), 0.0);
+        p
+    }
+
+    #[test]
+    fn a_garments_size_from_the_true_dimensions_agrees_and_a_wrong_girth_moves_it() {
+        let t = truth();
+        let r = refs();
+        let canon = ProportionTable::paper_canon().unwrap();
+        let shirt = Quantity::SizeOf(
+            SizedGarment::all()
+                .find(|g| g.id() == "tshirt-men")
+                .unwrap(),
+        );
+        let true_index = shirt.truth(&t, &r).unwrap();
+        let mut p = window_of(&t);
+        assert_eq!(shirt.estimate(&p, &canon, &r), Some(true_index));
+        // A chest girth in another size's range is that size (and so disagrees).
+        let garment = sized_garments()
+            .iter()
+            .find(|g| g.id == "tshirt-men")
+            .unwrap();
+        for (k, size) in garment.sizes.iter().enumerate() {
+            let [lo, hi] = size.chest_girth_cm.unwrap();
+            p.set_body(Measure::ChestGirth, (lo + hi) * 5.0, 0.0);
+            assert_eq!(
+                shirt.estimate(&p, &canon, &r),
+                Some(k as f64),
+                "{}",
+                size.size
+            );
+        }
+        // No chest girth in the window: the kiosk's fallback (by fit body) still answers.
+        p.set_body(Measure::ChestGirth, f32::NAN, f32::NAN);
+        assert!(shirt.estimate(&p, &canon, &r).is_some());
+        // No true chest girth: no true size (not the fallback's).
+        let no_chest = Truth {
+            chest_girth_mm: None,
+            ..t
+        };
+        assert_eq!(shirt.truth(&no_chest, &r), None);
+        // A fit-body garment needs no girth: its true size is `recommend`'s.
+        let tshirt = Quantity::SizeOf(SizedGarment::all().find(|g| g.id() == "tshirt").unwrap());
+        let by_fit_body = fitroom_consumer::GarmentCatalogue::default()
+            .get("tshirt")
+            .unwrap()
+            .recommend(t.shoulder_width_mm, t.stature_mm)
+            .index
+            .map(|i| i as f64);
+        assert_eq!(tshirt.truth(&no_chest, &r), by_fit_body);
+        assert!(by_fit_body.is_some());
     }
 }

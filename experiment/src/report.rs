@@ -13,7 +13,7 @@ use fitroom_consumer::ConsumerConfig;
 use fitroom_shared_types::Measure;
 
 use crate::conditions::Condition;
-use crate::quantities::{Kind, Quantity};
+use crate::quantities::{Kind, Quantity, TRUNK_MEASURES};
 use crate::runner::Record;
 use crate::stats::{ErrorStats, mean_sd};
 
@@ -39,19 +39,39 @@ pub struct Summary {
     pub estimates: Vec<Vec<(usize, f64)>>,
     /// `[condition]`: fraction of the people whose window completed.
     pub window_rate: Vec<f64>,
-    /// Baseline height and shoulder-width statistics per body family and sex: (the
-    /// family's baseline condition, sex, height, width).
-    pub by_sex: Vec<(&'static str, &'static str, ErrorStats, ErrorStats)>,
+    /// Baseline statistics per body family and sex: height, shoulder width and the trunk
+    /// measures.
+    pub by_sex: Vec<SexRow>,
     /// Half the smallest step between neighbouring sizes of the garment catalogue:
     /// (shoulder width, height), mm.
     pub half_size_step_mm: (f64, f64),
     /// Each proportion table's own bias on the held-out people's TRUE dimensions
     /// (ratio × true part − true primary): (table, estimate name, statistics).
     pub table_bias: Vec<(String, String, ErrorStats)>,
-    /// `[condition]`: (people whose recommended garment size equals the size their true
+    /// `[condition][quantity]`, for the garment sizes ([`Kind::Size`]; (0, 0) for every
+    /// other quantity): (people whose recommended size equals the size their true
     /// dimensions call for, people with both sizes).
-    pub size_agreement: Vec<(usize, usize)>,
+    pub size_agreement: Vec<Vec<(usize, usize)>>,
 }
+
+/// One body family's baseline for one sex.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SexRow {
+    /// The family's baseline condition (`baseline`: primitive bodies, `mesh-baseline`:
+    /// realistic meshes).
+    pub condition: &'static str,
+    pub sex: &'static str,
+    pub height: ErrorStats,
+    pub width: ErrorStats,
+    /// The statistics of each of [`TRUNK_MEASURES`], in its order.
+    pub trunk: [ErrorStats; TRUNK_MEASURES.len()],
+}
+
+/// The baseline conditions of the two body families, with the family's name.
+pub const FAMILY_BASELINES: [(&str, &str); 2] = [
+    ("baseline", "primitive bodies"),
+    ("mesh-baseline", "realistic meshes"),
+];
 
 /// Each ratio of the canon and the fitted table applied to the true parts of the people
 /// in `records` (one truth per person and quantity), against the true primary dimension.
@@ -106,17 +126,25 @@ fn table_bias(records: &[Record]) -> Vec<(String, String, ErrorStats)> {
     out
 }
 
-/// Per condition: how often the recommended size is the size of the true dimensions.
-fn size_agreement(records: &[Record], conditions: usize) -> Vec<(usize, usize)> {
-    let mut out = vec![(0, 0); conditions];
+/// Per condition and quantity (index into `quantities`): how often the recommended size
+/// is the size of the true dimensions.
+fn size_agreement(
+    records: &[Record],
+    conditions: usize,
+    quantities: &HashMap<Quantity, usize>,
+) -> Vec<Vec<(usize, usize)>> {
+    let mut out = vec![vec![(0, 0); quantities.len()]; conditions];
     for r in records {
-        if r.quantity != Quantity::GarmentSize || r.condition >= conditions {
+        let Some(&q) = quantities.get(&r.quantity) else {
+            continue;
+        };
+        if r.quantity.kind() != Kind::Size || r.condition >= conditions {
             continue;
         }
         if let Some(e) = r.error() {
-            out[r.condition].1 += 1;
+            out[r.condition][q].1 += 1;
             if e == 0.0 {
-                out[r.condition].0 += 1;
+                out[r.condition][q].0 += 1;
             }
         }
     }
@@ -185,9 +213,9 @@ impl Summary {
             })
             .collect();
         let mut by_sex = Vec::new();
-        for (base, base_name) in ["baseline", "mesh-baseline"]
+        for (base, base_name) in FAMILY_BASELINES
             .iter()
-            .filter_map(|name| Some((conditions.iter().position(|c| c.name == *name)?, *name)))
+            .filter_map(|(name, _)| Some((conditions.iter().position(|c| c.name == *name)?, *name)))
         {
             for sex in [
                 fitroom_world::anthropometry::Sex::Female,
@@ -206,12 +234,13 @@ impl Summary {
                     let e: Vec<f64> = e.into_iter().flatten().collect();
                     ErrorStats::of(&e, m)
                 };
-                by_sex.push((
-                    base_name,
-                    sex.name(),
-                    of(Quantity::Body(Measure::Height)),
-                    of(Quantity::Body(Measure::ShoulderWidth)),
-                ));
+                by_sex.push(SexRow {
+                    condition: base_name,
+                    sex: sex.name(),
+                    height: of(Quantity::Body(Measure::Height)),
+                    width: of(Quantity::Body(Measure::ShoulderWidth)),
+                    trunk: TRUNK_MEASURES.map(|m| of(Quantity::Body(m))),
+                });
             }
         }
         Self {
@@ -230,8 +259,21 @@ impl Summary {
             by_sex,
             half_size_step_mm: half_size_step_mm(&ConsumerConfig::default()),
             table_bias: table_bias(records),
-            size_agreement: size_agreement(records, nc),
+            size_agreement: size_agreement(records, nc, &qi),
         }
+    }
+
+    /// (agreeing, compared) sizes of `quantity` (a [`Kind::Size`]) under condition
+    /// `name`; `None` when no one had both sizes.
+    #[must_use]
+    pub fn agreement(&self, name: &str, quantity: Quantity) -> Option<(usize, usize)> {
+        let c = self.condition(name)?;
+        let q = self.quantities.iter().position(|x| *x == quantity)?;
+        self.size_agreement
+            .get(c)?
+            .get(q)
+            .copied()
+            .filter(|&(_, n)| n > 0)
     }
 
     /// Index of the condition named `name`.
@@ -341,14 +383,21 @@ pub struct PooledSpheres {
     pub at_centre_far_outside: usize,
 }
 
-/// Half the smallest step between neighbouring sizes of one cut of one garment (the
-/// t-shirt's men's S/M/L, its women's S/M/L, ...) in shoulder width and in height: an
-/// error below it cannot move a shopper a whole size, mm.
+/// Half the smallest step between neighbouring sizes of one cut of one garment chosen by
+/// fit body (the t-shirt's men's S/M/L, its women's S/M/L, ...) in shoulder width and in
+/// height: an error below it cannot move a shopper a whole size, mm. Garments chosen by
+/// body ranges (EN 13402-3, `primary` girths) are left out: their fit bodies' widths
+/// and heights do not choose their sizes.
 #[must_use]
 pub fn half_size_step_mm(config: &ConsumerConfig) -> (f64, f64) {
     let step = |dim: fn(&fitroom_consumer::GarmentSize) -> f32| {
         let mut smallest = f64::INFINITY;
-        for g in &config.garments.garments {
+        for g in config
+            .garments
+            .garments
+            .iter()
+            .filter(|g| g.primary.is_empty())
+        {
             for cut in [fitroom_consumer::Cut::Men, fitroom_consumer::Cut::Women] {
                 let mut v: Vec<f64> = g
                     .sizes
@@ -456,6 +505,7 @@ pub fn write_summary_csv(path: &Path, summary: &Summary) -> Result<(), csv::Erro
         "worst",
         "positive_rate",
         "positive_mean",
+        "agreement",
     ])?;
     for (c, info) in summary.conditions.iter().enumerate() {
         for (q, quantity) in summary.quantities.iter().enumerate() {
@@ -479,6 +529,12 @@ pub fn write_summary_csv(path: &Path, summary: &Summary) -> Result<(), csv::Erro
                 num(s.worst),
                 num(s.positive_rate),
                 num(s.positive_mean),
+                // A size's agreement: the share of the people compared whose recommended
+                // size is the size their true dimensions call for.
+                match summary.size_agreement[c][q] {
+                    (agree, n) if n > 0 => num(agree as f64 / n as f64),
+                    _ => String::new(),
+                },
             ])?;
         }
     }
@@ -811,5 +867,125 @@ mod tests {
         // Men's S/M/L: 392/415/441 mm wide, 1669/1755/1844 mm tall; women's: 342/365/389
         // and 1547/1626/1713 mm. The smallest steps: 23 mm and 79 mm.
         assert_eq!((w, h), (11.5, 39.5));
+    }
+
+    fn info(people: usize) -> RunInfo {
+        RunInfo {
+            people,
+            female: 0,
+            seed: 1,
+            elapsed_s: 1.0,
+            threads: 1,
+            command: "fitroom experiment".to_owned(),
+            plots: Vec::new(),
+        }
+    }
+
+    fn sized(id: &str) -> Quantity {
+        Quantity::SizeOf(
+            crate::quantities::SizedGarment::all()
+                .find(|g| g.id() == id)
+                .unwrap(),
+        )
+    }
+
+    #[test]
+    fn size_agreement_is_counted_per_garment_and_condition_and_judged_against_95_percent() {
+        let (men, both) = (sized("tshirt-men"), sized("tshirt-men-women"));
+        // 40 men: the men's t-shirt agrees for 39 (97.5 %), the both-cut one for 36 (90 %).
+        let mut records = Vec::new();
+        for row in 0..40 {
+            let r = 2 * row + 1;
+            records.push(record(
+                r,
+                men,
+                Some(2.0 + f64::from(u8::from(row == 0))),
+                Some(2.0),
+            ));
+            records.push(record(
+                r,
+                both,
+                Some(if row < 4 { 1.0 } else { 3.0 }),
+                Some(3.0),
+            ));
+        }
+        // A person with no window: missing, not a disagreement.
+        records.push(record(99, men, None, Some(2.0)));
+        let s = Summary::of(&records, &[baseline()]);
+        assert_eq!(s.agreement("baseline", men), Some((39, 40)));
+        assert_eq!(s.agreement("baseline", both), Some((36, 40)));
+        assert_eq!(s.agreement("baseline", Quantity::GarmentSize), None);
+        assert_eq!(s.agreement("mesh-baseline", men), None);
+        let md = summary_markdown(&s, &info(41));
+        assert!(
+            md.contains("meets it for `tshirt-men` 97.5 % of 40")
+                && md.contains("misses it for `tshirt-men-women` 90.0 % of 40"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| `tshirt-men` (men) | 97.5 % (n = 40) |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| `tshirt-men-women` (everyone) | 90.0 % (n = 40) |"),
+            "{md}"
+        );
+        // summary.csv carries the agreement in its own column, for sizes only.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("summary.csv");
+        write_summary_csv(&path, &s).unwrap();
+        let mut reader = csv::Reader::from_path(&path).unwrap();
+        let headers = reader.headers().unwrap().clone();
+        let col = headers.iter().position(|h| h == "agreement").unwrap();
+        let q = headers.iter().position(|h| h == "quantity").unwrap();
+        let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+        let of = |name: &str| {
+            rows.iter()
+                .find(|r| &r[q] == name)
+                .map(|r| r[col].to_owned())
+        };
+        assert_eq!(of("size_tshirt-men").as_deref(), Some("0.9750"));
+        assert_eq!(of("size_tshirt-men-women").as_deref(), Some("0.9000"));
+    }
+
+    #[test]
+    fn girths_are_judged_per_family_against_issue_25s_targets_and_split_by_sex() {
+        let (chest, waist) = (
+            Quantity::Body(Measure::ChestGirth),
+            Quantity::Body(Measure::WaistGirth),
+        );
+        let mut records = Vec::new();
+        for row in 0..30 {
+            // Chest: MAE 3 mm, bias +3 mm (meets); waist: bias +8 mm (misses the bias).
+            records.push(record(row, chest, Some(1003.0), Some(1000.0)));
+            records.push(record(row, waist, Some(858.0), Some(850.0)));
+        }
+        let s = Summary::of(&records, &[baseline()]);
+        let md = summary_markdown(&s, &info(30));
+        assert!(md.contains("meets both targets: `chest_girth_mm`"), "{md}");
+        assert!(
+            md.contains("misses: `waist_girth_mm` (bias +8.0 mm)"),
+            "{md}"
+        );
+        // The men's row of the primitive family carries them; no woman was measured.
+        let men = s
+            .by_sex
+            .iter()
+            .find(|r| r.condition == "baseline" && r.sex == "male")
+            .unwrap();
+        assert_eq!((men.trunk[0].n, men.trunk[0].bias), (30, 3.0));
+        assert_eq!(men.trunk[1].bias, 8.0);
+        assert_eq!(men.trunk[3].n, 0);
+        let women = s.by_sex.iter().find(|r| r.sex == "female").unwrap();
+        assert_eq!(women.trunk[0].n, 0);
+        assert!(
+            md.contains("| baseline | male | +3.0 | 3.0 | 3.0 | 30 / 0 |"),
+            "{md}"
+        );
+        // Too few people: numbers, no verdict.
+        let few = Summary::of(&records[..20], &[baseline()]);
+        let md = summary_markdown(&few, &info(10));
+        assert!(md.contains("too few people for a verdict"), "{md}");
+        assert!(!md.contains("meets both targets"), "{md}");
     }
 }

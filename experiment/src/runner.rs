@@ -358,7 +358,8 @@ fn window_records(
     references: &References,
     records: &mut [Option<Vec<Record>>],
 ) {
-    let quantities = Quantity::all();
+    // A garment's size only for the people its cut is made for.
+    let quantities = Quantity::all_for(subject.sex);
     // Conditions that differ only in the estimator often publish the same spheres in
     // the same frames: their clearances are computed once.
     let mut clearances = ClearanceCache::default();
@@ -465,7 +466,14 @@ mod tests {
             row: 1,
         };
         let records = run_subject(subject, &[c], 1, &references().unwrap()).unwrap();
-        assert_eq!(records.len(), Quantity::all().len());
+        assert_eq!(records.len(), Quantity::all_for(Sex::Male).len());
+        // A women's garment is not asked of a man; a men's and a both-cut one are.
+        let asked = |id: &str| {
+            records
+                .iter()
+                .any(|r| r.quantity.name() == format!("size_{id}"))
+        };
+        assert!(asked("tshirt-men") && asked("tshirt-men-women") && !asked("tshirt-women"));
         let height = records
             .iter()
             .find(|r| r.quantity == Quantity::Body(Measure::Height))
@@ -535,7 +543,7 @@ mod tests {
             row: 3,
         };
         let r = run_subject(subject, &[one, mean], 5, &references().unwrap()).unwrap();
-        let n = Quantity::all().len();
+        let n = Quantity::all_for(Sex::Female).len();
         assert_eq!(r.len(), 2 * n);
         for (a, b) in r[..n].iter().zip(&r[n..]) {
             assert_eq!(a.estimate, b.estimate, "{}", a.quantity.name());

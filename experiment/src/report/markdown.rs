@@ -6,14 +6,26 @@ use std::fmt::Write as _;
 use fitroom_consumer::ConsumerConfig;
 use fitroom_shared_types::{Joint, Measure};
 
-use super::{ConditionInfo, MIN_PEOPLE_FOR_A_VERDICT, Summary, mm, mm_abs, pct, pct1, shown};
-use crate::quantities::{HEIGHT_PARTS, Kind, Mesh, Quantity};
+use super::{
+    ConditionInfo, FAMILY_BASELINES, MIN_PEOPLE_FOR_A_VERDICT, Summary, mm, mm_abs, pct, pct1,
+    shown,
+};
+use crate::quantities::{HEIGHT_PARTS, Kind, Mesh, Quantity, SizedGarment, TRUNK_MEASURES};
 
 /// The condition every other is compared with.
 const BASE: &str = "baseline";
 /// The two dimensions a shop chooses a size by.
 const HEIGHT: Quantity = Quantity::Body(Measure::Height);
 const WIDTH: Quantity = Quantity::Body(Measure::ShoulderWidth);
+/// The girths issue 25 sets targets for (chest depth is reported, not judged).
+const GIRTHS: [Measure; 3] = [Measure::ChestGirth, Measure::WaistGirth, Measure::HipGirth];
+/// Issue 25's targets for each girth, per body family (the whole family's baseline, both
+/// sexes): MAE at most 12 mm and |bias| at most 5 mm.
+const GIRTH_MAE_TARGET_MM: f64 = 12.0;
+const GIRTH_BIAS_TARGET_MM: f64 = 5.0;
+/// Issue 25's target for the recommended size: the size the true dimensions call for,
+/// for at least 95 % of the people each garment is made for.
+const SIZE_AGREEMENT_TARGET: f64 = 0.95;
 
 /// Facts about the run for the summary's header.
 #[derive(Clone, Debug, PartialEq)]
@@ -36,6 +48,7 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
     findings(&mut md, s);
     plots(&mut md, info);
     primary_dimensions(&mut md, s);
+    size_agreement(&mut md, s);
     spheres(&mut md, s);
     baseline_every_quantity(&mut md, s);
     body_measures(&mut md, s);
@@ -50,6 +63,8 @@ pub fn summary_markdown(s: &Summary, info: &RunInfo) -> String {
 fn findings(md: &mut String, s: &Summary) {
     let _ = writeln!(md, "## Findings in brief\n");
     findings_size(md, s);
+    findings_girths(md, s);
+    findings_size_agreement(md, s);
     findings_good_and_poor(md, s);
     findings_canon(md, s);
     findings_combination(md, s);
@@ -140,15 +155,12 @@ fn findings_size(md: &mut String, s: &Summary) {
             );
         }
     }
-    if let Some((agree, n)) = s
-        .condition(BASE)
-        .and_then(|c| s.size_agreement.get(c).copied())
-        && n > 0
-    {
+    if let Some((agree, n)) = s.agreement(BASE, Quantity::GarmentSize) {
         let _ = writeln!(
             md,
-            "- **Garment size** (baseline, {}): the recommended size is the size the true \
-             height and shoulder width call for for {agree} of {n} people ({}).",
+            "- **Garment size** (baseline, {}, as contract 3 publishes it): the recommended \
+             size is the size the true height and shoulder width call for for {agree} of {n} \
+             people ({}).",
             ConsumerConfig::default().garment,
             pct(agree as f64 / n as f64)
         );
@@ -654,10 +666,13 @@ fn primary_dimensions(md: &mut String, s: &Summary) {
             "| condition | sex | height bias | MAE | p95 | shoulder bias | MAE | p95 | shoulder SD |"
         );
         let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
-        for (condition, sex, h, w) in &s.by_sex {
+        for row in &s.by_sex {
+            let (h, w) = (&row.height, &row.width);
             let _ = writeln!(
                 md,
-                "| {condition} | {sex} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                row.condition,
+                row.sex,
                 mm(h.bias),
                 mm_abs(h.mae),
                 mm_abs(h.p95_abs),
@@ -668,8 +683,233 @@ fn primary_dimensions(md: &mut String, s: &Summary) {
             );
         }
         let _ = writeln!(md);
+        trunk_by_sex(md, s);
     }
     joint_sensitivity(md, s);
+}
+
+/// The trunk measures (issue 25) at each family's baseline by sex: bias, MAE and p95 of
+/// each, with the people measured, since a girth can be missing where height is not.
+fn trunk_by_sex(md: &mut String, s: &Summary) {
+    if s.by_sex
+        .iter()
+        .all(|r| r.trunk.iter().all(|t| t.n == 0 && t.missing == 0))
+    {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "Trunk measures (issue 25) at the baseline by body family and sex (bias | MAE | \
+         p95, mm; n measured / missing):\n"
+    );
+    let _ = write!(md, "| condition | sex |");
+    for m in TRUNK_MEASURES {
+        let _ = write!(md, " `{}` bias | MAE | p95 | n |", m.key());
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|---|{}", "---|".repeat(4 * TRUNK_MEASURES.len()));
+    for row in &s.by_sex {
+        let _ = write!(md, "| {} | {} |", row.condition, row.sex);
+        for t in &row.trunk {
+            let _ = write!(
+                md,
+                " {} | {} | {} | {} / {} |",
+                mm(t.bias),
+                mm_abs(t.mae),
+                mm_abs(t.p95_abs),
+                t.n,
+                t.missing
+            );
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(md);
+}
+
+/// The size quantities: the published size of the configured garment, then every sized
+/// garment of the built-in catalogue.
+fn size_quantities(s: &Summary) -> Vec<Quantity> {
+    s.quantities
+        .iter()
+        .copied()
+        .filter(|q| q.kind() == Kind::Size)
+        .collect()
+}
+
+/// Who a size quantity is asked of, and of which garment, for the tables.
+fn size_label(q: Quantity) -> String {
+    match q {
+        Quantity::SizeOf(g) => format!("`{}` ({})", g.id(), g.cut_fit().name()),
+        Quantity::GarmentSize => format!(
+            "`{}` as published (contract 3, everyone)",
+            ConsumerConfig::default().garment
+        ),
+        other => format!("`{}`", other.name()),
+    }
+}
+
+/// Size agreement per garment and condition: the share of the people compared whose
+/// recommended size is the size their true dimensions call for.
+fn size_agreement(md: &mut String, s: &Summary) {
+    let sizes = size_quantities(s);
+    let any = sizes.iter().any(|&q| {
+        s.conditions
+            .iter()
+            .any(|c| s.agreement(c.name, q).is_some())
+    });
+    if !any {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Size agreement per garment
+"
+    );
+    let _ = writeln!(
+        md,
+        "The share of the people for whom the size recommended from the window's estimated \
+         dimensions (height, chest, waist and hip girth, shoulder width; each garment's own \
+         rule, `Garment::recommend_by`) equals the size the same rule picks from their true \
+         dimensions, with the number of people compared. A garment is asked only of the \
+         people its cut is made for (men's sizes: men, women's: women, both cuts: \
+         everyone); a person whose true girth is unknown is not compared; a window without \
+         the girth a garment needs gets the rule's fallback (by fit body), as a kiosk \
+         would. Target (issue 25): {} per garment.\n",
+        pct(SIZE_AGREEMENT_TARGET)
+    );
+    let _ = write!(md, "| garment (for) |");
+    for info in &s.conditions {
+        let _ = write!(md, " {} |", info.name);
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|".repeat(s.conditions.len()));
+    for &q in &sizes {
+        let _ = write!(md, "| {} |", size_label(q));
+        for info in &s.conditions {
+            let cell = s.agreement(info.name, q).map_or("–".to_owned(), |(a, n)| {
+                format!("{} (n = {n})", pct1(a as f64 / n as f64))
+            });
+            let _ = write!(md, " {cell} |");
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(md);
+}
+
+/// The three girths at each family's baseline against issue 25's targets.
+fn findings_girths(md: &mut String, s: &Summary) {
+    let mut families = Vec::new();
+    for (base, family) in FAMILY_BASELINES {
+        let mut parts = Vec::new();
+        let mut met = Vec::new();
+        let mut missed = Vec::new();
+        let mut few = Vec::new();
+        for m in GIRTHS {
+            let Some(st) = s.get(base, Quantity::Body(m)) else {
+                continue;
+            };
+            parts.push(format!(
+                "`{}` bias {} mm, MAE {} mm, p95 {} mm (n = {})",
+                m.key(),
+                mm(st.bias),
+                mm_abs(st.mae),
+                mm_abs(st.p95_abs),
+                st.n
+            ));
+            if st.n < MIN_PEOPLE_FOR_A_VERDICT {
+                few.push(format!("`{}`", m.key()));
+                continue;
+            }
+            let mut why = Vec::new();
+            if st.mae > GIRTH_MAE_TARGET_MM {
+                why.push(format!("MAE {} mm", mm_abs(st.mae)));
+            }
+            if st.bias.abs() > GIRTH_BIAS_TARGET_MM {
+                why.push(format!("bias {} mm", mm(st.bias)));
+            }
+            if why.is_empty() {
+                met.push(format!("`{}`", m.key()));
+            } else {
+                missed.push(format!("`{}` ({})", m.key(), why.join(", ")));
+            }
+        }
+        if parts.is_empty() {
+            continue;
+        }
+        let mut verdict = Vec::new();
+        if !met.is_empty() {
+            verdict.push(format!("meets both targets: {}", met.join(", ")));
+        }
+        if !missed.is_empty() {
+            verdict.push(format!("misses: {}", missed.join(", ")));
+        }
+        if !few.is_empty() {
+            verdict.push(format!(
+                "too few people for a verdict (a verdict needs {MIN_PEOPLE_FOR_A_VERDICT}) on {}",
+                few.join(", ")
+            ));
+        }
+        families.push(format!(
+            "{family} (`{base}`): {} — {}",
+            parts.join("; "),
+            verdict.join("; ")
+        ));
+    }
+    if !families.is_empty() {
+        let _ = writeln!(
+            md,
+            "- **Trunk girths** (issue 25's targets, per body family: MAE ≤ {GIRTH_MAE_TARGET_MM:.0} \
+             mm and |bias| ≤ {GIRTH_BIAS_TARGET_MM:.0} mm): {}.",
+            families.join(". ")
+        );
+    }
+}
+
+/// Size agreement per garment at each family's baseline against issue 25's target.
+fn findings_size_agreement(md: &mut String, s: &Summary) {
+    let mut families = Vec::new();
+    for (base, family) in FAMILY_BASELINES {
+        let (mut met, mut missed, mut few) = (Vec::new(), Vec::new(), Vec::new());
+        for g in SizedGarment::all() {
+            let Some((agree, n)) = s.agreement(base, Quantity::SizeOf(g)) else {
+                continue;
+            };
+            let rate = agree as f64 / n as f64;
+            let item = format!("`{}` {} of {n}", g.id(), pct1(rate));
+            if n < MIN_PEOPLE_FOR_A_VERDICT {
+                few.push(item);
+            } else if rate >= SIZE_AGREEMENT_TARGET {
+                met.push(item);
+            } else {
+                missed.push(item);
+            }
+        }
+        let mut parts = Vec::new();
+        if !met.is_empty() {
+            parts.push(format!("meets it for {}", met.join(", ")));
+        }
+        if !missed.is_empty() {
+            parts.push(format!("misses it for {}", missed.join(", ")));
+        }
+        if !few.is_empty() {
+            parts.push(format!(
+                "too few people for a verdict (a verdict needs {MIN_PEOPLE_FOR_A_VERDICT}) for {}",
+                few.join(", ")
+            ));
+        }
+        if !parts.is_empty() {
+            families.push(format!("{family} (`{base}`): {}", parts.join("; ")));
+        }
+    }
+    if !families.is_empty() {
+        let _ = writeln!(
+            md,
+            "- **Size agreement per garment** (issue 25's target: the size the true dimensions \
+             call for, for ≥ {} of the people each garment is made for; table below): {}.",
+            pct(SIZE_AGREEMENT_TARGET),
+            families.join(". ")
+        );
+    }
 }
 
 /// The collision spheres under every condition, pooled over the 15 joints.
