@@ -595,7 +595,11 @@ mod tests {
     fn record(condition: usize, row: usize, estimate: f64, truth: f64) -> Record {
         Record {
             subject: SubjectRef {
-                sex: if row % 2 == 0 { Sex::Female } else { Sex::Male },
+                sex: if row.is_multiple_of(2) {
+                    Sex::Female
+                } else {
+                    Sex::Male
+                },
                 row,
             },
             subject_id: row as u32,

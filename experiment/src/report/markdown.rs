@@ -594,6 +594,8 @@ fn findings_estimates_only(md: &mut String, s: &Summary) {
             .enumerate()
             .filter(|(q, _)| s.stats[bi][*q].n == 0 && s.stats[bi][*q].missing == 0)
             .filter(|(q, _)| s.estimates[bi][*q].0 > 0)
+            // A size index is no dimension in mm; with no true size it is left out.
+            .filter(|(_, quantity)| quantity.kind() != Kind::Size)
             .map(|(q, quantity)| {
                 format!(
                     "`{}` (mean estimate {} mm over {} people)",
@@ -860,7 +862,7 @@ fn findings_girths(md: &mut String, s: &Summary) {
             md,
             "- **Trunk girths** (issue 25's targets, per body family: MAE ≤ {GIRTH_MAE_TARGET_MM:.0} \
              mm and |bias| ≤ {GIRTH_BIAS_TARGET_MM:.0} mm): {}.",
-            families.join(". ")
+            families.join("; ")
         );
     }
 }
@@ -907,7 +909,7 @@ fn findings_size_agreement(md: &mut String, s: &Summary) {
             "- **Size agreement per garment** (issue 25's target: the size the true dimensions \
              call for, for ≥ {} of the people each garment is made for; table below): {}.",
             pct(SIZE_AGREEMENT_TARGET),
-            families.join(". ")
+            families.join("; ")
         );
     }
 }
