@@ -242,7 +242,12 @@ pub fn run(args: &DemoArgs, verbose: bool) -> anyhow::Result<()> {
             s.who,
             s.windows.len()
         )?;
-        write_comparison(&mut out, &s.truth, last, &ConsumerConfig::default().garments)?;
+        write_comparison(
+            &mut out,
+            &s.truth,
+            last,
+            &ConsumerConfig::default().garments,
+        )?;
     }
     writeln!(out)?;
     writeln!(
@@ -393,7 +398,11 @@ pub(crate) fn write_comparison(
             size_words_of_json(garment, p),
             size.margin_mm.map_or_else(String::new, |m| format!(
                 " ({m:.0} mm inside the size's range{})",
-                if m < 10.0 { ": near the next size, try both" } else { "" }
+                if m < 10.0 {
+                    ": near the next size, try both"
+                } else {
+                    ""
+                }
             ))
         )?,
         (Some(size), _) => writeln!(

@@ -52,9 +52,9 @@ use bytemuck::Zeroable;
 use fitroom_shared_types::measurement::{point_in_range, value_in_range};
 use fitroom_shared_types::parameters::{GARMENT_CUT_NONE, GARMENT_ID_LEN, GARMENT_SIZE_LEN};
 use fitroom_shared_types::{
-    CapsuleParameters, FloorPlane, FrameMeasurement, JOINT_COUNT, Joint, LAYOUT1_MEASURE_COUNT, Measure,
-    NoSphereReason, PARAMETERS_VERSION, RejectReason, SimulationParameters, SimulationParametersV2,
-    SimulationParametersJson, SphereParameters,
+    CapsuleParameters, FloorPlane, FrameMeasurement, JOINT_COUNT, Joint, LAYOUT1_MEASURE_COUNT,
+    Measure, NoSphereReason, PARAMETERS_VERSION, RejectReason, SimulationParameters,
+    SimulationParametersJson, SimulationParametersV2, SphereParameters,
 };
 
 use crate::config::{ConfigError, ConsumerConfig};
@@ -799,15 +799,25 @@ pub fn size_words(garment: &Garment, parameters: &SimulationParametersV2) -> Str
 /// read them).
 #[must_use]
 pub fn size_words_of_json(garment: &Garment, json: &SimulationParametersJson) -> String {
-    let (label, cut, dimension) = json.scale.size.as_ref().map_or((String::new(), 0, None), |s| {
-        let cut = match s.cut.as_str() {
-            "men" => crate::garments::Cut::Men.code(),
-            "women" => crate::garments::Cut::Women.code(),
-            _ => 0,
-        };
-        (s.size.clone(), cut, s.dimension.as_deref().and_then(Measure::from_key))
-    });
-    words_of(garment, &label, cut, dimension, |m| json.body.get(m).unwrap_or(f32::NAN))
+    let (label, cut, dimension) = json
+        .scale
+        .size
+        .as_ref()
+        .map_or((String::new(), 0, None), |s| {
+            let cut = match s.cut.as_str() {
+                "men" => crate::garments::Cut::Men.code(),
+                "women" => crate::garments::Cut::Women.code(),
+                _ => 0,
+            };
+            (
+                s.size.clone(),
+                cut,
+                s.dimension.as_deref().and_then(Measure::from_key),
+            )
+        });
+    words_of(garment, &label, cut, dimension, |m| {
+        json.body.get(m).unwrap_or(f32::NAN)
+    })
 }
 
 fn words_of(
@@ -1011,7 +1021,11 @@ mod tests {
         assert_eq!((p.garment_size().as_str(), p.garment_cut), ("M", 1));
         assert_eq!(p.size_dimension(), Some(Measure::ChestGirth));
         // 1000 mm lies 20 mm inside M's range, from its upper bound (L beyond it).
-        assert!((p.garment_size_margin_mm - 20.0).abs() < 1e-3, "{}", p.garment_size_margin_mm);
+        assert!(
+            (p.garment_size_margin_mm - 20.0).abs() < 1e-3,
+            "{}",
+            p.garment_size_margin_mm
+        );
         assert_eq!(p.body(Measure::ChestGirth), Some(1000.0));
         let json = p.to_json();
         let size = json.scale.size.unwrap();
@@ -1264,7 +1278,10 @@ mod tests {
         assert_eq!(s.rejected(Rejection::UnknownCode), 2);
         assert_eq!(s.rejected(Rejection::NoSubject), 1);
         assert_eq!(s.rejected(Rejection::NothingMeasured), 1);
-        assert_eq!(s.values_ignored, fitroom_shared_types::MEASURE_COUNT as u64 + 1);
+        assert_eq!(
+            s.values_ignored,
+            fitroom_shared_types::MEASURE_COUNT as u64 + 1
+        );
         assert_accounted(&t);
     }
 

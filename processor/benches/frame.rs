@@ -24,7 +24,9 @@ use fitroom_processor::depth_optimization::{
 use fitroom_processor::floor::{FloorEstimator, FloorInput};
 use fitroom_processor::sphere_fitting::fit_spheres;
 use fitroom_processor::{FilterMode, FrameProcessor, ProcessorConfig, ProportionTable};
-use fitroom_shared_types::{FrameMeasurement, JOINT_COUNT, Measure, SensorPreset, SphereMeasurement};
+use fitroom_shared_types::{
+    FrameMeasurement, JOINT_COUNT, Measure, SensorPreset, SphereMeasurement,
+};
 #[cfg(feature = "bench-libblur")]
 use libblur::{
     BlurImage, BlurImageMut, ConvolutionMode, EdgeMode, EdgeMode2D, FastBlurChannels,
@@ -215,9 +217,7 @@ fn stages(c: &mut Criterion) {
         let stature = measure_body(&body, &config.body, &table)[Measure::Height.index()];
         let model = config.body.girth_model();
         group.bench_function(format!("girths/{preset}"), |b| {
-            b.iter(|| {
-                fitroom_processor::girths::measure_girths(black_box(&body), stature, &model)
-            })
+            b.iter(|| fitroom_processor::girths::measure_girths(black_box(&body), stature, &model))
         });
         // The same with the shoulders' earlier method (the deltoids' circles), side by
         // side with the default surface outline.

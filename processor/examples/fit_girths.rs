@@ -23,7 +23,9 @@ use bytemuck::Zeroable;
 use fitroom_processor::config::ProcessorConfig;
 use fitroom_processor::frame_processor::FrameProcessor;
 use fitroom_processor::girths::LevelFeatures;
-use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, frame_payload_len, split_frame_mut};
+use fitroom_shared_types::{
+    FrameHeader, FrameMeasurement, FrameView, frame_payload_len, split_frame_mut,
+};
 use fitroom_world::anthropometry::{Sex, load_embedded};
 use fitroom_world::body::BodyFamily;
 use fitroom_world::girths::{HIP_PARTS, Slicer, TRUNK_PARTS};
@@ -93,13 +95,20 @@ fn measure(family: BodyFamily, sex: Sex, row: usize) -> anyhow::Result<Person> {
     let subject = fitroom_world::anthropometry::embedded_subject(sex, row)?;
     let (trunk, hips) = match family {
         BodyFamily::Primitive => {
-            let body = fitroom_world::body::Body::build(&subject, fitroom_world::body::Pose::APose, 0.0);
-            (Slicer::new(&body, TRUNK_PARTS)?, Slicer::new(&body, HIP_PARTS)?)
+            let body =
+                fitroom_world::body::Body::build(&subject, fitroom_world::body::Pose::APose, 0.0);
+            (
+                Slicer::new(&body, TRUNK_PARTS)?,
+                Slicer::new(&body, HIP_PARTS)?,
+            )
         }
         BodyFamily::Mesh => {
             let model = fitroom_world::mesh_body::BodyModel::embedded()?;
             let shape = model.posed(&model.phenotype_for(&subject));
-            (Slicer::of_mesh(&shape.mesh, TRUNK_PARTS)?, Slicer::of_mesh(&shape.mesh, HIP_PARTS)?)
+            (
+                Slicer::of_mesh(&shape.mesh, TRUNK_PARTS)?,
+                Slicer::of_mesh(&shape.mesh, HIP_PARTS)?,
+            )
         }
     };
     let features = sums.map(|(f, n)| {
@@ -115,8 +124,7 @@ fn measure(family: BodyFamily, sex: Sex, row: usize) -> anyhow::Result<Person> {
         })
     });
     let section = |slicer: &Slicer, level: usize| {
-        features[level]
-            .and_then(|f| slicer.section(f.height_mm).ok())
+        features[level].and_then(|f| slicer.section(f.height_mm).ok())
     };
     let at_level = [
         section(&trunk, 0).map_or(f32::NAN, |s| s.girth_mm),
@@ -154,7 +162,9 @@ fn fit3(rows: &[(f64, f64, f64)]) -> [f64; 3] {
 /// Least squares of `y ≈ a·x + c`.
 fn fit2(rows: &[(f64, f64)]) -> [f64; 2] {
     let n = rows.len() as f64;
-    let (sx, sy) = rows.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (sx, sy) = rows
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
     let (mx, my) = (sx / n, sy / n);
     let (sxy, sxx) = rows.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
         (a + (x - mx) * (y - my), b + (x - mx) * (x - mx))
@@ -181,7 +191,10 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-    eprintln!("fit_girths: {} people (fitting half), {FRAMES} frames each", jobs.len());
+    eprintln!(
+        "fit_girths: {} people (fitting half), {FRAMES} frames each",
+        jobs.len()
+    );
     let people: Vec<Person> = jobs
         .par_iter()
         .map(|&(family, sex, row)| measure(family, sex, row))
@@ -202,16 +215,10 @@ fn main() -> anyhow::Result<()> {
                 t.is_finite().then_some((p, f, t))
             })
             .collect();
-        let x2 = |f: &LevelFeatures| {
-            f64::from(f.width_mm)
-        };
-        let x1 = |f: &LevelFeatures| {
-            f64::from(if level == 3 { f.depth_mm } else { f.arc_mm })
-        };
-        let rows: Vec<(f64, f64, f64)> = usable
-            .iter()
-            .map(|(_, f, t)| (x1(f), x2(f), *t))
-            .collect();
+        let x2 = |f: &LevelFeatures| f64::from(f.width_mm);
+        let x1 = |f: &LevelFeatures| f64::from(if level == 3 { f.depth_mm } else { f.arc_mm });
+        let rows: Vec<(f64, f64, f64)> =
+            usable.iter().map(|(_, f, t)| (x1(f), x2(f), *t)).collect();
         let model = fit3(&rows);
         let by_x1 = fit2(&rows.iter().map(|r| (r.0, r.2)).collect::<Vec<_>>());
         let by_width = fit2(&rows.iter().map(|r| (r.1, r.2)).collect::<Vec<_>>());
@@ -240,7 +247,13 @@ fn main() -> anyhow::Result<()> {
                     )
                 };
                 let (bias, mae) = stats(&|f| model[0] * x1(f) + model[1] * x2(f) + model[2]);
-                let (bias_sym, mae_sym) = stats(&|f| if level == 3 { 2.0 * x1(f) } else { x1(f) + f64::from(f.mirror_mm) });
+                let (bias_sym, mae_sym) = stats(&|f| {
+                    if level == 3 {
+                        2.0 * x1(f)
+                    } else {
+                        x1(f) + f64::from(f.mirror_mm)
+                    }
+                });
                 let (_, mae_x1) = stats(&|f| by_x1[0] * x1(f) + by_x1[1]);
                 let (_, mae_w) = stats(&|f| by_width[0] * x2(f) + by_width[1]);
                 println!(
@@ -253,7 +266,13 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-    let missing = people.iter().filter(|p| p.features.iter().any(Option::is_none)).count();
-    println!("people with a level unmeasured: {missing} of {}", people.len());
+    let missing = people
+        .iter()
+        .filter(|p| p.features.iter().any(Option::is_none))
+        .count();
+    println!(
+        "people with a level unmeasured: {missing} of {}",
+        people.len()
+    );
     Ok(())
 }

@@ -25,12 +25,12 @@ use fitroom_shared_types::{
 };
 
 use crate::body_dimensions::{BodyInput, FloorMethod, RawFrame, measure_body_and_girths};
-use crate::girths::Girths;
 use crate::config::{ConfigError, ProcessorConfig};
 use crate::depth_optimization::{
     DepthInput, FilterSettings, GaussianKernel, OptimizeError, OptimizedDepth,
 };
 use crate::floor::{FloorEstimator, FloorInput, InstalledCamera};
+use crate::girths::Girths;
 use crate::proportions::ProportionTable;
 use crate::sphere_fitting::fit_spheres;
 

@@ -184,9 +184,6 @@ struct Bin {
     n: u32,
 }
 
-
-
-
 /// The room's axes in camera coordinates.
 #[derive(Clone, Copy, Debug)]
 struct Room {
@@ -251,16 +248,16 @@ pub fn measure_girths(
             arm_against_torso(input, &room, midline, height_mm, &f)
                 .map_or(Ok(f), |()| Err(NotMeasuredReason::LimbOverBody))
         });
-        if let Err(NotMeasuredReason::NoSilhouette) = slice {
-            if off_image(input, &room, midline, height_mm) {
-                *slice = Err(NotMeasuredReason::TorsoCutOff);
-            }
+        if let Err(NotMeasuredReason::NoSilhouette) = slice
+            && off_image(input, &room, midline, height_mm)
+        {
+            *slice = Err(NotMeasuredReason::TorsoCutOff);
         }
     }
 
     let mut out = Girths::all(NotMeasuredReason::NoSilhouette);
-    for level in 0..3 {
-        out.features[level] = pick_level(layout.band_slices(level), LEVELS[level], |s| {
+    for (level, (features, extremum)) in out.features.iter_mut().zip(LEVELS).enumerate() {
+        *features = pick_level(layout.band_slices(level), extremum, |s| {
             slices[s].map(|f| (model.girth_mm(level, &f.features), f.features))
         });
     }
@@ -395,8 +392,8 @@ fn accumulate(
         // Skip a row none of whose gated points can reach a band.
         let ends = [roi.u0 as f32, (roi.u0 + roi.width) as f32].map(|u| hu * u + hv);
         let (dmin, dmax) = (ends[0].min(ends[1]), ends[0].max(ends[1]));
-        let heights = [z_lo * dmin, z_lo * dmax, z_hi * dmin, z_hi * dmax]
-            .map(|h| h - room.floor_height);
+        let heights =
+            [z_lo * dmin, z_lo * dmax, z_hi * dmin, z_hi * dmax].map(|h| h - room.floor_height);
         if heights.iter().all(|&h| h < lo_mm) || heights.iter().all(|&h| h >= hi_mm) {
             continue;
         }
@@ -414,7 +411,9 @@ fn accumulate(
             }
             let x = z * (lu * uf + lv) - anchor.lateral_mm;
             // Beyond the span: the outermost bin, so that the torso's run reaches it.
-            let b = (x / BIN_MM + HALF_BINS as f32).floor().clamp(0.0, (BINS - 1) as f32) as usize;
+            let b = (x / BIN_MM + HALF_BINS as f32)
+                .floor()
+                .clamp(0.0, (BINS - 1) as f32) as usize;
             let bin = &mut bins[s][b];
             bin.sum_x += x.clamp(-HALF_SPAN_MM, HALF_SPAN_MM);
             bin.sum_z += forward;
@@ -470,7 +469,13 @@ fn front_of(
         .ok_or(NotMeasuredReason::NoSilhouette)?;
     let step = |from: usize, down: bool| {
         (1..=gap + 1)
-            .filter_map(|d| if down { from.checked_sub(d) } else { Some(from + d) })
+            .filter_map(|d| {
+                if down {
+                    from.checked_sub(d)
+                } else {
+                    Some(from + d)
+                }
+            })
             .find(|&c| c < BINS && bins[c].n > 0)
     };
     let (mut left, mut right) = (start, start);
@@ -526,7 +531,7 @@ fn front_of(
         sez += w * e * z;
     }
     let det = s11 * see - s1e * s1e;
-    if !(det.abs() > 1e-9 * sw * sw) {
+    if det.is_nan() || det.abs() <= 1e-9 * sw * sw {
         return Err(NotMeasuredReason::NoSilhouette);
     }
     let depth_mm = (((s11 * sez - s1e * s1z) / det) as f32).max(0.0);
@@ -638,7 +643,11 @@ fn arm_against_torso(
             };
             let (xa, xb) = (dot(room.lateral, a), dot(room.lateral, b));
             let x = xa + t * (xb - xa) - midline;
-            let edge = if x >= 0.0 { slice.right_mm } else { -slice.left_mm };
+            let edge = if x >= 0.0 {
+                slice.right_mm
+            } else {
+                -slice.left_mm
+            };
             if x.abs() - ARM_RADIUS_MM < edge + ARM_CLEARANCE_MM {
                 return Some(());
             }

@@ -9,7 +9,9 @@
 mod support;
 
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
-use fitroom_shared_types::{FrameHeader, FrameMeasurement, FrameView, Joint, Measure, NotMeasuredReason};
+use fitroom_shared_types::{
+    FrameHeader, FrameMeasurement, FrameView, Joint, Measure, NotMeasuredReason,
+};
 use fitroom_world::anthropometry::{Sex, embedded_subject};
 use fitroom_world::body::{Body, BodyFamily, Pose};
 use fitroom_world::faults::SensorFaults;
@@ -100,7 +102,12 @@ fn moving_the_joints_does_not_move_the_girths() {
             p[2] += dz;
         }
         let (after, _) = process(&moved, &payload);
-        for m in [Measure::ChestGirth, Measure::WaistGirth, Measure::HipGirth, Measure::ChestDepth] {
+        for m in [
+            Measure::ChestGirth,
+            Measure::WaistGirth,
+            Measure::HipGirth,
+            Measure::ChestDepth,
+        ] {
             let (a, b) = (before.measures_mm[m.index()], after.measures_mm[m.index()]);
             assert!(a.is_finite(), "{m} not measured: {:?}", before.measure(m));
             assert!(

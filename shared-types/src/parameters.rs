@@ -471,7 +471,9 @@ impl SimulationParametersV2 {
     /// The primary dimension the size's margin is in, if the size was chosen by one.
     #[must_use]
     pub fn size_dimension(&self) -> Option<Measure> {
-        let index = usize::try_from(self.garment_size_dimension).ok()?.checked_sub(1)?;
+        let index = usize::try_from(self.garment_size_dimension)
+            .ok()?
+            .checked_sub(1)?;
         Measure::ALL.get(index).copied()
     }
 

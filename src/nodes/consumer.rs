@@ -16,7 +16,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use fitroom_consumer::{ConsumerConfig, Garment, Rejection, SessionEvent, SessionTracker, size_words};
+use fitroom_consumer::{
+    ConsumerConfig, Garment, Rejection, SessionEvent, SessionTracker, size_words,
+};
 use fitroom_shared_types::frame::monotonic_now_ns;
 use fitroom_shared_types::{FrameMeasurement, Measure};
 use fitroom_transport::cli::{CommonArgs, RunOptions};

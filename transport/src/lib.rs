@@ -51,9 +51,8 @@ pub use event_loop::{Ended, Flow, Pacing, Wake, WakeKey, Wakers};
 pub use holders::{PortHolder, PortKind};
 pub use hops::{
     FRAMES, Hop, HopDecl, MEASUREMENTS, PARAMETERS_LAYOUT_HOPS, SIMULATION_PARAMETERS,
-    SIMULATION_PARAMETERS_V2,
-    STATUS_CONSUMER, STATUS_LAUNCHER, STATUS_PROCESSOR, STATUS_PRODUCER, parameters_hop,
-    status_hop_of,
+    SIMULATION_PARAMETERS_V2, STATUS_CONSUMER, STATUS_LAUNCHER, STATUS_PROCESSOR, STATUS_PRODUCER,
+    parameters_hop, status_hop_of,
 };
 pub use node::{
     DeadNodeCleanup, Transport, check_prefix_files, clean_up_dead_nodes, iceoryx2_config,

@@ -268,7 +268,11 @@ impl BodyConfig {
     #[must_use]
     pub fn girth_model(&self) -> GirthModel {
         GirthModel {
-            girth: [self.chest_girth_fit, self.waist_girth_fit, self.hip_girth_fit],
+            girth: [
+                self.chest_girth_fit,
+                self.waist_girth_fit,
+                self.hip_girth_fit,
+            ],
             chest_depth: self.chest_depth_fit,
         }
     }
