@@ -1,15 +1,16 @@
 //! An upgrade never breaks a binary simulator (docs/contracts.md, "Layouts of the
-//! parameters sample"). A simulator built against this release declares layout 1 of the
-//! contract-3 sample, 936 bytes under the type name `fitroom::SimulationParameters::v1`
-//! on `<root>/simulation-parameters`, and iceoryx2 opens a service only for exactly that
-//! name and size. Here that simulator is a frozen copy of today's struct, written out
-//! field by field as a simulator's author would (not fitroom's type), and it must keep
-//! receiving windows:
+//! parameters sample"). A simulator built against the release that froze the layouts
+//! declares layout 1 of the contract-3 sample, 936 bytes under the type name
+//! `fitroom::SimulationParameters::v1` on `<root>/simulation-parameters`, and iceoryx2
+//! opens a service only for exactly that name and size. Here that simulator is a frozen
+//! copy of that struct, written out field by field as a simulator's author would (not
+//! fitroom's type), and it must keep receiving windows:
 //!
-//! - from a later build whose sample has grown (a test-only layout 2, appended to layout
-//!   1 as the contract's rule says), published through the consumer's own publishing path
-//!   ([`ParametersWriter`]): layout 1 on the old service, layout 2 beside it;
-//! - from the real kiosk of this release.
+//! - from a later build whose sample has grown (a test-only layout 3, appended to this
+//!   release's layout 2 as the contract's rule says), published through the consumer's
+//!   own publishing path ([`ParametersWriter`]): layout 1 on the old service, layout 2
+//!   (this release's simulators) and layout 3 beside it;
+//! - from the real kiosk of this release (which publishes layouts 1 and 2).
 
 #![allow(clippy::unwrap_used)]
 
@@ -18,8 +19,11 @@ use std::time::Duration;
 
 use bytemuck::{Pod, Zeroable};
 use fitroom_shared_types::parameters::PARAMETERS_LAYOUTS;
-use fitroom_shared_types::{Measure, SimulationParameters};
-use fitroom_transport::{Ipc, ParametersWriter, SIMULATION_PARAMETERS, Transport, parameters_hop};
+use fitroom_shared_types::{Measure, SimulationParameters, SimulationParametersV2};
+use fitroom_transport::{
+    Ipc, ParametersWriter, SIMULATION_PARAMETERS, SIMULATION_PARAMETERS_V2, Transport,
+    parameters_hop,
+};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
@@ -83,25 +87,25 @@ const _: () = assert!(size_of::<FrozenLayout1>() == 936 && align_of::<FrozenLayo
 
 // ---- a later release's grown sample (test-only) -----------------------------------------
 
-/// Layout 2 as the contract's rule makes it: layout 1 unchanged, then the new fields.
+/// A layout 3 as the contract's rule makes it: this release's layout 2 (itself layout 1
+/// and the girths) unchanged, then the new fields.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable, ZeroCopySend)]
-#[type_name("fitroom::SimulationParameters::v2")]
-struct GrownLayout2 {
-    layout1: SimulationParameters,
+#[type_name("fitroom::SimulationParameters::v3")]
+struct GrownLayout3 {
+    layout2: SimulationParametersV2,
     /// Some measure a later release adds.
-    chest_girth_mm: f32,
-    waist_girth_mm: f32,
-    _reserved: [u32; 14],
+    neck_girth_mm: f32,
+    _reserved: [u32; 15],
 }
 
-const LAYOUT_2: fitroom_transport::Hop<GrownLayout2, ()> = parameters_hop(
-    "simulation-parameters/v2",
-    |names| names.simulation_parameters_layout(2),
-    |names| names.simulation_parameters_layout_event(2),
+const LAYOUT_3: fitroom_transport::Hop<GrownLayout3, ()> = parameters_hop(
+    "simulation-parameters/v3",
+    |names| names.simulation_parameters_layout(3),
+    |names| names.simulation_parameters_layout_event(3),
 );
 
-fn window(session: u64, index: u32) -> GrownLayout2 {
+fn window(session: u64, index: u32) -> GrownLayout3 {
     let mut p = SimulationParameters::zeroed();
     p.version = 1;
     p.session = session;
@@ -122,11 +126,15 @@ fn window(session: u64, index: u32) -> GrownLayout2 {
     p.garment_size_margin = 0.031;
     p.floor_normal = [0.0, 1.0, 0.0];
     p.floor_source = 3;
-    GrownLayout2 {
-        layout1: p,
-        chest_girth_mm: 990.0 + index as f32,
-        waist_girth_mm: 820.0,
-        _reserved: [0; 14],
+    let mut layout2 = SimulationParametersV2::from_layout1(p);
+    layout2.set_body(Measure::ChestGirth, 990.0 + index as f32, 4.0);
+    layout2.set_body(Measure::WaistGirth, 820.0, 3.0);
+    layout2.garment_size_margin_mm = 12.5;
+    layout2.garment_size_dimension = Measure::ChestGirth.index() as u32 + 1;
+    GrownLayout3 {
+        layout2,
+        neck_girth_mm: 380.0,
+        _reserved: [0; 15],
     }
 }
 
@@ -186,16 +194,19 @@ fn a_simulator_of_layout_1_receives_every_window_from_a_build_whose_sample_grew(
     let ipc = isolation.ipc();
     // The later build: its consumer's publishing path with a grown newest layout.
     let transport = Transport::<Ipc>::open(&ipc, "fitroom-consumer").unwrap();
-    let mut writer = ParametersWriter::<Ipc, GrownLayout2>::without_layouts()
+    let mut writer = ParametersWriter::<Ipc, GrownLayout3>::without_layouts()
         .with_layout(&transport, SIMULATION_PARAMETERS)
         .unwrap()
-        .with_layout(&transport, LAYOUT_2)
+        .with_layout(&transport, SIMULATION_PARAMETERS_V2)
+        .unwrap()
+        .with_layout(&transport, LAYOUT_3)
         .unwrap();
     assert_eq!(
         writer.service_names(),
         [
             format!("{}/simulation-parameters", isolation.root),
-            format!("{}/simulation-parameters/v2", isolation.root)
+            format!("{}/simulation-parameters/v2", isolation.root),
+            format!("{}/simulation-parameters/v3", isolation.root)
         ]
     );
 
@@ -212,11 +223,24 @@ fn a_simulator_of_layout_1_receives_every_window_from_a_build_whose_sample_grew(
         .listener_builder()
         .create()
         .unwrap();
-    let new = node
-        .service_builder(
-            &ServiceName::new(&format!("{}/simulation-parameters/v2", isolation.root)).unwrap(),
+    let subscribe = |layout: u32| {
+        node.service_builder(
+            &ServiceName::new(&format!(
+                "{}/simulation-parameters/v{layout}",
+                isolation.root
+            ))
+            .unwrap(),
         )
-        .publish_subscribe::<GrownLayout2>()
+    };
+    let this = subscribe(2)
+        .publish_subscribe::<SimulationParametersV2>()
+        .open()
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let new = subscribe(3)
+        .publish_subscribe::<GrownLayout3>()
         .open()
         .unwrap()
         .subscriber_builder()
@@ -224,7 +248,7 @@ fn a_simulator_of_layout_1_receives_every_window_from_a_build_whose_sample_grew(
         .unwrap();
     writer.welcome_late_readers();
 
-    let sent: Vec<GrownLayout2> = (1..=3).map(|i| window(41, i)).collect();
+    let sent: Vec<GrownLayout3> = (1..=3).map(|i| window(41, i)).collect();
     for w in &sent {
         writer.publish(w).unwrap();
     }
@@ -237,13 +261,26 @@ fn a_simulator_of_layout_1_receives_every_window_from_a_build_whose_sample_grew(
     assert_eq!(got_old.len(), sent.len());
     for (old, sent) in got_old.iter().zip(&sent) {
         // Every byte of layout 1, NaNs included, as the later build filled it.
-        assert_eq!(bytemuck::bytes_of(old), bytemuck::bytes_of(&sent.layout1));
+        assert_eq!(
+            bytemuck::bytes_of(old),
+            bytemuck::bytes_of(&sent.layout2.layout1)
+        );
         assert_eq!(old.session, 41);
-        assert_eq!(old.window, sent.layout1.window);
-        assert_eq!(old.body_mm[0], sent.layout1.body_mm[0]);
+        assert_eq!(old.window, sent.layout2.window);
+        assert_eq!(old.body_mm[0], sent.layout2.body_mm[0]);
         assert_eq!(&old.garment_id[..6], b"tshirt");
         assert_eq!(old.floor_source, 3);
         assert_eq!(old.spheres[4].radius_mm, 61.25);
+    }
+    // This release's simulators (layout 2) get their prefix, girths included.
+    let got_this = receive_all(&this, sent.len());
+    assert_eq!(got_this.len(), sent.len());
+    for (this, sent) in got_this.iter().zip(&sent) {
+        assert_eq!(bytemuck::bytes_of(this), bytemuck::bytes_of(&sent.layout2));
+        assert_eq!(
+            this.body(Measure::ChestGirth),
+            sent.layout2.body(Measure::ChestGirth)
+        );
     }
     for (new, sent) in got_new.iter().zip(&sent) {
         assert_eq!(bytemuck::bytes_of(new), bytemuck::bytes_of(sent));

@@ -144,6 +144,41 @@ fn estimated_vs_true(path: &Path, data: &[(f64, f64, Sex)], title: &str) -> anyh
     })
 }
 
+/// A Bland–Altman plot's axes (mean of estimate and truth along x, their difference up,
+/// in mm) over `x` and `y`, with the zero line drawn.
+fn bland_altman_axes<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    what: &str,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> anyhow::Result<Chart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FONT, 24))
+        .margin(20)
+        .x_label_area_size(55)
+        .y_label_area_size(75)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(format!("mean of estimate and truth, {what} (mm)"))
+        .y_desc("estimate − truth (mm)")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(LineSeries::new(
+            [(x0, 0.0), (x1, 0.0)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(e)?;
+    Ok(chart)
+}
+
 fn bland_altman(
     path: &Path,
     data: &[(f64, f64, Sex)],
@@ -163,29 +198,7 @@ fn bland_altman(
         // Room above the upper limit of agreement for the legend (four rows at the top
         // right), so it hides no point and no line.
         let y1 = y1 + 0.45 * (y1 - y0);
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, 24))
-            .margin(20)
-            .x_label_area_size(55)
-            .y_label_area_size(75)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(format!("mean of estimate and truth, {what} (mm)"))
-            .y_desc("estimate − truth (mm)")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((FONT, 16))
-            .axis_desc_style((FONT, 18))
-            .draw()
-            .map_err(e)?;
-        chart
-            .draw_series(LineSeries::new(
-                [(x0, 0.0), (x1, 0.0)],
-                BLACK.stroke_width(1),
-            ))
-            .map_err(e)?;
+        let mut chart = bland_altman_axes(root, title, what, (x0, x1), (y0, y1))?;
         chart
             .draw_series(LineSeries::new(
                 [(x0, bias), (x1, bias)],
@@ -259,29 +272,7 @@ fn bland_altman_families(
         );
         // Room above for the legend (two rows per family at the top right).
         let y1 = y1 + 0.45 * (y1 - y0);
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, 24))
-            .margin(20)
-            .x_label_area_size(55)
-            .y_label_area_size(75)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(format!("mean of estimate and truth, {what} (mm)"))
-            .y_desc("estimate − truth (mm)")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .label_style((FONT, 16))
-            .axis_desc_style((FONT, 18))
-            .draw()
-            .map_err(e)?;
-        chart
-            .draw_series(LineSeries::new(
-                [(x0, 0.0), (x1, 0.0)],
-                BLACK.stroke_width(1),
-            ))
-            .map_err(e)?;
+        let mut chart = bland_altman_axes(root, title, what, (x0, x1), (y0, y1))?;
         for ((label, colour, pairs), &(bias, lo, hi)) in families.iter().zip(&lines) {
             let colour = *colour;
             if pairs.is_empty() {
