@@ -348,6 +348,11 @@ fn a_simulator_declared_from_the_frozen_copy_receives_the_kiosks_windows() {
         || received.iter().all(|p| line_of(p).is_some()),
     );
     for p in &received {
-        assert_eq!(line_of(p), Some(p.to_json()), "not the kiosk's line");
+        // Layout 1 carries the line less layout 2's additions (the girths).
+        assert_eq!(
+            line_of(p).map(|l| l.as_layout1()),
+            Some(p.to_json()),
+            "not the kiosk's line"
+        );
     }
 }

@@ -210,8 +210,11 @@ fn python_capture_and_simulator_through_an_external_kiosk_equal_the_replay() {
     every_number_is_a_shortest_f32(&text);
     let received = parse_lines(&text);
 
-    // Every number compared as the f32 it is (serde reads each into an f32).
-    assert_eq!(received, expected);
+    // Every number compared as the f32 it is (serde reads each into an f32). The Python
+    // simulator reads layout 1 of the sample, which carries the line less layout 2's
+    // additions (the girths).
+    let layout1: Vec<_> = expected.iter().map(|l| l.as_layout1()).collect();
+    assert_eq!(received, layout1);
     assert_eq!(read_lines(&output), expected);
     assert!(isolation.pids("producer").is_empty(), "a producer ran");
 }

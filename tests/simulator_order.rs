@@ -52,7 +52,12 @@ fn check_against_the_output(received: &[SimulationParameters], output: &Path) {
         let line = lines
             .iter()
             .find(|l| l.session == p.session && l.window.index == p.window);
-        assert_eq!(line, Some(&p.to_json()), "not in the kiosk's output file");
+        // A layout-1 reader sees the line less layout 2's additions (the girths).
+        assert_eq!(
+            line.map(|l| l.as_layout1()),
+            Some(p.to_json()),
+            "not in the kiosk's output file"
+        );
     }
 }
 

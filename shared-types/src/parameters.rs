@@ -553,6 +553,26 @@ pub struct SimulationParametersJson {
     pub floor: Option<FloorJson>,
 }
 
+impl SimulationParametersJson {
+    /// What layout 1 of the sample carries of this window (a layout-1 reader's
+    /// [`SimulationParameters::to_json`]): the measures after layout 1's, the size's
+    /// `dimension` and `margin_mm` and `scale.z` left out.
+    #[must_use]
+    pub fn as_layout1(&self) -> Self {
+        let mut json = self.clone();
+        for m in Measure::ALL.iter().skip(LAYOUT1_MEASURE_COUNT) {
+            json.body.0[m.index()] = None;
+            json.stddev.0[m.index()] = None;
+        }
+        if let Some(size) = &mut json.scale.size {
+            size.dimension = None;
+            size.margin_mm = None;
+        }
+        json.scale.z = None;
+        json
+    }
+}
+
 /// A capsule of contract 3's JSON: every value `null` when either end had no sphere.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CapsuleJson {
@@ -830,6 +850,37 @@ mod tests {
         assert_eq!(p.garment_id(), "é".repeat(16));
         p.set_garment_id("x");
         assert_eq!(p.garment_id(), "x");
+    }
+
+    #[test]
+    fn layout_2_carries_the_girths_and_layout_1_is_its_prefix() {
+        let mut p = SimulationParametersV2::from_layout1(sample());
+        p.set_body(Measure::ChestGirth, 1012.5, 6.0);
+        p.set_body(Measure::ChestDepth, 251.0, 2.0);
+        p.garment_size_margin_mm = 12.5;
+        p.garment_size_dimension = Measure::ChestGirth.index() as u32 + 1;
+        assert_eq!(p.body(Measure::ChestGirth), Some(1012.5));
+        assert_eq!(p.body(Measure::Height), Some(1756.2));
+        assert_eq!(p.body2_mm[0], 1012.5);
+        assert_eq!(p.size_dimension(), Some(Measure::ChestGirth));
+        // Layout 1's bytes are the first 936 of layout 2's.
+        assert_eq!(
+            &bytemuck::bytes_of(&p)[..std::mem::size_of::<SimulationParameters>()],
+            bytemuck::bytes_of(&p.layout1)
+        );
+        let v: serde_json::Value = serde_json::from_str(&p.to_json_line()).unwrap();
+        assert_eq!(v["body"]["chest_girth_mm"].as_f64().unwrap() as f32, 1012.5);
+        assert!(v["body"]["waist_girth_mm"].is_null());
+        assert_eq!(v["stddev"]["chest_depth_mm"].as_f64().unwrap() as f32, 2.0);
+        assert_eq!(v["scale"]["size"]["dimension"], "chest_girth_mm");
+        assert_eq!(
+            v["scale"]["size"]["margin_mm"].as_f64().unwrap() as f32,
+            12.5
+        );
+        assert_eq!(v["scale"]["z"], "x");
+        // What a layout-1 reader makes of the same window is the line less layout 2's.
+        assert_eq!(p.to_json().as_layout1(), p.layout1.to_json());
+        assert_eq!(p.layout1.body(Measure::ChestGirth), None);
     }
 
     #[test]

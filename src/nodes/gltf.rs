@@ -15,7 +15,7 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
 use fitroom_gltf::Exporter;
-use fitroom_shared_types::SimulationParameters;
+use fitroom_shared_types::SimulationParametersV2;
 
 /// Windows waiting for the worker at most (a live kiosk makes one a second).
 pub const QUEUE: usize = 8;
@@ -24,7 +24,7 @@ pub const QUEUE: usize = 8;
 #[derive(Debug)]
 pub struct GltfOutput {
     dir: PathBuf,
-    queue: Option<SyncSender<SimulationParameters>>,
+    queue: Option<SyncSender<SimulationParametersV2>>,
     worker: Option<JoinHandle<()>>,
     lossless: bool,
     dropped: u64,
@@ -56,7 +56,7 @@ impl GltfOutput {
     }
 
     /// Queues `window` for its file.
-    pub fn send(&mut self, window: &SimulationParameters) {
+    pub fn send(&mut self, window: &SimulationParametersV2) {
         let Some(queue) = &self.queue else { return };
         let sent = if self.lossless {
             queue.send(*window).map_err(|_| ())
@@ -106,7 +106,7 @@ fn work(
     dir: &Path,
     height_mm: f32,
     shoulder_width_mm: f32,
-    windows: &Receiver<SimulationParameters>,
+    windows: &Receiver<SimulationParametersV2>,
 ) {
     let exporter = match Exporter::new(height_mm, shoulder_width_mm) {
         Ok(e) => e,
@@ -144,7 +144,7 @@ fn work(
     }
 }
 
-fn write(exporter: &Exporter, window: &SimulationParameters, path: &Path) -> anyhow::Result<()> {
+fn write(exporter: &Exporter, window: &SimulationParametersV2, path: &Path) -> anyhow::Result<()> {
     let glb = exporter.glb(&window.to_json())?;
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir)?;
