@@ -86,6 +86,21 @@ fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
 type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// The chart's legend box at `position`.
+fn legend<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    position: SeriesLabelPosition,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font((FONT, 16))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)
+}
+
 /// The (x, y, sex) points in the sex's colour with a legend entry per sex: one function
 /// so that every scatter plot shows women and men alike.
 fn scatter_by_sex(chart: &mut Chart<'_, '_>, points: &[(f64, f64, Sex)]) -> anyhow::Result<()> {
@@ -132,14 +147,7 @@ fn estimated_vs_true(path: &Path, data: &[(f64, f64, Sex)], title: &str) -> anyh
         // Truth along x, the estimate up.
         let points: Vec<(f64, f64, Sex)> = data.iter().map(|d| (d.1, d.0, d.2)).collect();
         scatter_by_sex(&mut chart, &points)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     })
 }
@@ -227,14 +235,7 @@ fn bland_altman(
             ))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], grey.stroke_width(2)));
         scatter_by_sex(&mut chart, &points)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
@@ -310,14 +311,7 @@ fn bland_altman_families(
                     .map_err(e)?;
             }
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
@@ -444,14 +438,7 @@ fn error_lines(
                 .draw_series(pts.iter().map(|&p| Circle::new(p, 5, colour.filled())))
                 .map_err(e)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }

@@ -845,18 +845,7 @@ mod tests {
         assert!(s.get("baseline", t).is_none());
         let ti = s.quantities.iter().position(|q| *q == t).unwrap();
         assert_eq!(s.estimates[0][ti], (1, 500.0));
-        let md = summary_markdown(
-            &s,
-            &RunInfo {
-                people: 3,
-                female: 0,
-                seed: 1,
-                elapsed_s: 1.0,
-                threads: 1,
-                command: "fitroom experiment".to_owned(),
-                plots: Vec::new(),
-            },
-        );
+        let md = summary_markdown(&s, &info(3));
         assert!(md.contains("torso_height_mm"), "{md}");
         assert!(md.contains("| baseline |"), "{md}");
     }
