@@ -31,7 +31,8 @@
 use fitroom_shared_types::{CameraIntrinsics, FloorPlane, Joint, NotMeasuredReason};
 
 use crate::body_dimensions::BodyInput;
-use crate::floor::{cross, dot};
+use crate::floor::dot;
+use crate::shoulders::BodyFrame;
 
 /// Thickness of one horizontal slice, mm.
 pub const SLICE_MM: f32 = 10.0;
@@ -194,24 +195,15 @@ struct Room {
 }
 
 impl Room {
+    /// The room of `floor` ([`BodyFrame::of_floor`], the shoulders' frame), with the
+    /// floor's height along `up`.
     fn of(floor: &FloorPlane) -> Option<Room> {
-        let n = floor.normal;
-        let norm = dot(n, n).sqrt();
-        if !(norm.is_finite() && norm > 0.0) || n[1] / norm < 0.5 {
-            return None;
-        }
-        let up = n.map(|c| c / norm);
-        let f = [-up[2] * up[0], -up[2] * up[1], 1.0 - up[2] * up[2]];
-        let fn_ = dot(f, f).sqrt();
-        if fn_ <= 1e-3 {
-            return None;
-        }
-        let forward = f.map(|c| c / fn_);
+        let frame = BodyFrame::of_floor(floor)?;
         Some(Room {
-            up,
-            forward,
-            lateral: cross(up, forward),
-            floor_height: dot(up, floor.point_mm),
+            up: frame.up,
+            forward: frame.forward,
+            lateral: frame.lateral(),
+            floor_height: dot(frame.up, floor.point_mm),
         })
     }
 
@@ -544,7 +536,7 @@ fn front_of(
         let hi = (i + 1).min(n - 1);
         smooth[i] = (zs[lo] + 2.0 * zs[i] + zs[hi]) / 4.0;
     }
-    let (central, _) = front_chain(&xs[..n], &smooth[..n]);
+    let central = front_chain(&xs[..n], &smooth[..n]);
     let outer = |x_from: f32| ellipse_arc(a, depth_mm, (x_from.abs() / a).min(1.0));
     let arc_mm = central + outer(xs[0]) + outer(xs[n - 1]);
     Ok(SliceFront {
@@ -583,8 +575,8 @@ pub fn half_ellipse_perimeter(a: f32, b: f32) -> f32 {
 }
 
 /// The length of the convex chain toward the camera (smallest `z`) through the points
-/// (sorted by `x`), and its front-most depth.
-fn front_chain(xs: &[f32], zs: &[f32]) -> (f32, f32) {
+/// (sorted by `x`).
+fn front_chain(xs: &[f32], zs: &[f32]) -> f32 {
     let mut hull = [0usize; BINS];
     let mut h = 0usize;
     for i in 0..xs.len() {
@@ -601,16 +593,10 @@ fn front_chain(xs: &[f32], zs: &[f32]) -> (f32, f32) {
         hull[h] = i;
         h += 1;
     }
-    let mut length = 0.0f32;
-    let mut front = f32::INFINITY;
-    for w in hull[..h].windows(2) {
-        let (a, b) = (w[0], w[1]);
-        length += ((xs[b] - xs[a]).powi(2) + (zs[b] - zs[a]).powi(2)).sqrt();
-    }
-    for &i in &hull[..h] {
-        front = front.min(zs[i]);
-    }
-    (length, front)
+    hull[..h]
+        .windows(2)
+        .map(|w| ((xs[w[1]] - xs[w[0]]).powi(2) + (zs[w[1]] - zs[w[0]]).powi(2)).sqrt())
+        .sum()
 }
 
 /// Whether an arm's surface comes within [`ARM_CLEARANCE_MM`] of the torso's edge at

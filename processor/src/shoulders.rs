@@ -82,40 +82,44 @@ pub const MAX_COLUMNS: usize = 192;
 /// plane's heights are the room's × cos 20°, and every slope on the outline is
 /// flattened with them.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct BodyFrame {
-    up: [f32; 3],
-    forward: [f32; 3],
+pub(crate) struct BodyFrame {
+    pub(crate) up: [f32; 3],
+    pub(crate) forward: [f32; 3],
 }
 
 impl BodyFrame {
+    /// The frame of `floor`, or a level camera's when there is none or its normal is
+    /// unusable.
     fn of(floor: Option<&FloorPlane>) -> Self {
-        let level = BodyFrame {
+        floor.and_then(Self::of_floor).unwrap_or(BodyFrame {
             up: [0.0, 1.0, 0.0],
             forward: [0.0, 0.0, 1.0],
-        };
-        let Some(f) = floor else {
-            return level;
-        };
-        let n = f.normal;
+        })
+    }
+
+    /// The frame of `floor`: `None` when its normal is not finite, zero, more than 60°
+    /// from the camera's Y, or along the optical axis.
+    pub(crate) fn of_floor(floor: &FloorPlane) -> Option<Self> {
+        let n = floor.normal;
         let norm = dot(n, n).sqrt();
         if !(norm.is_finite() && norm > 0.0) || n[1] / norm < 0.5 {
-            return level;
+            return None;
         }
         let up = n.map(|c| c / norm);
         // The optical axis (0, 0, 1) less its component along `up`.
         let f = [-up[2] * up[0], -up[2] * up[1], 1.0 - up[2] * up[2]];
         let fn_ = dot(f, f).sqrt();
         if fn_ <= 1e-3 {
-            return level;
+            return None;
         }
-        BodyFrame {
+        Some(BodyFrame {
             up,
             forward: f.map(|c| c / fn_),
-        }
+        })
     }
 
     /// Across the body, towards the camera's +X side: `up × forward`.
-    fn lateral(&self) -> [f32; 3] {
+    pub(crate) fn lateral(&self) -> [f32; 3] {
         cross(self.up, self.forward)
     }
 }
