@@ -45,6 +45,20 @@ fn receive(
 }
 
 fn check_against_the_output(received: &[SimulationParameters], output: &Path) {
+    // The consumer writes its file from a queue of its own, so a window may reach a
+    // simulator before its line reaches the file: wait for every line first.
+    let in_file = |lines: &[fitroom_shared_types::SimulationParametersJson]| {
+        received.iter().all(|p| {
+            lines
+                .iter()
+                .any(|l| l.session == p.session && l.window.index == p.window)
+        })
+    };
+    eventually(
+        "the windows' lines in the output file",
+        Duration::from_secs(10),
+        || in_file(&read_lines(output)),
+    );
     let lines = read_lines(output);
     for p in received {
         assert_eq!(p.version, PARAMETERS_VERSION);
