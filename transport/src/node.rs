@@ -351,6 +351,12 @@ fn finalize_static_config(
 /// The size iceoryx2 0.10 gives its per-prefix management file in `/dev/shm`.
 const GLOBAL_MGMT_FILE_BYTES: u64 = 16;
 
+/// How long a management file of the wrong size is watched before it counts as truncated:
+/// iceoryx2 creates the file and sizes it straight after, so another process starting on
+/// the prefix at that moment (the launcher's children do) sees it empty for microseconds.
+/// A truncated file stays the wrong size.
+const GLOBAL_MGMT_SETTLE: std::time::Duration = std::time::Duration::from_millis(200);
+
 /// iceoryx2's per-prefix management files (`/dev/shm/<prefix>…node.<version>.global_mgmt`,
 /// mode 0666, left there by design): one truncated, or created by another user, makes
 /// every process on the prefix block at start-up without a word. Checked before the node
@@ -384,13 +390,12 @@ pub fn check_prefix_files(ipc: &IpcConfig) -> Result<(), TransportError> {
                 "belongs to user {} (this process runs as {me}): another user created it",
                 meta.uid()
             ))
-        } else if meta.len() != GLOBAL_MGMT_FILE_BYTES {
-            Some(format!(
-                "is {} bytes instead of {GLOBAL_MGMT_FILE_BYTES} (truncated or not iceoryx2's)",
-                meta.len()
-            ))
         } else {
-            None
+            settled_wrong_size(&path, meta.len()).map(|len| {
+                format!(
+                    "is {len} bytes instead of {GLOBAL_MGMT_FILE_BYTES} (truncated or not iceoryx2's)"
+                )
+            })
         };
         if let Some(problem) = problem {
             return Err(TransportError::PrefixFile {
@@ -400,6 +405,21 @@ pub fn check_prefix_files(ipc: &IpcConfig) -> Result<(), TransportError> {
         }
     }
     Ok(())
+}
+
+/// The size of the management file at `path` (now `len` bytes) if it is still not
+/// [`GLOBAL_MGMT_FILE_BYTES`] after [`GLOBAL_MGMT_SETTLE`]; `None` once it is (or the file
+/// went).
+fn settled_wrong_size(path: &std::path::Path, mut len: u64) -> Option<u64> {
+    let deadline = std::time::Instant::now() + GLOBAL_MGMT_SETTLE;
+    while len != GLOBAL_MGMT_FILE_BYTES {
+        if std::time::Instant::now() >= deadline {
+            return Some(len);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        len = std::fs::symlink_metadata(path).ok()?.len();
+    }
+    None
 }
 
 /// A process's node and the service names of its pipeline.
@@ -523,6 +543,36 @@ mod tests {
             iceoryx2_config(&ipc).unwrap().global.prefix.to_string(),
             "fitroom_test_"
         );
+    }
+
+    #[test]
+    fn a_management_file_being_sized_is_waited_for_and_a_truncated_one_is_refused() {
+        // A process starting on the prefix while another creates its management file
+        // (created empty, sized at once) saw it empty and refused to start: a flake of
+        // the kiosk tests under load.
+        let prefix = format!("fitroomt{}mgmt_", std::process::id());
+        let path =
+            std::path::PathBuf::from(format!("/dev/shm/{prefix}test_node.0_10_0.global_mgmt"));
+        let ipc = IpcConfig {
+            iceoryx2_prefix: prefix.clone(),
+            ..IpcConfig::default()
+        };
+        std::fs::write(&path, b"").unwrap();
+        let sizer = {
+            let path = path.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+                std::fs::write(&path, [0u8; 16]).unwrap();
+            })
+        };
+        let being_sized = check_prefix_files(&ipc);
+        sizer.join().unwrap();
+        std::fs::write(&path, [0u8; 3]).unwrap();
+        let truncated = check_prefix_files(&ipc);
+        std::fs::remove_file(&path).unwrap();
+        assert!(being_sized.is_ok(), "{being_sized:?}");
+        let err = truncated.unwrap_err().to_string();
+        assert!(err.contains("3 bytes instead of 16"), "{err}");
     }
 
     #[test]
