@@ -110,6 +110,68 @@ pub struct SyntheticConfig {
     /// Stop after this many frames (`None`: endless, or the end of a non-repeating
     /// sequence).
     pub frame_limit: Option<u64>,
+    /// Every shopper turns in place once, out and back (`[source.synthetic.turn]`), as a
+    /// body-scanning booth asks; no turn by default.
+    pub turn: Turn,
+}
+
+/// A shopper turning in place about the vertical axis through the feet, out to `degrees`
+/// and back to facing the camera, over `frames` frames from `start-frame` frames after
+/// stepping in: the yaw is `degrees · sin(π t / frames)`, so the turn starts and ends at
+/// rest. Positive degrees turn the shopper to their left.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct Turn {
+    /// The greatest yaw reached, degrees (0: no turn; at most ±180).
+    pub degrees: f32,
+    /// Frames in view before the turn starts.
+    pub start_frame: u32,
+    /// Frames from facing the camera, out and back again.
+    pub frames: u32,
+}
+
+impl Default for Turn {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
+impl Turn {
+    /// Standing still.
+    pub const NONE: Turn = Turn {
+        degrees: 0.0,
+        start_frame: 0,
+        frames: 0,
+    };
+
+    /// A quarter turn out and back over three seconds at 30 fps, starting at once: the
+    /// experiment's turning shopper.
+    pub const QUARTER: Turn = Turn {
+        degrees: 90.0,
+        start_frame: 0,
+        frames: 90,
+    };
+
+    /// Whether the shopper moves at all.
+    #[must_use]
+    pub fn is_turning(&self) -> bool {
+        self.degrees != 0.0 && self.frames > 0
+    }
+
+    /// The yaw `visit_frame` frames after stepping in, degrees.
+    #[must_use]
+    pub fn yaw_deg(&self, visit_frame: u64) -> f32 {
+        if !self.is_turning() {
+            return 0.0;
+        }
+        let Some(t) = visit_frame.checked_sub(u64::from(self.start_frame)) else {
+            return 0.0;
+        };
+        if t >= u64::from(self.frames) {
+            return 0.0;
+        }
+        self.degrees * (std::f32::consts::PI * t as f32 / self.frames as f32).sin()
+    }
 }
 
 impl Default for SyntheticConfig {
@@ -136,6 +198,7 @@ impl Default for SyntheticConfig {
             gap_frames: 30,
             repeat: false,
             frame_limit: None,
+            turn: Turn::NONE,
         }
     }
 }
@@ -252,6 +315,24 @@ impl SyntheticConfig {
             }
         };
         positive("subject-distance-mm", self.subject_distance_mm)?;
+        if !self.turn.degrees.is_finite() || self.turn.degrees.abs() > 180.0 {
+            return Err(invalid(
+                "turn.degrees",
+                format!(
+                    "must be a yaw within ±180 degrees, not {}",
+                    self.turn.degrees
+                ),
+            ));
+        }
+        if self.turn.degrees != 0.0 && self.turn.frames < 2 {
+            return Err(invalid(
+                "turn.frames",
+                format!(
+                    "must be at least 2 frames for a turn of {} degrees, not {}",
+                    self.turn.degrees, self.turn.frames
+                ),
+            ));
+        }
         positive("camera-height-mm", self.camera_height_mm)?;
         positive("wall-distance-mm", self.wall_distance_mm)?;
         // A room, not the sky: beyond the processor's range (20 m) every joint would be
@@ -419,7 +500,8 @@ struct SubjectState {
 /// What is in view in one frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Slot {
-    Subject(usize),
+    /// Subject `.0`, `.1` frames after stepping in.
+    Subject(usize, u64),
     Empty,
 }
 
@@ -576,7 +658,7 @@ impl SyntheticSensor {
         } else {
             s.rest_body.clone()
         };
-        let rotation = if f.sway.enabled {
+        let sway = if f.sway.enabled {
             // An inverted pendulum about the ankles; the amplitude is at the vertex.
             let lever = (s.subject.stature_mm - s.subject.lateral_malleolus_height_mm).max(1.0);
             let side = f.sway.amplitude_mm * phase.sin() / lever;
@@ -585,6 +667,13 @@ impl SyntheticSensor {
         } else {
             Matrix3::identity()
         };
+        // The turn, about the vertical axis through the feet (which the pivot lies on).
+        let visit_frame = match self.slot(frame) {
+            Some(Slot::Subject(_, t)) => t,
+            _ => frame,
+        };
+        let yaw = self.config.turn.yaw_deg(visit_frame).to_radians();
+        let rotation = sway * Rotation3::from_euler_angles(0.0, yaw, 0.0).into_inner();
         let pivot = Vec3::new(0.0, s.subject.lateral_malleolus_height_mm, 0.0);
         // Into the room (the subject's feet on the floor, `subject_distance_mm` ahead),
         // then into the tilted camera's coordinates.
@@ -626,7 +715,7 @@ impl SyntheticSensor {
             return None;
         }
         if self.config.shoppers.is_empty() {
-            return Some(Slot::Subject(0));
+            return Some(Slot::Subject(0, frame));
         }
         let gap = self.config.gap_frames as u64;
         let period: u64 = self
@@ -651,7 +740,7 @@ impl SyntheticSensor {
             }
             t -= gap;
             if t < s.frames as u64 {
-                return Some(Slot::Subject(i));
+                return Some(Slot::Subject(i, t));
             }
             t -= s.frames as u64;
         }
@@ -682,10 +771,11 @@ impl SyntheticSensor {
         let mut rng = FastRng::for_stream(self.config.seed, frame);
         let mut joint_rng = FastRng::for_stream(self.config.seed ^ 0x4A01_7000_0000_0000, frame);
         match slot {
-            Slot::Subject(i) => {
+            Slot::Subject(i, visit_frame) => {
                 let label = self.subjects[i].label;
                 let joints_mm = if self.config.mode == RenderMode::Cycle
                     && !self.subjects[i].cycle.is_empty()
+                    && self.config.turn.yaw_deg(visit_frame) == 0.0
                 {
                     let cycle = &self.subjects[i].cycle;
                     let cached = &cycle[(frame % cycle.len() as u64) as usize];
@@ -988,6 +1078,56 @@ mod tests {
                 assert!(moved > 5.0 && moved < 12.0, "{moved}");
             }
         }
+    }
+
+    #[test]
+    fn a_turning_shopper_turns_out_and_back_about_the_feet() {
+        // The shoulder line seen from above: along the camera's x facing it, along its
+        // depth at the quarter turn's height, and back; the feet stay where they were.
+        for mode in [RenderMode::Live, RenderMode::Cycle] {
+            let config = SyntheticConfig {
+                turn: Turn::QUARTER,
+                mode,
+                cycle_frames: 6,
+                ..exact()
+            };
+            let mut s = SyntheticSensor::new(config).unwrap();
+            let shoulder_yaw = |h: &FrameHeader| {
+                let l = h.joints[Joint::LeftShoulder.index()].position_mm;
+                let r = h.joints[Joint::RightShoulder.index()].position_mm;
+                (l[2] - r[2]).atan2(l[0] - r[0]).to_degrees().abs()
+            };
+            let (front, d0, _) = frame_of(&mut s, 0);
+            let (side, d45, _) = frame_of(&mut s, 45);
+            let (back, d90, _) = frame_of(&mut s, 90);
+            let facing = |yaw: f32| yaw.min(180.0 - yaw);
+            assert!(facing(shoulder_yaw(&front)) < 1.0, "{mode:?}");
+            assert!((shoulder_yaw(&side) - 90.0).abs() < 1.0, "{mode:?}");
+            assert!(facing(shoulder_yaw(&back)) < 1.0, "{mode:?}");
+            assert_ne!(d0, d45);
+            assert_eq!(d0, d90, "{mode:?}: back where the turn started");
+            let feet = |h: &FrameHeader| {
+                let [l, r] =
+                    [Joint::LeftFoot, Joint::RightFoot].map(|j| h.joints[j.index()].position_mm);
+                [0.5 * (l[0] + r[0]), 0.5 * (l[2] + r[2])]
+            };
+            let (a, b) = (feet(&front), feet(&side));
+            assert!(
+                (a[0] - b[0]).abs() < 1.0 && (a[1] - b[1]).abs() < 1.0,
+                "{a:?} {b:?}"
+            );
+        }
+        let e = SyntheticConfig {
+            turn: Turn {
+                degrees: 90.0,
+                frames: 1,
+                start_frame: 0,
+            },
+            ..exact()
+        }
+        .validate()
+        .unwrap_err();
+        assert_eq!(e.key().as_deref(), Some("turn.frames"));
     }
 
     #[test]
