@@ -774,6 +774,11 @@ fn parameters_of(
     for (m, v) in Measure::ALL.into_iter().zip(&e.body) {
         parameters.set_body(m, v.value, v.stddev);
     }
+    for (m, &turn) in Measure::ALL.into_iter().zip(&e.from_turn) {
+        if turn {
+            parameters.set_from_turn(m);
+        }
+    }
     if let Some(d) = choice.dimension {
         parameters.garment_size_margin_mm = choice.margin_mm;
         parameters.garment_size_dimension = measure_of(d).index() as u32 + 1;

@@ -85,6 +85,9 @@ pub struct FrameSample {
     pub measures_mm: [f32; MEASURE_COUNT],
     /// Indexed by [`Joint`].
     pub spheres: [SphereSample; JOINT_COUNT],
+    /// Indexed by [`Measure`]: the frame's value was fused from the shopper's turn
+    /// (`FrameMeasurement::from_turn`).
+    pub from_turn: [bool; MEASURE_COUNT],
 }
 
 impl FrameSample {
@@ -96,6 +99,7 @@ impl FrameSample {
             capture_monotonic_ns: 0,
             measures_mm: [f32::NAN; MEASURE_COUNT],
             spheres: [SphereSample::MISSING; JOINT_COUNT],
+            from_turn: [false; MEASURE_COUNT],
         }
     }
 
@@ -109,6 +113,7 @@ impl FrameSample {
     pub fn from_measurement(m: &FrameMeasurement) -> (Self, u32) {
         let mut sample = Self::empty(m.timestamp_us);
         sample.capture_monotonic_ns = m.capture_monotonic_ns;
+        sample.from_turn = Measure::ALL.map(|q| m.from_turn(q));
         let mut ignored = 0;
         for measure in Measure::ALL {
             if let Ok(value_mm) = m.measure(measure) {
@@ -197,6 +202,10 @@ pub struct WindowEstimate {
     pub body: [ValueEstimate; MEASURE_COUNT],
     /// Indexed by [`Joint`].
     pub spheres: [SphereEstimate; JOINT_COUNT],
+    /// Indexed by [`Measure`]: the value is the turn's. Some frame of the window had the
+    /// measure fused from the shopper's turn, and only such frames were averaged for it
+    /// (the turn's value replaces the front-only ones of the frames before it was fused).
+    pub from_turn: [bool; MEASURE_COUNT],
 }
 
 impl WindowEstimate {
@@ -321,9 +330,21 @@ impl WindowAverager {
                 radius_stddev_mm: f32::NAN,
                 frames_used: 0,
             }; JOINT_COUNT],
+            from_turn: [false; MEASURE_COUNT],
         };
         for i in 0..MEASURE_COUNT {
-            out.body[i] = self.reduce(|s| s.measures_mm[i]);
+            let turn = self
+                .samples
+                .iter()
+                .any(|s| s.from_turn[i] && s.measures_mm[i].is_finite());
+            out.from_turn[i] = turn;
+            out.body[i] = self.reduce(|s| {
+                if s.from_turn[i] == turn {
+                    s.measures_mm[i]
+                } else {
+                    f32::NAN
+                }
+            });
         }
         for j in 0..JOINT_COUNT {
             let radius = self.reduce(|s| s.spheres[j].radius_mm);
@@ -487,6 +508,27 @@ mod tests {
         // The next push starts a new window.
         assert_eq!(w.push(sample(30 * FRAME_US, 1.0)), PushOutcome::Added);
         assert_eq!(w.len(), 1);
+    }
+
+    #[test]
+    fn a_measure_fused_from_the_turn_is_averaged_over_the_frames_that_had_it_only() {
+        // Ten front-only waists, then twenty from the turn; the chest never fused.
+        let mut w = WindowAverager::new(30, 0, Averaging::Mean);
+        for i in 0..30u64 {
+            let mut s = sample(i * FRAME_US, 1700.0);
+            let turn = i >= 10;
+            s.measures_mm[Measure::WaistGirth.index()] = if turn { 800.0 } else { 860.0 };
+            s.from_turn[Measure::WaistGirth.index()] = turn;
+            s.measures_mm[Measure::ChestGirth.index()] = 950.0 + (i % 2) as f32;
+            w.push(s);
+        }
+        let e = w.estimate().unwrap();
+        assert_eq!(e.body(Measure::WaistGirth).value, 800.0);
+        assert_eq!(e.body(Measure::WaistGirth).frames, 20);
+        assert!(e.from_turn[Measure::WaistGirth.index()]);
+        assert_eq!(e.body(Measure::ChestGirth).value, 950.5);
+        assert!(!e.from_turn[Measure::ChestGirth.index()]);
+        assert_eq!(e.body(Measure::Height).frames, 30);
     }
 
     #[test]

@@ -170,6 +170,7 @@ impl ProcessorConfig {
                 Some(b.shoulder_joint_below_acromion_mm),
                 0.0..=150.0,
             ),
+            ("body.turned-away-deg", Some(b.turned_away_deg), 0.0..=90.0),
             (
                 "body.installed-camera-height-mm",
                 b.installed_camera_height_mm,

@@ -33,6 +33,7 @@ use crate::floor::{FloorEstimator, FloorInput, InstalledCamera};
 use crate::girths::Girths;
 use crate::proportions::ProportionTable;
 use crate::sphere_fitting::fit_spheres;
+use crate::turn::{TurnFusion, body_yaw_deg, folded_yaw_deg};
 
 /// Checks the intrinsics against a depth sensor's physical range
 /// ([`CameraIntrinsics::is_plausible`]: the bounds of `fitroom_shared_types::camera`),
@@ -168,6 +169,8 @@ pub struct FrameProcessor {
     floor: FloorEstimator,
     /// The last measured frame's girths and their front features.
     girths: Option<Girths>,
+    /// The shopper's widths by height and yaw, for the girths of a turn.
+    turn: TurnFusion,
 }
 
 impl FrameProcessor {
@@ -186,6 +189,7 @@ impl FrameProcessor {
             depth: OptimizedDepth::new(),
             floor: FloorEstimator::new(),
             girths: None,
+            turn: TurnFusion::new(),
         })
     }
 
@@ -399,8 +403,39 @@ impl FrameProcessor {
         let (measures, girths) =
             measure_body_and_girths(&body, &self.config.body, &self.proportions);
         self.girths = Some(girths);
+        // Whichever way the shopper faces, the slices' widths join their turn's.
+        let yaw_deg = body_yaw_deg(&header.joints, body.floor.as_ref());
+        self.turn.follow(header.subject, header.frame_id);
+        if let Some(yaw_deg) = yaw_deg {
+            self.turn.add(yaw_deg, &girths.sections);
+            if folded_yaw_deg(yaw_deg) > self.config.body.turned_away_deg {
+                // A rejected frame carries no measured value: not its spheres either.
+                for slot in &mut out.spheres {
+                    *slot = SphereMeasurement::missing(
+                        slot.center_mm,
+                        NoSphereReason::NoValidCandidate,
+                    );
+                }
+                return Err(RejectReason::TurnedAway);
+            }
+        }
         for (measure, value) in Measure::ALL.iter().zip(measures) {
             out.set_measure(*measure, value);
+        }
+        if let Ok(stature_mm) = measures[Measure::Height.index()] {
+            let turn = self.turn.girths(stature_mm);
+            let [chest, waist, hip] = turn.girths_mm;
+            for (measure, value) in [
+                (Measure::ChestGirth, chest),
+                (Measure::WaistGirth, waist),
+                (Measure::HipGirth, hip),
+                (Measure::ChestDepth, turn.chest_depth_mm),
+            ] {
+                if let Some(value) = value {
+                    out.set_measure(measure, Ok(value));
+                    out.set_from_turn(measure);
+                }
+            }
         }
         on_stage(Stage::Measured);
         Ok(())

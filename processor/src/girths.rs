@@ -45,6 +45,10 @@ pub const MAX_GAP_MM: f32 = 15.0;
 /// An arm whose surface comes within this of the torso's edge at a level (by its joints:
 /// the shoulder–elbow–hand polyline, [`ARM_RADIUS_MM`] thick) lies against the torso.
 pub const ARM_CLEARANCE_MM: f32 = 20.0;
+/// How far the fingertips reach past the hand joint (the palm's centre), for the turn's
+/// test of an arm across an edge: half ANSUR II's largest hand length (`handlength`, 99th
+/// percentile of men ≈ 215 mm), the joint lying about mid-hand.
+pub const HAND_PAST_JOINT_MM: f32 = 108.0;
 /// The upper arm's and forearm's radius for that test: ANSUR II's largest relaxed upper
 /// arm (biceps circumference flexed × 0.9 / 2π at the 99th percentile ≈ 60 mm).
 pub const ARM_RADIUS_MM: f32 = 60.0;
@@ -53,7 +57,7 @@ const HALF_BINS: usize = (HALF_SPAN_MM / BIN_MM) as usize;
 const BINS: usize = 2 * HALF_BINS;
 /// Slices across the three bands: 0.213 of a 2.4 m stature at [`SLICE_MM`] fits, taller
 /// bodies get thicker slices.
-const MAX_SLICES: usize = 52;
+pub const MAX_SLICES: usize = 52;
 
 /// A band of heights, as fractions of stature.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -158,6 +162,9 @@ pub struct Girths {
     pub chest_depth_mm: Result<f32, NotMeasuredReason>,
     /// Chest, waist, hips.
     pub features: [Result<LevelFeatures, NotMeasuredReason>; 3],
+    /// Every slice's silhouette width, whatever way the shopper faces: what a turn
+    /// fuses ([`crate::turn`]).
+    pub sections: Sections,
 }
 
 impl Girths {
@@ -168,7 +175,38 @@ impl Girths {
             hip_mm: Err(reason),
             chest_depth_mm: Err(reason),
             features: [Err(reason); 3],
+            sections: Sections::EMPTY,
         }
+    }
+}
+
+/// The torso's silhouette width across the camera at each slice of one frame: the
+/// caliper width of the cross-section in the direction the camera sees it across.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sections {
+    /// The slices' heights above the floor, mm.
+    pub heights_mm: [f32; MAX_SLICES],
+    /// Their widths, mm; NaN where the torso's edges were not seen (an arm across an
+    /// edge, no silhouette, the torso's run reaching past the span).
+    pub widths_mm: [f32; MAX_SLICES],
+    /// Slices in use.
+    pub count: usize,
+}
+
+impl Sections {
+    pub const EMPTY: Sections = Sections {
+        heights_mm: [f32::NAN; MAX_SLICES],
+        widths_mm: [f32::NAN; MAX_SLICES],
+        count: 0,
+    };
+
+    /// The slices' heights and widths, measured ones only.
+    pub fn measured(&self) -> impl Iterator<Item = (f32, f32)> + '_ {
+        self.heights_mm[..self.count]
+            .iter()
+            .zip(&self.widths_mm[..self.count])
+            .filter(|(_, w)| w.is_finite())
+            .map(|(&h, &w)| (h, w))
     }
 }
 
@@ -183,6 +221,8 @@ struct Bin {
     sum_x: f32,
     sum_z: f32,
     n: u32,
+    /// Readings in front of the body's depth range (left out of the sums).
+    occluded: u32,
 }
 
 /// The room's axes in camera coordinates.
@@ -234,11 +274,34 @@ pub fn measure_girths(
     accumulate(input, &room, anchor, &layout, &mut bins);
 
     let mut slices = [Err(NotMeasuredReason::NoSilhouette); MAX_SLICES];
+    let mut sections = Sections::EMPTY;
+    sections.count = layout.count;
     for (s, slice) in slices.iter_mut().enumerate().take(layout.count) {
         let height_mm = layout.height_of(s);
+        sections.heights_mm[s] = height_mm;
+        if let Some(edges) = section_edges(&bins[s], input.intrinsics)
+            && arm_near_edge(
+                input,
+                &room,
+                midline,
+                height_mm,
+                edges,
+                ArmTest::AcrossAnEdge,
+            )
+            .is_none()
+        {
+            sections.widths_mm[s] = edges.1 - edges.0;
+        }
         *slice = front_of(&bins[s], input.intrinsics, height_mm).and_then(|f| {
-            arm_against_torso(input, &room, midline, height_mm, &f)
-                .map_or(Ok(f), |()| Err(NotMeasuredReason::LimbOverBody))
+            arm_near_edge(
+                input,
+                &room,
+                midline,
+                height_mm,
+                (f.left_mm, f.right_mm),
+                ArmTest::NearAnEdge,
+            )
+            .map_or(Ok(f), |()| Err(NotMeasuredReason::LimbOverBody))
         });
         if let Err(NotMeasuredReason::NoSilhouette) = slice
             && off_image(input, &room, midline, height_mm)
@@ -248,6 +311,7 @@ pub fn measure_girths(
     }
 
     let mut out = Girths::all(NotMeasuredReason::NoSilhouette);
+    out.sections = sections;
     for (level, (features, extremum)) in out.features.iter_mut().zip(LEVELS).enumerate() {
         *features = pick_level(layout.band_slices(level), extremum, |s| {
             slices[s].map(|f| (model.girth_mm(level, &f.features), f.features))
@@ -398,15 +462,19 @@ fn accumulate(
             };
             let forward = z * (fu * uf + fv);
             let behind = forward - anchor.forward_mm;
-            if !(BODY_DEPTH_RANGE_MM.0..=BODY_DEPTH_RANGE_MM.1).contains(&behind) {
-                return;
-            }
             let x = z * (lu * uf + lv) - anchor.lateral_mm;
             // Beyond the span: the outermost bin, so that the torso's run reaches it.
             let b = (x / BIN_MM + HALF_BINS as f32)
                 .floor()
                 .clamp(0.0, (BINS - 1) as f32) as usize;
             let bin = &mut bins[s][b];
+            if behind < BODY_DEPTH_RANGE_MM.0 {
+                bin.occluded += 1;
+                return;
+            }
+            if behind > BODY_DEPTH_RANGE_MM.1 {
+                return;
+            }
             bin.sum_x += x.clamp(-HALF_SPAN_MM, HALF_SPAN_MM);
             bin.sum_z += forward;
             bin.n += 1;
@@ -448,16 +516,20 @@ struct SliceFront {
     right_mm: f32,
 }
 
-fn front_of(
+/// The torso's run of bins around the midline: bins with readings, gaps of at most
+/// [`MAX_GAP_MM`]. With `bridge_occluded`, a bin whose only readings lie in front of the
+/// body (a hand or forearm between the camera and the torso, when the shopper has
+/// turned) is no gap either. The run's ends are its outermost bins with readings.
+fn torso_run(
     bins: &[Bin; BINS],
-    k: &CameraIntrinsics,
-    height_mm: f32,
-) -> Result<SliceFront, NotMeasuredReason> {
+    bridge_occluded: bool,
+) -> Result<(usize, usize), NotMeasuredReason> {
     let gap = (MAX_GAP_MM / BIN_MM) as usize;
+    let filled = |b: usize| bins[b].n > 0 || (bridge_occluded && bins[b].occluded > 0);
     let start = (0..=8)
         .flat_map(|d| [HALF_BINS.checked_sub(d), Some(HALF_BINS + d)])
         .flatten()
-        .find(|&b| b < BINS && bins[b].n > 0)
+        .find(|&b| b < BINS && filled(b))
         .ok_or(NotMeasuredReason::NoSilhouette)?;
     let step = |from: usize, down: bool| {
         (1..=gap + 1)
@@ -468,7 +540,7 @@ fn front_of(
                     Some(from + d)
                 }
             })
-            .find(|&c| c < BINS && bins[c].n > 0)
+            .find(|&c| c < BINS && filled(c))
     };
     let (mut left, mut right) = (start, start);
     while let Some(c) = step(left, true) {
@@ -480,12 +552,105 @@ fn front_of(
     if left == 0 || right == BINS - 1 {
         return Err(NotMeasuredReason::LimbOverBody);
     }
+    // An occluder at an end hides where the torso's edge is.
+    if bins[left].n == 0 || bins[right].n == 0 {
+        return Err(NotMeasuredReason::LimbOverBody);
+    }
+    Ok((left, right))
+}
+
+/// The silhouette's edges of the run `left..=right`, mm from the midline: each half a
+/// pixel's footprint beyond its outermost pixel centre.
+fn run_edges(
+    bins: &[Bin; BINS],
+    (left, right): (usize, usize),
+    k: &CameraIntrinsics,
+) -> (f32, f32) {
     let mean_x = |b: &Bin| b.sum_x / b.n as f32;
     let mean_z = |b: &Bin| b.sum_z / b.n as f32;
     let half_left = 0.5 * mean_z(&bins[left]) / k.fx;
     let half_right = 0.5 * mean_z(&bins[right]) / k.fx;
-    let left_mm = mean_x(&bins[left]) - half_left;
-    let right_mm = mean_x(&bins[right]) + half_right;
+    (
+        mean_x(&bins[left]) - half_left,
+        mean_x(&bins[right]) + half_right,
+    )
+}
+
+/// The outermost bins of a run, seen at a grazing angle, whose profile is steep whatever
+/// surface makes the edge: the edge test below starts inside them, mm.
+pub const GRAZING_MM: f32 = 20.0;
+/// A step in the profile between neighbouring bins deeper than this is no surface's slope
+/// inside the grazing zone but one surface in front of another, mm (the sensor's noise on
+/// a bin's mean is a few mm; a torso's slope 20 mm inside its edge about 8 mm per bin).
+pub const STEP_MM: f32 = 30.0;
+
+/// Whether the run's end at `end` (walking inward by `inward` = ±1) is the torso's own
+/// edge, judged on the silhouette alone: walking inward from inside the grazing zone, the
+/// first step in the profile must not be one to a deeper surface. Such a step means the
+/// outer part is something in front of the torso (an arm across its edge); a first step
+/// to a nearer surface is something in front of the torso's inside (an arm over its
+/// side when the shopper has turned), which leaves the edge alone.
+fn edge_is_torsos(bins: &[Bin; BINS], (left, right): (usize, usize), from_left: bool) -> bool {
+    let skip = (GRAZING_MM / BIN_MM) as usize;
+    let half = (right - left) / 2;
+    // The profile inward from inside the grazing zone to the run's middle, each bin's mean
+    // depth; its running median of three keeps a flying pixel's bin from making a step.
+    let mut profile = [0.0f32; BINS];
+    let mut n = 0usize;
+    for i in skip..=half {
+        let b = if from_left {
+            &bins[left + i]
+        } else {
+            &bins[right - i]
+        };
+        if b.n == 0 {
+            if b.occluded > 0 {
+                // Something in front, inside the edge: the edge is the torso's.
+                break;
+            }
+            continue;
+        }
+        profile[n] = b.sum_z / b.n as f32;
+        n += 1;
+    }
+    let median = |i: usize| {
+        let (a, b, c) = (profile[i - 1], profile[i], profile[i + 1]);
+        a.max(b).min(a.min(b).max(c))
+    };
+    let mut last: Option<f32> = None;
+    for i in 1..n.saturating_sub(1) {
+        let z = median(i);
+        if let Some(previous) = last {
+            if z - previous > STEP_MM {
+                return false;
+            }
+            if previous - z > STEP_MM {
+                return true;
+            }
+        }
+        last = Some(z);
+    }
+    true
+}
+
+/// The slice's silhouette edges whichever way the shopper faces (for a turn): the
+/// torso's run with occluders in front bridged, when both its ends are the torso's own
+/// ([`edge_is_torsos`]).
+fn section_edges(bins: &[Bin; BINS], k: &CameraIntrinsics) -> Option<(f32, f32)> {
+    let run = torso_run(bins, true).ok()?;
+    (edge_is_torsos(bins, run, true) && edge_is_torsos(bins, run, false))
+        .then(|| run_edges(bins, run, k))
+}
+
+fn front_of(
+    bins: &[Bin; BINS],
+    k: &CameraIntrinsics,
+    height_mm: f32,
+) -> Result<SliceFront, NotMeasuredReason> {
+    let (left, right) = torso_run(bins, false)?;
+    let mean_x = |b: &Bin| b.sum_x / b.n as f32;
+    let mean_z = |b: &Bin| b.sum_z / b.n as f32;
+    let (left_mm, right_mm) = run_edges(bins, (left, right), k);
     let width_mm = right_mm - left_mm;
     let centre = 0.5 * (left_mm + right_mm);
     let a = 0.5 * width_mm;
@@ -599,21 +764,47 @@ fn front_chain(xs: &[f32], zs: &[f32]) -> f32 {
         .sum()
 }
 
-/// Whether an arm's surface comes within [`ARM_CLEARANCE_MM`] of the torso's edge at
-/// `height_mm`, by the arm's joints (the shoulder–elbow–hand polyline, [`ARM_RADIUS_MM`]
-/// thick): `Some(())` when it does.
-fn arm_against_torso(
+/// What an arm must not do at a slice for the slice to count.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ArmTest {
+    /// Come within [`ARM_CLEARANCE_MM`] of the torso's edge from outside, or lie over
+    /// the torso: the front's profile and width are then not the torso's alone.
+    NearAnEdge,
+    /// Reach across the torso's edge (within [`ARM_CLEARANCE_MM`] of it on either side):
+    /// only the width is then not the torso's. An arm wholly inside the silhouette (in
+    /// front of the torso's side when the shopper has turned) leaves the width alone.
+    AcrossAnEdge,
+}
+
+/// Whether an arm comes near the torso's edge at `height_mm` as `test` says, by the
+/// arm's joints (the shoulder–elbow–hand polyline, [`ARM_RADIUS_MM`] thick, across the
+/// camera's view): `Some(())` when it does.
+fn arm_near_edge(
     input: &BodyInput<'_>,
     room: &Room,
     midline: f32,
     height_mm: f32,
-    slice: &SliceFront,
+    (left_mm, right_mm): (f32, f32),
+    test: ArmTest,
 ) -> Option<()> {
     for chain in [
         [Joint::LeftShoulder, Joint::LeftElbow, Joint::LeftHand],
         [Joint::RightShoulder, Joint::RightElbow, Joint::RightHand],
     ] {
-        let points = chain.map(|j| input.joint(j).ok());
+        let [shoulder, elbow, hand] = chain.map(|j| input.joint(j).ok());
+        // The fingertips, past the hand joint (the palm's centre) along the forearm.
+        let fingertips = match (elbow, hand, test) {
+            (Some(e), Some(h), ArmTest::AcrossAnEdge) => {
+                let d = [h[0] - e[0], h[1] - e[1], h[2] - e[2]];
+                let len = dot(d, d).sqrt();
+                (len > 1.0).then(|| {
+                    let k = HAND_PAST_JOINT_MM / len;
+                    [h[0] + k * d[0], h[1] + k * d[1], h[2] + k * d[2]]
+                })
+            }
+            _ => None,
+        };
+        let points = [shoulder, elbow, hand, fingertips];
         for w in points.windows(2) {
             let (Some(a), Some(b)) = (w[0], w[1]) else {
                 continue;
@@ -629,12 +820,14 @@ fn arm_against_torso(
             };
             let (xa, xb) = (dot(room.lateral, a), dot(room.lateral, b));
             let x = xa + t * (xb - xa) - midline;
-            let edge = if x >= 0.0 {
-                slice.right_mm
-            } else {
-                -slice.left_mm
+            let edge = if x >= 0.0 { right_mm } else { -left_mm };
+            let outside = x.abs() - ARM_RADIUS_MM >= edge + ARM_CLEARANCE_MM;
+            let inside = x.abs() + ARM_RADIUS_MM <= edge;
+            let clear = match test {
+                ArmTest::NearAnEdge => outside,
+                ArmTest::AcrossAnEdge => outside || inside,
             };
-            if x.abs() - ARM_RADIUS_MM < edge + ARM_CLEARANCE_MM {
+            if !clear {
                 return Some(());
             }
         }

@@ -25,6 +25,7 @@ pub mod proportions;
 mod shoulder_contour;
 pub mod shoulders;
 pub mod sphere_fitting;
+pub mod turn;
 
 // Each stage's settings from their home beside the algorithm; the composition from
 // `config`.

@@ -90,7 +90,7 @@ pub(crate) struct BodyFrame {
 impl BodyFrame {
     /// The frame of `floor`, or a level camera's when there is none or its normal is
     /// unusable.
-    fn of(floor: Option<&FloorPlane>) -> Self {
+    pub(crate) fn of(floor: Option<&FloorPlane>) -> Self {
         floor.and_then(Self::of_floor).unwrap_or(BodyFrame {
             up: [0.0, 1.0, 0.0],
             forward: [0.0, 0.0, 1.0],

@@ -23,8 +23,8 @@ pub use frame::{
 pub use joints::{BONE_COUNT, Bone, JOINT_COUNT, Joint};
 pub use measurement::{
     FloorSource, FrameMeasurement, LAYOUT1_MEASURE_COUNT, MEASURE_COUNT,
-    MEASUREMENT_FLAG_END_OF_STREAM, Measure, NoSphereReason, NotMeasuredReason, RadiusBound,
-    RejectReason, Sphere, SphereMeasurement,
+    MEASUREMENT_FLAG_END_OF_STREAM, MEASUREMENT_FLAGS_FROM_TURN, Measure, NoSphereReason,
+    NotMeasuredReason, RadiusBound, RejectReason, Sphere, SphereMeasurement,
 };
 pub use parameters::{
     CapsuleParameters, SimulationParameters, SimulationParametersJson, SimulationParametersV2,

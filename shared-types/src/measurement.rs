@@ -78,6 +78,29 @@ impl Measure {
         Measure::ChestDepth,
     ];
 
+    /// The measures a turn fuses, the girths and the chest depth: their index among them
+    /// (0 chest, 1 waist, 2 hip girth, 3 chest depth), which is also their place after
+    /// layout 1's measures.
+    #[must_use]
+    pub const fn turn_index(self) -> Option<usize> {
+        match self {
+            Measure::ChestGirth => Some(0),
+            Measure::WaistGirth => Some(1),
+            Measure::HipGirth => Some(2),
+            Measure::ChestDepth => Some(3),
+            _ => None,
+        }
+    }
+
+    /// The measure's bit of [`MEASUREMENT_FLAGS_FROM_TURN`].
+    #[must_use]
+    pub const fn turn_flag(self) -> Option<u32> {
+        match self.turn_index() {
+            Some(i) => Some(1 << (1 + i)),
+            None => None,
+        }
+    }
+
     #[must_use]
     pub const fn index(self) -> usize {
         self as usize
@@ -216,6 +239,10 @@ reason_enum! {
         /// (`FRAME_FLAG_GRAVITY`), but its normal is not finite or (nearly) zero, or the
         /// floor's point is not finite or beyond [`MAX_RANGE_MM`].
         InvalidFloor = 10, "invalid_floor", "the reported floor or gravity is unusable";
+        /// The shopper is turned away from the camera (by the tracked shoulders and
+        /// hips, more than the processor's `turned-away-deg`): no frontal measure can be
+        /// made. The frame still feeds a turn's girths.
+        TurnedAway = 11, "turned_away", "the shopper is turned away from the camera";
     }
 }
 
@@ -422,6 +449,11 @@ impl FloorSource {
 /// Flag of a [`FrameMeasurement`]: the source ended (replay finished); it carries no
 /// measurement.
 pub const MEASUREMENT_FLAG_END_OF_STREAM: u32 = 1;
+/// Flags of a [`FrameMeasurement`], one per girth measure (chest, waist, hip girth, chest
+/// depth: bits 1 to 4): that measure was fused from the shopper's turn (the back seen, not
+/// modelled), not estimated from this frame's front alone
+/// ([`FrameMeasurement::from_turn`]).
+pub const MEASUREMENT_FLAGS_FROM_TURN: u32 = 0b1_1110;
 
 /// The processor's result for one frame: measured, or rejected with a reason.
 #[repr(C)]
@@ -527,6 +559,21 @@ impl FrameMeasurement {
         self.spheres[joint.index()].get()
     }
 
+    /// True when `measure` (a girth or the chest depth) was fused from the shopper's turn.
+    #[must_use]
+    pub fn from_turn(&self, measure: Measure) -> bool {
+        measure
+            .turn_flag()
+            .is_some_and(|flag| self.flags & flag != 0)
+    }
+
+    /// Marks `measure` (a girth or the chest depth) as fused from the shopper's turn.
+    pub fn set_from_turn(&mut self, measure: Measure) {
+        if let Some(flag) = measure.turn_flag() {
+            self.flags |= flag;
+        }
+    }
+
     /// True when this marks the end of a stream.
     #[must_use]
     pub fn is_end_of_stream(&self) -> bool {
@@ -582,6 +629,7 @@ mod tests {
                 "invalid_joint_confidence",
             ),
             (RejectReason::InvalidFloor, 10, "invalid_floor"),
+            (RejectReason::TurnedAway, 11, "turned_away"),
         ];
         assert_eq!(RejectReason::ALL.len(), reject.len());
         for (r, code, label) in reject {

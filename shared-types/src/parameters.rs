@@ -240,7 +240,11 @@ pub struct SimulationParametersV2 {
     pub garment_size_dimension: u32,
     /// Where the `z` scale factors came from: [`Z_SCALE_X`] or [`Z_SCALE_DEPTH`].
     pub z_scale: u32,
-    pub _pad_v2: u32,
+    /// Which of `body2_mm` were fused from the shopper's turn (the back seen, not
+    /// modelled): bit `j` for `body2_mm[j]`; the others come from the front of each
+    /// frame. Layout 2's last four bytes, zero padding in writers before it, which reads
+    /// as none from a turn: what those writers measured.
+    pub from_turn: u32,
 }
 
 const _: () = {
@@ -383,6 +387,7 @@ impl SimulationParameters {
                 normal: self.floor_normal,
                 source,
             }),
+            from_turn: Vec::new(),
         }
     }
 
@@ -423,7 +428,7 @@ impl SimulationParametersV2 {
             garment_size_margin_mm: f32::NAN,
             garment_size_dimension: 0,
             z_scale: Z_SCALE_X,
-            _pad_v2: 0,
+            from_turn: 0,
         }
     }
 
@@ -468,6 +473,21 @@ impl SimulationParametersV2 {
         }
     }
 
+    /// True when the window's `measure` was fused from the shopper's turn.
+    #[must_use]
+    pub fn is_from_turn(&self, measure: Measure) -> bool {
+        measure
+            .turn_index()
+            .is_some_and(|j| self.from_turn & (1 << j) != 0)
+    }
+
+    /// Marks the window's `measure` (a girth or the chest depth) as fused from the turn.
+    pub fn set_from_turn(&mut self, measure: Measure) {
+        if let Some(j) = measure.turn_index() {
+            self.from_turn |= 1 << j;
+        }
+    }
+
     /// The primary dimension the size's margin is in, if the size was chosen by one.
     #[must_use]
     pub fn size_dimension(&self) -> Option<Measure> {
@@ -494,6 +514,11 @@ impl SimulationParametersV2 {
             Z_SCALE_DEPTH => Some(ZScale::Depth),
             _ => Some(ZScale::X),
         };
+        json.from_turn = Measure::ALL
+            .iter()
+            .filter(|&&m| self.is_from_turn(m) && self.body(m).is_some())
+            .map(|m| m.key().to_owned())
+            .collect();
         json
     }
 
@@ -551,6 +576,11 @@ pub struct SimulationParametersJson {
     /// was no floor plane, and from older writers).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub floor: Option<FloorJson>,
+    /// The `body` keys whose values were fused from the shopper's turn, the back seen
+    /// (fitroom's addition, layout 2's `from_turn`; absent from older writers and when
+    /// none was): the other girths come from the front of each frame, the back modelled.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub from_turn: Vec<String>,
 }
 
 impl SimulationParametersJson {
@@ -569,6 +599,7 @@ impl SimulationParametersJson {
             size.margin_mm = None;
         }
         json.scale.z = None;
+        json.from_turn.clear();
         json
     }
 }
@@ -878,6 +909,21 @@ mod tests {
             12.5
         );
         assert_eq!(v["scale"]["z"], "x");
+        assert!(
+            v.get("from_turn").is_none(),
+            "nothing fused from a turn: no key"
+        );
+        // The chest depth fused from the turn, the chest girth not; the waist, never
+        // measured, is not listed even with its bit set.
+        p.set_from_turn(Measure::ChestDepth);
+        p.set_from_turn(Measure::WaistGirth);
+        p.set_from_turn(Measure::Height);
+        assert_eq!(p.from_turn, 0b1010);
+        assert!(p.is_from_turn(Measure::ChestDepth) && !p.is_from_turn(Measure::ChestGirth));
+        let v: serde_json::Value = serde_json::from_str(&p.to_json_line()).unwrap();
+        assert_eq!(v["from_turn"], serde_json::json!(["chest_depth_mm"]));
+        let back: SimulationParametersJson = serde_json::from_str(&p.to_json_line()).unwrap();
+        assert_eq!(back.from_turn, vec!["chest_depth_mm".to_owned()]);
         // What a layout-1 reader makes of the same window is the line less layout 2's.
         assert_eq!(p.to_json().as_layout1(), p.layout1.to_json());
         assert_eq!(p.layout1.body(Measure::ChestGirth), None);

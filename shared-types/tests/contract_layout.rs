@@ -166,7 +166,7 @@ fn code_layouts() -> Vec<Layout> {
             garment_size_margin_mm,
             garment_size_dimension,
             z_scale,
-            _pad_v2,
+            from_turn,
         }),
         layout!(SphereParameters {
             center_mm,

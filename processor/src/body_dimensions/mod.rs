@@ -261,7 +261,18 @@ pub struct BodyConfig {
     pub hip_girth_fit: [f32; 3],
     /// Chest depth: `[per_front_depth, per_width, offset_mm]`.
     pub chest_depth_fit: [f32; 3],
+    /// A frame whose shopper is turned more than this from facing the camera (or from
+    /// facing away: a mirrored image reads the same) is rejected as
+    /// `RejectReason::TurnedAway`, degrees: every other measure is made of a frontal
+    /// view. Its widths still go into a turn's girths (`crate::turn`). 90 rejects none.
+    pub turned_away_deg: f32,
 }
+
+/// `turned-away-deg`'s default, degrees: a shopper 20° from facing the camera shows
+/// their widths 6 % narrower (cos 20°) or, at the shoulders, one shoulder's depth more; a
+/// tracker's yaw from shoulders and hips is good to a few degrees, so a shopper standing
+/// square never reaches it.
+pub const TURNED_AWAY_DEG: f32 = 20.0;
 
 impl BodyConfig {
     /// The girths' back model these settings give.
@@ -304,6 +315,7 @@ impl Default for BodyConfig {
             waist_girth_fit: FITTED_GIRTH_MODEL.girth[1],
             hip_girth_fit: FITTED_GIRTH_MODEL.girth[2],
             chest_depth_fit: FITTED_GIRTH_MODEL.chest_depth,
+            turned_away_deg: TURNED_AWAY_DEG,
         }
     }
 }
