@@ -22,7 +22,7 @@ use fitroom_shared_types::SensorPreset;
 use fitroom_world::anthropometry::Sex;
 use fitroom_world::body::{BodyFamily, Clothing, Pose};
 use fitroom_world::faults::SensorFaults;
-use fitroom_world::synthetic::{RenderMode, SyntheticConfig};
+use fitroom_world::synthetic::{RenderMode, SyntheticConfig, Turn};
 
 /// Which of the synthetic sensor's faults are on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -88,6 +88,9 @@ pub struct SensorSetting {
     /// The tracker's shoulder joints moved this far outward each (negative: inward),
     /// images unchanged: does the shoulder width follow the body or the joints?
     pub shoulders_out_mm: i32,
+    /// The shopper turns a quarter turn out and back first ([`Turn::QUARTER`]), so that
+    /// the girths are fused from the turn; the window follows the turn.
+    pub turn: bool,
 }
 
 /// Height of the camera above the floor (the synthetic sensor's default).
@@ -122,6 +125,7 @@ impl SensorSetting {
                 f
             },
             mode: RenderMode::Live,
+            turn: if self.turn { Turn::QUARTER } else { Turn::NONE },
             ..SyntheticConfig::default()
         }
     }
@@ -314,6 +318,7 @@ pub fn baseline() -> Condition {
             clothing_offset_mm: 0,
             skirt: false,
             shoulders_out_mm: 0,
+            turn: false,
         },
         processor: ProcessorSetting {
             proportions: Proportions::Ansur2Fitted,
@@ -377,6 +382,23 @@ fn body_conditions(base: &Condition) -> Vec<Condition> {
             "body family",
             "realistic bodies (MakeHuman meshes fitted to the row's sex, stature, mass, taper)",
             &|s| s.body = BodyFamily::Mesh,
+        ),
+        with_sensor(
+            base,
+            "turn",
+            "shopper turns",
+            "a quarter turn out and back first (3 s), the girths fused from it",
+            &|s| s.turn = true,
+        ),
+        with_sensor(
+            base,
+            "mesh-turn",
+            "shopper turns",
+            "realistic bodies, a quarter turn out and back first (3 s), the girths fused from it",
+            &|s| {
+                s.body = BodyFamily::Mesh;
+                s.turn = true;
+            },
         ),
         with_sensor(
             base,
@@ -797,6 +819,7 @@ mod tests {
             let changed = [
                 s.body != b.body,
                 s.shoulders_out_mm != b.shoulders_out_mm,
+                s.turn != b.turn,
                 s.preset != b.preset,
                 s.distance_mm != b.distance_mm,
                 (s.camera_height_mm, s.camera_tilt_deg) != (b.camera_height_mm, b.camera_tilt_deg),

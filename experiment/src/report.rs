@@ -73,6 +73,13 @@ pub const FAMILY_BASELINES: [(&str, &str); 2] = [
     ("mesh-baseline", "realistic meshes"),
 ];
 
+/// The conditions of each family's shopper turning first (the girths fused from the turn
+/// where it could fuse them), with what they are.
+pub const TURN_CONDITIONS: [(&str, &str); 2] = [
+    ("turn", "primitive bodies turning a quarter turn"),
+    ("mesh-turn", "realistic meshes turning a quarter turn"),
+];
+
 /// Each ratio of the canon and the fitted table applied to the true parts of the people
 /// in `records` (one truth per person and quantity), against the true primary dimension.
 fn table_bias(records: &[Record]) -> Vec<(String, String, ErrorStats)> {

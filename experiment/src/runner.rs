@@ -267,7 +267,9 @@ fn feed_frames(
             .map(|l| l.frames)
             .max()
             .unwrap_or(1)
-            .saturating_mul(FRAME_BUDGET_FACTOR),
+            .saturating_mul(FRAME_BUDGET_FACTOR)
+            // A turning shopper's frames turned away are rejected; the window follows.
+            .saturating_add(sensor.config().turn.frames),
     );
     let k = sensor.config().preset.intrinsics();
     let mut rendered_header = FrameHeader::zeroed();

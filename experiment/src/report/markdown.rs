@@ -7,8 +7,8 @@ use fitroom_consumer::ConsumerConfig;
 use fitroom_shared_types::{Joint, Measure};
 
 use super::{
-    ConditionInfo, FAMILY_BASELINES, MIN_PEOPLE_FOR_A_VERDICT, Summary, mm, mm_abs, pct, pct1,
-    shown,
+    ConditionInfo, FAMILY_BASELINES, MIN_PEOPLE_FOR_A_VERDICT, Summary, TURN_CONDITIONS, mm,
+    mm_abs, pct, pct1, shown,
 };
 use crate::quantities::{HEIGHT_PARTS, Kind, Mesh, Quantity, SizedGarment, TRUNK_MEASURES};
 
@@ -798,10 +798,11 @@ fn size_agreement(md: &mut String, s: &Summary) {
     let _ = writeln!(md);
 }
 
-/// The three girths at each family's baseline against issue 25's targets.
+/// The three girths at each family's baseline, and with the shopper turning, against
+/// issue 25's targets.
 fn findings_girths(md: &mut String, s: &Summary) {
     let mut families = Vec::new();
-    for (base, family) in FAMILY_BASELINES {
+    for (base, family) in FAMILY_BASELINES.into_iter().chain(TURN_CONDITIONS) {
         let mut parts = Vec::new();
         let mut met = Vec::new();
         let mut missed = Vec::new();
