@@ -33,7 +33,7 @@ use crate::floor::{FloorEstimator, FloorInput, InstalledCamera};
 use crate::girths::Girths;
 use crate::proportions::ProportionTable;
 use crate::sphere_fitting::fit_spheres;
-use crate::turn::{TurnFusion, body_yaw_deg, folded_yaw_deg};
+use crate::turn::{TurnFusion, body_yaw_deg};
 
 /// Checks the intrinsics against a depth sensor's physical range
 /// ([`CameraIntrinsics::is_plausible`]: the bounds of `fitroom_shared_types::camera`),
@@ -408,7 +408,7 @@ impl FrameProcessor {
         self.turn.follow(header.subject, header.frame_id);
         if let Some(yaw_deg) = yaw_deg {
             self.turn.add(yaw_deg, &girths.sections);
-            if folded_yaw_deg(yaw_deg) > self.config.body.turned_away_deg {
+            if self.turn.turned_from_facing_deg(yaw_deg) > self.config.body.turned_away_deg {
                 // A rejected frame carries no measured value: not its spheres either.
                 for slot in &mut out.spheres {
                     *slot = SphereMeasurement::missing(

@@ -139,6 +139,8 @@ pub struct TurnFusion {
     cells: Box<[[Cell; YAW_BINS]; HEIGHT_BINS]>,
     subject: u32,
     last_frame: Option<u64>,
+    /// The smallest folded yaw seen since the shopper stepped in, degrees.
+    squarest_deg: f32,
 }
 
 impl Default for TurnFusion {
@@ -154,6 +156,7 @@ impl TurnFusion {
             cells: Box::new([[Cell::default(); YAW_BINS]; HEIGHT_BINS]),
             subject: 0,
             last_frame: None,
+            squarest_deg: f32::INFINITY,
         }
     }
 
@@ -163,6 +166,21 @@ impl TurnFusion {
             .iter_mut()
             .for_each(|row| row.fill(Cell::default()));
         self.last_frame = None;
+        self.squarest_deg = f32::INFINITY;
+    }
+
+    /// How far a frame seen at `yaw_deg` is turned from the way this shopper has faced the
+    /// camera most squarely since stepping in (the smallest folded yaw seen, this frame's
+    /// included once [`add`](Self::add)ed), degrees: 0 for a shopper standing still
+    /// however the camera is set up relative to where shoppers face.
+    #[must_use]
+    pub fn turned_from_facing_deg(&self, yaw_deg: f32) -> f32 {
+        let folded = folded_yaw_deg(yaw_deg);
+        if self.squarest_deg.is_finite() {
+            (folded - self.squarest_deg).max(0.0)
+        } else {
+            0.0
+        }
     }
 
     /// Follows the frames: frame `frame_id` of `subject` starts afresh when it is another
@@ -184,6 +202,7 @@ impl TurnFusion {
         if !folded.is_finite() {
             return;
         }
+        self.squarest_deg = self.squarest_deg.min(folded);
         let bin = ((folded / YAW_BIN_DEG) as usize).min(YAW_BINS - 1);
         for (height_mm, width_mm) in sections.measured() {
             let Some(row) = height_row(height_mm) else {
@@ -489,6 +508,22 @@ mod tests {
         let mut fusion = turn(quarter_turn(), width);
         fusion.follow(1, 60 + RESET_GAP_FRAMES + 1);
         assert_eq!(fusion.girth_at(1000.0), None, "a break of more than 3 s");
+    }
+
+    #[test]
+    fn turned_away_is_measured_from_the_squarest_the_shopper_has_stood() {
+        let mut fusion = TurnFusion::new();
+        fusion.follow(1, 0);
+        // A camera set up 25° off the way shoppers face: standing still is not turning.
+        fusion.add(-25.0, &Sections::EMPTY);
+        assert_eq!(fusion.turned_from_facing_deg(-26.0), 1.0);
+        fusion.add(-24.0, &Sections::EMPTY);
+        assert_eq!(fusion.turned_from_facing_deg(-60.0), 36.0);
+        // The shopper squares up to it: that is facing from then on.
+        fusion.add(-2.0, &Sections::EMPTY);
+        assert_eq!(fusion.turned_from_facing_deg(-25.0), 23.0);
+        fusion.follow(2, 1);
+        assert_eq!(fusion.turned_from_facing_deg(-25.0), 0.0, "a new shopper");
     }
 
     #[test]

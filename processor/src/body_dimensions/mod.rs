@@ -261,10 +261,13 @@ pub struct BodyConfig {
     pub hip_girth_fit: [f32; 3],
     /// Chest depth: `[per_front_depth, per_width, offset_mm]`.
     pub chest_depth_fit: [f32; 3],
-    /// A frame whose shopper is turned more than this from facing the camera (or from
-    /// facing away: a mirrored image reads the same) is rejected as
+    /// A frame whose shopper is turned more than this from the way they have faced the
+    /// camera most squarely since stepping in (by the tracked shoulders and hips; facing
+    /// away, or a mirrored image, reads the same) is rejected as
     /// `RejectReason::TurnedAway`, degrees: every other measure is made of a frontal
-    /// view. Its widths still go into a turn's girths (`crate::turn`). 90 rejects none.
+    /// view. A camera set up at an angle to where shoppers stand rejects nobody who stands
+    /// still. The frame's widths still go into a turn's girths (`crate::turn`). 90 rejects
+    /// none.
     pub turned_away_deg: f32,
 }
 
