@@ -259,6 +259,18 @@ pub fn write_text(out: &mut impl std::io::Write, s: &KioskStatus) -> std::io::Re
                     mm(w.waist_girth_mm),
                     mm(w.hip_girth_mm),
                 )?;
+                if !w.from_turn.is_empty() {
+                    let names: Vec<&str> = w
+                        .from_turn
+                        .iter()
+                        .map(|k| k.trim_end_matches("_mm").trim_end_matches("_girth"))
+                        .collect();
+                    writeln!(
+                        out,
+                        "seen all round in the shopper's turn: {}",
+                        names.join(", ").replace('_', " ")
+                    )?;
+                }
                 writeln!(out, "size to try: {size}")?;
             }
             None => writeln!(out, "last window: none yet")?,
@@ -841,6 +853,12 @@ mod tests {
         let mut old_consumer = ProcessCounters::new("consumer");
         old_consumer.pid = 12;
         old_consumer.updated_unix_ms = now - 10_000;
+        old_consumer.last_window = Some(fitroom_transport::status::LastWindow {
+            waist_girth_mm: Some(812.0),
+            from_turn: vec!["waist_girth_mm".to_owned(), "chest_depth_mm".to_owned()],
+            size_words: "t-shirt, men's M (chest 100 cm)".to_owned(),
+            ..Default::default()
+        });
         BTreeMap::from([
             (
                 "launcher".to_owned(),
@@ -878,6 +896,11 @@ mod tests {
         let text = String::from_utf8(text).unwrap();
         assert!(text.contains("no_subject_pixels=4"), "{text}");
         assert!(text.contains("last ended: exit code 1"), "{text}");
+        assert!(
+            text.contains("seen all round in the shopper's turn: waist, chest depth"),
+            "{text}"
+        );
+        assert!(text.contains("waist 812 mm"), "{text}");
         let metrics = prometheus_text(&s);
         assert!(
             metrics.contains("fitroom_up{role=\"processor\"} 1"),

@@ -320,6 +320,11 @@ impl SessionsSeen {
                     waist_girth_mm: measure(Measure::WaistGirth),
                     hip_girth_mm: measure(Measure::HipGirth),
                     size_words: size_words(garment, parameters),
+                    from_turn: Measure::ALL
+                        .iter()
+                        .filter(|&&m| parameters.is_from_turn(m) && measure(m).is_some())
+                        .map(|m| m.key().to_owned())
+                        .collect(),
                 });
             }
         }

@@ -81,6 +81,9 @@ pub struct LastWindow {
     pub hip_girth_mm: Option<f32>,
     /// The size in a shop assistant's words: `t-shirt, men's L (chest 104 cm)`.
     pub size_words: String,
+    /// The measures fused from the shopper's turn (contract 3's `from_turn`; absent from
+    /// older documents).
+    pub from_turn: Vec<String>,
 }
 
 /// A pipeline process's counters (`format` = [`COUNTERS_FORMAT`]). Counts are totals
