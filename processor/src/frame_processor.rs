@@ -24,7 +24,9 @@ use fitroom_shared_types::{
     Measure, NoSphereReason, NotMeasuredReason, RejectReason, SphereMeasurement, split_frame,
 };
 
-use crate::body_dimensions::{BodyInput, FloorMethod, RawFrame, measure_body_and_girths};
+use crate::body_dimensions::{
+    BodyInput, FloorMethod, RawFrame, TurnLevel, measure_body_and_girths,
+};
 use crate::config::{ConfigError, ProcessorConfig};
 use crate::depth_optimization::{
     DepthInput, FilterSettings, GaussianKernel, OptimizeError, OptimizedDepth,
@@ -425,13 +427,15 @@ impl FrameProcessor {
         if let Ok(stature_mm) = measures[Measure::Height.index()] {
             let turn = self.turn.girths(stature_mm);
             let [chest, waist, hip] = turn.girths_mm;
-            for (measure, value) in [
-                (Measure::ChestGirth, chest),
-                (Measure::WaistGirth, waist),
-                (Measure::HipGirth, hip),
-                (Measure::ChestDepth, turn.chest_depth_mm),
+            for (measure, value, level) in [
+                (Measure::ChestGirth, chest, TurnLevel::Chest),
+                (Measure::WaistGirth, waist, TurnLevel::Waist),
+                (Measure::HipGirth, hip, TurnLevel::Hip),
+                (Measure::ChestDepth, turn.chest_depth_mm, TurnLevel::Chest),
             ] {
-                if let Some(value) = value {
+                if let Some(value) = value
+                    && self.config.body.turn_fuses.contains(&level)
+                {
                     out.set_measure(measure, Ok(value));
                     out.set_from_turn(measure);
                 }

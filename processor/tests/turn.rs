@@ -7,6 +7,7 @@
 #![allow(clippy::unwrap_used)]
 
 use bytemuck::Zeroable;
+use fitroom_processor::body_dimensions::TurnLevel;
 use fitroom_processor::{FrameProcessor, ProcessorConfig};
 use fitroom_shared_types::{
     FrameHeader, FrameMeasurement, FrameView, Joint, Measure, RejectReason, frame_payload_len,
@@ -26,6 +27,24 @@ struct Run {
 /// `frames` frames of `family`'s `sex`/`row` shopper (exact sensor) turning as `turn`
 /// says, each header's torso joints moved `torso_shift_mm` across the image first.
 fn run(family: BodyFamily, sex: Sex, row: usize, turn: Turn, torso_shift_mm: f32) -> Run {
+    run_with(
+        family,
+        sex,
+        row,
+        turn,
+        torso_shift_mm,
+        ProcessorConfig::default(),
+    )
+}
+
+fn run_with(
+    family: BodyFamily,
+    sex: Sex,
+    row: usize,
+    turn: Turn,
+    torso_shift_mm: f32,
+    processor_config: ProcessorConfig,
+) -> Run {
     let config = SyntheticConfig {
         body: family,
         sex,
@@ -39,7 +58,7 @@ fn run(family: BodyFamily, sex: Sex, row: usize, turn: Turn, torso_shift_mm: f32
     let k = config.preset.intrinsics();
     let mut payload = vec![0u16; frame_payload_len(k.width, k.height)];
     let mut header = FrameHeader::zeroed();
-    let mut processor = FrameProcessor::new(ProcessorConfig::default()).unwrap();
+    let mut processor = FrameProcessor::new(processor_config).unwrap();
     let mut frames = Vec::new();
     for frame in 0..u64::from(Turn::QUARTER.frames) + 6 {
         {
@@ -93,7 +112,27 @@ fn a_turning_shopper_is_rejected_while_turned_away_and_then_has_the_turn_s_waist
         );
         // Every other frontal measure of a frame facing the camera is measured.
         assert!(last.measure(Measure::Height).is_ok());
+        // The hips are not fused by default (`turn-fuses`): they keep the front's.
+        assert!(!last.from_turn(Measure::HipGirth), "{family:?}");
+        assert!(last.measure(Measure::HipGirth).is_ok(), "{family:?}");
     }
+}
+
+#[test]
+fn the_levels_a_turn_fuses_are_a_setting() {
+    let mut config = ProcessorConfig::default();
+    config.body.turn_fuses = vec![TurnLevel::Hip];
+    let r = run_with(
+        BodyFamily::Primitive,
+        Sex::Male,
+        4,
+        Turn::QUARTER,
+        0.0,
+        config,
+    );
+    let last = r.frames.last().unwrap();
+    assert!(last.from_turn(Measure::HipGirth));
+    assert!(!last.from_turn(Measure::WaistGirth));
 }
 
 #[test]

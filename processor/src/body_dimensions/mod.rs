@@ -269,7 +269,31 @@ pub struct BodyConfig {
     /// still. The frame's widths still go into a turn's girths (`crate::turn`). 90 rejects
     /// none.
     pub turned_away_deg: f32,
+    /// The levels a shopper's turn may fuse (`crate::turn`); the others keep the front's
+    /// estimate even after a turn. Default [`TURN_FUSES`].
+    pub turn_fuses: Vec<TurnLevel>,
 }
+
+/// A level whose girth a shopper's turn can fuse.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TurnLevel {
+    /// The chest girth and the chest depth.
+    Chest,
+    Waist,
+    Hip,
+}
+
+/// `turn-fuses`' default, judged on the FITTING half of ANSUR II
+/// (`cargo run --release -p fitroom-processor --example turn_girths -- 20`, both body
+/// families in A-pose turning a quarter turn): the waist, which the turn measures better
+/// than the front does (MAE men 22.9 → 7.2 mm on the primitive bodies, 19.4 → 13.6 on
+/// the meshes), and the chest, which an A-pose's upper arms keep from being fused at all
+/// (their edges are hidden from about 25° to 85°) but a shopper with the arms out is
+/// measured all round. Not the hips: where the hands hang beside them the turn's hip
+/// girth was biased (−15 to −19 mm on the primitive bodies, +47 mm on the women's
+/// meshes) where the front's was within 17 mm.
+pub const TURN_FUSES: [TurnLevel; 2] = [TurnLevel::Chest, TurnLevel::Waist];
 
 /// `turned-away-deg`'s default, degrees: a shopper 20° from facing the camera shows
 /// their widths 6 % narrower (cos 20°) or, at the shoulders, one shoulder's depth more; a
@@ -319,6 +343,7 @@ impl Default for BodyConfig {
             hip_girth_fit: FITTED_GIRTH_MODEL.girth[2],
             chest_depth_fit: FITTED_GIRTH_MODEL.chest_depth,
             turned_away_deg: TURNED_AWAY_DEG,
+            turn_fuses: TURN_FUSES.to_vec(),
         }
     }
 }
