@@ -6,10 +6,16 @@
 //! whose primary dimensions all lie in the size's ranges (`[from, to)`, cm) are the size's
 //! members: chest girth is ANSUR II's `chestcircumference`, waist girth
 //! `waistcircumference`, hip girth `buttockcircumference`. The size's fit body is their
-//! median `biacromialbreadth` and median `stature` (the mean of the two middle values for
-//! an even count, rounded to whole mm), its secondary height range their 10th to 90th
-//! percentile of `stature` (nearest rank, rounded to whole cm). A size with fewer than
-//! 10 members is reported: the catalogue leaves such sizes out.
+//! median `biacromialbreadth`, median `stature` and median `chestdepth` (the mean of the
+//! two middle values for an even count, rounded to whole mm), its secondary height range
+//! their 10th to 90th percentile of `stature` (nearest rank, rounded to whole cm). A size
+//! with fewer than 10 members is reported: the catalogue leaves such sizes out.
+//!
+//! The garments chosen by fit body (no primary dimension: `tshirt`, `dress`,
+//! `trousers`) have S / M / L fit bodies on the 10th / 50th / 90th percentile (nearest
+//! rank) of the cut's `biacromialbreadth`, `stature` and `chestdepth`, each on its own;
+//! they are printed and checked too. (`chestdepth` is ANSUR II's horizontal depth of
+//! the trunk at the nipple level of men, the bust point of women, in mm.)
 //!
 //! ```text
 //! cargo run --release -p fitroom-consumer --example derive_fit_bodies            # print
@@ -110,6 +116,7 @@ struct Derived {
     shoulder_width_mm: f32,
     height_mm: f32,
     height_cm: [f32; 2],
+    chest_depth_mm: f32,
 }
 
 fn derive(table: &Table, primary: &[BodyDimension], size: &GarmentSize) -> Result<Derived, String> {
@@ -133,6 +140,7 @@ fn derive(table: &Table, primary: &[BodyDimension], size: &GarmentSize) -> Resul
     };
     let stature = pick("stature")?;
     Ok(Derived {
+        chest_depth_mm: median(pick("chestdepth")?) as f32,
         members: stature.len(),
         shoulder_width_mm: median(pick("biacromialbreadth")?) as f32,
         height_mm: median(stature.clone()) as f32,
@@ -150,6 +158,7 @@ fn run(check: bool) -> Result<bool, String> {
     let mut all_match = true;
     for g in GarmentCatalogue::default().garments {
         if g.primary.is_empty() {
+            all_match &= check_percentile_sizes(&g, &men, &women, check)?;
             continue;
         }
         println!("// {} ({})", g.id, g.description);
@@ -160,12 +169,13 @@ fn run(check: bool) -> Result<bool, String> {
             };
             let d = derive(table, &g.primary, size)?;
             println!(
-                "    (\"{}\", {:.1}, {:.1}, [{:.1}, {:.1}]), // {} {}: {} people",
+                "    (\"{}\", {:.1}, {:.1}, [{:.1}, {:.1}], {:.1}), // {} {}: {} people",
                 size.size,
                 d.shoulder_width_mm,
                 d.height_mm,
                 d.height_cm[0],
                 d.height_cm[1],
+                d.chest_depth_mm,
                 g.id,
                 size.label(),
                 d.members
@@ -179,21 +189,78 @@ fn run(check: bool) -> Result<bool, String> {
             }
             let same = d.shoulder_width_mm == size.shoulder_width_mm
                 && d.height_mm == size.height_mm
-                && Some(d.height_cm) == size.height_cm;
+                && Some(d.height_cm) == size.height_cm
+                && Some(d.chest_depth_mm) == size.chest_depth_mm;
             if check && !same {
                 eprintln!(
-                    "{} {}: built in {} / {} mm, height {:?} cm; the data gives {} / {} mm, {:?} cm",
+                    "{} {}: built in {} / {} / {:?} mm, height {:?} cm; the data gives {} / {} / {} mm, {:?} cm",
                     g.id,
                     size.label(),
                     size.shoulder_width_mm,
                     size.height_mm,
+                    size.chest_depth_mm,
                     size.height_cm,
                     d.shoulder_width_mm,
                     d.height_mm,
+                    d.chest_depth_mm,
                     d.height_cm
                 );
                 all_match = false;
             }
+        }
+    }
+    Ok(all_match)
+}
+
+/// The percentile of ANSUR II a fit-body size label stands for.
+fn percentile_of(label: &str) -> Option<f64> {
+    match label {
+        "S" => Some(0.1),
+        "M" => Some(0.5),
+        "L" => Some(0.9),
+        _ => None,
+    }
+}
+
+/// Prints and (with `check`) compares the S / M / L fit bodies of a garment chosen by fit
+/// body against the cut's 10th / 50th / 90th percentiles; `Ok(false)` on a difference.
+fn check_percentile_sizes(
+    g: &fitroom_consumer::Garment,
+    men: &Table,
+    women: &Table,
+    check: bool,
+) -> Result<bool, String> {
+    println!("// {} ({})", g.id, g.description);
+    let mut all_match = true;
+    for size in &g.sizes {
+        let table = match size.cut {
+            Cut::Men => men,
+            Cut::Women => women,
+        };
+        let p = percentile_of(&size.size)
+            .ok_or_else(|| format!("{} {}: not S, M or L", g.id, size.label()))?;
+        let at =
+            |name: &str| -> Result<f32, String> { Ok(percentile(table.column(name)?, p) as f32) };
+        let (w, h, d) = (at("biacromialbreadth")?, at("stature")?, at("chestdepth")?);
+        println!(
+            "    (\"{}\", {w:.1}, {h:.1}, {d:.1}), // {} {}: p{:.0}",
+            size.size,
+            g.id,
+            size.label(),
+            p * 100.0
+        );
+        let same =
+            w == size.shoulder_width_mm && h == size.height_mm && Some(d) == size.chest_depth_mm;
+        if check && !same {
+            eprintln!(
+                "{} {}: built in {} / {} / {:?} mm; the data gives {w} / {h} / {d} mm",
+                g.id,
+                size.label(),
+                size.shoulder_width_mm,
+                size.height_mm,
+                size.chest_depth_mm
+            );
+            all_match = false;
         }
     }
     Ok(all_match)

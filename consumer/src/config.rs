@@ -8,6 +8,7 @@
 //!
 //! ```toml
 //! garment = "tshirt"
+//! z-scale = "x"          # Alg. 3's z factor: "x" (paper: z = x) or "depth" (chest depth)
 //! [window]
 //! frames = 30            # Alg. 4: one second at 30 fps
 //! max-span-ms = 0        # 0: no bound on first-to-last frame time
@@ -21,6 +22,7 @@
 //! [avatar]
 //! shoulder-width-mm = 415.0
 //! height-mm = 1755.0
+//! chest-depth-mm = 253.0 # optional; the "depth" rule's reference
 //! [[garments]]
 //! id = "tshirt"
 //! [[garments.sizes]]
@@ -34,6 +36,7 @@ use fitroom_shared_types::parameters::{GARMENT_ID_LEN, GARMENT_SIZE_LEN};
 use serde::{Deserialize, Serialize};
 
 use crate::garments::{AvatarReference, GarmentCatalogue};
+use crate::scale::ZScale;
 use crate::temporal_averaging::Averaging;
 
 /// Longest window accepted, in frames (five and a half minutes at 30 fps): a bound on the
@@ -72,6 +75,11 @@ pub struct ConsumerConfig {
     pub garments: GarmentCatalogue,
     /// Id of the garment the kiosk shows; must be in `garments`.
     pub garment: String,
+    /// Where the avatar's and the garment's `z` scale factors come from: `"x"` (the
+    /// paper: `z = x`, a depth sensor sees no body depth to scale by) or `"depth"` (the
+    /// window's measured chest depth against the fit body's `chest-depth-mm`, falling
+    /// back to `x` when either is unknown; [`crate::scale::scale_factors`]).
+    pub z_scale: ZScale,
     pub avatar: AvatarReference,
     pub session: SessionConfig,
 }
@@ -83,6 +91,7 @@ impl Default for ConsumerConfig {
             averaging: Averaging::default(),
             garments: GarmentCatalogue::default(),
             garment: "tshirt-men-women".to_owned(),
+            z_scale: ZScale::X,
             avatar: AvatarReference::default(),
             session: SessionConfig::default(),
         }
@@ -201,6 +210,15 @@ impl ConsumerConfig {
             if self.garments.garments[..i].iter().any(|o| o.id == g.id) {
                 return Err(invalid(key("id"), format!("\"{}\" is listed twice", g.id)));
             }
+            if let Some(d) = g.chest_depth_mm {
+                if !g.sizes.is_empty() {
+                    return Err(invalid(
+                        key("chest-depth-mm"),
+                        "a garment with sizes has its fit bodies' chest depths in its sizes",
+                    ));
+                }
+                check_length_mm(d).map_err(|p| invalid(key("chest-depth-mm"), p))?;
+            }
             match (g.shoulder_width_mm, g.height_mm, g.sizes.is_empty()) {
                 (Some(w), Some(h), true) => {
                     check_length_mm(w).map_err(|p| invalid(key("shoulder-width-mm"), p))?;
@@ -236,6 +254,9 @@ impl ConsumerConfig {
                 check_length_mm(size.shoulder_width_mm)
                     .map_err(|p| invalid(key("shoulder-width-mm"), p))?;
                 check_length_mm(size.height_mm).map_err(|p| invalid(key("height-mm"), p))?;
+                if let Some(d) = size.chest_depth_mm {
+                    check_length_mm(d).map_err(|p| invalid(key("chest-depth-mm"), p))?;
+                }
             }
         }
         if self.garments.get(&self.garment).is_none() {
@@ -252,6 +273,9 @@ impl ConsumerConfig {
         check_length_mm(self.avatar.shoulder_width_mm)
             .map_err(|p| invalid("avatar.shoulder-width-mm", p))?;
         check_length_mm(self.avatar.height_mm).map_err(|p| invalid("avatar.height-mm", p))?;
+        if let Some(d) = self.avatar.chest_depth_mm {
+            check_length_mm(d).map_err(|p| invalid("avatar.chest-depth-mm", p))?;
+        }
         let s = &self.session;
         if s.leave_after_frames < 1 {
             return Err(invalid("session.leave-after-frames", "must be ≥ 1"));
@@ -346,6 +370,31 @@ mod tests {
     }
 
     #[test]
+    fn z_scale_is_x_by_default_and_may_be_depth() {
+        assert_eq!(ConsumerConfig::default().z_scale, ZScale::X);
+        let c = ConsumerConfig::from_toml_str("z-scale = \"x\"").unwrap();
+        assert_eq!(c.z_scale, ZScale::X);
+        let c = ConsumerConfig::from_toml_str("z-scale = \"depth\"").unwrap();
+        assert_eq!(c.z_scale, ZScale::Depth);
+    }
+
+    #[test]
+    fn chest_depths_are_optional_and_unknown_when_left_out() {
+        let old = "garment = \"a\"\n[[garments]]\nid = \"a\"\n[[garments.sizes]]\n\
+                   size = \"M\"\ncut = \"men\"\nshoulder-width-mm = 415.0\nheight-mm = 1755.0\n\
+                   [avatar]\nshoulder-width-mm = 415.0\nheight-mm = 1755.0\n";
+        let c = ConsumerConfig::from_toml_str(old).unwrap();
+        assert!(c.garments.garments[0].reference().chest_depth_mm.is_nan());
+        assert!(c.avatar.reference().chest_depth_mm.is_nan());
+        let given = old.replace(
+            "height-mm = 1755.0\n[avatar]",
+            "height-mm = 1755.0\nchest-depth-mm = 250.0\n[avatar]",
+        );
+        let c = ConsumerConfig::from_toml_str(&given).unwrap();
+        assert_eq!(c.garments.garments[0].reference().chest_depth_mm, 250.0);
+    }
+
+    #[test]
     fn round_trips_through_toml() {
         let c = ConsumerConfig {
             averaging: Averaging::TrimmedMean { trim_fraction: 0.1 },
@@ -353,6 +402,7 @@ mod tests {
                 frames: 45,
                 max_span_ms: 1500,
             },
+            z_scale: ZScale::Depth,
             ..ConsumerConfig::default()
         };
         let text = toml::to_string(&c).unwrap();
@@ -371,6 +421,17 @@ mod tests {
             error_of("garment = \"kilt\"").contains("garment \"kilt\" is not in the catalogue")
         );
         assert!(error_of("[avatar]\nheight-mm = -1.0").contains("avatar.height-mm"));
+        assert!(error_of("[avatar]\nchest-depth-mm = 0.0").contains("avatar.chest-depth-mm"));
+        let one_size = |extra: &str| {
+            format!(
+                "garment = \"a\"\n[[garments]]\nid = \"a\"\nshoulder-width-mm = 400.0\n\
+                 height-mm = 1700.0\n{extra}"
+            )
+        };
+        assert!(
+            error_of(&one_size("chest-depth-mm = -5.0\n")).contains("garments[0].chest-depth-mm")
+        );
+        assert!(error_of("z-scale = \"y\"").contains("z-scale"));
         assert!(
             error_of("[session]\nleave-after-frames = 0").contains("session.leave-after-frames")
         );

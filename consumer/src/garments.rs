@@ -147,13 +147,30 @@ impl BodyDimension {
     }
 }
 
-/// The two primary dimensions of a body a mesh was made for, in mm.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// The dimensions of a body a mesh was made for, in mm: the two primary ones and the
+/// chest depth the `z-scale = "depth"` rule scales `z` against ([`crate::scale`]).
+///
+/// Equality treats two unknown (NaN) dimensions as equal: both say "not given", so a
+/// reference without a chest depth equals itself.
+#[derive(Clone, Copy, Debug)]
 pub struct ReferenceBody {
     /// Biacromial breadth of the fit body.
     pub shoulder_width_mm: f32,
     /// Stature of the fit body, floor to vertex.
     pub height_mm: f32,
+    /// Chest depth of the fit body (ANSUR II `chestdepth`: the horizontal depth of the
+    /// trunk at the nipple level of men, the bust point of women); NaN when the
+    /// catalogue does not give it.
+    pub chest_depth_mm: f32,
+}
+
+impl PartialEq for ReferenceBody {
+    fn eq(&self, other: &Self) -> bool {
+        let same = |a: f32, b: f32| a == b || (a.is_nan() && b.is_nan());
+        same(self.shoulder_width_mm, other.shoulder_width_mm)
+            && same(self.height_mm, other.height_mm)
+            && same(self.chest_depth_mm, other.chest_depth_mm)
+    }
 }
 
 /// Which cut of a garment a size belongs to.
@@ -206,6 +223,10 @@ pub struct GarmentSize {
     pub shoulder_width_mm: f32,
     /// Stature of the body this size's mesh was modelled on, mm.
     pub height_mm: f32,
+    /// Chest depth of the body this size's mesh was modelled on, mm (ANSUR II
+    /// `chestdepth`); `None`: unknown, so `z-scale = "depth"` falls back to `x`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_depth_mm: Option<f32>,
     /// Statures this size is made for, `[from, to)` in cm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub height_cm: Option<[f32; 2]>,
@@ -227,6 +248,7 @@ impl GarmentSize {
         ReferenceBody {
             shoulder_width_mm: self.shoulder_width_mm,
             height_mm: self.height_mm,
+            chest_depth_mm: self.chest_depth_mm.unwrap_or(f32::NAN),
         }
     }
 
@@ -272,6 +294,10 @@ pub struct Garment {
     /// A one-size garment: stature of the body the mesh was modelled on, mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub height_mm: Option<f32>,
+    /// A one-size garment: chest depth of the body the mesh was modelled on, mm
+    /// (optional: unknown, `z-scale = "depth"` falls back to `x`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_depth_mm: Option<f32>,
     /// The dimensions a size is chosen by (EN 13402-2's primary dimensions); empty: by fit
     /// body. Every size gives a range in each.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -299,6 +325,8 @@ struct GarmentToml {
     #[serde(default)]
     height_mm: Option<f32>,
     #[serde(default)]
+    chest_depth_mm: Option<f32>,
+    #[serde(default)]
     primary: Vec<BodyDimension>,
     #[serde(default)]
     secondary: Vec<BodyDimension>,
@@ -316,6 +344,7 @@ impl TryFrom<GarmentToml> for Garment {
             description: t.description,
             shoulder_width_mm: t.shoulder_width_mm,
             height_mm: t.height_mm,
+            chest_depth_mm: t.chest_depth_mm,
             primary: t.primary,
             secondary: t.secondary,
             sizes: t.sizes,
@@ -420,11 +449,13 @@ impl Garment {
             (Some(shoulder_width_mm), Some(height_mm), _) => ReferenceBody {
                 shoulder_width_mm,
                 height_mm,
+                chest_depth_mm: self.chest_depth_mm.unwrap_or(f32::NAN),
             },
             (_, _, Some(size)) => size.reference(),
             _ => ReferenceBody {
                 shoulder_width_mm: f32::NAN,
                 height_mm: f32::NAN,
+                chest_depth_mm: f32::NAN,
             },
         }
     }
@@ -752,6 +783,11 @@ pub struct AvatarReference {
     pub shoulder_width_mm: f32,
     /// Stature of the avatar mesh, mm.
     pub height_mm: f32,
+    /// Chest depth of the avatar mesh, mm (ANSUR II `chestdepth`). Optional: an
+    /// `[avatar]` table without it leaves it unknown (not the default avatar's), so
+    /// `z-scale = "depth"` falls back to `x` for the avatar.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chest_depth_mm: Option<f32>,
 }
 
 impl AvatarReference {
@@ -761,19 +797,21 @@ impl AvatarReference {
         ReferenceBody {
             shoulder_width_mm: self.shoulder_width_mm,
             height_mm: self.height_mm,
+            chest_depth_mm: self.chest_depth_mm.unwrap_or(f32::NAN),
         }
     }
 }
 
 impl Default for AvatarReference {
     /// An avatar modelled on the ANSUR II male median (stature 1755 mm, biacromial
-    /// breadth 415 mm).
+    /// breadth 415 mm, chest depth 253 mm).
     fn default() -> Self {
         Self {
             id: "ansur2-male-p50".to_owned(),
             description: "neutral avatar on the ANSUR II male median body".to_owned(),
             shoulder_width_mm: 415.0,
             height_mm: 1755.0,
+            chest_depth_mm: Some(253.0),
         }
     }
 }
@@ -799,34 +837,42 @@ impl GarmentCatalogue {
     }
 }
 
-fn size(size: &str, cut: Cut, shoulder_width_mm: f32, height_mm: f32) -> GarmentSize {
+fn size(
+    size: &str,
+    cut: Cut,
+    shoulder_width_mm: f32,
+    height_mm: f32,
+    chest_depth_mm: f32,
+) -> GarmentSize {
     GarmentSize {
         size: size.to_owned(),
         cut,
         shoulder_width_mm,
         height_mm,
+        chest_depth_mm: Some(chest_depth_mm),
         ..GarmentSize::default()
     }
 }
 
-/// Men's and women's S / M / L on the ANSUR II 10th / 50th / 90th percentiles of
-/// biacromial breadth and stature (`data/anthropometry/ansur2-*.csv`).
+/// Men's and women's S / M / L on the ANSUR II 10th / 50th / 90th percentiles (nearest
+/// rank) of biacromial breadth, stature and chest depth, each taken on its own
+/// (`data/anthropometry/ansur2-*.csv`; `examples/derive_fit_bodies.rs` checks them).
 fn ansur_sizes(cuts: &[Cut]) -> Vec<GarmentSize> {
     let mut sizes = Vec::new();
     for &cut in cuts {
-        let dims: [(&str, f32, f32); 3] = match cut {
+        let dims: [(&str, f32, f32, f32); 3] = match cut {
             Cut::Men => [
-                ("S", 392.0, 1669.0),
-                ("M", 415.0, 1755.0),
-                ("L", 441.0, 1844.0),
+                ("S", 392.0, 1669.0, 220.0),
+                ("M", 415.0, 1755.0, 253.0),
+                ("L", 441.0, 1844.0, 288.0),
             ],
             Cut::Women => [
-                ("S", 342.0, 1547.0),
-                ("M", 365.0, 1626.0),
-                ("L", 389.0, 1713.0),
+                ("S", 342.0, 1547.0, 213.0),
+                ("M", 365.0, 1626.0, 245.0),
+                ("L", 389.0, 1713.0, 284.0),
             ],
         };
-        sizes.extend(dims.iter().map(|&(s, w, h)| size(s, cut, w, h)));
+        sizes.extend(dims.iter().map(|&(s, w, h, d)| size(s, cut, w, h, d)));
     }
     sizes
 }
@@ -918,47 +964,48 @@ pub const WOMEN_HIP_CM: LetterRanges = [
 
 /// One size's fit body as derived from ANSUR II by `examples/derive_fit_bodies.rs`:
 /// `(label, median biacromial breadth mm, median stature mm, stature 10th–90th
-/// percentile cm)` of the people whose primary dimensions lie in the size's ranges.
-type FitRow = (&'static str, f32, f32, [f32; 2]);
+/// percentile cm, median chest depth mm)` of the people whose primary dimensions lie in
+/// the size's ranges.
+type FitRow = (&'static str, f32, f32, [f32; 2], f32);
 
 /// `tshirt-men`: ANSUR II men by `chestcircumference`.
 const MEN_BY_CHEST: [FitRow; 7] = [
-    ("XS", 384.0, 1688.0, [158.0, 181.0]),
-    ("S", 402.0, 1735.0, [165.0, 182.0]),
-    ("M", 408.0, 1741.0, [166.0, 183.0]),
-    ("L", 415.0, 1751.0, [167.0, 184.0]),
-    ("XL", 423.0, 1772.0, [169.0, 185.0]),
-    ("XXL", 435.0, 1782.0, [169.0, 188.0]),
-    ("3XL", 447.0, 1816.0, [174.0, 188.0]),
+    ("XS", 384.0, 1688.0, [158.0, 181.0], 195.0),
+    ("S", 402.0, 1735.0, [165.0, 182.0], 213.0),
+    ("M", 408.0, 1741.0, [166.0, 183.0], 233.0),
+    ("L", 415.0, 1751.0, [167.0, 184.0], 253.0),
+    ("XL", 423.0, 1772.0, [169.0, 185.0], 276.0),
+    ("XXL", 435.0, 1782.0, [169.0, 188.0], 297.0),
+    ("3XL", 447.0, 1816.0, [174.0, 188.0], 318.0),
 ];
 /// `tshirt-women`: ANSUR II women by `chestcircumference` (bust girth); nobody has a
 /// 3XL bust.
 const WOMEN_BY_BUST: [FitRow; 6] = [
-    ("XS", 355.0, 1588.0, [153.0, 166.0]),
-    ("S", 359.0, 1611.0, [153.0, 169.0]),
-    ("M", 366.0, 1628.0, [156.0, 172.0]),
-    ("L", 369.0, 1636.0, [156.0, 173.0]),
-    ("XL", 375.0, 1657.0, [159.0, 173.0]),
-    ("XXL", 380.0, 1681.0, [160.0, 177.0]),
+    ("XS", 355.0, 1588.0, [153.0, 166.0], 198.0),
+    ("S", 359.0, 1611.0, [153.0, 169.0], 222.0),
+    ("M", 366.0, 1628.0, [156.0, 172.0], 244.0),
+    ("L", 369.0, 1636.0, [156.0, 173.0], 269.0),
+    ("XL", 375.0, 1657.0, [159.0, 173.0], 296.0),
+    ("XXL", 380.0, 1681.0, [160.0, 177.0], 326.0),
 ];
 /// `trousers-men`: ANSUR II men by `waistcircumference`.
 const MEN_BY_WAIST: [FitRow; 7] = [
-    ("XS", 403.0, 1718.0, [165.0, 181.0]),
-    ("S", 406.0, 1735.0, [165.0, 183.0]),
-    ("M", 411.0, 1750.0, [166.0, 184.0]),
-    ("L", 415.0, 1753.0, [167.0, 184.0]),
-    ("XL", 419.0, 1758.0, [168.0, 185.0]),
-    ("XXL", 427.0, 1781.0, [169.0, 186.0]),
-    ("3XL", 438.0, 1783.0, [171.0, 188.0]),
+    ("XS", 403.0, 1718.0, [165.0, 181.0], 206.0),
+    ("S", 406.0, 1735.0, [165.0, 183.0], 223.0),
+    ("M", 411.0, 1750.0, [166.0, 184.0], 238.0),
+    ("L", 415.0, 1753.0, [167.0, 184.0], 253.0),
+    ("XL", 419.0, 1758.0, [168.0, 185.0], 269.0),
+    ("XXL", 427.0, 1781.0, [169.0, 186.0], 285.0),
+    ("3XL", 438.0, 1783.0, [171.0, 188.0], 301.0),
 ];
 /// `trousers-women`: ANSUR II women by `waistcircumference` and `buttockcircumference`
 /// together; fewer than 10 women fall in XXL, so it is left out (and 3XL).
 const WOMEN_BY_WAIST_HIP: [FitRow; 5] = [
-    ("XS", 355.0, 1556.0, [148.0, 163.0]),
-    ("S", 358.0, 1608.0, [154.0, 168.0]),
-    ("M", 366.0, 1634.0, [156.0, 172.0]),
-    ("L", 374.0, 1650.0, [156.0, 174.0]),
-    ("XL", 372.0, 1681.0, [160.0, 178.0]),
+    ("XS", 355.0, 1556.0, [148.0, 163.0], 198.0),
+    ("S", 358.0, 1608.0, [154.0, 168.0], 217.0),
+    ("M", 366.0, 1634.0, [156.0, 172.0], 234.0),
+    ("L", 374.0, 1650.0, [156.0, 174.0], 252.0),
+    ("XL", 372.0, 1681.0, [160.0, 178.0], 275.0),
 ];
 
 /// The range of letter size `label` in `table`.
@@ -976,20 +1023,22 @@ fn en_sizes(
     ranges: &[(BodyDimension, &LetterRanges)],
 ) -> Vec<GarmentSize> {
     rows.iter()
-        .map(|&(label, shoulder_width_mm, height_mm, height_cm)| {
-            let mut s = size(label, cut, shoulder_width_mm, height_mm);
-            s.height_cm = Some(height_cm);
-            for &(d, table) in ranges {
-                let r = Some(letter_cm(table, label));
-                match d {
-                    BodyDimension::ChestGirth => s.chest_girth_cm = r,
-                    BodyDimension::WaistGirth => s.waist_girth_cm = r,
-                    BodyDimension::HipGirth => s.hip_girth_cm = r,
-                    BodyDimension::Height | BodyDimension::ShoulderWidth => {}
+        .map(
+            |&(label, shoulder_width_mm, height_mm, height_cm, chest_depth_mm)| {
+                let mut s = size(label, cut, shoulder_width_mm, height_mm, chest_depth_mm);
+                s.height_cm = Some(height_cm);
+                for &(d, table) in ranges {
+                    let r = Some(letter_cm(table, label));
+                    match d {
+                        BodyDimension::ChestGirth => s.chest_girth_cm = r,
+                        BodyDimension::WaistGirth => s.waist_girth_cm = r,
+                        BodyDimension::HipGirth => s.hip_girth_cm = r,
+                        BodyDimension::Height | BodyDimension::ShoulderWidth => {}
+                    }
                 }
-            }
-            s
-        })
+                s
+            },
+        )
         .collect()
 }
 
@@ -1165,8 +1214,8 @@ mod tests {
             "line",
             "",
             vec![
-                size("S", Cut::Men, 400.0, 1600.0),
-                size("M", Cut::Men, 400.0, 1800.0),
+                size("S", Cut::Men, 400.0, 1600.0, 250.0),
+                size("M", Cut::Men, 400.0, 1800.0, 250.0),
             ],
         );
         let at_s = g.recommend(400.0, 1600.0);

@@ -20,7 +20,7 @@ pub use garments::{
     AvatarReference, BodyDimension, Cut, Garment, GarmentCatalogue, GarmentError, GarmentSize,
     ReferenceBody, SizeChoice,
 };
-pub use scale::{ScaleFactors, scale_factors};
+pub use scale::{ScaleFactors, ZScale, scale_factors};
 pub use sessions::{
     EndReason, Rejection, SessionEvent, SessionTracker, TrackerStats, measure_of, size_words,
     size_words_of_json,

@@ -59,7 +59,7 @@ use fitroom_shared_types::{
 
 use crate::config::{ConfigError, ConsumerConfig};
 use crate::garments::{BodyDimension, Garment, ReferenceBody};
-use crate::scale::scale_factors;
+use crate::scale::{ZScale, scale_factors};
 use crate::temporal_averaging::{FrameSample, PushOutcome, WindowAverager, WindowEstimate};
 
 /// Most sources whose timestamps are tracked at once; a new source beyond it forgets the
@@ -624,6 +624,7 @@ impl SessionTracker {
                         self.avatar,
                         &self.garment,
                         self.garment_id,
+                        self.config.z_scale,
                     );
                     session.window.clear();
                     session.window_rejected = 0;
@@ -713,16 +714,19 @@ impl SessionTracker {
     }
 }
 
-/// Contract 3 for one completed window of `session`.
+/// Contract 3 for one completed window of `session`, its `z` scale factors by `z_rule`
+/// (the consumer's `z-scale`).
 fn parameters_of(
     session: &Session,
     e: &WindowEstimate,
     avatar: ReferenceBody,
     garment: &Garment,
     garment_id: [u8; GARMENT_ID_LEN],
+    z_rule: ZScale,
 ) -> SimulationParametersV2 {
     let width_mm = e.body(Measure::ShoulderWidth).value;
     let height_mm = e.body(Measure::Height).value;
+    let chest_depth_mm = e.body(Measure::ChestDepth).value;
     // The size the shopper should try, by the garment's size system (its primary
     // dimensions' ranges, or its sizes' fit bodies); the garment is scaled against that
     // size's fit body.
@@ -735,6 +739,14 @@ fn parameters_of(
         garment_size[..n].copy_from_slice(&label[..n]);
         garment_cut = size.cut.code();
     }
+    let avatar_scale = scale_factors(width_mm, height_mm, chest_depth_mm, avatar, z_rule);
+    let garment_scale = scale_factors(
+        width_mm,
+        height_mm,
+        chest_depth_mm,
+        choice.reference,
+        z_rule,
+    );
     let mut spheres = [SphereParameters::default(); JOINT_COUNT];
     for (out, s) in spheres.iter_mut().zip(&e.spheres) {
         *out = SphereParameters {
@@ -759,8 +771,8 @@ fn parameters_of(
         body_mm: [f32::NAN; LAYOUT1_MEASURE_COUNT],
         body_stddev_mm: [f32::NAN; LAYOUT1_MEASURE_COUNT],
         spheres,
-        avatar_scale: scale_factors(width_mm, height_mm, avatar).to_array(),
-        garment_scale: scale_factors(width_mm, height_mm, choice.reference).to_array(),
+        avatar_scale: avatar_scale.to_array(),
+        garment_scale: garment_scale.to_array(),
         garment_id,
         capsules: CapsuleParameters::of_spheres(&spheres),
         garment_size,
@@ -779,6 +791,12 @@ fn parameters_of(
             parameters.set_from_turn(m);
         }
     }
+    // Contract 3 has one `z_scale` for both meshes: it names the rule the GARMENT's `z`
+    // came from, as the garment is what the shopper is fitted with (its size's fit body
+    // is the reference that may lack a chest depth); the avatar's `z` uses the same
+    // configured rule and, with the built-in references, falls back exactly when the
+    // window has no chest depth, which is when the garment's does too.
+    parameters.z_scale = garment_scale.z_from.code();
     if let Some(d) = choice.dimension {
         parameters.garment_size_margin_mm = choice.margin_mm;
         parameters.garment_size_dimension = measure_of(d).index() as u32 + 1;
@@ -1002,6 +1020,45 @@ mod tests {
             json.contains(r#""floor":{"point_mm":[0.0,-1029.0,0.0],"normal":[0.0,1.0,0.0],"source":"estimated"}"#),
             "{json}"
         );
+    }
+
+    #[test]
+    fn z_scale_depth_scales_z_by_the_chest_depth_and_says_where_z_came_from() {
+        let mut config = ConsumerConfig::default();
+        config.window.frames = 30;
+        "tshirt".clone_into(&mut config.garment);
+        config.z_scale = ZScale::Depth;
+        let mut t = SessionTracker::new(config.clone()).unwrap();
+        // A 415 / 1756 mm shopper 265 mm deep: the t-shirt's men's M (fit body 253 mm
+        // deep, like the default avatar) is scaled in z by 265 / 253.
+        let deep = (0..30).map(|i| {
+            let mut m = measured(i, 1);
+            m.set_measure(Measure::ChestDepth, Ok(265.0));
+            m
+        });
+        let (_, p) = windows(&feed(&mut t, deep))[0];
+        assert_eq!(p.garment_size(), "M");
+        assert_eq!(p.garment_scale[2], 265.0 / 253.0);
+        assert_eq!(p.avatar_scale[2], 265.0 / 253.0);
+        assert_eq!(p.garment_scale[0], 1.0);
+        assert_eq!(p.z_scale, fitroom_shared_types::parameters::Z_SCALE_DEPTH);
+        assert_eq!(p.to_json().scale.z, Some(ZScale::Depth));
+        // No chest depth measured: z falls back to x, and the window says x.
+        let mut t = SessionTracker::new(config.clone()).unwrap();
+        let (_, p) = windows(&feed(&mut t, (0..30).map(|i| measured(i, 1))))[0];
+        assert_eq!(p.garment_scale[2], p.garment_scale[0]);
+        assert_eq!(p.z_scale, fitroom_shared_types::parameters::Z_SCALE_X);
+        // The paper's rule ignores a measured depth.
+        config.z_scale = ZScale::X;
+        let mut t = SessionTracker::new(config).unwrap();
+        let deep = (0..30).map(|i| {
+            let mut m = measured(i, 1);
+            m.set_measure(Measure::ChestDepth, Ok(265.0));
+            m
+        });
+        let (_, p) = windows(&feed(&mut t, deep))[0];
+        assert_eq!(p.garment_scale[2], 1.0);
+        assert_eq!(p.z_scale, fitroom_shared_types::parameters::Z_SCALE_X);
     }
 
     #[test]
