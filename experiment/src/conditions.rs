@@ -12,7 +12,7 @@
 //! that also share the processor share its per-frame measurements: the frames-per-window
 //! and averaging conditions cost no extra rendering.
 
-use fitroom_consumer::Averaging;
+use fitroom_consumer::{Averaging, ZScale};
 use fitroom_processor::proportions::{ANSUR2_FITTED, PAPER_CANON};
 use fitroom_processor::{
     Combine, DirectDepth, FilterMode, FloorMethod, HeightFrom, ProcessorConfig, SphereMethod,
@@ -276,12 +276,34 @@ impl AveragingSetting {
     }
 }
 
+/// Where the consumer's `z` scale factors come from (its `z-scale`; [`ZScale`] as a
+/// setting that hashes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ZRule {
+    /// `z = x` (the paper).
+    X,
+    /// `z` = the measured chest depth / the reference's chest depth.
+    Depth,
+}
+
+impl ZRule {
+    #[must_use]
+    pub const fn z_scale(self) -> ZScale {
+        match self {
+            ZRule::X => ZScale::X,
+            ZRule::Depth => ZScale::Depth,
+        }
+    }
+}
+
 /// The consumer side of a condition.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ConsumerSetting {
     pub averaging: AveragingSetting,
     /// Used frames per window.
     pub frames: u32,
+    /// The `z` scale factors' rule.
+    pub z_rule: ZRule,
 }
 
 /// One experimental condition.
@@ -327,6 +349,7 @@ pub fn baseline() -> Condition {
         consumer: ConsumerSetting {
             averaging: AveragingSetting::Robust,
             frames: 30,
+            z_rule: ZRule::X,
         },
     }
 }
@@ -774,6 +797,13 @@ fn method_conditions(base: &Condition) -> Vec<Condition> {
             c.consumer.frames = frames;
         }));
     }
+    out.push(variant(
+        base,
+        "z-depth",
+        "z scale",
+        "z from the measured chest depth against the fit body's",
+        &|c| c.consumer.z_rule = ZRule::Depth,
+    ));
     let mut paper = base.clone();
     paper.name = "paper-as-written";
     paper.factor = "method";
@@ -831,6 +861,7 @@ mod tests {
                 c.processor.method != base.processor.method,
                 c.consumer.averaging != base.consumer.averaging,
                 c.consumer.frames != base.consumer.frames,
+                c.consumer.z_rule != base.consumer.z_rule,
             ]
             .iter()
             .filter(|&&x| x)

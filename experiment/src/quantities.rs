@@ -62,7 +62,11 @@ pub enum Quantity {
     /// The same sphere against the clearance of its own centre in the true bare body
     /// (truth from the body, not from contract 2: [`Quantity::truth`] gives `None`).
     SphereClearance(Joint),
-    /// A scale factor; axis 0, 1, 2 = x, y, z.
+    /// A scale factor; axis 0, 1, 2 = x, y, z. The truth of z is the true chest depth
+    /// over the reference's (the z the body's true depth calls for) whenever both are
+    /// known, whichever rule the consumer used, so that `z = x` and `z` from the measured
+    /// depth are judged against the same true z; else the true width over the
+    /// reference's, as x.
     Scale(Mesh, usize),
     /// The recommended size of the garment, as its index in the garment's sizes.
     GarmentSize,
@@ -355,10 +359,14 @@ impl Quantity {
                     Mesh::Avatar => references.avatar,
                     Mesh::Garment => references.true_size(truth).reference,
                 };
-                let (measured, reference) = if axis == 1 {
-                    (truth.stature_mm, reference.height_mm)
-                } else {
-                    (truth.shoulder_width_mm, reference.shoulder_width_mm)
+                let usable = |v: f32| v.is_finite() && v > 0.0;
+                let true_depth = truth.chest_depth_mm.filter(|&d| usable(d));
+                let (measured, reference) = match (axis, true_depth) {
+                    (1, _) => (truth.stature_mm, reference.height_mm),
+                    (2, Some(depth_mm)) if usable(reference.chest_depth_mm) => {
+                        (depth_mm, reference.chest_depth_mm)
+                    }
+                    _ => (truth.shoulder_width_mm, reference.shoulder_width_mm),
                 };
                 finite(f64::from(measured) / f64::from(reference))
             }
@@ -469,12 +477,14 @@ mod tests {
             avatar: ReferenceBody {
                 shoulder_width_mm: 400.0,
                 height_mm: 1800.0,
+                chest_depth_mm: 250.0,
             },
             garment: Garment {
                 id: "one-size".to_owned(),
                 description: String::new(),
                 shoulder_width_mm: Some(500.0),
                 height_mm: Some(1500.0),
+                chest_depth_mm: Some(200.0),
                 sizes: Vec::new(),
                 ..Garment::default()
             },
@@ -511,8 +521,9 @@ mod tests {
     }
 
     #[test]
-    fn scale_truth_is_true_dimension_over_reference_and_z_follows_x() {
+    fn scale_truth_is_true_dimension_over_reference_and_z_the_true_depth_when_known() {
         let t = truth();
+        let depth_mm = f64::from(t.chest_depth_mm.expect("the body has a chest section"));
         let x = Quantity::Scale(Mesh::Garment, 0)
             .truth(&t, &refs())
             .unwrap();
@@ -524,9 +535,22 @@ mod tests {
             .unwrap();
         assert!((x - f64::from(t.shoulder_width_mm) / 500.0).abs() < 1e-9);
         assert!((y - f64::from(t.stature_mm) / 1500.0).abs() < 1e-9);
-        assert_eq!(z, x);
+        assert!((z - depth_mm / 200.0).abs() < 1e-9);
         let ay = Quantity::Scale(Mesh::Avatar, 1).truth(&t, &refs()).unwrap();
         assert!((ay - f64::from(t.stature_mm) / 1800.0).abs() < 1e-9);
+        let az = Quantity::Scale(Mesh::Avatar, 2).truth(&t, &refs()).unwrap();
+        assert!((az - depth_mm / 250.0).abs() < 1e-9);
+        // A reference without a chest depth, or a truth without one: z's truth follows x.
+        let mut r = refs();
+        r.garment.chest_depth_mm = None;
+        let z = Quantity::Scale(Mesh::Garment, 2).truth(&t, &r).unwrap();
+        assert_eq!(z, x);
+        let mut shallow = t;
+        shallow.chest_depth_mm = None;
+        let z = Quantity::Scale(Mesh::Garment, 2)
+            .truth(&shallow, &refs())
+            .unwrap();
+        assert_eq!(z, x);
     }
 
     #[test]

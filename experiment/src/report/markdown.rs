@@ -1042,12 +1042,14 @@ fn body_measures(md: &mut String, s: &Summary) {
 fn scale_factors(md: &mut String, s: &Summary) {
     let scale: Vec<Quantity> = [Mesh::Avatar, Mesh::Garment]
         .into_iter()
-        .flat_map(|m| [Quantity::Scale(m, 0), Quantity::Scale(m, 1)])
+        .flat_map(|m| (0..3).map(move |axis| Quantity::Scale(m, axis)))
         .collect();
     let _ = writeln!(md, "## Scale factors (Alg. 3), error in percent\n");
     let _ = writeln!(
         md,
-        "z follows x (docs/contracts.md, reading 4), so only x and y are shown.\n"
+        "z's truth is the true chest depth over the reference's: the paper's z (= x, \
+         docs/contracts.md, reading 4) and `z-depth`'s (the measured chest depth over the \
+         reference's) are judged against the same true z.\n"
     );
     let _ = write!(md, "| condition |");
     for q in &scale {
