@@ -7,6 +7,9 @@
 //! primary dimensions the processor estimates (eq. 6–7), so a shopper with exactly the fit
 //! body's dimensions gets a scale of 1. The paper scales every cloth type by these two
 //! dimensions (the whole mesh by one factor per axis, no per-segment fit), trousers included.
+//! A fit body may also give its **chest depth** (ANSUR II `chestdepth`, optional), the
+//! reference of the consumer's `z-scale = "depth"` rule ([`crate::scale`]); every built-in
+//! fit body gives it.
 //!
 //! A garment comes in sizes (men's and women's cuts), each modelled on its own fit body;
 //! the garment is scaled against the chosen size's fit body. A size is chosen per window
@@ -46,8 +49,8 @@
 //! configuration; `cargo run --release -p fitroom-consumer --example derive_fit_bodies --
 //! --check` re-derives every built-in fit body and height range from the data.
 //!
-//! The window loop ([`crate::sessions`]) still chooses by fit body ([`Garment::recommend`]
-//! on shoulder width and height): the girths are not yet measures of contract 3.
+//! The window loop ([`crate::sessions`]) chooses by the garment's own rule
+//! ([`Garment::recommend_by`] on the window's measures).
 
 use std::fmt;
 
@@ -1158,6 +1161,9 @@ mod tests {
             for s in &g.sizes {
                 assert!((300.0..500.0).contains(&s.shoulder_width_mm), "{}", g.id);
                 assert!((1400.0..2000.0).contains(&s.height_mm), "{}", g.id);
+                // ANSUR II chest depths lie within about 170-380 mm.
+                let depth = s.chest_depth_mm.unwrap_or(f32::NAN);
+                assert!((150.0..400.0).contains(&depth), "{} {}", g.id, s.label());
             }
         }
     }
