@@ -446,11 +446,15 @@ pub struct References {
 }
 
 impl References {
-    /// The size the true dimensions call for.
+    /// The size the true dimensions call for, by the garment's own rule (its primary
+    /// dimensions' ranges, or its sizes' fit bodies), as the consumer chooses it from the
+    /// measured ones. (It used to be chosen by fit body whatever the garment's rule, so
+    /// for a garment sized by girth the garment's true scale was taken against another
+    /// size's fit body than the estimate's.)
     #[must_use]
     pub fn true_size(&self, truth: &Truth) -> fitroom_consumer::SizeChoice {
         self.garment
-            .recommend(truth.shoulder_width_mm, truth.stature_mm)
+            .recommend_by(|d| true_dimension(truth, d).unwrap_or(f32::NAN))
     }
 }
 
@@ -570,6 +574,25 @@ mod tests {
             Quantity::Body(Measure::Height).estimate(&p, &canon, &r),
             None
         );
+    }
+
+    #[test]
+    fn the_true_size_of_a_garment_sized_by_girth_is_chosen_by_the_true_girth() {
+        // A man with a true chest of 100 cm: EN 13402-3's men's M (94–102 cm), whatever
+        // size his shoulders and height would pick by fit body.
+        let mut t = truth();
+        let r = References {
+            garment: fitroom_consumer::GarmentCatalogue::default()
+                .get("tshirt-men")
+                .cloned()
+                .unwrap(),
+            ..refs()
+        };
+        for (chest_mm, label) in [(1000.0, "M"), (900.0, "S"), (1060.0, "L")] {
+            t.chest_girth_mm = Some(chest_mm);
+            let i = r.true_size(&t).index.unwrap();
+            assert_eq!(r.garment.sizes[i].size, label, "chest {chest_mm}");
+        }
     }
 
     #[test]
