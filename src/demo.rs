@@ -423,7 +423,8 @@ pub(crate) fn write_comparison(
             p.scale.garment_id
         )?,
     }
-    // Each factor is measured / reference per axis (x shoulder width, y height, z = x):
+    // Each factor is measured / reference per axis (x shoulder width, y height, z = x or
+    // the chest depth's, as `scale.z` says):
     // not one uniform factor. The garment's is against the recommended size.
     if p.scale.avatar == p.scale.garment {
         writeln!(
