@@ -223,7 +223,7 @@ fn stages(c: &mut Criterion) {
         // side with the default surface outline.
         let contour = fitroom_processor::body_dimensions::BodyConfig {
             shoulder_width: fitroom_processor::body_dimensions::ShoulderWidthMethod::Contour,
-            ..config.body
+            ..config.body.clone()
         };
         group.bench_function(format!("table1-body-contour/{preset}"), |b| {
             b.iter(|| measure_body(black_box(&body), &contour, &table))
