@@ -219,6 +219,19 @@ fn stages(c: &mut Criterion) {
         group.bench_function(format!("girths/{preset}"), |b| {
             b.iter(|| fitroom_processor::girths::measure_girths(black_box(&body), stature, &model))
         });
+        // The girths with a shopper's turn (issue 25): the frame's widths added to the
+        // turn's table and the turn's girths fused again, as the processor does per frame.
+        let mut fusion = fitroom_processor::turn::TurnFusion::new();
+        let yaw = fitroom_processor::turn::body_yaw_deg(&frame.header.joints, plane.as_ref());
+        group.bench_function(format!("girths-and-turn/{preset}"), |b| {
+            b.iter(|| {
+                let g =
+                    fitroom_processor::girths::measure_girths(black_box(&body), stature, &model);
+                fusion.follow(1, 0);
+                fusion.add(yaw.unwrap_or(0.0), &g.sections);
+                fusion.girths(stature.unwrap_or(f32::NAN))
+            })
+        });
         // The same with the shoulders' earlier method (the deltoids' circles), side by
         // side with the default surface outline.
         let contour = fitroom_processor::body_dimensions::BodyConfig {
