@@ -101,12 +101,14 @@ pub const BANDS: [Band; 3] = [
 
 /// Which level a band's girth is taken at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Extremum {
+pub(crate) enum Extremum {
     Greatest,
     Smallest,
 }
 
-const LEVELS: [Extremum; 3] = [Extremum::Greatest, Extremum::Smallest, Extremum::Greatest];
+/// Chest, waist, hips.
+pub(crate) const LEVELS: [Extremum; 3] =
+    [Extremum::Greatest, Extremum::Smallest, Extremum::Greatest];
 
 /// The model of the unseen back: each girth, and the chest depth, as a linear function
 /// of what the front shows (`[processor.body]`'s `chest-girth-fit`, `waist-girth-fit`,
@@ -150,6 +152,33 @@ pub struct LevelFeatures {
     pub depth_mm: f32,
     /// The back a mirror image of that half-ellipse would have: its half perimeter, mm.
     pub mirror_mm: f32,
+}
+
+/// Sums of features, for the levels' moving mean.
+impl std::ops::Add for LevelFeatures {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        Self {
+            height_mm: self.height_mm + o.height_mm,
+            width_mm: self.width_mm + o.width_mm,
+            arc_mm: self.arc_mm + o.arc_mm,
+            depth_mm: self.depth_mm + o.depth_mm,
+            mirror_mm: self.mirror_mm + o.mirror_mm,
+        }
+    }
+}
+
+impl std::ops::Mul<f32> for LevelFeatures {
+    type Output = Self;
+    fn mul(self, k: f32) -> Self {
+        Self {
+            height_mm: self.height_mm * k,
+            width_mm: self.width_mm * k,
+            arc_mm: self.arc_mm * k,
+            depth_mm: self.depth_mm * k,
+            mirror_mm: self.mirror_mm * k,
+        }
+    }
 }
 
 /// One frame's girths and chest depth, mm, each or why it was not measured, and the
@@ -315,7 +344,8 @@ pub fn measure_girths(
     for (level, (features, extremum)) in out.features.iter_mut().zip(LEVELS).enumerate() {
         *features = pick_level(layout.band_slices(level), extremum, |s| {
             slices[s].map(|f| (model.girth_mm(level, &f.features), f.features))
-        });
+        })
+        .map(|(_, _, mean)| mean);
     }
     let value = |level: usize| out.features[level].map(|f| model.girth_mm(level, &f));
     out.chest_mm = value(0);
@@ -854,60 +884,54 @@ fn off_image(input: &BodyInput<'_>, room: &Room, midline: f32, height_mm: f32) -
     }
 }
 
-/// The band's level: the slice with the greatest (smallest) model girth after a
-/// three-slice moving mean over the measured slices, and the mean features there. Needs
-/// half the band's slices measured.
-fn pick_level(
+/// The band's level, the one rule of the front-only estimate and the turn's
+/// (`crate::turn`): over the slices of `range` that `slice` measures, each one's girth and
+/// data averaged with its measured neighbours in the band (a three-slice moving mean), the
+/// slice whose mean girth is the greatest (smallest), with those means. Needs half the
+/// band's slices measured; else the most telling reason a slice gave (a limb or a
+/// cut-off torso says more than an empty slice).
+pub(crate) fn pick_level<T>(
     range: std::ops::Range<usize>,
     extremum: Extremum,
-    slice: impl Fn(usize) -> Result<(f32, LevelFeatures), NotMeasuredReason>,
-) -> Result<LevelFeatures, NotMeasuredReason> {
+    slice: impl Fn(usize) -> Result<(f32, T), NotMeasuredReason>,
+) -> Result<(usize, f32, T), NotMeasuredReason>
+where
+    T: Copy + Default + std::ops::Add<Output = T> + std::ops::Mul<f32, Output = T>,
+{
     let len = range.len();
     let mut measured = 0usize;
     let mut reason = None;
-    let mut best: Option<(f32, LevelFeatures)> = None;
+    let mut best: Option<(usize, f32, T)> = None;
     for s in range.clone() {
         if let Err(r) = slice(s) {
-            // A limb or a cut-off torso says more than an empty slice.
             if reason.is_none() || r != NotMeasuredReason::NoSilhouette {
                 reason = Some(r);
             }
             continue;
         }
         measured += 1;
-        let (mut girth, mut mean, mut n) = (0.0f32, LevelFeatures::default(), 0u32);
+        let (mut girth, mut mean, mut n) = (0.0f32, T::default(), 0u32);
         for t in s.saturating_sub(1).max(range.start)..(s + 2).min(range.end) {
             if let Ok((g, f)) = slice(t) {
                 girth += g;
-                mean.height_mm += f.height_mm;
-                mean.width_mm += f.width_mm;
-                mean.arc_mm += f.arc_mm;
-                mean.depth_mm += f.depth_mm;
-                mean.mirror_mm += f.mirror_mm;
+                mean = mean + f;
                 n += 1;
             }
         }
         let k = 1.0 / n as f32;
-        let girth = girth * k;
-        let mean = LevelFeatures {
-            height_mm: mean.height_mm * k,
-            width_mm: mean.width_mm * k,
-            arc_mm: mean.arc_mm * k,
-            depth_mm: mean.depth_mm * k,
-            mirror_mm: mean.mirror_mm * k,
-        };
+        let (girth, mean) = (girth * k, mean * k);
         let better = match (best, extremum) {
             (None, _) => true,
-            (Some((b, _)), Extremum::Greatest) => girth > b,
-            (Some((b, _)), Extremum::Smallest) => girth < b,
+            (Some((_, b, _)), Extremum::Greatest) => girth > b,
+            (Some((_, b, _)), Extremum::Smallest) => girth < b,
         };
         if better {
-            best = Some((girth, mean));
+            best = Some((s, girth, mean));
         }
     }
     let fallback = reason.unwrap_or(NotMeasuredReason::NoSilhouette);
     if 2 * measured < len {
         return Err(fallback);
     }
-    best.map(|(_, f)| f).ok_or(fallback)
+    best.ok_or(fallback)
 }

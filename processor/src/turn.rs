@@ -30,10 +30,10 @@
 //!
 //! Allocation-free after [`TurnFusion::new`]: the fusion is a fixed table of sums.
 
-use fitroom_shared_types::{FloorPlane, Joint, JointSample};
+use fitroom_shared_types::{FloorPlane, Joint, JointSample, NotMeasuredReason};
 
 use crate::floor::dot;
-use crate::girths::{BANDS, Sections};
+use crate::girths::{BANDS, LEVELS, Sections, pick_level};
 use crate::shoulders::BodyFrame;
 
 /// Width of one bin of the folded yaw, degrees.
@@ -284,14 +284,15 @@ impl TurnFusion {
         if !stature_mm.is_finite() || stature_mm <= 0.0 {
             return out;
         }
-        for (level, band) in BANDS.iter().enumerate() {
+        for (level, (band, extremum)) in BANDS.iter().zip(LEVELS).enumerate() {
             let (Some(lo), Some(hi)) = (
                 height_row(band.lo * stature_mm),
                 height_row(band.hi * stature_mm),
             ) else {
                 continue;
             };
-            let Some((girth, depth, row)) = self.level(lo..=hi, level == 1) else {
+            let slice = |row| self.slice(row).ok_or(NotMeasuredReason::NoSilhouette);
+            let Ok((row, girth, depth)) = pick_level(lo..hi + 1, extremum, slice) else {
                 continue;
             };
             out.girths_mm[level] = Some(girth);
@@ -301,51 +302,6 @@ impl TurnFusion {
             }
         }
         out
-    }
-
-    /// A band's level, as the front-only estimate finds it: the row with the greatest
-    /// (`smallest`: the smallest) girth after a three-row moving mean over the fused rows,
-    /// with its girth and side-on width. Needs half the band's rows fused.
-    fn level(
-        &self,
-        rows: std::ops::RangeInclusive<usize>,
-        smallest: bool,
-    ) -> Option<(f32, f32, usize)> {
-        let len = rows.clone().count();
-        let mut measured = 0usize;
-        let mut best: Option<(f32, f32, usize)> = None;
-        for row in rows.clone() {
-            if self.slice(row).is_none() {
-                continue;
-            }
-            measured += 1;
-            let (mut girth, mut depth, mut n) = (0.0f32, 0.0f32, 0u32);
-            for r in row.saturating_sub(1).max(*rows.start())..=(row + 1).min(*rows.end()) {
-                if let Some((g, d)) = self.slice(r) {
-                    girth += g;
-                    depth += d;
-                    n += 1;
-                }
-            }
-            let (girth, depth) = (girth / n as f32, depth / n as f32);
-            let better = match best {
-                None => true,
-                Some((b, _, _)) => {
-                    if smallest {
-                        girth < b
-                    } else {
-                        girth > b
-                    }
-                }
-            };
-            if better {
-                best = Some((girth, depth, row));
-            }
-        }
-        if 2 * measured < len {
-            return None;
-        }
-        best
     }
 }
 
