@@ -276,26 +276,6 @@ impl AveragingSetting {
     }
 }
 
-/// Where the consumer's `z` scale factors come from (its `z-scale`; [`ZScale`] as a
-/// setting that hashes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum ZRule {
-    /// `z = x` (the paper).
-    X,
-    /// `z` = the measured chest depth / the reference's chest depth.
-    Depth,
-}
-
-impl ZRule {
-    #[must_use]
-    pub const fn z_scale(self) -> ZScale {
-        match self {
-            ZRule::X => ZScale::X,
-            ZRule::Depth => ZScale::Depth,
-        }
-    }
-}
-
 /// The consumer side of a condition.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ConsumerSetting {
@@ -303,7 +283,7 @@ pub struct ConsumerSetting {
     /// Used frames per window.
     pub frames: u32,
     /// The `z` scale factors' rule.
-    pub z_rule: ZRule,
+    pub z_rule: ZScale,
 }
 
 /// One experimental condition.
@@ -349,7 +329,7 @@ pub fn baseline() -> Condition {
         consumer: ConsumerSetting {
             averaging: AveragingSetting::Robust,
             frames: 30,
-            z_rule: ZRule::X,
+            z_rule: ZScale::X,
         },
     }
 }
@@ -802,7 +782,7 @@ fn method_conditions(base: &Condition) -> Vec<Condition> {
         "z-depth",
         "z scale",
         "z from the measured chest depth against the fit body's",
-        &|c| c.consumer.z_rule = ZRule::Depth,
+        &|c| c.consumer.z_rule = ZScale::Depth,
     ));
     let mut paper = base.clone();
     paper.name = "paper-as-written";

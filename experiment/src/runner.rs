@@ -93,7 +93,7 @@ pub fn consumer_config(setting: &ConsumerSetting) -> ConsumerConfig {
             max_span_ms: 0,
         },
         averaging: setting.averaging.averaging(),
-        z_scale: setting.z_rule.z_scale(),
+        z_scale: setting.z_rule,
         ..ConsumerConfig::default()
     }
 }

@@ -532,7 +532,7 @@ impl SimulationParametersV2 {
 
 /// Where contract 3's `z` scale factors come from (`scale.z`, the consumer's `z-scale`
 /// setting).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ZScale {
     /// `z` follows `x` (the paper: a depth sensor sees no body depth to scale by).
